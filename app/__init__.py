@@ -1,0 +1,1 @@
+"""ropetwin application layer: the command line, the viser/FastAPI server and the UI panels."""

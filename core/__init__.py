@@ -1,0 +1,1 @@
+"""ropetwin core: data, perception, simulation and policies. Never imports `app`."""

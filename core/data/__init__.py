@@ -1,0 +1,1 @@
+"""Demo store, teleop/snapshot import, revisions and dataset exports."""

@@ -1,0 +1,1 @@
+"""Snapshot perception: fused cloud, table plane, skeleton, crossings, 100 particles."""

@@ -1,0 +1,1 @@
+"""ACT policies on particles or wrist-camera pixels: model, training, evaluation."""

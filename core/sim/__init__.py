@@ -1,0 +1,1 @@
+"""Rope twin: Newton XPBD rope, kinematic grippers and trajectory playback."""

@@ -1,0 +1,1 @@
+"""Synthetic teleoperation dataset generator (knots, renders, scripted operator)."""
