@@ -1,0 +1,502 @@
+"""Ray-cast RGB-D renderer for synthetic snapshots and wrist-camera streams.
+
+Scenes are lists of triangle meshes (table, rope tube, grippers) cast with open3d's
+`RaycastingScene`; depth gets a depth-sensor noise model (sigma ~ z^2, dropout at depth edges
+and grazing angles, mm quantisation) so perception sees what a real RGB-D capture looks like.
+Cameras follow DESIGN.md: OpenCV axes, `T_world_cam` maps camera to world coordinates.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+TABLE_COLOUR = (0.62, 0.50, 0.38)
+GRIPPER_COLOUR = (0.35, 0.36, 0.40)
+DEFAULT_DEPTH_SCALE = 1000.0
+
+
+@dataclass
+class Camera:
+    """A pinhole camera: intrinsics `K` (3x3) and pose `T_world_cam` (4x4, OpenCV axes)."""
+
+    name: str
+    width: int
+    height: int
+    K: np.ndarray
+    T_world_cam: np.ndarray
+    depth_scale: float = DEFAULT_DEPTH_SCALE
+
+    def __post_init__(self) -> None:
+        self.K = np.asarray(self.K, dtype=np.float64).reshape(3, 3)
+        self.T_world_cam = np.asarray(self.T_world_cam, dtype=np.float64).reshape(4, 4)
+        self.width = int(self.width)
+        self.height = int(self.height)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The camera as one entry of cameras.json (row-major lists)."""
+        return {
+            "name": self.name,
+            "width": self.width,
+            "height": self.height,
+            "K": self.K.tolist(),
+            "T_world_cam": self.T_world_cam.tolist(),
+            "depth_scale": float(self.depth_scale),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Camera:
+        """Inverse of `to_dict`."""
+        return cls(
+            name=str(d["name"]),
+            width=int(d["width"]),
+            height=int(d["height"]),
+            K=np.asarray(d["K"], dtype=np.float64),
+            T_world_cam=np.asarray(d["T_world_cam"], dtype=np.float64),
+            depth_scale=float(d.get("depth_scale", DEFAULT_DEPTH_SCALE)),
+        )
+
+    def project(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates (u, v) of world points, and their depth along the optical axis."""
+        p = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
+        T_cam_world = np.linalg.inv(self.T_world_cam)
+        pc = p @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+        z = pc[:, 2]
+        uv = (pc @ self.K.T)[:, :2] / z[:, None]
+        return uv, z
+
+
+def intrinsics(width: int, height: int, hfov_deg: float) -> np.ndarray:
+    """Pinhole K for a horizontal field of view, square pixels, principal point at the centre."""
+    fx = 0.5 * width / math.tan(math.radians(hfov_deg) / 2.0)
+    return np.array([[fx, 0.0, width / 2.0], [0.0, fx, height / 2.0], [0.0, 0.0, 1.0]])
+
+
+def look_at(eye: Sequence[float], target: Sequence[float], up: Sequence[float] = (0, 0, 1)):
+    """T_world_cam (4x4) for a camera at `eye` with its optical axis (+z) towards `target`.
+
+    The image's y axis points as close to world `-up` as possible (OpenCV: y down).
+    """
+    eye = np.asarray(eye, dtype=np.float64)
+    z = np.asarray(target, dtype=np.float64) - eye
+    z /= np.linalg.norm(z)
+    up = np.asarray(up, dtype=np.float64)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:  # looking straight along `up`: pick any horizontal x
+        x = np.cross(z, np.array([0.0, 1.0, 0.0]))
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
+    return T
+
+
+def default_wrist_cameras(
+    n: int = 4,
+    width: int = 640,
+    height: int = 480,
+    center: Sequence[float] = (0.0, 0.0, 0.0),
+    distance: float = 0.55,
+    elevation_deg: float = 55.0,
+    hfov_deg: float = 70.0,
+    rng: np.random.Generator | None = None,
+    jitter: float = 0.0,
+) -> list[Camera]:
+    """`n` cameras above the table on a ring around `center`, looking down at the workspace.
+
+    They stand where a wrist camera is when a person holds the grippers up before the grasp:
+    ~0.45 m above the table, tilted ~55 deg down, spread in azimuth. With `rng` and
+    `jitter` > 0 each pose is perturbed (metres for position, x10 degrees for angles).
+    """
+    if n < 1 or n > 8:
+        raise ValueError(f"default_wrist_cameras: n must be 1..8, got {n}")
+    center = np.asarray(center, dtype=np.float64)
+    K = intrinsics(width, height, hfov_deg)
+    cams = []
+    for i in range(n):
+        az = math.radians(45.0 + 360.0 * i / n)
+        el = math.radians(elevation_deg)
+        d = distance
+        target = center.copy()
+        if rng is not None and jitter > 0:
+            az += rng.normal(0.0, math.radians(10.0 * jitter * 10))
+            el += rng.normal(0.0, math.radians(5.0 * jitter * 10))
+            d += rng.normal(0.0, jitter)
+            target = target + np.r_[rng.normal(0.0, jitter, 2), 0.0]
+        eye = center + d * np.array(
+            [math.cos(az) * math.cos(el), math.sin(az) * math.cos(el), math.sin(el)]
+        )
+        cams.append(Camera(f"cam{i}", width, height, K.copy(), look_at(eye, target)))
+    return cams
+
+
+@dataclass
+class SceneMesh:
+    """One object to render: a triangle mesh, its base colour (RGB 0..1) and its role.
+
+    `label` "rope" marks the pixels of the mask; `texture` "wood" gives a grainy table colour,
+    "strands" a twisted-rope pattern (needs `ring_size`, the vertices per tube ring).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    colour: tuple[float, float, float]
+    label: str = "object"
+    texture: str = "none"
+    ring_size: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_trimesh(cls, mesh: Any, colour, label: str = "object", texture: str = "none"):
+        """Wrap a `trimesh.Trimesh` (or anything with `.vertices` and `.faces`)."""
+        return cls(np.asarray(mesh.vertices), np.asarray(mesh.faces), tuple(colour), label, texture)
+
+
+def table_mesh(
+    size: Sequence[float] = (1.2, 0.9), thickness: float = 0.03, center=(0.0, 0.0)
+) -> SceneMesh:
+    """The table: a box whose top face is the plane z = 0."""
+    sx, sy = size
+    cx, cy = center
+    x0, x1, y0, y1, z0, z1 = cx - sx / 2, cx + sx / 2, cy - sy / 2, cy + sy / 2, -thickness, 0.0
+    v = np.array(
+        [[x, y, z] for z in (z0, z1) for y in (y0, y1) for x in (x0, x1)], dtype=np.float64
+    )
+    # vertex index = 4*zi + 2*yi + xi; outward-facing triangles
+    f = np.array(
+        [
+            [4, 5, 7], [4, 7, 6],  # top
+            [0, 3, 1], [0, 2, 3],  # bottom
+            [0, 1, 5], [0, 5, 4],  # y0
+            [2, 7, 3], [2, 6, 7],  # y1
+            [0, 6, 2], [0, 4, 6],  # x0
+            [1, 3, 7], [1, 7, 5],  # x1
+        ],
+        dtype=np.int64,
+    )  # fmt: skip
+    return SceneMesh(v, f, TABLE_COLOUR, label="table", texture="wood")
+
+
+def _frames_along(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tangents and parallel-transported normals/binormals along a polyline (no twist flips)."""
+    tang = np.gradient(points, axis=0)
+    tang /= np.linalg.norm(tang, axis=1, keepdims=True) + 1e-12
+    ref = np.array([0.0, 0.0, 1.0]) if abs(tang[0, 2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    n = np.cross(tang[0], ref)
+    n /= np.linalg.norm(n)
+    normals = np.empty_like(points)
+    for i in range(len(points)):
+        n = n - np.dot(n, tang[i]) * tang[i]
+        norm = np.linalg.norm(n)
+        if norm < 1e-9:
+            n = np.cross(tang[i], ref)
+            norm = np.linalg.norm(n)
+        n = n / norm
+        normals[i] = n
+    binormals = np.cross(tang, normals)
+    return tang, normals, binormals
+
+
+def rope_tube_mesh(
+    centerline: np.ndarray, radius: float, sides: int = 12, max_seg: float | None = None
+):
+    """A closed tube (trimesh.Trimesh) of `radius` around a (M,3) centerline, with end caps.
+
+    The centerline is densified so no segment is longer than `max_seg` (default: the radius),
+    keeping bends round. Vertex ring i*sides..(i+1)*sides belongs to centerline sample i.
+    """
+    import trimesh
+
+    pts = np.asarray(centerline, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
+        raise ValueError(f"rope_tube_mesh: centerline must be (M>=2, 3), got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError("rope_tube_mesh: centerline contains NaN or inf")
+    pts = densify_polyline(pts, max_seg if max_seg is not None else max(radius, 1e-4))
+    _, nrm, bin_ = _frames_along(pts)
+    ang = np.linspace(0.0, 2.0 * np.pi, sides, endpoint=False)
+    ring = np.cos(ang)[None, :, None] * nrm[:, None, :] + np.sin(ang)[None, :, None] * bin_[:, None]
+    verts = (pts[:, None, :] + radius * ring).reshape(-1, 3)
+    m = len(pts)
+    i = np.arange(m - 1)[:, None] * sides
+    j = np.arange(sides)[None, :]
+    a, b = i + j, i + (j + 1) % sides
+    c, d = a + sides, b + sides
+    faces = np.concatenate(
+        [np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)]
+    )
+    c0, c1 = len(verts), len(verts) + 1
+    verts = np.vstack([verts, pts[0], pts[-1]])
+    cap0 = np.stack([np.full(sides, c0), (j[0] + 1) % sides, j[0]], -1)
+    last = (m - 1) * sides
+    cap1 = np.stack([np.full(sides, c1), last + j[0], last + (j[0] + 1) % sides], -1)
+    faces = np.vstack([faces, cap0, cap1])
+    return trimesh.Trimesh(verts, faces, process=False)
+
+
+def densify_polyline(points: np.ndarray, max_seg: float) -> np.ndarray:
+    """Insert points so no segment of the polyline is longer than `max_seg`."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    reps = np.maximum(1, np.ceil(seg / max_seg).astype(int))
+    out = [points[:1]]
+    for k in range(len(seg)):
+        t = (np.arange(1, reps[k] + 1) / reps[k])[:, None]
+        out.append(points[k] + t * (points[k + 1] - points[k]))
+    return np.vstack(out)
+
+
+def rope_scene_mesh(centerline: np.ndarray, radius: float, colour, sides: int = 12) -> SceneMesh:
+    """The rope as a SceneMesh (label "rope", twisted-strand texture)."""
+    tube = rope_tube_mesh(centerline, radius, sides=sides)
+    return SceneMesh(
+        np.asarray(tube.vertices),
+        np.asarray(tube.faces),
+        tuple(colour),
+        label="rope",
+        texture="strands",
+        ring_size=sides,
+    )
+
+
+def _camera_rays(cam: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """World-space ray origins/directions through pixel centres; directions have camera z = 1."""
+    u, v = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
+    pix = np.stack([u, v, np.ones_like(u)], -1).reshape(-1, 3)
+    d_cam = pix @ np.linalg.inv(cam.K).T  # z component is exactly 1
+    R, t = cam.T_world_cam[:3, :3], cam.T_world_cam[:3, 3]
+    d_world = d_cam @ R.T
+    return np.broadcast_to(t, d_world.shape), d_world
+
+
+def _value_noise(xy: np.ndarray, scale: float, seed: int) -> np.ndarray:
+    """Smooth pseudo-random field in [0,1] on world xy (same value from every camera)."""
+    g = xy / scale
+    i0 = np.floor(g).astype(np.int64)
+    f = g - i0
+    f = f * f * (3 - 2 * f)
+
+    def h(ix, iy):
+        k = (ix * 374761393 + iy * 668265263 + seed * 2654435761) & 0xFFFFFFFF
+        k = ((k ^ (k >> 13)) * 1274126177) & 0xFFFFFFFF
+        return (k & 0xFFFF) / 65535.0
+
+    x0, y0 = i0[:, 0], i0[:, 1]
+    a, b = h(x0, y0), h(x0 + 1, y0)
+    c, d = h(x0, y0 + 1), h(x0 + 1, y0 + 1)
+    return (a * (1 - f[:, 0]) + b * f[:, 0]) * (1 - f[:, 1]) + (
+        c * (1 - f[:, 0]) + d * f[:, 0]
+    ) * f[:, 1]
+
+
+def _albedo(mesh: SceneMesh, hit: np.ndarray, prim: np.ndarray, uvs: np.ndarray) -> np.ndarray:
+    """Per-hit base colour (K,3) for one mesh, with its procedural texture."""
+    base = np.asarray(mesh.colour, dtype=np.float64)[None, :].repeat(len(hit), 0)
+    if mesh.texture == "wood":
+        xy = hit[:, :2]
+        grain = 0.5 + 0.5 * np.sin(xy[:, 0] * 90.0 + 6.0 * _value_noise(xy, 0.05, 1))
+        blotch = _value_noise(xy, 0.12, 2)
+        fine = _value_noise(xy, 0.006, 3)
+        shade = 0.80 + 0.12 * grain + 0.12 * blotch + 0.08 * fine
+        base *= shade[:, None]
+    elif mesh.texture == "strands" and mesh.ring_size > 0:
+        # tube quads are two triangles; recover ring index (along) and side index (around)
+        sides = mesh.ring_size
+        n_body = 2 * sides * (len(mesh.vertices) - 2) // sides - 2 * sides
+        body = prim < n_body
+        q = np.where(prim < n_body // 2, prim, prim - n_body // 2)
+        along = (q // sides).astype(np.float64) + uvs[:, 0]
+        around = (q % sides).astype(np.float64) + uvs[:, 1]
+        phase = 2 * np.pi * (around / sides * 3.0 + along * 0.35)
+        stripe = np.where(body, 0.86 + 0.14 * np.cos(phase), 1.0)
+        base *= stripe[:, None]
+    return base
+
+
+def render_views(
+    scene_meshes: Iterable[SceneMesh],
+    cameras: Sequence[Camera],
+    rng: np.random.Generator | None = None,
+    noise: bool = True,
+    light_dir: Sequence[float] = (0.3, -0.4, 1.0),
+    max_range: float = 3.0,
+    rgb_only: bool = False,
+) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Ray-cast each camera: {cam name: (rgb (H,W,3) uint8, depth (H,W) float32 m, mask bool)}.
+
+    Depth is along the optical axis, 0 where there is no measurement. With `noise`, depth gets
+    axial noise sigma = 0.4 mm + 1.5 mm * z^2, dropout at depth discontinuities, grazing angles
+    and at random, and mm quantisation; RGB gets sensor noise and a slight blur. The mask is the
+    exact rope silhouette (what a good segmenter would give). `rgb_only` skips the depth model.
+    """
+    import open3d as o3d
+
+    meshes = list(scene_meshes)
+    if rng is None:
+        rng = np.random.default_rng(0)
+    scene = o3d.t.geometry.RaycastingScene()
+    ids = []
+    for m in meshes:
+        v = o3d.core.Tensor(np.ascontiguousarray(m.vertices, dtype=np.float32))
+        f = o3d.core.Tensor(np.ascontiguousarray(m.faces, dtype=np.uint32))
+        ids.append(scene.add_triangles(v, f))
+    light = np.asarray(light_dir, dtype=np.float64)
+    light /= np.linalg.norm(light)
+    out: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    for cam in cameras:
+        origins, dirs = _camera_rays(cam)
+        rays = np.concatenate([origins, dirs], axis=1).astype(np.float32)
+        res = scene.cast_rays(o3d.core.Tensor(rays))
+        t = res["t_hit"].numpy().astype(np.float64)
+        gid = res["geometry_ids"].numpy()
+        prim = res["primitive_ids"].numpy()
+        uvs = res["primitive_uvs"].numpy().astype(np.float64)
+        nrm = res["primitive_normals"].numpy().astype(np.float64)
+        valid = np.isfinite(t) & (gid != scene.INVALID_ID)
+        hit = origins + dirs * np.where(valid, t, 0.0)[:, None]
+        view = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+        # face the normal towards the camera (meshes may have either winding)
+        nrm = np.where((np.sum(nrm * view, axis=1) > 0)[:, None], -nrm, nrm)
+        cos_view = np.clip(-np.sum(nrm * view, axis=1), 0.0, 1.0)
+        lambert = np.clip(nrm @ light, 0.0, 1.0)
+        spec = np.clip(np.sum(nrm * -view, axis=1), 0, 1) ** 20 * 0.06
+        colour = np.zeros((len(t), 3))
+        colour[:] = (0.18, 0.19, 0.21)  # background (floor far below)
+        rope_mask = np.zeros(len(t), dtype=bool)
+        for m, g in zip(meshes, ids, strict=True):
+            sel = valid & (gid == g)
+            if not np.any(sel):
+                continue
+            alb = _albedo(m, hit[sel], prim[sel], uvs[sel])
+            shade = 0.35 + 0.65 * lambert[sel]
+            colour[sel] = alb * shade[:, None] + spec[sel, None]
+            if m.label == "rope":
+                rope_mask |= sel
+        H, W = cam.height, cam.width
+        rgb = colour.reshape(H, W, 3)
+        if noise:
+            import cv2
+
+            rgb = cv2.GaussianBlur(rgb, (3, 3), 0.6)
+            rgb = rgb + rng.normal(0.0, 0.012, rgb.shape)
+        rgb8 = np.clip(np.round(rgb * 255.0), 0, 255).astype(np.uint8)
+        depth = np.where(valid, t, 0.0)  # direction z = 1, so t is the optical-axis depth
+        depth[depth > max_range] = 0.0
+        depth = depth.reshape(H, W)
+        if noise and not rgb_only:
+            depth = _depth_noise(depth, cos_view.reshape(H, W), rng, cam.depth_scale)
+        out[cam.name] = (rgb8, depth.astype(np.float32), rope_mask.reshape(H, W))
+    return out
+
+
+def _depth_noise(
+    depth: np.ndarray, cos_view: np.ndarray, rng: np.random.Generator, depth_scale: float
+) -> np.ndarray:
+    """Depth-sensor model: axial noise ~ z^2, edge/grazing/random dropout, quantisation."""
+    import cv2
+
+    valid = depth > 0
+    z = depth.copy()
+    sigma = 0.0004 + 0.0015 * z**2
+    z = z + rng.normal(0.0, 1.0, z.shape) * sigma
+    # discontinuities: depth jump to a 4-neighbour bigger than 8 mm or 1% of depth
+    pad = np.pad(depth, 1, mode="edge")
+    jump = np.zeros_like(depth)
+    for dy, dx in ((0, 1), (2, 1), (1, 0), (1, 2)):
+        jump = np.maximum(
+            jump, np.abs(pad[dy : dy + depth.shape[0], dx : dx + depth.shape[1]] - depth)
+        )
+    edge = (jump > np.maximum(0.008, 0.01 * depth)) | (
+        valid != cv2.erode(valid.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    )
+    edge = cv2.dilate(edge.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    drop = edge & (rng.random(z.shape) < 0.6)
+    drop |= (cos_view < 0.12) & (rng.random(z.shape) < 0.8)
+    drop |= rng.random(z.shape) < 0.003
+    z[drop | ~valid] = 0.0
+    z = np.round(z * depth_scale) / depth_scale
+    z[z < 0] = 0.0
+    return z
+
+
+def gripper_scene_meshes(gripper_poses: np.ndarray, openness: np.ndarray | None = None):
+    """SceneMeshes for the two grippers at poses (2,7) `[x,y,z,qx,qy,qz,qw]` (core.sim's mesh)."""
+    from core.sim.gripper import gripper_mesh
+
+    meshes = []
+    poses = np.asarray(gripper_poses, dtype=np.float64).reshape(-1, 7)
+    for k, p in enumerate(poses):
+        try:
+            mesh = gripper_mesh(None if openness is None else float(openness[k]))
+        except TypeError:
+            mesh = gripper_mesh()
+        T = pose_to_matrix(p)
+        v = np.asarray(mesh.vertices) @ T[:3, :3].T + T[:3, 3]
+        meshes.append(SceneMesh(v, np.asarray(mesh.faces), GRIPPER_COLOUR, label="gripper"))
+    return meshes
+
+
+def pose_to_matrix(pose7: np.ndarray) -> np.ndarray:
+    """4x4 transform from `[x, y, z, qx, qy, qz, qw]` (xyzw quaternion)."""
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(np.asarray(pose7[3:7], dtype=np.float64)).as_matrix()
+    T[:3, 3] = pose7[:3]
+    return T
+
+
+def render_snapshot(
+    directory: str | Path,
+    centerline: np.ndarray,
+    radius: float,
+    colour: Sequence[float],
+    cameras: Sequence[Camera],
+    rng: np.random.Generator | None = None,
+    extra_meshes: Iterable[SceneMesh] = (),
+    table: SceneMesh | None = None,
+    write_mask: bool = True,
+) -> Path:
+    """Render table + rope (+ `extra_meshes`, e.g. grippers) and write a DESIGN.md snapshot folder.
+
+    Returns the folder. Depth is written as 16-bit PNG in units of 1/depth_scale metres.
+    """
+    scene = [
+        table if table is not None else table_mesh(),
+        rope_scene_mesh(centerline, radius, colour),
+    ]
+    scene.extend(extra_meshes)
+    views = render_views(scene, cameras, rng=rng, noise=True)
+    rgb = {name: v[0] for name, v in views.items()}
+    depth = {name: v[1] for name, v in views.items()}
+    mask = {name: v[2] for name, v in views.items()} if write_mask else None
+    return _write_snapshot(Path(directory), list(cameras), rgb, depth, mask)
+
+
+def _write_snapshot(
+    directory: Path,
+    cameras: list[Camera],
+    rgb: dict[str, np.ndarray],
+    depth: dict[str, np.ndarray],
+    mask: dict[str, np.ndarray] | None,
+) -> Path:
+    """Write the snapshot folder through core.data.snapshot.write_snapshot."""
+    from core.data.snapshot import CameraInfo, write_snapshot
+
+    infos = [
+        CameraInfo(
+            name=c.name,
+            width=c.width,
+            height=c.height,
+            K=c.K,
+            T_world_cam=c.T_world_cam,
+            depth_scale=c.depth_scale,
+        )
+        for c in cameras
+    ]
+    write_snapshot(directory, infos, rgb, depth, mask)
+    return directory
