@@ -1,0 +1,208 @@
+"""Append-only corrections of a demo: revisions/<NNNNNN>.json, atomic and file-locked.
+
+A revision is a complete rope state (skeleton, crossings, particles) plus what changed; raw
+data is never rewritten. Appending names the revision it was based on, so two people editing
+the same demo never silently overwrite each other (StaleRevisionError -> HTTP 409).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from core.data.atomic import atomic_write_json
+from core.data.errors import DemoFormatError
+from core.data.locking import file_lock
+
+_REV_RE = re.compile(r"^(\d{6})\.json$")
+
+
+class StaleRevisionError(RuntimeError):
+    """The revision an edit was based on is no longer the latest one."""
+
+    def __init__(self, base: int | None, latest: int | None) -> None:
+        self.base = base
+        self.latest = latest
+        super().__init__(f"stale base revision {base}: the latest revision is {latest}")
+
+    def __reduce__(self):
+        return (type(self), (self.base, self.latest))
+
+
+@dataclass
+class Revision:
+    """One saved correction: the full corrected state and the list of edits that made it."""
+
+    number: int
+    base: int | None
+    time: str
+    author: str
+    edits: list[dict[str, Any]]
+    skeleton: np.ndarray  # (M, 3) ordered skeleton nodes
+    crossings: list[dict[str, Any]]  # {"s_over", "s_under", "position", ...}
+    particles: np.ndarray  # (N, 3)
+    code_version: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            **self.extra,
+            "number": self.number,
+            "base": self.base,
+            "time": self.time,
+            "author": self.author,
+            "edits": self.edits,
+            "skeleton": np.asarray(self.skeleton, dtype=float).tolist(),
+            "crossings": self.crossings,
+            "particles": np.asarray(self.particles, dtype=float).tolist(),
+            "code_version": self.code_version,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], file: str | os.PathLike[str]) -> Revision:
+        try:
+            known = {
+                "number",
+                "base",
+                "time",
+                "author",
+                "edits",
+                "skeleton",
+                "crossings",
+                "particles",
+                "code_version",
+            }
+            particles = np.asarray(d["particles"], dtype=np.float64)
+            skeleton = np.asarray(d["skeleton"], dtype=np.float64).reshape(-1, 3)
+            if particles.ndim != 2 or particles.shape[1] != 3:
+                raise DemoFormatError(file, f"particles must be (N, 3), got {particles.shape}")
+            return cls(
+                number=int(d["number"]),
+                base=None if d["base"] is None else int(d["base"]),
+                time=str(d["time"]),
+                author=str(d["author"]),
+                edits=list(d["edits"]),
+                skeleton=skeleton,
+                crossings=list(d["crossings"]),
+                particles=particles,
+                code_version=str(d["code_version"]),
+                extra={k: v for k, v in d.items() if k not in known},
+            )
+        except KeyError as exc:
+            raise DemoFormatError(file, f"missing key {exc}") from None
+        except (TypeError, ValueError) as exc:
+            raise DemoFormatError(file, f"malformed revision: {exc}") from None
+
+
+class RevisionStore:
+    """The revisions of one demo folder."""
+
+    def __init__(self, demo_path: str | os.PathLike[str]) -> None:
+        self.demo_path = Path(demo_path)
+        self.dir = self.demo_path / "revisions"
+
+    def _lock(self):
+        return file_lock(self.dir / ".lock")
+
+    def numbers(self) -> list[int]:
+        """Sorted revision numbers present on disk."""
+        if not self.dir.is_dir():
+            return []
+        nums = []
+        for name in os.listdir(self.dir):
+            m = _REV_RE.match(name)
+            if m:
+                nums.append(int(m.group(1)))
+        return sorted(nums)
+
+    def path(self, number: int) -> Path:
+        return self.dir / f"{int(number):06d}.json"
+
+    def get(self, number: int) -> Revision:
+        """Revision `number` (KeyError when absent)."""
+        file = self.path(number)
+        try:
+            doc = json.loads(file.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise KeyError(f"{file}: no revision {number}") from None
+        except json.JSONDecodeError as exc:
+            raise DemoFormatError(file, f"invalid JSON: {exc}") from None
+        return Revision.from_dict(doc, file)
+
+    def list(self) -> list[Revision]:
+        """All revisions, oldest first."""
+        return [self.get(n) for n in self.numbers()]
+
+    def latest_number(self) -> int | None:
+        nums = self.numbers()
+        return nums[-1] if nums else None
+
+    def latest(self) -> Revision | None:
+        """The newest revision, or None when the demo was never corrected."""
+        n = self.latest_number()
+        return None if n is None else self.get(n)
+
+    def append(
+        self,
+        base: int | None,
+        author: str,
+        edits: list[dict[str, Any]],
+        skeleton: np.ndarray,
+        crossings: list[dict[str, Any]],
+        particles: np.ndarray,
+        code_version: str | None = None,
+        **extra: Any,
+    ) -> Revision:
+        """Save a new revision on top of `base` (None = on top of the raw perception).
+
+        Raises StaleRevisionError when `base` is not the latest revision number.
+        """
+        from core.data.store import _jsonable
+        from core.data.store import code_version as _code_version
+
+        particles = np.asarray(particles, dtype=np.float64)
+        if particles.ndim != 2 or particles.shape[1] != 3 or not np.all(np.isfinite(particles)):
+            raise ValueError(f"particles must be finite (N, 3), got {particles.shape}")
+        skeleton = np.asarray(skeleton, dtype=np.float64).reshape(-1, 3)
+        if not np.all(np.isfinite(skeleton)):
+            raise ValueError("skeleton nodes contain NaN/inf")
+        if not isinstance(edits, list) or not all(isinstance(e, dict) for e in edits):
+            raise ValueError("edits must be a list of dicts")
+        with self._lock():
+            latest = self.latest_number()
+            if base != latest:
+                raise StaleRevisionError(base, latest)
+            number = 1 if latest is None else latest + 1
+            rev = Revision(
+                number=number,
+                base=base,
+                time=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                author=str(author),
+                edits=_jsonable(edits),
+                skeleton=skeleton,
+                crossings=_jsonable(list(crossings)),
+                particles=particles,
+                code_version=code_version or _code_version(),
+                extra=_jsonable(extra),
+            )
+            atomic_write_json(self.path(number), rev.to_dict(), indent=None)
+        return rev
+
+    def restore(self, number: int, author: str, base: int | None = None) -> Revision:
+        """Append a copy of revision `number` as the newest one (history stays intact)."""
+        old = self.get(number)
+        return self.append(
+            base=self.latest_number() if base is None else base,
+            author=author,
+            edits=[{"op": "restore", "revision": number}],
+            skeleton=old.skeleton,
+            crossings=old.crossings,
+            particles=old.particles,
+        )

@@ -1,0 +1,357 @@
+"""Snapshot folder reader/writer: multi-view RGB-D captures in the format of DESIGN.md.
+
+`read_snapshot` validates `cameras.json` and every image header (size, bit depth, colour type)
+without decoding pixels; pixels are decoded lazily by `Snapshot.rgb/depth/mask`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from core.data.atomic import atomic_write_bytes, atomic_write_json
+from core.data.errors import DemoFormatError
+
+CAMERAS_FILE = "cameras.json"
+MAX_CAMERAS = 8
+_CAM_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$")
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+# PNG colour types: 0 grey, 2 RGB, 3 palette, 4 grey+alpha, 6 RGBA
+_COLOUR_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+
+
+class SnapshotError(DemoFormatError):
+    """A snapshot folder is malformed; `file` names the file, `reason` the key or problem."""
+
+
+@dataclass(frozen=True)
+class CameraInfo:
+    """One calibrated RGB-D camera: OpenCV intrinsics and the camera-to-world pose."""
+
+    name: str
+    width: int
+    height: int
+    K: np.ndarray  # (3, 3) float64
+    T_world_cam: np.ndarray  # (4, 4) float64, camera -> world (OpenCV camera axes)
+    depth_scale: float = 1000.0  # depth PNG units per metre
+
+    @property
+    def T_cam_world(self) -> np.ndarray:
+        """World -> camera transform (inverse of the rigid pose)."""
+        R = self.T_world_cam[:3, :3]
+        t = self.T_world_cam[:3, 3]
+        out = np.eye(4)
+        out[:3, :3] = R.T
+        out[:3, 3] = -R.T @ t
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form used in cameras.json."""
+        return {
+            "name": self.name,
+            "width": int(self.width),
+            "height": int(self.height),
+            "K": np.asarray(self.K, dtype=float).tolist(),
+            "T_world_cam": np.asarray(self.T_world_cam, dtype=float).tolist(),
+            "depth_scale": float(self.depth_scale),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], file: str | os.PathLike[str] = "<dict>") -> CameraInfo:
+        """Parse and validate one camera entry; errors name `file` and the key."""
+        return _parse_camera(d, str(file), 0)
+
+
+@dataclass
+class Snapshot:
+    """A validated snapshot folder; images are decoded on first access."""
+
+    path: Path
+    cameras: list[CameraInfo]
+    up: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    _cache: dict[tuple[str, str], Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def camera_names(self) -> list[str]:
+        return [c.name for c in self.cameras]
+
+    def camera(self, name: str) -> CameraInfo:
+        """The camera called `name` (KeyError when absent)."""
+        for cam in self.cameras:
+            if cam.name == name:
+                return cam
+        raise KeyError(f"{self.path / CAMERAS_FILE}: no camera named {name!r}")
+
+    def _image_path(self, cam: str, kind: str) -> Path:
+        self.camera(cam)
+        return self.path / cam / f"{kind}.png"
+
+    def rgb(self, cam: str) -> np.ndarray:
+        """(H, W, 3) uint8 RGB image of camera `cam`."""
+        key = (cam, "rgb")
+        if key not in self._cache:
+            img = _imread(self._image_path(cam, "rgb"))
+            if img.ndim == 2:
+                img = np.repeat(img[:, :, None], 3, axis=2)
+            elif img.shape[2] == 4:
+                img = img[:, :, :3]
+            import cv2
+
+            self._cache[key] = np.ascontiguousarray(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+        return self._cache[key]
+
+    def depth(self, cam: str) -> np.ndarray:
+        """(H, W) float32 depth along the optical axis in metres; 0 = no measurement."""
+        key = (cam, "depth")
+        if key not in self._cache:
+            path = self._image_path(cam, "depth")
+            raw = _imread(path)
+            if raw.dtype != np.uint16 or raw.ndim != 2:
+                raise SnapshotError(path, f"depth must be 16-bit single channel, got {raw.dtype}")
+            scale = self.camera(cam).depth_scale
+            self._cache[key] = (raw.astype(np.float32) / np.float32(scale)).astype(np.float32)
+        return self._cache[key]
+
+    def mask(self, cam: str) -> np.ndarray | None:
+        """(H, W) bool rope mask, or None when the camera has no mask.png."""
+        path = self._image_path(cam, "mask")
+        if not path.exists():
+            return None
+        key = (cam, "mask")
+        if key not in self._cache:
+            img = _imread(path)
+            self._cache[key] = img.any(axis=2) if img.ndim == 3 else img > 0
+        return self._cache[key]
+
+    def has_masks(self) -> bool:
+        """True when every camera has a mask.png."""
+        return all((self.path / c.name / "mask.png").exists() for c in self.cameras)
+
+
+def _imread(path: Path) -> np.ndarray:
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise SnapshotError(path, "cannot be decoded as an image")
+    return img
+
+
+def png_header(path: Path) -> tuple[int, int, int, int]:
+    """(width, height, bit_depth, colour_type) from a PNG's IHDR chunk, without decoding it."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(33)
+    except FileNotFoundError:
+        raise SnapshotError(path, "missing file") from None
+    except OSError as exc:
+        raise SnapshotError(path, f"cannot be read: {exc}") from None
+    if len(head) < 33 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
+        raise SnapshotError(path, "not a PNG file")
+    width, height, bit_depth, colour = struct.unpack(">IIBB", head[16:26])
+    return width, height, bit_depth, colour
+
+
+def _matrix(value: Any, shape: tuple[int, int], file: str, key: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise SnapshotError(file, f"{key} is not a numeric matrix") from None
+    if arr.size == shape[0] * shape[1] and arr.ndim == 1:
+        arr = arr.reshape(shape)  # a flat row-major list is accepted too
+    if arr.shape != shape:
+        raise SnapshotError(file, f"{key} must be {shape[0]}x{shape[1]}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise SnapshotError(file, f"{key} contains NaN or infinity")
+    return arr
+
+
+def _parse_camera(d: Any, file: str, index: int) -> CameraInfo:
+    where = f"cameras[{index}]"
+    if not isinstance(d, dict):
+        raise SnapshotError(file, f"{where} must be an object")
+    for key in ("name", "width", "height", "K", "T_world_cam"):
+        if key not in d:
+            raise SnapshotError(file, f"{where} is missing key {key!r}")
+    name = d["name"]
+    if not isinstance(name, str) or not _CAM_NAME.match(name) or ".." in name:
+        raise SnapshotError(file, f"{where}.name {name!r} is not a valid camera/folder name")
+    where = f"camera {name!r}"
+    dims = {}
+    for key in ("width", "height"):
+        v = d[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or int(v) != v or v <= 0:
+            raise SnapshotError(file, f"{where}: {key} must be a positive integer, got {v!r}")
+        dims[key] = int(v)
+    K = _matrix(d["K"], (3, 3), file, f"{where}: K")
+    if not np.allclose(K[2], [0.0, 0.0, 1.0], atol=1e-9):
+        raise SnapshotError(file, f"{where}: K's last row must be [0, 0, 1], got {K[2].tolist()}")
+    if K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise SnapshotError(file, f"{where}: K focal lengths fx, fy must be positive")
+    if abs(K[1, 0]) > 1e-9 or abs(K[2, 0]) > 1e-9:
+        raise SnapshotError(file, f"{where}: K must be upper triangular")
+    T = _matrix(d["T_world_cam"], (4, 4), file, f"{where}: T_world_cam")
+    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+        raise SnapshotError(
+            file, f"{where}: T_world_cam's last row must be [0, 0, 0, 1], got {T[3].tolist()}"
+        )
+    R = T[:3, :3]
+    det = float(np.linalg.det(R))
+    if abs(det) < 1e-6:
+        raise SnapshotError(file, f"{where}: T_world_cam is not invertible (det(R) = {det:.3g})")
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-4) or det < 0:
+        raise SnapshotError(
+            file, f"{where}: T_world_cam's rotation is not orthonormal (not a rigid pose)"
+        )
+    scale = d.get("depth_scale", 1000.0)
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not np.isfinite(scale):
+        raise SnapshotError(file, f"{where}: depth_scale must be a number, got {scale!r}")
+    if scale <= 0:
+        raise SnapshotError(file, f"{where}: depth_scale must be positive, got {scale!r}")
+    return CameraInfo(name, dims["width"], dims["height"], K, T, float(scale))
+
+
+def parse_cameras_json(path: Path) -> tuple[list[CameraInfo], np.ndarray]:
+    """Validate a cameras.json file; returns the cameras and the world up vector."""
+    file = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SnapshotError(path, "missing file") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SnapshotError(path, f"invalid JSON: {exc}") from None
+    if not isinstance(doc, dict):
+        raise SnapshotError(path, "top level must be a JSON object")
+    frame = doc.get("frame", "world")
+    if frame != "world":
+        raise SnapshotError(path, f"frame must be 'world', got {frame!r}")
+    up = np.asarray(doc.get("up", [0.0, 0.0, 1.0]), dtype=float)
+    if up.shape != (3,) or not np.all(np.isfinite(up)) or np.linalg.norm(up) < 1e-9:
+        raise SnapshotError(path, f"up must be a non-zero 3-vector, got {doc.get('up')!r}")
+    cams = doc.get("cameras")
+    if cams is None:
+        raise SnapshotError(path, "missing key 'cameras'")
+    if not isinstance(cams, list) or not 1 <= len(cams) <= MAX_CAMERAS:
+        raise SnapshotError(path, f"cameras must be a list of 1..{MAX_CAMERAS} cameras")
+    cameras = [_parse_camera(c, file, i) for i, c in enumerate(cams)]
+    names = [c.name for c in cameras]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise SnapshotError(path, f"duplicate camera names {sorted(dup)}")
+    return cameras, up / np.linalg.norm(up)
+
+
+def _check_png(path: Path, cam: CameraInfo, kind: str) -> None:
+    width, height, bits, colour = png_header(path)
+    if (width, height) != (cam.width, cam.height):
+        raise SnapshotError(
+            path,
+            f"{kind} image is {width}x{height} but cameras.json says {cam.width}x{cam.height}",
+        )
+    if kind == "depth":
+        if bits != 16 or colour != 0:
+            raise SnapshotError(
+                path,
+                f"depth must be a 16-bit single-channel PNG, got {bits}-bit "
+                f"with {_COLOUR_CHANNELS.get(colour, '?')} channel(s)",
+            )
+    elif kind == "rgb":
+        if bits != 8 or colour not in (0, 2, 6):
+            raise SnapshotError(path, f"rgb must be an 8-bit RGB PNG, got {bits}-bit type {colour}")
+    elif kind == "mask":
+        if bits not in (1, 8) or colour not in (0, 2, 3, 6):
+            raise SnapshotError(path, f"mask must be an 8-bit PNG, got {bits}-bit type {colour}")
+
+
+def read_snapshot(path: str | os.PathLike[str]) -> Snapshot:
+    """Open and validate a snapshot folder (cameras.json + per-camera PNG headers)."""
+    root = Path(path)
+    if not root.is_dir():
+        raise SnapshotError(root, "snapshot folder does not exist")
+    cameras, up = parse_cameras_json(root / CAMERAS_FILE)
+    for cam in cameras:
+        _check_png(root / cam.name / "rgb.png", cam, "rgb")
+        _check_png(root / cam.name / "depth.png", cam, "depth")
+        mask = root / cam.name / "mask.png"
+        if mask.exists():
+            _check_png(mask, cam, "mask")
+    return Snapshot(root, cameras, up)
+
+
+def _encode_png(img: np.ndarray, file: Path) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise SnapshotError(file, "PNG encoding failed")
+    return buf.tobytes()
+
+
+def write_snapshot(
+    path: str | os.PathLike[str],
+    cameras: list[CameraInfo],
+    rgb: dict[str, np.ndarray],
+    depth_m: dict[str, np.ndarray],
+    mask: dict[str, np.ndarray] | None = None,
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0),
+) -> Snapshot:
+    """Write a snapshot folder: depth in metres is quantised to uint16 (non-finite/<=0 -> 0).
+
+    Everything is validated before the first file is written; each file is written atomically.
+    """
+    import cv2
+
+    root = Path(path)
+    doc = {"frame": "world", "up": list(map(float, up)), "cameras": [c.to_dict() for c in cameras]}
+    # Validate the camera list through the same parser the reader uses.
+    checked = [
+        _parse_camera(c.to_dict(), str(root / CAMERAS_FILE), i) for i, c in enumerate(cameras)
+    ]
+    if not 1 <= len(checked) <= MAX_CAMERAS:
+        raise SnapshotError(root / CAMERAS_FILE, f"need 1..{MAX_CAMERAS} cameras")
+    files: dict[Path, bytes] = {}
+    for cam in checked:
+        hw = (cam.height, cam.width)
+        if cam.name not in rgb or cam.name not in depth_m:
+            raise SnapshotError(
+                root / cam.name, "rgb and depth images are required for each camera"
+            )
+        im = np.asarray(rgb[cam.name])
+        if im.shape != (*hw, 3) or im.dtype != np.uint8:
+            raise SnapshotError(
+                root / cam.name / "rgb.png",
+                f"rgb must be {hw + (3,)} uint8, got {im.shape} {im.dtype}",
+            )
+        files[root / cam.name / "rgb.png"] = _encode_png(
+            cv2.cvtColor(np.ascontiguousarray(im), cv2.COLOR_RGB2BGR), root / cam.name / "rgb.png"
+        )
+        d = np.asarray(depth_m[cam.name], dtype=np.float64)
+        if d.shape != hw:
+            raise SnapshotError(root / cam.name / "depth.png", f"depth must be {hw}, got {d.shape}")
+        q = np.where(np.isfinite(d) & (d > 0), np.rint(d * cam.depth_scale), 0.0)
+        q[q > 65535] = 0  # out of the sensor's range -> no measurement
+        files[root / cam.name / "depth.png"] = _encode_png(
+            q.astype(np.uint16), root / cam.name / "depth.png"
+        )
+        if mask is not None and cam.name in mask:
+            m = np.asarray(mask[cam.name])
+            if m.shape != hw:
+                raise SnapshotError(
+                    root / cam.name / "mask.png", f"mask must be {hw}, got {m.shape}"
+                )
+            files[root / cam.name / "mask.png"] = _encode_png(
+                (m > 0).astype(np.uint8) * 255, root / cam.name / "mask.png"
+            )
+    for file, data in files.items():
+        atomic_write_bytes(file, data)
+    atomic_write_json(root / CAMERAS_FILE, doc)
+    return read_snapshot(root)
