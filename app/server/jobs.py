@@ -1,0 +1,128 @@
+"""Background jobs with progress (playback rebuilds, training, export) shared by REST and UI.
+
+A job runs in its own daemon thread; it reports `progress` in [0, 1] and a message through the
+callback it is given, and listeners (the viser panels) hear every change. Failures are kept
+on the job (never raised into the server) so a bad request never stops it.
+"""
+
+from __future__ import annotations
+
+import itertools
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+ProgressFn = Callable[[float, str], None]
+
+
+@dataclass
+class Job:
+    """One unit of background work and what is known about it."""
+
+    id: int
+    kind: str
+    key: str
+    state: str = "queued"  # queued | running | done | failed
+    progress: float = 0.0
+    message: str = ""
+    result: Any = None
+    error: str | None = None
+    started: float = field(default_factory=time.time)
+    finished: float | None = None
+    done_event: threading.Event = field(default_factory=threading.Event, repr=False)
+
+    def wait(self, timeout: float | None = None) -> bool:
+        return self.done_event.wait(timeout)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "kind": self.kind,
+            "key": self.key,
+            "state": self.state,
+            "progress": round(self.progress, 4),
+            "message": self.message,
+            "error": self.error,
+        }
+
+
+class JobRunner:
+    """Starts jobs in threads; at most one running job per key (a second submit joins it)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._ids = itertools.count(1)
+        self._jobs: dict[int, Job] = {}
+        self._active: dict[str, Job] = {}
+        self._listeners: list[Callable[[Job], None]] = []
+
+    def add_listener(self, fn: Callable[[Job], None]) -> None:
+        with self._lock:
+            self._listeners.append(fn)
+
+    def remove_listener(self, fn: Callable[[Job], None]) -> None:
+        with self._lock:
+            if fn in self._listeners:
+                self._listeners.remove(fn)
+
+    def get(self, job_id: int) -> Job | None:
+        return self._jobs.get(job_id)
+
+    def active(self, key: str) -> Job | None:
+        with self._lock:
+            return self._active.get(key)
+
+    def submit(self, kind: str, key: str, fn: Callable[[ProgressFn], Any]) -> Job:
+        """Run `fn(progress)` in a thread unless a job with the same key is running."""
+        with self._lock:
+            running = self._active.get(key)
+            if running is not None:
+                return running
+            job = Job(id=next(self._ids), kind=kind, key=key)
+            self._jobs[job.id] = job
+            self._active[key] = job
+        thread = threading.Thread(target=self._run, args=(job, fn), name=f"job-{kind}", daemon=True)
+        thread.start()
+        return job
+
+    def _notify(self, job: Job) -> None:
+        with self._lock:
+            listeners = list(self._listeners)
+        for fn in listeners:
+            try:
+                fn(job)
+            except Exception:  # a broken listener (closed tab) must not kill the job
+                traceback.print_exc()
+
+    def _run(self, job: Job, fn: Callable[[ProgressFn], Any]) -> None:
+        last = [0.0]
+
+        def progress(fraction: float, message: str = "") -> None:
+            job.progress = float(min(max(fraction, 0.0), 1.0))
+            if message:
+                job.message = message
+            now = time.monotonic()
+            if now - last[0] > 0.1:  # at most ~10 notifications per second
+                last[0] = now
+                self._notify(job)
+
+        job.state = "running"
+        self._notify(job)
+        try:
+            job.result = fn(progress)
+            job.state = "done"
+            job.progress = 1.0
+        except Exception as exc:
+            job.state = "failed"
+            job.error = f"{type(exc).__name__}: {exc}"
+            traceback.print_exc()
+        finally:
+            job.finished = time.time()
+            with self._lock:
+                if self._active.get(job.key) is job:
+                    del self._active[job.key]
+            job.done_event.set()
+            self._notify(job)

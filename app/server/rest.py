@@ -1,0 +1,172 @@
+"""The inspector's REST API (FastAPI; OpenAPI at /openapi.json, docs at /docs).
+
+Every route goes through `InspectorService`, so a correction posted here reaches open browser
+tabs through the service's events. Errors are JSON `{"error": ..., "message": ...}`; writes
+need `Authorization: Bearer <token>` (or `X-Token`) when the server was given a token.
+"""
+
+from __future__ import annotations
+
+import secrets
+import traceback
+from typing import Any
+
+from fastapi import Depends, FastAPI, Header, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from app.server.service import (
+    BadRequestError,
+    EditError,
+    InspectorService,
+    NotFoundError,
+    validate_demo_id,
+)
+
+
+class CorrectionsBody(BaseModel):
+    """A set of skeleton edits on top of revision `base` (null when the demo has none yet)."""
+
+    base: int | None = Field(description="revision the edits were made on; 409 if not latest")
+    author: str = Field(default="anonymous", max_length=200)
+    edits: list[dict[str, Any]] = Field(description="edit objects, see app.server.skeleton_edit")
+
+
+class ReviewBody(BaseModel):
+    state: str = Field(description="unreviewed | reviewed | rejected")
+    by: str = Field(default="anonymous", max_length=200)
+
+
+class RestoreBody(BaseModel):
+    revision: int
+    base: int | None
+    author: str = Field(default="anonymous", max_length=200)
+
+
+class ExportBody(BaseModel):
+    format: str = Field(default="npz", description="lerobot | act-hdf5 | npz")
+    out: str = Field(description="output folder")
+    splits: list[str] | None = None
+    reviewed_only: bool = False
+
+
+class ApiError(Exception):
+    def __init__(self, status: int, error: str, message: str) -> None:
+        self.status, self.error, self.message = status, error, message
+
+
+def create_api(service: InspectorService, token: str | None = None) -> FastAPI:
+    """Build the FastAPI app over one service; `token` (if set) guards every write."""
+    from core.data.errors import DemoFormatError
+    from core.data.revisions import StaleRevisionError
+
+    api = FastAPI(
+        title="ropetwin inspector",
+        version="1",
+        description="Demos, skeleton corrections (append-only revisions), review and export.",
+    )
+
+    def require_token(
+        authorization: str | None = Header(default=None), x_token: str | None = Header(default=None)
+    ) -> None:
+        if token is None:
+            return
+        given = x_token
+        if authorization and authorization.lower().startswith("bearer "):
+            given = authorization[7:].strip()
+        if not given or not secrets.compare_digest(given, token):
+            raise ApiError(401, "unauthorized", "this server needs a token for writes")
+
+    def err(status: int, error: str, message: str) -> JSONResponse:
+        return JSONResponse(status_code=status, content={"error": error, "message": message})
+
+    @api.exception_handler(ApiError)
+    async def _api_error(_: Request, exc: ApiError) -> JSONResponse:
+        return err(exc.status, exc.error, exc.message)
+
+    @api.exception_handler(StarletteHTTPException)
+    async def _http_error(_: Request, exc: StarletteHTTPException) -> JSONResponse:
+        return err(exc.status_code, "http", str(exc.detail))
+
+    @api.exception_handler(RequestValidationError)
+    async def _validation(_: Request, exc: RequestValidationError) -> JSONResponse:
+        parts = [f"{'.'.join(str(x) for x in e['loc'])}: {e['msg']}" for e in exc.errors()]
+        return err(422, "invalid_request", "; ".join(parts))
+
+    def _mapped(status: int, error: str):
+        async def handler(_: Request, exc: Exception) -> JSONResponse:
+            return err(status, error, str(exc))
+
+        return handler
+
+    # Specific classes go through Starlette's ExceptionMiddleware (answered, not re-raised).
+    api.add_exception_handler(StaleRevisionError, _mapped(409, "stale_revision"))
+    api.add_exception_handler(NotFoundError, _mapped(404, "not_found"))
+    api.add_exception_handler(BadRequestError, _mapped(400, "bad_request"))
+    api.add_exception_handler(EditError, _mapped(422, "bad_edit"))
+    api.add_exception_handler(DemoFormatError, _mapped(422, "bad_data"))
+
+    @api.exception_handler(Exception)
+    async def _any(_: Request, exc: Exception) -> JSONResponse:
+        traceback.print_exc()
+        return err(500, "internal", f"{type(exc).__name__}: {exc}")
+
+    def demo_id_param(demo_id: str) -> str:
+        try:
+            return validate_demo_id(demo_id)
+        except BadRequestError as exc:
+            raise ApiError(400, "bad_id", str(exc)) from None
+
+    @api.get("/api/health")
+    def health() -> dict[str, Any]:
+        """Liveness plus which dataset is open."""
+        return {
+            "status": "ok",
+            "dataset": str(service.path),
+            "code_version": service.code_version(),
+        }
+
+    @api.get("/api/demos")
+    def list_demos() -> list[dict[str, Any]]:
+        """Demos (id, rope, split, review state, revision, warnings), warnings first."""
+        return service.list_demos()
+
+    @api.get("/api/demos/{demo_id}")
+    def get_demo(demo_id: str = Depends(demo_id_param)) -> dict[str, Any]:
+        return service.demo_detail(demo_id)
+
+    @api.get("/api/demos/{demo_id}/skeleton")
+    def get_skeleton(
+        demo_id: str = Depends(demo_id_param), revision: int | None = None
+    ) -> dict[str, Any]:
+        """Skeleton nodes, crossings and particles of the latest (or a given) revision."""
+        return service.skeleton(demo_id, revision).to_dict()
+
+    @api.get("/api/demos/{demo_id}/revisions")
+    def get_revisions(demo_id: str = Depends(demo_id_param)) -> list[dict[str, Any]]:
+        return service.revisions(demo_id)
+
+    @api.post("/api/demos/{demo_id}/corrections", dependencies=[Depends(require_token)])
+    def post_corrections(
+        body: CorrectionsBody, demo_id: str = Depends(demo_id_param)
+    ) -> dict[str, Any]:
+        """Save edits as a new revision; 409 when `base` is not the latest revision."""
+        return service.submit_corrections(demo_id, body.base, body.author, body.edits)
+
+    @api.post("/api/demos/{demo_id}/restore", dependencies=[Depends(require_token)])
+    def post_restore(body: RestoreBody, demo_id: str = Depends(demo_id_param)) -> dict[str, Any]:
+        """Append a copy of an old revision (history is never rewritten)."""
+        return service.restore_revision(demo_id, body.revision, body.base, body.author)
+
+    @api.post("/api/demos/{demo_id}/review", dependencies=[Depends(require_token)])
+    def post_review(body: ReviewBody, demo_id: str = Depends(demo_id_param)) -> dict[str, Any]:
+        return service.set_review(demo_id, body.state, body.by)
+
+    @api.post("/api/export", dependencies=[Depends(require_token)])
+    def post_export(body: ExportBody) -> dict[str, Any]:
+        """Export the latest revision of each selected demo (same as `ropetwin export`)."""
+        return service.export(body.format, body.out, body.splits, body.reviewed_only)
+
+    return api

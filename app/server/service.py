@@ -1,0 +1,474 @@
+"""The inspector's view of one dataset: demos, skeletons, corrections, playbacks, review, export.
+
+Both front ends (REST and the viser panels) go through this one object, so an edit made in one
+is announced to the other: every change is published as an `Event` to the listeners. It calls
+core only through its public functions (core.data store/revisions/export, core.perception's
+`resample`, core.sim `playback`, core.pipeline `process_demo`, core.policy `load_run`).
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.server.jobs import Job, JobRunner, ProgressFn
+from app.server.skeleton_edit import EditableSkeleton, EditError, lift_over_strands
+
+DEMO_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")
+REVIEW_STATES = ("unreviewed", "reviewed", "rejected")
+
+
+class NotFoundError(LookupError):
+    """A demo, revision or run that does not exist (REST -> 404)."""
+
+
+class BadRequestError(ValueError):
+    """A request that is malformed (REST -> 400/422)."""
+
+
+@dataclass
+class Event:
+    """Something changed: kind in revision | review | playback | runs; the demo it concerns."""
+
+    kind: str
+    demo_id: str | None = None
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class SkeletonView:
+    """A skeleton as shown/edited: which revision it comes from (None = perception)."""
+
+    demo_id: str
+    revision: int | None
+    skeleton: EditableSkeleton
+    particles: np.ndarray
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "demo_id": self.demo_id,
+            "revision": self.revision,
+            "nodes": np.round(self.skeleton.nodes, 6).tolist(),
+            "crossings": self.skeleton.to_arclength(),
+            "particles": np.round(np.asarray(self.particles, dtype=float), 6).tolist(),
+        }
+
+
+def validate_demo_id(demo_id: str) -> str:
+    """Reject ids that could leave the dataset folder (path traversal) or are not ids at all."""
+    from core.data.store import validate_demo_id as core_validate
+
+    try:
+        return core_validate(demo_id)
+    except ValueError as exc:
+        raise BadRequestError(str(exc)) from None
+
+
+def _rev_number(rev: Any) -> int:
+    return int(rev.number)
+
+
+class InspectorService:
+    """Thread-safe operations on one dataset folder, with change events and background jobs."""
+
+    def __init__(self, dataset_path: str | Path, jobs: JobRunner | None = None) -> None:
+        from core.data.store import Dataset
+
+        self.path = Path(dataset_path)
+        self.dataset = Dataset.open(self.path)
+        self.jobs = jobs or JobRunner()
+        self._listeners: list[Callable[[Event], None]] = []
+        self._lock = threading.RLock()
+        self._demo_locks: dict[str, threading.Lock] = {}
+        self._playbacks: dict[tuple[str, int | None], Any] = {}
+        self._summaries: dict[str, dict[str, Any]] = {}
+        self._runs: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ events
+    def add_listener(self, fn: Callable[[Event], None]) -> None:
+        with self._lock:
+            self._listeners.append(fn)
+
+    def remove_listener(self, fn: Callable[[Event], None]) -> None:
+        with self._lock:
+            if fn in self._listeners:
+                self._listeners.remove(fn)
+
+    def publish(self, event: Event) -> None:
+        with self._lock:
+            listeners = list(self._listeners)
+        for fn in listeners:
+            try:
+                fn(event)
+            except Exception:  # one closed tab must not break the others
+                import traceback
+
+                traceback.print_exc()
+
+    def code_version(self) -> str:
+        from core.data.store import code_version
+
+        return code_version()
+
+    # ------------------------------------------------------------------ demos
+    def demo(self, demo_id: str) -> Any:
+        from core.data.store import DemoNotFoundError
+
+        validate_demo_id(demo_id)
+        try:
+            return self.dataset.demo(demo_id)
+        except DemoNotFoundError as exc:
+            raise NotFoundError(f"no demo {demo_id!r} in {self.path}") from exc
+
+    def _demo_lock(self, demo_id: str) -> threading.Lock:
+        with self._lock:
+            return self._demo_locks.setdefault(demo_id, threading.Lock())
+
+    def revision_store(self, demo_id: str) -> Any:
+        return self.demo(demo_id).revisions()
+
+    def latest_revision_number(self, demo_id: str) -> int | None:
+        return self.revision_store(demo_id).latest_number()
+
+    def review(self, demo_id: str) -> dict[str, Any]:
+        return self.demo(demo_id).review()
+
+    def set_review(self, demo_id: str, state: str, by: str) -> dict[str, Any]:
+        if state not in REVIEW_STATES:
+            raise BadRequestError(f"review state must be one of {REVIEW_STATES}, got {state!r}")
+        result = self.demo(demo_id).set_review(state, (by or "").strip() or "anonymous")
+        self.publish(Event("review", demo_id, result))
+        return result
+
+    def perception_summary(self, demo_id: str) -> dict[str, Any]:
+        """Warnings and the lowest crossing confidence (cached; perception is read once)."""
+        with self._lock:
+            cached = self._summaries.get(demo_id)
+        if cached is not None:
+            return cached
+        demo = self.demo(demo_id)
+        warnings: list[str] = []
+        min_conf = 1.0
+        n_cross = 0
+        try:
+            res = demo.perception()
+        except Exception as exc:  # a broken derived file is itself a warning
+            res = None
+            warnings.append(f"perception unreadable: {exc}")
+        if res is None and not warnings:
+            warnings.append("no perception result (run `ropetwin process`)")
+        if res is not None:
+            warnings.extend(res.diagnostics.warnings)
+            n_cross = len(res.crossings)
+            if res.crossings:
+                min_conf = min(float(c.confidence) for c in res.crossings)
+        out = {"warnings": warnings, "min_confidence": min_conf, "n_crossings": n_cross}
+        with self._lock:
+            self._summaries[demo_id] = out
+        return out
+
+    def list_demos(self) -> list[dict[str, Any]]:
+        """All demos, the ones with perception warnings first, worst crossing confidence first."""
+        rows = []
+        for info in self.dataset.list_demos():
+            demo_id = info.id
+            summary = self.perception_summary(demo_id)
+            rows.append(
+                {
+                    "id": demo_id,
+                    "rope": info.rope_id,
+                    "split": info.split,
+                    "n_frames": info.n_frames,
+                    "review": self.review(demo_id)["state"],
+                    "revision": self.latest_revision_number(demo_id),
+                    "warnings": summary["warnings"],
+                    "min_confidence": summary["min_confidence"],
+                    "n_crossings": summary["n_crossings"],
+                }
+            )
+        rows.sort(key=lambda r: (0 if r["warnings"] else 1, r["min_confidence"], r["id"]))
+        return rows
+
+    def demo_detail(self, demo_id: str) -> dict[str, Any]:
+        demo = self.demo(demo_id)
+        meta = demo.meta
+        summary = self.perception_summary(demo_id)
+        store = self.revision_store(demo_id)
+        latest = store.latest()
+        return {
+            "id": demo_id,
+            "rope": meta.rope_id,
+            "split": meta.split,
+            "fps": meta.fps,
+            "n_frames": meta.n_frames,
+            "source": meta.source,
+            "review": self.review(demo_id),
+            "revision": None if latest is None else _rev_number(latest),
+            "n_revisions": len(store.list()),
+            "warnings": summary["warnings"],
+            "min_confidence": summary["min_confidence"],
+            "n_crossings": summary["n_crossings"],
+            "rope_params": demo.rope_params().to_dict(),
+        }
+
+    # ------------------------------------------------------------------ skeletons
+    def skeleton(self, demo_id: str, revision: int | None = None) -> SkeletonView:
+        """The skeleton of a revision (latest when None; perception when there is none)."""
+        demo = self.demo(demo_id)
+        store = self.revision_store(demo_id)
+        rev = store.latest() if revision is None else self._get_revision(store, demo_id, revision)
+        if rev is not None:
+            skel = EditableSkeleton.from_arclength(rev.skeleton, list(rev.crossings))
+            return SkeletonView(demo_id, rev.number, skel, np.asarray(rev.particles))
+        res = demo.perception()
+        if res is None:
+            raise NotFoundError(f"demo {demo_id!r} has no perception result and no revision")
+        skel = EditableSkeleton.from_arclength(res.skeleton.nodes, res.crossings)
+        return SkeletonView(demo_id, None, skel, np.asarray(res.particles))
+
+    def _get_revision(self, store: Any, demo_id: str, n: int) -> Any:
+        try:
+            return store.get(int(n))
+        except KeyError as exc:
+            raise NotFoundError(f"demo {demo_id!r} has no revision {n}") from exc
+
+    def revisions(self, demo_id: str) -> list[dict[str, Any]]:
+        """History of corrections, oldest first (number, base, time, author, edits, code)."""
+        return [
+            {
+                "number": rev.number,
+                "base": rev.base,
+                "time": rev.time,
+                "author": rev.author,
+                "edits": rev.edits,
+                "code_version": rev.code_version,
+                "n_nodes": int(len(rev.skeleton)),
+                "n_crossings": len(rev.crossings),
+            }
+            for rev in self.revision_store(demo_id).list()
+        ]
+
+    def particles_for(self, demo_id: str, skel: EditableSkeleton) -> np.ndarray:
+        """Apply's geometry: over strands on top, then arc-length resampling to N particles."""
+        from core.perception.skeleton import resample
+
+        params = self.demo(demo_id).rope_params()
+        lifted = lift_over_strands(skel.nodes, skel.to_arclength(), params.radius)
+        return resample(lifted, params.n_particles)
+
+    def submit_corrections(
+        self,
+        demo_id: str,
+        base: int | None,
+        author: str,
+        edits: list[dict[str, Any]],
+        rebuild: bool = True,
+    ) -> dict[str, Any]:
+        """Apply edits on top of revision `base` and save a new revision at once.
+
+        Raises StaleRevisionError when `base` is not the latest revision (someone else saved
+        in between), EditError for an edit that does not apply. Starts the playback rebuild.
+        """
+        from core.data.revisions import StaleRevisionError
+
+        if not isinstance(edits, list) or not edits:
+            raise BadRequestError("'edits' must be a non-empty list")
+        author = (author or "").strip() or "anonymous"
+        with self._demo_lock(demo_id):
+            latest = self.latest_revision_number(demo_id)
+            if base != latest:
+                raise StaleRevisionError(base, latest)
+            view = self.skeleton(demo_id, base)
+            new = view.skeleton.apply_all(edits)
+            particles = self.particles_for(demo_id, new)
+            rev = self.revision_store(demo_id).append(
+                base=base,
+                author=author,
+                edits=edits,
+                skeleton=new.nodes,
+                crossings=new.to_arclength(),
+                particles=particles,
+                code_version=self.code_version(),
+            )
+        number = _rev_number(rev)
+        with self._lock:
+            self._summaries.pop(demo_id, None)
+        self.publish(Event("revision", demo_id, {"revision": number, "author": author}))
+        job = self.rebuild_playback(demo_id) if rebuild else None
+        return {"demo_id": demo_id, "revision": number, "job": None if job is None else job.id}
+
+    def restore_revision(self, demo_id: str, number: int, base: int | None, author: str) -> dict:
+        """Make an old revision current again by appending a copy of it (history stays)."""
+        from core.data.revisions import StaleRevisionError
+
+        author = (author or "").strip() or "anonymous"
+        with self._demo_lock(demo_id):
+            latest = self.latest_revision_number(demo_id)
+            if base != latest:
+                raise StaleRevisionError(base, latest)
+            view = self.skeleton(demo_id, number)
+            rev = self.revision_store(demo_id).append(
+                base=base,
+                author=author,
+                edits=[{"op": "restore", "revision": number}],
+                skeleton=view.skeleton.nodes,
+                crossings=view.skeleton.to_arclength(),
+                particles=view.particles,
+                code_version=self.code_version(),
+            )
+        n = _rev_number(rev)
+        self.publish(Event("revision", demo_id, {"revision": n, "author": author}))
+        self.rebuild_playback(demo_id)
+        return {"demo_id": demo_id, "revision": n}
+
+    # ------------------------------------------------------------------ playbacks
+    def playback(self, demo_id: str, revision: int | None = None) -> Any | None:
+        """Cached playback of a revision (latest when None), or None while it is being built."""
+        latest = self.latest_revision_number(demo_id)
+        rev = latest if revision is None else revision
+        key = (demo_id, rev)
+        with self._lock:
+            if key in self._playbacks:
+                return self._playbacks[key]
+        if rev == latest and self._derived_matches(demo_id, latest):
+            pb = self.demo(demo_id).playback()
+            if pb is not None:
+                with self._lock:
+                    self._playbacks[key] = pb
+                return pb
+        return None
+
+    def _derived_matches(self, demo_id: str, latest: int | None) -> bool:
+        """Whether derived/playback.npz was made from the latest revision's particles."""
+        stage = self.demo(demo_id).provenance().get("playback")
+        if not isinstance(stage, dict):
+            return latest is None
+        return stage.get("revision") == latest
+
+    def rebuild_playback(self, demo_id: str, revision: int | None = None) -> Job:
+        """Re-run the simulated playback for a revision in the background (progress on the job)."""
+        latest = self.latest_revision_number(demo_id)
+        rev = latest if revision is None else revision
+
+        def work(progress: ProgressFn) -> Any:
+            progress(0.05, "resampling and settling")
+            demo = self.demo(demo_id)
+            if rev == latest:
+                from core.pipeline import process_demo
+
+                progress(0.1, f"simulating revision {rev} (settle + playback)")
+                process_demo(demo)
+                pb = demo.playback()
+            else:
+                from core.sim.playback import playback
+
+                view = self.skeleton(demo_id, rev)
+                progress(0.1, f"simulating revision {rev} (settle + playback)")
+                pb = playback(view.particles, demo.poses(), demo.rope_params())
+            with self._lock:
+                self._playbacks[(demo_id, rev)] = pb
+            progress(1.0, "playback ready")
+            self.publish(Event("playback", demo_id, {"revision": rev}))
+            return rev
+
+        return self.jobs.submit("playback", f"playback:{demo_id}:{rev}", work)
+
+    # ------------------------------------------------------------------ runs (policies)
+    def runs_dir(self) -> Path:
+        return self.path / "runs"
+
+    def list_runs(self) -> list[dict[str, Any]]:
+        """Runs in <dataset>/runs/ with their variant (from config.json)."""
+        import json
+
+        out = []
+        root = self.runs_dir()
+        if not root.is_dir():
+            return out
+        for d in sorted(root.iterdir()):
+            cfg = d / "config.json"
+            if not cfg.is_file() or not (d / "model.safetensors").is_file():
+                continue
+            try:
+                c = json.loads(cfg.read_text())
+            except (OSError, ValueError):
+                continue
+            variant = c.get("variant") or c.get("act", {}).get("variant")
+            out.append({"name": d.name, "variant": variant, "path": str(d)})
+        return out
+
+    def load_run(self, name: str) -> Any:
+        from core.policy.run import load_run
+
+        if not DEMO_ID_RE.match(name or "") or ".." in name:
+            raise BadRequestError(f"invalid run name {name!r}")
+        path = self.runs_dir() / name
+        if not path.is_dir():
+            raise NotFoundError(f"no run {name!r} in {self.runs_dir()}")
+        with self._lock:
+            if name not in self._runs:
+                self._runs[name] = load_run(path)
+            return self._runs[name]
+
+    # ------------------------------------------------------------------ export
+    def export(
+        self,
+        fmt: str,
+        out: str | Path,
+        splits: list[str] | None = None,
+        reviewed_only: bool = False,
+        progress: ProgressFn | None = None,
+    ) -> dict[str, Any]:
+        """core.data's export of the latest revision of each selected demo."""
+        import inspect
+
+        from core.data.export import export_dataset
+
+        if fmt not in ("lerobot", "act-hdf5", "npz"):
+            raise BadRequestError(f"format must be lerobot, act-hdf5 or npz, got {fmt!r}")
+        out = Path(out).expanduser()
+        if not out.is_absolute():
+            out = (Path.cwd() / out).resolve()
+        kwargs: dict[str, Any] = {}
+        params = inspect.signature(export_dataset).parameters
+        if "splits" in params:
+            kwargs["splits"] = splits or None
+        if "reviewed_only" in params:
+            kwargs["reviewed_only"] = reviewed_only
+        if progress is not None and "progress" in params:
+            kwargs["progress"] = lambda i, n=None, *a: progress(i / n if n else float(i), "")
+        result = export_dataset(self.path, out, fmt, **kwargs)
+        return {"format": fmt, "out": str(out), "result": _jsonable(result)}
+
+
+def _jsonable(obj: Any) -> Any:
+    if obj is None or isinstance(obj, str | int | float | bool):
+        return obj
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return str(obj)
+
+
+__all__ = [
+    "BadRequestError",
+    "EditError",
+    "Event",
+    "InspectorService",
+    "NotFoundError",
+    "SkeletonView",
+    "validate_demo_id",
+]
