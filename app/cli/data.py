@@ -1,9 +1,180 @@
-"""`ropetwin` subcommands for core.data."""
+"""`ropetwin` subcommands for core.data: import teleop/snapshots, list demos, export."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import typer
 
 
+def _open_or_create(dataset: Path, rope: str | None):
+    """Open DATASET, or create it when missing with the named rope preset."""
+    from core.data.store import Dataset
+
+    if (dataset / "dataset.json").exists():
+        ds = Dataset.open(dataset)
+        if rope is not None and rope not in ds.ropes:
+            ds.set_rope(rope, _preset(rope))
+        return ds
+    if rope is None:
+        raise typer.BadParameter(f"{dataset} is not a dataset yet: pass --rope to create it")
+    return Dataset.create(dataset, name=dataset.name, ropes={rope: _preset(rope)})
+
+
+def _preset(rope: str):
+    try:
+        from core.sim.params import ROPE_PRESETS
+    except ImportError as exc:
+        raise typer.BadParameter(f"rope presets unavailable ({exc})") from None
+    if rope not in ROPE_PRESETS:
+        raise typer.BadParameter(f"unknown rope {rope!r}; presets: {', '.join(ROPE_PRESETS)}")
+    return ROPE_PRESETS[rope]
+
+
+def _fail(exc: Exception) -> None:
+    typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
+    raise typer.Exit(code=1)
+
+
 def register(app: typer.Typer) -> None:
     """Add this module's subcommands to the main app."""
+
+    @app.command("import-teleop")
+    def import_teleop_cmd(
+        file: Path = typer.Argument(
+            ..., help="Teleop recording (.csv with a header row, or .npz)."
+        ),
+        dataset: Path = typer.Option(
+            ..., "--dataset", "-d", help="Dataset folder (created with --rope if missing)."
+        ),
+        demo: str = typer.Option(
+            ..., "--demo", help="Demo id ([A-Za-z0-9_.-]); created if missing."
+        ),
+        rope: str | None = typer.Option(
+            None,
+            "--rope",
+            help="Rope id of a new demo (a core.sim preset when new to the dataset).",
+        ),
+        split: str = typer.Option("train", "--split", help="Split of a new demo (train/val/test)."),
+        fps: float = typer.Option(
+            30.0, "--fps", help="Rate to resample to (the demo rate is 30 Hz)."
+        ),
+        replace: bool = typer.Option(
+            False, "--replace", help="Replace the demo's existing trajectory."
+        ),
+    ) -> None:
+        """Import a teleop trajectory at any rate, resampled to 30 Hz (slerp for rotations).
+
+        Accepted columns: a time column (t, time, timestamp [s]; t_ms; t_ns) and per arm
+        left_/right_ + x, y, z, qx, qy, qz, qw, openness (quaternions xyzw, openness 0..1).
+        """
+        from core.data.errors import DemoFormatError
+        from core.data.teleop import import_teleop
+
+        try:
+            t, poses = import_teleop(file, fps=fps)  # validated before anything is written
+            ds = _open_or_create(dataset, rope)
+            if demo in ds:
+                d = ds.demo(demo)
+                if (d.path / "teleop.npz").exists() and not replace:
+                    _fail(FileExistsError(f"{d.path / 'teleop.npz'} exists (use --replace)"))
+                d.set_teleop(t, poses, raw=file)
+            else:
+                rope_id = rope or next(iter(ds.ropes), None)
+                if rope_id is None:
+                    raise typer.BadParameter("the dataset has no ropes: pass --rope")
+                d = ds.add_demo(demo, rope_id, split, "teleop-import", poses, t=t, teleop_raw=file)
+        except (DemoFormatError, ValueError, FileExistsError) as exc:
+            _fail(exc)
+        typer.echo(f"{d.path}: {len(poses)} frames at {fps:g} Hz ({t[-1]:.2f} s)")
+
+    @app.command("import-snapshot")
+    def import_snapshot_cmd(
+        directory: Path = typer.Argument(
+            ..., help="Snapshot folder (cameras.json + <cam>/rgb.png, depth.png)."
+        ),
+        dataset: Path = typer.Option(
+            ..., "--dataset", "-d", help="Dataset folder (created with --rope if missing)."
+        ),
+        demo: str = typer.Option(..., "--demo", help="Demo id; created if missing."),
+        rope: str | None = typer.Option(None, "--rope", help="Rope id of a new demo."),
+        split: str = typer.Option("train", "--split", help="Split of a new demo."),
+        replace: bool = typer.Option(
+            False, "--replace", help="Replace the demo's existing snapshot."
+        ),
+    ) -> None:
+        """Validate an RGB-D snapshot and copy it into a demo (nothing is written on error)."""
+        from core.data.errors import DemoFormatError
+        from core.data.snapshot import read_snapshot
+
+        try:
+            snap = read_snapshot(directory)
+            for cam in snap.cameras:  # decode once: headers can lie about the pixels
+                snap.rgb(cam.name), snap.depth(cam.name), snap.mask(cam.name)
+            ds = _open_or_create(dataset, rope)
+            if demo in ds:
+                ds.demo(demo).set_snapshot(snap, replace=replace)
+            else:
+                rope_id = rope or next(iter(ds.ropes), None)
+                if rope_id is None:
+                    raise typer.BadParameter("the dataset has no ropes: pass --rope")
+                ds.add_demo(demo, rope_id, split, "snapshot-import", None, snapshot=snap)
+        except (DemoFormatError, ValueError, FileExistsError) as exc:
+            _fail(exc)
+        typer.echo(f"{Path(dataset) / 'demos' / demo / 'snapshot'}: {len(snap.cameras)} cameras")
+
+    @app.command("demos")
+    def demos_cmd(
+        dataset: Path = typer.Argument(..., help="Dataset folder."),
+        split: str | None = typer.Option(None, "--split", help="Only this split."),
+    ) -> None:
+        """List a dataset's demos (reads meta.json only)."""
+        from core.data.store import Dataset
+
+        try:
+            ds = Dataset.open(dataset)
+        except Exception as exc:
+            _fail(exc)
+        infos = ds.list_demos(split)
+        for info in infos:
+            typer.echo(f"{info.id}\t{info.split}\t{info.rope_id}\t{info.n_frames}\t{info.source}")
+        typer.echo(f"{len(infos)} demos")
+
+    @app.command("export")
+    def export_cmd(
+        dataset: Path = typer.Argument(..., help="Dataset folder."),
+        out: Path = typer.Argument(..., help="Output folder (must not exist unless --overwrite)."),
+        format: str = typer.Option(..., "--format", "-f", help="lerobot | act-hdf5 | npz"),
+        split: list[str] = typer.Option(None, "--split", help="Only these splits (repeatable)."),
+        reviewed_only: bool = typer.Option(
+            False, "--reviewed-only", help="Only demos marked reviewed."
+        ),
+        missing_playback: str = typer.Option(
+            "skip",
+            "--missing-playback",
+            help="Demos without derived playback: 'skip' them or use the 'static' initial state.",
+        ),
+        overwrite: bool = typer.Option(False, "--overwrite", help="Replace OUT if it exists."),
+    ) -> None:
+        """Export the latest revision of each demo (LeRobot v3.0, ACT HDF5 or NPZ)."""
+        from core.data.export import ExportError, export_dataset
+
+        try:
+            res = export_dataset(
+                dataset,
+                out,
+                format,
+                splits=split or None,
+                reviewed_only=reviewed_only,
+                progress=True,
+                overwrite=overwrite,
+                missing_playback=missing_playback,
+            )
+        except (ExportError, ValueError, OSError) as exc:
+            _fail(exc)
+        for s in res.skipped:
+            typer.echo(f"skipped {s['id']}: {s['reason']}")
+        for e in res.episodes:
+            for w in e.get("warnings", []):
+                typer.echo(f"warning {e['id']}: {w}")
+        typer.echo(f"{res.path}: {res.n_episodes} episodes ({format}) in {res.seconds:.1f} s")

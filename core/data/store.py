@@ -291,7 +291,7 @@ class Dataset:
         rope_id: str,
         split: str,
         source: str,
-        poses: np.ndarray,
+        poses: np.ndarray | None,
         t: np.ndarray | None = None,
         snapshot: str | os.PathLike[str] | Snapshot | dict[str, Any] | None = None,
         wrist: dict[str, np.ndarray] | None = None,
@@ -321,15 +321,18 @@ class Dataset:
         final = self.demos_dir / demo_id
         if final.exists() and not overwrite:
             raise FileExistsError(f"{final}: demo already exists")
-        poses = np.asarray(poses)
-        if t is None:
-            t = np.arange(len(poses), dtype=np.float64) / self.fps
-        t, poses = check_trajectory(t, poses, f"{final / 'teleop.npz'} (poses)")
+        if poses is not None:
+            poses = np.asarray(poses)
+            if t is None:
+                t = np.arange(len(poses), dtype=np.float64) / self.fps
+            t, poses = check_trajectory(t, poses, f"{final / 'teleop.npz'} (poses)")
+        n_frames = 0 if poses is None else len(poses)
 
         self.demos_dir.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{demo_id}-", dir=self.demos_dir))
         try:
-            _write_npz(tmp / "teleop.npz", t=t, poses=poses)
+            if poses is not None:
+                _write_npz(tmp / "teleop.npz", t=t, poses=poses)
             if teleop_raw is not None:
                 raw = Path(teleop_raw)
                 shutil.copyfile(raw, tmp / f"teleop_raw{raw.suffix.lower()}")
@@ -342,10 +345,10 @@ class Dataset:
                     if not isinstance(cam, str) or not _ID_RE.match(cam):
                         raise ValueError(f"invalid wrist camera name {cam!r}")
                     frames = np.asarray(frames)
-                    if len(frames) != len(poses):
+                    if poses is not None and len(frames) != n_frames:
                         raise DemoFormatError(
                             final / "wrist" / f"{cam}.mp4",
-                            f"{len(frames)} frames but the trajectory has {len(poses)}",
+                            f"{len(frames)} frames but the trajectory has {n_frames}",
                         )
                     write_mp4(tmp / "wrist" / f"{cam}.mp4", frames, fps=self.fps)
             for name, value in (ground_truth or {}).items():
@@ -361,7 +364,7 @@ class Dataset:
                 split=split,
                 fps=float(self.fps),
                 source=source,
-                n_frames=int(len(poses)),
+                n_frames=int(n_frames),
                 created=_now(),
                 extra=dict(meta or {}),
             )
@@ -480,6 +483,48 @@ class Demo:
         """(T, 16) ALOHA-style actions: poses[t+1], the last frame repeated."""
         p = self.poses()
         return np.concatenate([p[1:], p[-1:]], axis=0)
+
+    def set_teleop(
+        self, t: np.ndarray, poses: np.ndarray, raw: str | os.PathLike[str] | None = None
+    ) -> None:
+        """Store a (validated) trajectory at the demo fps; keep the raw file as teleop_raw.<ext>."""
+        from core.data.teleop import check_trajectory
+
+        t, poses = check_trajectory(t, poses, self.path / "teleop.npz")
+        with file_lock(self.path / ".lock"):
+            if raw is not None:
+                raw = Path(raw)
+                atomic_write_bytes(self.path / f"teleop_raw{raw.suffix.lower()}", raw.read_bytes())
+            _write_npz(self.path / "teleop.npz", t=t, poses=poses)
+            self._update_meta(n_frames=int(len(poses)))
+
+    def set_snapshot(
+        self, source: str | os.PathLike[str] | Snapshot, replace: bool = False
+    ) -> None:
+        """Validate a snapshot folder and copy it in as snapshot/ (all-or-nothing)."""
+        snap = source if isinstance(source, Snapshot) else read_snapshot(source)
+        if self.snapshot_dir.exists() and not replace:
+            raise FileExistsError(f"{self.snapshot_dir}: demo already has a snapshot")
+        tmp = Path(tempfile.mkdtemp(prefix=".tmp-snapshot-", dir=self.path))
+        try:
+            copy_snapshot(snap, tmp)
+            read_snapshot(tmp)  # the copy must validate too
+            with file_lock(self.path / ".lock"):
+                if self.snapshot_dir.exists():
+                    trash = self.path / f".trash-snapshot-{uuid.uuid4().hex[:8]}"
+                    os.rename(self.snapshot_dir, trash)
+                    shutil.rmtree(trash, ignore_errors=True)
+                os.rename(tmp, self.snapshot_dir)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+
+    def _update_meta(self, **changes: Any) -> None:
+        file = self.path / "meta.json"
+        doc = _read_json(file)
+        doc.update(_jsonable(changes))
+        atomic_write_json(file, doc)
+        self._meta = None
 
     def wrist_cameras(self) -> list[str]:
         """Names of the stored wrist streams (wrist/<cam>.mp4), sorted."""
