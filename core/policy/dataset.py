@@ -1,0 +1,329 @@
+"""Training samples for ACT: (state at t, proprio at t, actions t..t+k-1, padding mask).
+
+Semantics (docs/ARCHITECTURE.md): proprio at t = poses[t]; action at t = poses[t+1] (the last
+frame repeats); a chunk from t is actions[t : t+k], padded past the demo's end. The state is the
+rope at frame t from the derived sim playback (particle policy) or the wrist frames at t.
+
+Demos are read once into `DemoArrays` (from a core.data Dataset, or from an NPZ written by
+`save_npz`, so training runs where core.data's heavy dependencies are absent); `ChunkDataset`
+keeps every array in one tensor per kind on a device and gathers batches by index.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+
+class PolicyDataError(ValueError):
+    """A demo or an array file cannot be used for policy training (names the file/demo)."""
+
+
+@dataclass
+class DemoArrays:
+    """The arrays of one demo that a policy needs."""
+
+    demo_id: str
+    split: str
+    rope_id: str
+    poses: np.ndarray  # (T, 16) float32
+    particles: np.ndarray | None = None  # (T, N, 3) float32
+    frames: dict[str, np.ndarray] = field(default_factory=dict)  # cam -> (T, H, W, 3) uint8
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.poses.shape[0])
+
+    def actions(self) -> np.ndarray:
+        return actions_from_poses(self.poses)
+
+
+def actions_from_poses(poses: np.ndarray) -> np.ndarray:
+    """Action at t = poses[t+1]; the last frame repeats."""
+    poses = np.asarray(poses)
+    if poses.ndim != 2 or poses.shape[0] < 1:
+        raise PolicyDataError(f"poses must be (T, D) with T >= 1, got {poses.shape}")
+    return np.concatenate((poses[1:], poses[-1:]), axis=0)
+
+
+def chunk_indices(n_frames: int, t: int, chunk_size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Indices into actions for the chunk from t (clamped at the end) and its padding mask."""
+    steps = t + np.arange(chunk_size)
+    return np.minimum(steps, n_frames - 1), steps >= n_frames
+
+
+def _resize_frames(frames: np.ndarray, height: int, width: int) -> np.ndarray:
+    if frames.shape[1:3] == (height, width):
+        return frames
+    import cv2
+
+    return np.stack(
+        [cv2.resize(f, (width, height), interpolation=cv2.INTER_AREA) for f in frames], axis=0
+    )
+
+
+def _resample_particles(particles: np.ndarray, n: int) -> np.ndarray:
+    """Arc-length resample each frame's ordered chain to n points (index = rope fraction)."""
+    out = np.empty((particles.shape[0], n, 3), dtype=np.float32)
+    for t, chain in enumerate(particles):
+        seg = np.linalg.norm(np.diff(chain, axis=0), axis=1)
+        s = np.concatenate(([0.0], np.cumsum(seg)))
+        target = np.linspace(0.0, s[-1], n)
+        out[t] = np.stack([np.interp(target, s, chain[:, j]) for j in range(3)], axis=1)
+    return out
+
+
+def load_demo_arrays(
+    dataset_path: str | Path,
+    splits: Sequence[str],
+    *,
+    particles: bool,
+    cameras: Sequence[str] = (),
+    image_size: tuple[int, int] | None = None,
+    n_particles: int = 100,
+    progress: bool = False,
+) -> list[DemoArrays]:
+    """Read the demos of `splits` from a core.data Dataset (poses, playback particles, frames)."""
+    from core.data.store import Dataset
+
+    ds = Dataset.open(dataset_path)
+    infos = [i for i in ds.list_demos() if i.split in set(splits)]
+    if not infos:
+        raise PolicyDataError(f"{dataset_path}: no demos in split(s) {list(splits)}")
+    iterator = infos
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(infos, desc="loading demos", unit="demo")
+    out = []
+    for info in iterator:
+        demo = ds.demo(info.id)
+        poses = np.asarray(demo.poses(), dtype=np.float32)
+        arr = DemoArrays(info.id, info.split, info.rope_id, poses)
+        if particles:
+            res = demo.playback()
+            if res is None:
+                raise PolicyDataError(
+                    f"{demo.path}: no derived/playback.npz; run `ropetwin process {dataset_path}`"
+                )
+            p = np.asarray(res.particles, dtype=np.float32)
+            if p.shape[0] != poses.shape[0]:
+                raise PolicyDataError(
+                    f"{demo.path}: playback has {p.shape[0]} frames, teleop {poses.shape[0]}"
+                )
+            arr.particles = p if p.shape[1] == n_particles else _resample_particles(p, n_particles)
+        for cam in cameras:
+            frames = np.asarray(demo.wrist_frames(cam), dtype=np.uint8)
+            if frames.shape[0] != poses.shape[0]:
+                raise PolicyDataError(
+                    f"{demo.path}: wrist/{cam} has {frames.shape[0]} frames, teleop {poses.shape[0]}"
+                )
+            if image_size is not None:
+                frames = _resize_frames(frames, *image_size)
+            arr.frames[cam] = frames
+        out.append(arr)
+    return out
+
+
+def save_npz(path: str | Path, demos: Sequence[DemoArrays]) -> None:
+    """Write demos into one compressed NPZ (atomically), readable by `load_npz` without core.data."""
+    import io
+
+    from core.data.atomic import atomic_write_bytes
+
+    if not demos:
+        raise PolicyDataError("no demos to save")
+    arrays: dict[str, np.ndarray] = {
+        "demo_ids": np.array([d.demo_id for d in demos]),
+        "splits": np.array([d.split for d in demos]),
+        "rope_ids": np.array([d.rope_id for d in demos]),
+        "lengths": np.array([d.n_frames for d in demos], dtype=np.int64),
+        "poses": np.concatenate([d.poses for d in demos]).astype(np.float32),
+    }
+    if all(d.particles is not None for d in demos):
+        arrays["particles"] = np.concatenate([d.particles for d in demos]).astype(np.float32)
+    cams = sorted(set.intersection(*(set(d.frames) for d in demos)))
+    for cam in cams:
+        arrays[f"frames_{cam}"] = np.concatenate([d.frames[cam] for d in demos])
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_npz(path: str | Path, splits: Sequence[str] | None = None) -> list[DemoArrays]:
+    """Read demos written by `save_npz`, optionally only those of `splits`."""
+    p = Path(path)
+    if not p.is_file():
+        raise PolicyDataError(f"{p}: array file not found")
+    with np.load(p, allow_pickle=False) as z:
+        for key in ("demo_ids", "splits", "rope_ids", "lengths", "poses"):
+            if key not in z:
+                raise PolicyDataError(f"{p}: missing array {key!r}")
+        lengths = z["lengths"]
+        bounds = np.concatenate(([0], np.cumsum(lengths)))
+        keep = [i for i, s in enumerate(z["splits"]) if splits is None or str(s) in set(splits)]
+        poses = z["poses"]
+        parts = z["particles"] if "particles" in z else None
+        frames = {k[len("frames_") :]: z[k] for k in z.files if k.startswith("frames_")}
+        out = []
+        for i in keep:
+            a, b = bounds[i], bounds[i + 1]
+            out.append(
+                DemoArrays(
+                    str(z["demo_ids"][i]),
+                    str(z["splits"][i]),
+                    str(z["rope_ids"][i]),
+                    poses[a:b],
+                    None if parts is None else parts[a:b],
+                    {cam: f[a:b] for cam, f in frames.items()},
+                )
+            )
+    return out
+
+
+def load_split(
+    source: str | Path,
+    splits: Sequence[str],
+    *,
+    particles: bool,
+    cameras: Sequence[str] = (),
+    image_size: tuple[int, int] | None = None,
+    n_particles: int = 100,
+    progress: bool = False,
+) -> list[DemoArrays]:
+    """Demos of `splits` from a dataset folder or an NPZ made by `save_npz`."""
+    p = Path(source)
+    if p.suffix == ".npz":
+        demos = load_npz(p, splits)
+        if not demos:
+            raise PolicyDataError(f"{p}: no demos in split(s) {list(splits)}")
+        for d in demos:
+            if particles and d.particles is None:
+                raise PolicyDataError(f"{p}: has no particles array")
+            missing = [c for c in cameras if c not in d.frames]
+            if missing:
+                raise PolicyDataError(f"{p}: has no frames for camera(s) {missing}")
+            if image_size is not None:
+                d.frames = {c: _resize_frames(d.frames[c], *image_size) for c in cameras}
+        return demos
+    return load_demo_arrays(
+        p,
+        splits,
+        particles=particles,
+        cameras=cameras,
+        image_size=image_size,
+        n_particles=n_particles,
+        progress=progress,
+    )
+
+
+class ChunkDataset(torch.utils.data.Dataset):
+    """Every (demo, t) sample of a set of demos; arrays stacked into tensors on one device."""
+
+    def __init__(
+        self,
+        demos: Sequence[DemoArrays],
+        chunk_size: int,
+        variant: str,
+        cameras: Sequence[str] = (),
+        device: str | torch.device = "cpu",
+    ) -> None:
+        if not demos:
+            raise PolicyDataError("ChunkDataset needs at least one demo")
+        self.demos = list(demos)
+        self.chunk_size = chunk_size
+        self.variant = variant
+        self.cameras = tuple(cameras)
+        device = torch.device(device)
+        lengths = [d.n_frames for d in demos]
+        offsets = np.concatenate(([0], np.cumsum(lengths)[:-1]))
+        frame_idx, act_idx, pad = [], [], []
+        for off, n in zip(offsets, lengths, strict=True):
+            for t in range(n):
+                idx, is_pad = chunk_indices(n, t, chunk_size)
+                frame_idx.append(off + t)
+                act_idx.append(off + idx)
+                pad.append(is_pad)
+        self.offsets = offsets
+        self.lengths = np.asarray(lengths)
+        self.frame_idx = torch.as_tensor(np.asarray(frame_idx), device=device)
+        self.action_idx = torch.as_tensor(np.stack(act_idx), device=device)
+        self.is_pad = torch.as_tensor(np.stack(pad), device=device)
+        self.poses = torch.as_tensor(np.concatenate([d.poses for d in demos]), device=device)
+        self.actions = torch.as_tensor(np.concatenate([d.actions() for d in demos]), device=device)
+        self.particles = None
+        self.images = None
+        if variant == "particles":
+            if any(d.particles is None for d in demos):
+                raise PolicyDataError("the particle variant needs particles for every demo")
+            self.particles = torch.as_tensor(
+                np.concatenate([d.particles for d in demos]), device=device
+            )
+        else:
+            for d in demos:
+                missing = [c for c in self.cameras if c not in d.frames]
+                if missing:
+                    raise PolicyDataError(f"demo {d.demo_id} has no wrist frames for {missing}")
+            # (G, V, H, W, 3) uint8
+            self.images = torch.as_tensor(
+                np.stack(
+                    [np.concatenate([d.frames[c] for d in demos]) for c in self.cameras], axis=1
+                ),
+                device=device,
+            )
+
+    def __len__(self) -> int:
+        return int(self.frame_idx.shape[0])
+
+    def gather(self, idx: torch.Tensor) -> dict[str, torch.Tensor]:
+        """A batch for sample indices `idx` (on the dataset's device)."""
+        g = self.frame_idx[idx]
+        batch = {
+            "proprio": self.poses[g],
+            "actions": self.actions[self.action_idx[idx]],
+            "action_is_pad": self.is_pad[idx],
+        }
+        if self.particles is not None:
+            batch["particles"] = self.particles[g]
+        if self.images is not None:
+            batch["images"] = self.images[g]
+        return batch
+
+    def __getitem__(self, j: int) -> dict[str, torch.Tensor]:
+        batch = self.gather(torch.tensor([j], device=self.frame_idx.device))
+        return {k: v[0] for k, v in batch.items()}
+
+    def sample_index(self, demo_index: int, t: int) -> int:
+        """Flat sample index of frame t of the demo_index-th demo."""
+        if not 0 <= t < self.lengths[demo_index]:
+            raise IndexError(f"frame {t} outside demo of {self.lengths[demo_index]} frames")
+        return int(self.offsets[demo_index] + t)
+
+    def to(self, device: str | torch.device) -> ChunkDataset:
+        for name in (
+            "frame_idx",
+            "action_idx",
+            "is_pad",
+            "poses",
+            "actions",
+            "particles",
+            "images",
+        ):
+            value = getattr(self, name)
+            if value is not None:
+                setattr(self, name, value.to(device))
+        return self
+
+
+def training_stats(demos: Sequence[DemoArrays], min_std: float, with_particles: bool) -> dict:
+    """Z-score statistics from the training demos (proprio, actions, particles)."""
+    from core.policy.normalize import compute_stats
+
+    proprio = np.concatenate([d.poses for d in demos])
+    actions = np.concatenate([d.actions() for d in demos])
+    parts = np.concatenate([d.particles for d in demos]) if with_particles else None
+    return compute_stats(proprio, actions, parts, min_std)

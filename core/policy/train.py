@@ -1,0 +1,448 @@
+"""ACT training loop: AdamW, gradient clipping, best checkpoint by validation loss, resumable.
+
+Writes into the run folder: config.json, stats.json, model.safetensors (best by val loss),
+last.safetensors + optimizer.safetensors (to resume), curves.csv, curves.png, train.json.
+Multi-GPU through torch DDP when started by `torchrun` (WORLD_SIZE > 1): NCCL on CUDA, gloo on
+CPU; each rank draws its own random samples, rank 0 writes files.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from core.policy.checkpoint import (
+    CheckpointMismatchError,
+    load_optimizer,
+    load_weights,
+    save_optimizer,
+    save_weights,
+)
+from core.policy.configuration_act import ACTConfig
+from core.policy.dataset import ChunkDataset, DemoArrays, load_split, training_stats
+from core.policy.modeling_act import ACTPolicy
+
+CURVE_FIELDS = (
+    "step",
+    "train_loss",
+    "train_l1",
+    "train_kl",
+    "val_loss",
+    "val_l1",
+    "val_kl",
+    "elapsed_s",
+)
+
+
+@dataclass
+class TrainOptions:
+    """How long and where to train (not part of the model config)."""
+
+    steps: int = 2000
+    batch_size: int = 8
+    device: str = "cpu"
+    seed: int = 0
+    eval_every: int = 200
+    max_val_samples: int = 4096
+    val_batch_size: int = 256
+    time_limit_s: float | None = None
+    amp: str = "none"  # "none" | "bf16" (CUDA autocast)
+    backbone_weights: str | None = None
+    resume: bool = False
+    progress: bool = True
+
+
+@dataclass
+class TrainResult:
+    out_dir: Path
+    steps: int
+    best_step: int
+    best_val_loss: float
+    elapsed_s: float
+    history: list[dict[str, float]]
+
+
+class _Dist:
+    """World size/rank from torchrun's environment; initialises the process group if > 1."""
+
+    def __init__(self, device: str) -> None:
+        self.world = int(os.environ.get("WORLD_SIZE", "1"))
+        self.rank = int(os.environ.get("RANK", "0"))
+        self.local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+        self.active = self.world > 1
+        if self.active:
+            import torch.distributed as dist
+
+            if not dist.is_initialized():
+                backend = "nccl" if device.startswith("cuda") else "gloo"
+                dist.init_process_group(backend=backend)
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+    def device(self, device: str) -> torch.device:
+        if device.startswith("cuda") and self.active:
+            return torch.device("cuda", self.local_rank)
+        return torch.device(device)
+
+    def any_true(self, flag: bool, device: torch.device) -> bool:
+        if not self.active:
+            return flag
+        import torch.distributed as dist
+
+        t = torch.tensor([1.0 if flag else 0.0], device=device)
+        dist.all_reduce(t, op=dist.ReduceOp.MAX)
+        return bool(t.item() > 0)
+
+    def barrier(self) -> None:
+        if self.active:
+            import torch.distributed as dist
+
+            dist.barrier()
+
+    def close(self) -> None:
+        if self.active:
+            import torch.distributed as dist
+
+            if dist.is_initialized():
+                dist.destroy_process_group()
+
+
+def make_optimizer(model: ACTPolicy, cfg: ACTConfig) -> torch.optim.AdamW:
+    """AdamW with the backbone in its own parameter group (lr_backbone)."""
+    backbone = {id(p) for p in model.backbone_parameters()}
+    rest = [p for p in model.parameters() if id(p) not in backbone and p.requires_grad]
+    groups: list[dict[str, Any]] = [{"params": rest, "lr": cfg.lr}]
+    bb = [p for p in model.backbone_parameters() if p.requires_grad]
+    if bb:
+        groups.append({"params": bb, "lr": cfg.lr_backbone})
+    return torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
+
+
+@torch.no_grad()
+def validation_loss(
+    model: ACTPolicy, data: ChunkDataset, max_samples: int, batch_size: int, amp: str
+) -> dict[str, float]:
+    """Mean losses over (up to max_samples evenly spaced) validation samples, eval mode."""
+    was_training = model.training
+    model.eval()
+    n = len(data)
+    idx = np.linspace(0, n - 1, min(n, max_samples)).round().astype(np.int64)
+    idx = torch.as_tensor(np.unique(idx), device=data.frame_idx.device)
+    sums = {"loss": 0.0, "l1": 0.0, "kl": 0.0}
+    for start in range(0, len(idx), batch_size):
+        chunk = idx[start : start + batch_size]
+        with _autocast(amp, data.frame_idx.device):
+            out = model(data.gather(chunk))
+        for k in sums:
+            sums[k] += float(out[k]) * len(chunk)
+    model.train(was_training)
+    return {k: v / len(idx) for k, v in sums.items()}
+
+
+def _autocast(amp: str, device: torch.device):
+    if amp == "bf16" and device.type == "cuda":
+        return torch.autocast(device_type="cuda", dtype=torch.bfloat16)
+    if amp not in ("none", "bf16"):
+        raise ValueError(f"amp must be 'none' or 'bf16', got {amp!r}")
+    import contextlib
+
+    return contextlib.nullcontext()
+
+
+def _read_curves(path: Path) -> list[dict[str, float]]:
+    if not path.is_file():
+        return []
+    with path.open(newline="") as fh:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def _write_curves(out_dir: Path, history: list[dict[str, float]]) -> None:
+    from core.data.atomic import atomic_write_bytes, atomic_write_text
+
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=CURVE_FIELDS, lineterminator="\n")
+    writer.writeheader()
+    for row in history:
+        writer.writerow({k: row.get(k, float("nan")) for k in CURVE_FIELDS})
+    atomic_write_text(out_dir / "curves.csv", buf.getvalue())
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [r["step"] for r in history]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
+    for ax, key, title in ((axes[0], "loss", "loss (L1 + kl_weight KL)"), (axes[1], "l1", "L1")):
+        ax.plot(steps, [r[f"train_{key}"] for r in history], label="train")
+        ax.plot(steps, [r[f"val_{key}"] for r in history], label="val")
+        ax.set_xlabel("step")
+        ax.set_title(title)
+        ax.set_yscale("log")
+        ax.legend()
+    fig.tight_layout()
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=100)
+    plt.close(fig)
+    atomic_write_bytes(out_dir / "curves.png", png.getvalue())
+
+
+def train(
+    config: ACTConfig,
+    train_demos: Sequence[DemoArrays],
+    val_demos: Sequence[DemoArrays],
+    out_dir: str | Path,
+    opts: TrainOptions,
+) -> TrainResult:
+    """Train an ACT policy on in-memory demos; see the module docstring for the files written."""
+    from core.data.atomic import atomic_write_json
+
+    out = Path(out_dir)
+    dist_ctx = _Dist(opts.device)
+    device = dist_ctx.device(opts.device)
+    if device.type == "cuda":
+        torch.cuda.set_device(device)
+        torch.backends.cuda.matmul.allow_tf32 = True
+        torch.backends.cudnn.allow_tf32 = True
+    torch.manual_seed(opts.seed)
+    np.random.seed(opts.seed)
+
+    resuming = opts.resume and (out / "last.safetensors").is_file()
+    if resuming:
+        saved = ACTConfig.load(out / "config.json")
+        diff = config.diff(saved)
+        if diff:
+            raise CheckpointMismatchError(
+                f"{out / 'config.json'}: cannot resume, config differs {diff}"
+            )
+        config = saved
+    model = ACTPolicy(config)
+    stats = training_stats(train_demos, config.min_std, config.variant == "particles")
+    model.normalizer.set_stats(stats)
+    if opts.backbone_weights and config.variant == "vision" and not resuming:
+        model.obs_encoder.load_backbone_weights(opts.backbone_weights)
+    model.to(device)
+    optimizer = make_optimizer(model, config)
+
+    start_step, best_val, best_step, elapsed0 = 0, math.inf, -1, 0.0
+    history: list[dict[str, float]] = []
+    gen = torch.Generator().manual_seed(opts.seed * 1000 + dist_ctx.rank)
+    if resuming:
+        load_weights(out / "last.safetensors", model, config)
+        extra, extra_t = load_optimizer(out / "optimizer.safetensors", optimizer)
+        start_step = int(extra["step"])
+        best_val, best_step = float(extra["best_val"]), int(extra["best_step"])
+        elapsed0 = float(extra.get("elapsed_s", 0.0))
+        history = [r for r in _read_curves(out / "curves.csv") if r["step"] <= start_step]
+        if f"rng_{dist_ctx.rank}" in extra_t:
+            gen.set_state(extra_t[f"rng_{dist_ctx.rank}"])
+    elif dist_ctx.main:
+        out.mkdir(parents=True, exist_ok=True)
+        config.save(out / "config.json")
+        atomic_write_json(out / "stats.json", model.normalizer.stats_dict())
+
+    train_data = ChunkDataset(
+        train_demos, config.chunk_size, config.variant, config.cameras, device
+    )
+    val_data = ChunkDataset(val_demos, config.chunk_size, config.variant, config.cameras, device)
+
+    net: torch.nn.Module = model
+    if dist_ctx.active:
+        from torch.nn.parallel import DistributedDataParallel
+
+        net = DistributedDataParallel(
+            model, device_ids=[device.index] if device.type == "cuda" else None
+        )
+    model.train()
+
+    def checkpoint(step: int, t_elapsed: float) -> None:
+        save_weights(out / "last.safetensors", model, config)
+        rng = {f"rng_{dist_ctx.rank}": gen.get_state()}
+        save_optimizer(
+            out / "optimizer.safetensors",
+            optimizer,
+            {
+                "json": {
+                    "step": step,
+                    "best_val": best_val,
+                    "best_step": best_step,
+                    "elapsed_s": t_elapsed,
+                },
+                "tensors": rng,
+            },
+        )
+        _write_curves(out, history)
+
+    pbar = None
+    if opts.progress and dist_ctx.main:
+        from tqdm import tqdm
+
+        pbar = tqdm(total=opts.steps, initial=start_step, desc=f"train {config.variant}")
+    t0 = time.perf_counter()
+    running = {"loss": 0.0, "l1": 0.0, "kl": 0.0}
+    n_running = 0
+    step = start_step
+    while step < opts.steps:
+        idx = torch.randint(0, len(train_data), (opts.batch_size,), generator=gen).to(device)
+        batch = train_data.gather(idx)
+        with _autocast(opts.amp, device):
+            losses = net(batch)
+        optimizer.zero_grad(set_to_none=True)
+        losses["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip_norm)
+        optimizer.step()
+        step += 1
+        for k in running:
+            running[k] += float(losses[k].detach())
+        n_running += 1
+        elapsed = elapsed0 + time.perf_counter() - t0
+        out_of_time = opts.time_limit_s is not None and elapsed >= opts.time_limit_s
+        out_of_time = dist_ctx.any_true(out_of_time, device)
+        if pbar is not None:
+            pbar.update(1)
+            pbar.set_postfix(loss=f"{float(losses['loss'].detach()):.4f}")
+        if step % opts.eval_every == 0 or step >= opts.steps or out_of_time:
+            val = validation_loss(
+                model, val_data, opts.max_val_samples, opts.val_batch_size, opts.amp
+            )
+            row = {"step": float(step), "elapsed_s": elapsed}
+            row.update({f"train_{k}": v / max(n_running, 1) for k, v in running.items()})
+            row.update({f"val_{k}": v for k, v in val.items()})
+            history.append(row)
+            running = {k: 0.0 for k in running}
+            n_running = 0
+            if val["loss"] < best_val:
+                best_val, best_step = val["loss"], step
+                if dist_ctx.main:
+                    save_weights(out / "model.safetensors", model, config)
+            if dist_ctx.main:
+                checkpoint(step, elapsed)
+            dist_ctx.barrier()
+        if out_of_time:
+            break
+    if pbar is not None:
+        pbar.close()
+    elapsed = elapsed0 + time.perf_counter() - t0
+    if dist_ctx.main:
+        summary = {
+            "variant": config.variant,
+            "steps": step,
+            "best_step": best_step,
+            "best_val_loss": best_val,
+            "elapsed_s": elapsed,
+            "device": str(device),
+            "device_name": torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu",
+            "world_size": dist_ctx.world,
+            "n_train_samples": len(train_data),
+            "n_val_samples": len(val_data),
+            "n_train_demos": len(train_demos),
+            "n_val_demos": len(val_demos),
+            "n_parameters": sum(p.numel() for p in model.parameters()),
+            "options": asdict(opts),
+        }
+        atomic_write_json(out / "train.json", summary)
+    dist_ctx.barrier()
+    dist_ctx.close()
+    return TrainResult(out, step, best_step, best_val, elapsed, history)
+
+
+def train_from_source(
+    source: str | Path,
+    config: ACTConfig,
+    out_dir: str | Path,
+    opts: TrainOptions,
+    train_split: str = "train",
+    val_split: str = "val",
+) -> TrainResult:
+    """Load the train/val demos from a dataset folder or NPZ, then `train`."""
+    kw = dict(
+        particles=config.variant == "particles",
+        cameras=config.cameras if config.variant == "vision" else (),
+        image_size=(config.image_height, config.image_width)
+        if config.variant == "vision"
+        else None,
+        n_particles=config.n_particles,
+        progress=opts.progress,
+    )
+    train_demos = load_split(source, [train_split], **kw)
+    val_demos = load_split(source, [val_split], **kw)
+    return train(config, train_demos, val_demos, out_dir, opts)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """`python -m core.policy.train` (for torchrun and machines without the ropetwin CLI)."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("source", help="dataset folder or NPZ written by core.policy.dataset.save_npz")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--variant", default="particles", choices=["particles", "vision"])
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--batch-size", type=int, default=8)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--eval-every", type=int, default=200)
+    ap.add_argument("--time-limit", type=float, default=None)
+    ap.add_argument("--amp", default="none", choices=["none", "bf16"])
+    ap.add_argument("--backbone-weights", default=None)
+    ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--tiny", action="store_true")
+    ap.add_argument("--image-size", default=None, help="HxW for the vision variant, e.g. 240x320")
+    ap.add_argument("--lr", type=float, default=None)
+    ap.add_argument("--no-progress", action="store_true")
+    a = ap.parse_args(argv)
+    config = build_config(a.variant, a.tiny, a.image_size, a.backbone_weights, a.lr)
+    opts = TrainOptions(
+        steps=a.steps,
+        batch_size=a.batch_size,
+        device=a.device,
+        seed=a.seed,
+        eval_every=a.eval_every,
+        time_limit_s=a.time_limit,
+        amp=a.amp,
+        backbone_weights=a.backbone_weights,
+        resume=a.resume,
+        progress=not a.no_progress,
+    )
+    res = train_from_source(a.source, config, a.out, opts)
+    if int(os.environ.get("RANK", "0")) == 0:
+        print(
+            f"trained {res.steps} steps; best val loss {res.best_val_loss:.5f} at {res.best_step}"
+        )
+
+
+def build_config(
+    variant: str,
+    tiny: bool,
+    image_size: str | None,
+    backbone_weights: str | None,
+    lr: float | None = None,
+) -> ACTConfig:
+    """The config the CLI trains: defaults (or `tiny`), image size and BN mode for vision."""
+    kw: dict[str, Any] = {"variant": variant}
+    if image_size:
+        try:
+            h, w = (int(x) for x in image_size.lower().split("x"))
+        except ValueError:
+            raise ValueError(f"--image-size must look like 240x320, got {image_size!r}") from None
+        kw["image_height"], kw["image_width"] = h, w
+    kw["frozen_backbone_bn"] = bool(backbone_weights)
+    if lr is not None:
+        kw["lr"] = kw["lr_backbone"] = lr
+    return ACTConfig.tiny(**kw) if tiny else ACTConfig(**kw)
+
+
+if __name__ == "__main__":
+    main()
