@@ -131,7 +131,8 @@ def _with_tails(
         s = np.linspace(0.0, L, n_tail + 1)[1:]
         if outward:
             # target: outward, spread 35 deg to this end's side of the cut
-            side = np.sign(np.cross(u, p - mid)) or (1.0 if end == 0 else -1.0)
+            w = p - mid
+            side = np.sign(u[0] * w[1] - u[1] * w[0]) or (1.0 if end == 0 else -1.0)
             target = u_ang + side * np.radians(35.0)
             diff = (ang0 - target + np.pi) % (2 * np.pi) - np.pi
             ang = target + diff * np.exp(-s / 0.015) + k * s
