@@ -1,0 +1,172 @@
+"""Replay a recorded bimanual trajectory on a rope state: one rope (CPU/GPU) or many in parallel.
+
+`particles[t]` is the rope at frame t with the grippers at `poses[t]`; `particles[0]` is the
+settled initial state (grippers placed at `poses[0]` before the settle, see ARCHITECTURE.md).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.data.atomic import atomic_write_bytes
+from core.sim.params import RopeParams
+from core.sim.rope import validate_particles, validate_poses
+
+
+@dataclass
+class PlaybackResult:
+    """Per-frame rope particles and gripper states of one played-back trajectory."""
+
+    particles: np.ndarray  # (T, N, 3) float32
+    gripper_poses: np.ndarray  # (T, 2, 7) float32, xyz + quaternion xyzw
+    openness: np.ndarray  # (T, 2) float32, 1 = open
+    grasped: np.ndarray  # (T, 2) bool
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write an .npz atomically (temp file + rename)."""
+        buf = io.BytesIO()
+        np.savez_compressed(
+            buf,
+            particles=self.particles,
+            gripper_poses=self.gripper_poses,
+            openness=self.openness,
+            grasped=self.grasped,
+        )
+        atomic_write_bytes(path, buf.getvalue())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> PlaybackResult:
+        """Read a file written by `save`; a missing or malformed array is a ValueError."""
+        with np.load(path) as z:
+            missing = [
+                k for k in ("particles", "gripper_poses", "openness", "grasped") if k not in z
+            ]
+            if missing:
+                raise ValueError(f"{path}: playback file lacks arrays {missing}")
+            res = cls(
+                particles=z["particles"].astype(np.float32),
+                gripper_poses=z["gripper_poses"].astype(np.float32),
+                openness=z["openness"].astype(np.float32),
+                grasped=z["grasped"].astype(bool),
+            )
+        t = res.particles.shape[0]
+        if (
+            res.particles.ndim != 3
+            or res.particles.shape[2] != 3
+            or res.gripper_poses.shape != (t, 2, 7)
+            or res.openness.shape != (t, 2)
+            or res.grasped.shape != (t, 2)
+        ):
+            raise ValueError(f"{path}: inconsistent playback array shapes")
+        return res
+
+    def __len__(self) -> int:
+        return int(self.particles.shape[0])
+
+
+def _check_trajectory(poses: np.ndarray, what: str) -> np.ndarray:
+    arr = np.asarray(poses, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 16:
+        raise ValueError(f"{what} must have shape (T, 16), got {arr.shape}")
+    if arr.shape[0] < 1:
+        raise ValueError(f"{what} has no frames")
+    return validate_poses(arr, what)
+
+
+def playback(
+    particles0: np.ndarray,
+    poses: np.ndarray,
+    params: RopeParams,
+    device: str = "cpu",
+    settle_seconds: float = 0.5,
+    progress: Callable[[int, int], None] | None = None,
+    **sim_options,
+) -> PlaybackResult:
+    """Play `poses` (T, 16) at 30 Hz on the rope `particles0` (N, 3); deterministic on CPU."""
+    res = batch_playback(
+        [particles0],
+        [poses],
+        [params],
+        device=device,
+        settle_seconds=settle_seconds,
+        progress=progress,
+        **sim_options,
+    )
+    return res[0]
+
+
+def batch_playback(
+    particles0: Sequence[np.ndarray],
+    poses: Sequence[np.ndarray],
+    params: Sequence[RopeParams] | RopeParams,
+    device: str = "cuda",
+    settle_seconds: float = 0.5,
+    progress: Callable[[int, int], None] | None = None,
+    **sim_options,
+) -> list[PlaybackResult]:
+    """Play many trajectories at once, one rope per Newton world (use a GPU for many).
+
+    All ropes must have the same particle count; trajectories shorter than the longest hold
+    their last frame (their results are cut back to their own length).
+    """
+    from core.sim.rope import RopeSim
+
+    starts = [validate_particles(p, f"particles0[{i}]") for i, p in enumerate(particles0)]
+    if not starts:
+        raise ValueError("batch_playback needs at least one rope")
+    n = starts[0].shape[0]
+    if any(s.shape[0] != n for s in starts):
+        raise ValueError("batch_playback: every rope must have the same particle count")
+    trajs = [_check_trajectory(p, f"poses[{i}]") for i, p in enumerate(poses)]
+    if len(trajs) != len(starts):
+        raise ValueError(f"{len(trajs)} trajectories for {len(starts)} ropes")
+    plist = [params] * len(starts) if isinstance(params, RopeParams) else list(params)
+    if len(plist) != len(starts):
+        raise ValueError(f"{len(plist)} RopeParams for {len(starts)} ropes")
+    lengths = [len(t) for t in trajs]
+    t_max = max(lengths)
+    padded = np.stack([np.concatenate([t, np.repeat(t[-1:], t_max - len(t), 0)]) for t in trajs])
+
+    sim = RopeSim(np.stack(starts), plist, device=device, **sim_options)
+    w = len(starts)
+    out_p = np.empty((t_max, w, n, 3), dtype=np.float32)
+    out_g = np.empty((t_max, w, 2, 7), dtype=np.float32)
+    out_o = np.empty((t_max, w, 2), dtype=np.float32)
+    out_k = np.empty((t_max, w, 2), dtype=bool)
+
+    def record(t: int) -> None:
+        out_p[t] = sim.particles_all()
+        cmd = sim.gripper_commands()
+        out_g[t] = np.concatenate([cmd[..., :3], cmd[..., 3:7]], axis=-1)
+        out_o[t] = cmd[..., 7]
+        out_k[t] = sim.grasped_all()
+
+    # grippers start at frame 0 but open, the rope settles, then frame 0's grasp commands apply
+    first = padded[:, 0].copy()
+    first_open = first.copy()
+    first_open[:, 7] = np.maximum(first_open[:, 7], 1.0)
+    first_open[:, 15] = np.maximum(first_open[:, 15], 1.0)
+    sim.set_grippers(first_open)
+    if settle_seconds > 0:
+        sim.settle(settle_seconds)
+    sim.set_grippers(first)
+    record(0)
+    for t in range(1, t_max):
+        sim.step(padded[:, t])
+        record(t)
+        if progress is not None:
+            progress(t, t_max)
+    return [
+        PlaybackResult(
+            particles=out_p[: lengths[k], k].copy(),
+            gripper_poses=out_g[: lengths[k], k].copy(),
+            openness=out_o[: lengths[k], k].copy(),
+            grasped=out_k[: lengths[k], k].copy(),
+        )
+        for k in range(w)
+    ]

@@ -1,0 +1,650 @@
+"""Newton XPBD rope twin: capsule links joined by D6 joints, self-contact, table, two grippers.
+
+Each of the N - 1 segments is a rigid capsule (position + orientation, Cosserat-style); the
+D6 joints between neighbours lock the three linear axes (near-inextensible) and hold bend
+(x, y) and twist (z) with angular springs. Rope-rope contact uses a small contact gap and
+skips neighbouring capsule pairs (i, i+1), (i, i+2) that touch by construction. The two
+grippers are kinematic bodies; a grasp enables a pre-built fixed joint to the nearest
+segment(s) with the current relative pose. One frame (1/30 s) of substeps is captured into a
+warp graph once (CPU or CUDA) and replayed.
+
+`n_worlds > 1` (or a (W, N, 3) start array) builds one rope per Newton world for batch playback.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from functools import cache
+
+import numpy as np
+
+from core.sim import quat as Q
+from core.sim.gripper import (
+    DEFAULT_CAPTURE_RADIUS,
+    GripperState,
+    is_closed,
+    pick_segments,
+)
+from core.sim.params import RopeParams
+
+FPS = 30.0
+DEFAULT_SUBSTEPS = 20
+DEFAULT_ITERATIONS = 2
+GRASP_JOINTS_PER_GRIPPER = 2
+PARKED_POSES = np.array(
+    [[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0]]
+)
+
+
+# ----------------------------------------------------------------------------- input checks
+
+
+def validate_particles(particles: np.ndarray, what: str = "particles") -> np.ndarray:
+    """(N, 3) finite float64 array with N >= 3, else a ValueError that says what is wrong."""
+    arr = np.asarray(particles, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{what} must have shape (N, 3), got {arr.shape}")
+    if arr.shape[0] < 3:
+        raise ValueError(f"{what} needs at least 3 particles, got {arr.shape[0]}")
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.argwhere(~np.isfinite(arr).all(axis=1))[0, 0])
+        raise ValueError(f"{what} contains non-finite values (first at particle {bad})")
+    return arr
+
+
+def validate_poses(poses: np.ndarray, what: str = "poses") -> np.ndarray:
+    """(..., 16) finite array; quaternions normalised (with a warning when they were not)."""
+    arr = np.array(poses, dtype=np.float64)
+    if arr.ndim == 0 or arr.shape[-1] != 16:
+        raise ValueError(
+            f"{what} must be 16 values per frame ([x,y,z,qx,qy,qz,qw,open] x 2 arms), "
+            f"got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what} contains non-finite values")
+    for arm in range(2):
+        q = arr[..., arm * 8 + 3 : arm * 8 + 7]
+        norm = np.linalg.norm(q, axis=-1)
+        if np.any(norm < 1e-9):
+            raise ValueError(f"{what}: arm {arm} has a zero quaternion")
+        if np.any(np.abs(norm - 1.0) > 1e-3):
+            warnings.warn(
+                f"{what}: arm {arm} quaternions are not unit length "
+                f"(norm {norm.min():.4f}..{norm.max():.4f}); normalising",
+                stacklevel=3,
+            )
+        arr[..., arm * 8 + 3 : arm * 8 + 7] = q / norm[..., None]
+    arr[..., 7] = np.clip(arr[..., 7], 0.0, 1.0)
+    arr[..., 15] = np.clip(arr[..., 15], 0.0, 1.0)
+    return arr
+
+
+# ----------------------------------------------------------------------- initial geometry
+
+
+def resample_to_rest(points: np.ndarray, n: int, length: float) -> np.ndarray:
+    """n points at rest spacing length/(n-1) along the polyline, centred on it.
+
+    A polyline longer than the rope is trimmed equally at both ends, a shorter one is extended
+    along its end tangents, so the rope keeps its rest length whatever perception measured.
+    """
+    pts = validate_particles(points)
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])
+    pts = pts[keep]
+    if len(pts) < 2:
+        raise ValueError("particles collapse to a single point")
+    seglen = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seglen)])
+    total = s[-1]
+    targets = (total - length) / 2.0 + np.arange(n) * (length / (n - 1))
+    out = np.empty((n, 3))
+    for k in range(3):
+        out[:, k] = np.interp(targets, s, pts[:, k])
+    t0 = (pts[1] - pts[0]) / seglen[0]
+    t1 = (pts[-1] - pts[-2]) / seglen[-1]
+    lo = targets < 0
+    hi = targets > total
+    out[lo] = pts[0] + targets[lo, None] * t0
+    out[hi] = pts[-1] + (targets[hi, None] - total) * t1
+    return out
+
+
+def _segment_distances(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All-pairs closest distances between segments a[i]->b[i]; returns (dist, s, t)."""
+    d1 = (b - a)[:, None, :]
+    d2 = (b - a)[None, :, :]
+    r = a[:, None, :] - a[None, :, :]
+    aa = np.sum(d1 * d1, -1)
+    ee = np.sum(d2 * d2, -1)
+    f = np.sum(d2 * r, -1)
+    c = np.sum(d1 * r, -1)
+    bb = np.sum(d1 * d2, -1)
+    denom = aa * ee - bb * bb
+    s = np.where(denom > 1e-18, np.clip((bb * f - c * ee) / np.maximum(denom, 1e-18), 0, 1), 0.0)
+    t = np.clip((bb * s + f) / np.maximum(ee, 1e-18), 0, 1)
+    s = np.clip((bb * t - c) / np.maximum(aa, 1e-18), 0, 1)
+    p1 = a[:, None, :] + s[..., None] * d1
+    p2 = a[None, :, :] + t[..., None] * d2
+    return np.linalg.norm(p1 - p2, axis=-1), s, t
+
+
+def min_self_distance(points: np.ndarray, radius: float, seg: float | None = None) -> float:
+    """Smallest centreline distance between segments that are not neighbours along the rope.
+
+    Pairs closer along the rope than pi * radius (plus two segments) are skipped: a rope cannot
+    reach those without folding tighter than its own thickness.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    if seg is None:
+        seg = float(np.mean(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+    d, _, _ = _segment_distances(pts[:-1], pts[1:])
+    m = len(pts) - 1
+    skip = int(np.ceil(np.pi * radius / seg)) + 2
+    i, j = np.triu_indices(m, k=skip)
+    if len(i) == 0:
+        return float("inf")
+    return float(d[i, j].min())
+
+
+def separate_crossings(points: np.ndarray, radius: float, iterations: int = 30) -> np.ndarray:
+    """Lift the upper strand at each crossing until strands are >= 2.1 radii apart.
+
+    Which strand is on top comes from the z of the closest points, so the topology given by
+    perception (over/under) is kept; the lift is spread smoothly along the upper strand.
+    """
+    pts = np.array(points, dtype=np.float64)
+    n = len(pts)
+    seg = float(np.mean(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+    skip = int(np.ceil(np.pi * radius / seg)) + 2
+    want = 2.1 * radius
+    idx = np.arange(n)
+    width = max(3.0 * radius / seg, 1.5)
+    for _ in range(iterations):
+        d, s, t = _segment_distances(pts[:-1], pts[1:])
+        m = n - 1
+        i, j = np.triu_indices(m, k=skip)
+        close = d[i, j] < want
+        if not np.any(close):
+            break
+        lift = np.zeros(n)
+        for a, b in zip(i[close], j[close], strict=True):
+            za = pts[a, 2] + s[a, b] * (pts[a + 1, 2] - pts[a, 2])
+            zb = pts[b, 2] + t[a, b] * (pts[b + 1, 2] - pts[b, 2])
+            top, u = (a, s[a, b]) if za >= zb else (b, t[a, b])
+            deficit = want - d[a, b] + 1e-4
+            centre = top + u
+            lift = np.maximum(lift, deficit * np.exp(-0.5 * ((idx - centre) / width) ** 2))
+        pts[:, 2] += lift
+    return pts
+
+
+def prepare_initial(points: np.ndarray, params: RopeParams, n: int | None = None) -> np.ndarray:
+    """Perceived points -> simulation start: rest spacing, above the table, crossings apart."""
+    pts = validate_particles(points)
+    n = len(pts) if n is None else n
+    pts = resample_to_rest(pts, n, params.length)
+    pts[:, 2] = np.maximum(pts[:, 2], params.radius + 2e-4)
+    return separate_crossings(pts, params.radius)
+
+
+def segment_frames(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Capsule centres (M,3) and twist-free orientations (M,4 xyzw, local z along the segment)."""
+    d = np.diff(points, axis=0)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    quats = np.empty((len(d), 4))
+    quats[0] = Q.from_two_vectors(np.array([0.0, 0.0, 1.0]), d[0])
+    for i in range(1, len(d)):  # parallel transport: minimal rotation from segment to segment
+        quats[i] = Q.normalize(Q.multiply(Q.from_two_vectors(d[i - 1], d[i]), quats[i - 1]))
+    return 0.5 * (points[:-1] + points[1:]), quats
+
+
+# ----------------------------------------------------------------------------- warp kernels
+
+
+@cache
+def _kernels():
+    import warp as wp
+
+    @wp.kernel
+    def set_gripper_poses(
+        pose_a: wp.array(dtype=wp.transform),
+        pose_b: wp.array(dtype=wp.transform),
+        alpha: float,
+        inv_frame_dt: float,
+        body_ids: wp.array(dtype=int),
+        body_q: wp.array(dtype=wp.transform),
+        body_qd: wp.array(dtype=wp.spatial_vector),
+    ):
+        tid = wp.tid()
+        a = pose_a[tid]
+        b = pose_b[tid]
+        pa = wp.transform_get_translation(a)
+        pb = wp.transform_get_translation(b)
+        q = wp.quat_slerp(wp.transform_get_rotation(a), wp.transform_get_rotation(b), alpha)
+        p = pa + (pb - pa) * alpha
+        body = body_ids[tid]
+        body_q[body] = wp.transform(p, q)
+        body_qd[body] = wp.spatial_vector((pb - pa) * inv_frame_dt, wp.vec3(0.0))
+
+    @wp.kernel
+    def rope_points(
+        body_q: wp.array(dtype=wp.transform),
+        half: wp.array(dtype=float),
+        n_points: int,
+        bodies_per_world: int,
+        out: wp.array(dtype=wp.vec3),
+    ):
+        tid = wp.tid()
+        w = tid // n_points
+        j = tid - w * n_points
+        base = w * bodies_per_world
+        h = half[w]
+        if j == 0:
+            out[tid] = wp.transform_point(body_q[base], wp.vec3(0.0, 0.0, -h))
+        elif j == n_points - 1:
+            out[tid] = wp.transform_point(body_q[base + j - 1], wp.vec3(0.0, 0.0, h))
+        else:
+            pa = wp.transform_point(body_q[base + j - 1], wp.vec3(0.0, 0.0, h))
+            pb = wp.transform_point(body_q[base + j], wp.vec3(0.0, 0.0, -h))
+            out[tid] = 0.5 * (pa + pb)
+
+    return set_gripper_poses, rope_points
+
+
+# ------------------------------------------------------------------------------- simulator
+
+
+class RopeSim:
+    """One rope (or W ropes in parallel Newton worlds) with two kinematic grippers."""
+
+    def __init__(
+        self,
+        particles0: np.ndarray,
+        params: RopeParams | Sequence[RopeParams],
+        device: str = "cpu",
+        *,
+        n_worlds: int | None = None,
+        substeps: int = DEFAULT_SUBSTEPS,
+        iterations: int = DEFAULT_ITERATIONS,
+        capture_radius: float = DEFAULT_CAPTURE_RADIUS,
+        use_graph: bool = True,
+        contact_gap: float | None = None,
+        solver_options: dict | None = None,
+    ):
+        import warp as wp
+
+        starts = np.asarray(particles0, dtype=np.float64)
+        if starts.ndim == 2:
+            starts = validate_particles(starts)[None]
+        elif starts.ndim != 3:
+            raise ValueError(f"particles0 must be (N, 3) or (W, N, 3), got {starts.shape}")
+        if n_worlds is not None:
+            if n_worlds < 1:
+                raise ValueError(f"n_worlds must be >= 1, got {n_worlds}")
+            if len(starts) == 1:
+                starts = np.repeat(starts, n_worlds, axis=0)
+            elif len(starts) != n_worlds:
+                raise ValueError(f"{len(starts)} start states for n_worlds={n_worlds}")
+        self.n_worlds = len(starts)
+        plist = [params] * self.n_worlds if isinstance(params, RopeParams) else list(params)
+        if len(plist) != self.n_worlds:
+            raise ValueError(f"{len(plist)} RopeParams for {self.n_worlds} worlds")
+        if substeps < 2 or substeps % 2:
+            raise ValueError(f"substeps must be an even number >= 2, got {substeps}")
+        self.params = plist
+        self.n_points = starts.shape[1]
+        self.n_seg = self.n_points - 1
+        self.substeps = substeps
+        self.iterations = iterations
+        self.capture_radius = capture_radius
+        self.frame_dt = 1.0 / FPS
+        self.device = wp.get_device(device)
+        self.start_points = np.stack(
+            [
+                prepare_initial(validate_particles(s, f"particles0[{w}]"), p)
+                for w, (s, p) in enumerate(zip(starts, plist, strict=True))
+            ]
+        )
+        self._contact_gap = contact_gap
+        self._solver_options = dict(solver_options or {})
+        self._build()
+        self._gripper_cmd = np.repeat(PARKED_POSES[None], self.n_worlds, axis=0)
+        self._closed = np.zeros((self.n_worlds, 2), dtype=bool)
+        self._grasp_segments: list[list[list[int]]] = [[[], []] for _ in range(self.n_worlds)]
+        self._write_gripper_targets(self._gripper_cmd, self._gripper_cmd)
+        self._teleport_grippers(self._gripper_cmd)
+        self.graph = None
+        if use_graph:
+            self._capture()
+
+    # -- construction -----------------------------------------------------------------------
+
+    def _world_builder(self, pts: np.ndarray, p: RopeParams):
+        import newton
+        import warp as wp
+
+        b = newton.ModelBuilder()
+        seg = p.length / self.n_seg
+        half = 0.5 * seg
+        gap = self._contact_gap if self._contact_gap is not None else max(0.002, 0.5 * p.radius)
+        b.rigid_gap = gap
+        volume = np.pi * p.radius**2 * seg + 4.0 / 3.0 * np.pi * p.radius**3
+        cfg = newton.ModelBuilder.ShapeConfig(
+            density=p.mass_per_m * seg / volume, mu=p.friction, gap=gap
+        )
+        centres, quats = segment_frames(pts)
+        bodies, shapes, joints = [], [], []
+        kb = p.bend_stiffness / seg
+        kt = p.twist_stiffness / seg
+        for i in range(self.n_seg):
+            body = b.add_link(
+                xform=wp.transform(wp.vec3(*centres[i]), wp.quat(*quats[i])), label=f"seg{i}"
+            )
+            shapes.append(b.add_shape_capsule(body, radius=p.radius, half_height=half, cfg=cfg))
+            if i == 0:
+                joints.append(b.add_joint_free(child=body))
+            else:
+                ax = newton.ModelBuilder.JointDofConfig
+                joints.append(
+                    b.add_joint_d6(
+                        bodies[-1],
+                        body,
+                        linear_axes=[],
+                        angular_axes=[
+                            ax(axis=(1, 0, 0), target_ke=kb, target_kd=kb * p.damping),
+                            ax(axis=(0, 1, 0), target_ke=kb, target_kd=kb * p.damping),
+                            ax(axis=(0, 0, 1), target_ke=kt, target_kd=kt * p.damping),
+                        ],
+                        parent_xform=wp.transform(wp.vec3(0.0, 0.0, half), wp.quat_identity()),
+                        child_xform=wp.transform(wp.vec3(0.0, 0.0, -half), wp.quat_identity()),
+                        collision_filter_parent=True,
+                    )
+                )
+            bodies.append(body)
+        b.add_articulation(joints)
+        # capsules closer along the rope than their diameter touch by construction: filter them
+        reach = max(2, int(np.ceil(2.0 * p.radius / seg + 1.0 + 1e-9)))
+        for i in range(self.n_seg):
+            for k in range(2, reach + 1):
+                if i + k < self.n_seg:
+                    b.add_shape_collision_filter_pair(shapes[i], shapes[i + k])
+        grippers = []
+        for g in range(2):
+            grippers.append(
+                b.add_body(
+                    xform=wp.transform(
+                        wp.vec3(*PARKED_POSES[g, :3]), wp.quat(*PARKED_POSES[g, 3:7])
+                    ),
+                    mass=0.0,
+                    is_kinematic=True,
+                    label=f"gripper{g}",
+                )
+            )
+        grasp = []
+        with warnings.catch_warnings():  # the disabled grasp joints all start on segment 0
+            warnings.simplefilter("ignore")
+            for g in range(2):
+                for _ in range(GRASP_JOINTS_PER_GRIPPER):
+                    grasp.append(b.add_joint_fixed(grippers[g], bodies[0], enabled=False))
+        return b, bodies, grippers, grasp, half
+
+    def _build(self) -> None:
+        import newton
+        import warp as wp
+
+        main = newton.ModelBuilder()
+        self._half = []
+        for w in range(self.n_worlds):
+            wb, bodies, grippers, grasp, half = self._world_builder(
+                self.start_points[w], self.params[w]
+            )
+            main.begin_world()
+            body_off = main.body_count
+            joint_off = main.joint_count
+            main.add_builder(wb)
+            main.end_world()
+            if w == 0:
+                self.bodies_per_world = main.body_count
+                self.joints_per_world = main.joint_count
+                self._local_grippers = grippers
+                self._local_grasp = grasp
+            assert body_off == w * self.bodies_per_world
+            assert joint_off == w * self.joints_per_world
+            self._half.append(half)
+        ground = newton.ModelBuilder.ShapeConfig(
+            mu=float(np.mean([p.friction for p in self.params]))
+        )
+        main.add_ground_plane(cfg=ground)
+        self.model = main.finalize(device=self.device)
+        self.solver = newton.solvers.SolverXPBD(
+            self.model, iterations=self.iterations, **self._solver_options
+        )
+        self.state_0 = self.model.state()
+        self.state_1 = self.model.state()
+        self.control = self.model.control()
+        per_world = self.n_seg * 6 + 16
+        self.pipeline = newton.CollisionPipeline(
+            self.model, rigid_contact_max=per_world * self.n_worlds
+        )
+        self.contacts = self.pipeline.contacts()
+        gid = np.array(
+            [
+                [w * self.bodies_per_world + g for g in self._local_grippers]
+                for w in range(self.n_worlds)
+            ],
+            dtype=np.int32,
+        )
+        self._gripper_body = gid
+        self._gripper_ids = wp.array(gid.reshape(-1), dtype=int, device=self.device)
+        self._pose_a = wp.zeros(2 * self.n_worlds, dtype=wp.transform, device=self.device)
+        self._pose_b = wp.zeros(2 * self.n_worlds, dtype=wp.transform, device=self.device)
+        self._half_wp = wp.array(np.array(self._half, dtype=np.float32), device=self.device)
+        self._points = wp.zeros(self.n_worlds * self.n_points, dtype=wp.vec3, device=self.device)
+        self._joint_child = self.model.joint_child.numpy()
+        self._joint_X_p = self.model.joint_X_p.numpy()
+        self._joint_X_c = self.model.joint_X_c.numpy()
+        self._joint_enabled = self.model.joint_enabled.numpy()
+
+    def _capture(self) -> None:
+        import warp as wp
+
+        self._simulate_frame()  # warm up (kernel compile, allocations) before capture
+        with wp.ScopedCapture(device=self.device) as cap:
+            self._simulate_frame()
+        self.graph = cap.graph
+
+    # -- stepping ---------------------------------------------------------------------------
+
+    def _simulate_frame(self) -> None:
+        import warp as wp
+
+        set_poses, _ = _kernels()
+        dt = self.frame_dt / self.substeps
+        for k in range(self.substeps):
+            alpha = (k + 1) / self.substeps
+            wp.launch(
+                set_poses,
+                dim=2 * self.n_worlds,
+                inputs=[
+                    self._pose_a,
+                    self._pose_b,
+                    alpha,
+                    1.0 / self.frame_dt,
+                    self._gripper_ids,
+                    self.state_0.body_q,
+                    self.state_0.body_qd,
+                ],
+                device=self.device,
+            )
+            self.state_0.clear_forces()
+            self.pipeline.collide(self.state_0, self.contacts)
+            self.solver.step(self.state_0, self.state_1, self.control, self.contacts, dt)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+
+    def _write_gripper_targets(self, start: np.ndarray, end: np.ndarray) -> None:
+        a = np.concatenate([start[..., :3], start[..., 3:7]], axis=-1).reshape(-1, 7)
+        b = np.concatenate([end[..., :3], end[..., 3:7]], axis=-1).reshape(-1, 7)
+        self._pose_a.assign(a.astype(np.float32))
+        self._pose_b.assign(b.astype(np.float32))
+
+    def _teleport_grippers(self, cmd: np.ndarray) -> None:
+        q = self.state_0.body_q.numpy()
+        pose = np.concatenate([cmd[..., :3], cmd[..., 3:7]], axis=-1)
+        for w in range(self.n_worlds):
+            for g in range(2):
+                q[self._gripper_body[w, g]] = pose[w, g]
+        self.state_0.body_q.assign(q)
+        self.state_1.body_q.assign(q)
+
+    def _run_frame(self) -> None:
+        import warp as wp
+
+        if self.graph is not None:
+            wp.capture_launch(self.graph)
+        else:
+            self._simulate_frame()
+
+    def step(self, poses16: np.ndarray) -> None:
+        """Advance one 30 Hz frame; grippers move from their last command to `poses16`.
+
+        poses16: (16,) for every world alike, or (W, 16) one row per world.
+        """
+        poses = validate_poses(poses16)
+        if poses.ndim == 1:
+            poses = np.broadcast_to(poses, (self.n_worlds, 16))
+        if poses.shape != (self.n_worlds, 16):
+            raise ValueError(f"poses must be (16,) or ({self.n_worlds}, 16), got {poses.shape}")
+        cmd = poses.reshape(self.n_worlds, 2, 8)
+        self._releases(cmd[..., 7])
+        self._write_gripper_targets(self._gripper_cmd, cmd)
+        self._run_frame()
+        self._gripper_cmd = cmd.copy()
+        self._grasps(cmd[..., 7])
+
+    def set_grippers(self, poses16: np.ndarray) -> None:
+        """Put both grippers at `poses16` at once (no motion), then apply its grasp commands."""
+        poses = validate_poses(poses16)
+        if poses.ndim == 1:
+            poses = np.broadcast_to(poses, (self.n_worlds, 16))
+        cmd = poses.reshape(self.n_worlds, 2, 8).copy()
+        self._releases(cmd[..., 7])
+        self._gripper_cmd = cmd
+        self._write_gripper_targets(cmd, cmd)
+        self._teleport_grippers(cmd)
+        self._grasps(cmd[..., 7])
+
+    def settle(self, seconds: float = 1.0) -> np.ndarray:
+        """Let the rope come to rest (gravity, table, self-contact) with the grippers held still.
+
+        Returns the particles of world 0 (N, 3); `particles_all()` has every world.
+        """
+        frames = int(round(seconds * FPS))
+        self._write_gripper_targets(self._gripper_cmd, self._gripper_cmd)
+        for _ in range(frames):
+            self._run_frame()
+        return self.particles()
+
+    # -- grasping ---------------------------------------------------------------------------
+
+    def _releases(self, openness: np.ndarray) -> None:
+        changed = False
+        for w in range(self.n_worlds):
+            for g in range(2):
+                if self._closed[w, g] and not is_closed(openness[w, g], True):
+                    self._closed[w, g] = False
+                    for k in range(GRASP_JOINTS_PER_GRIPPER):
+                        j = (
+                            w * self.joints_per_world
+                            + self._local_grasp[g * GRASP_JOINTS_PER_GRIPPER + k]
+                        )
+                        self._joint_enabled[j] = False
+                    self._grasp_segments[w][g] = []
+                    changed = True
+        if changed:
+            self._push_joints()
+
+    def _grasps(self, openness: np.ndarray) -> None:
+        want = [
+            (w, g)
+            for w in range(self.n_worlds)
+            for g in range(2)
+            if not self._closed[w, g] and is_closed(openness[w, g], False)
+        ]
+        if not want:
+            return
+        body_q = self.state_0.body_q.numpy().astype(np.float64)
+        for w, g in want:
+            self._closed[w, g] = True
+            base = w * self.bodies_per_world
+            caps = body_q[base : base + self.n_seg]
+            axis = Q.rotate(caps[:, 3:7], np.array([0.0, 0.0, 1.0]))
+            h = self._half[w]
+            seg_a = caps[:, :3] - h * axis
+            seg_b = caps[:, :3] + h * axis
+            grip = body_q[self._gripper_body[w, g]]
+            picked = pick_segments(grip[:3], seg_a, seg_b, self.capture_radius)
+            self._grasp_segments[w][g] = picked
+            for k, seg in enumerate(picked):
+                j = w * self.joints_per_world + self._local_grasp[g * GRASP_JOINTS_PER_GRIPPER + k]
+                cap = caps[seg]
+                # relative pose of the segment in the gripper frame: X_p = inv(T_g) * T_seg
+                qg_inv = Q.conjugate(grip[3:7])
+                rel_p = Q.rotate(qg_inv, cap[:3] - grip[:3])
+                rel_q = Q.multiply(qg_inv, cap[3:7])
+                self._joint_child[j] = base + seg
+                self._joint_X_p[j] = np.concatenate([rel_p, rel_q])
+                self._joint_X_c[j] = np.array([0, 0, 0, 0, 0, 0, 1.0])
+                self._joint_enabled[j] = True
+        self._push_joints()
+
+    def _push_joints(self) -> None:
+        import newton
+
+        self.model.joint_child.assign(self._joint_child)
+        self.model.joint_X_p.assign(self._joint_X_p.astype(np.float32))
+        self.model.joint_X_c.assign(self._joint_X_c.astype(np.float32))
+        self.model.joint_enabled.assign(self._joint_enabled)
+        self.solver.notify_model_changed(newton.ModelFlags.JOINT_PROPERTIES)
+
+    # -- read-out ---------------------------------------------------------------------------
+
+    def particles_all(self) -> np.ndarray:
+        """(W, N, 3) float32 rope points of every world (capsule endpoints, averaged at joints)."""
+        import warp as wp
+
+        _, rope_points = _kernels()
+        wp.launch(
+            rope_points,
+            dim=self.n_worlds * self.n_points,
+            inputs=[self.state_0.body_q, self._half_wp, self.n_points, self.bodies_per_world],
+            outputs=[self._points],
+            device=self.device,
+        )
+        return self._points.numpy().reshape(self.n_worlds, self.n_points, 3)
+
+    def particles(self) -> np.ndarray:
+        """(N, 3) float32 rope points of world 0, ordered end to end."""
+        return self.particles_all()[0]
+
+    def gripper_state(self, world: int = 0) -> GripperState:
+        """Commanded gripper poses (2,7 xyz+xyzw), openness (2,), grasp flags (2,) of a world."""
+        cmd = self._gripper_cmd[world]
+        grasped = np.array([bool(self._grasp_segments[world][g]) for g in range(2)])
+        return GripperState(
+            poses=np.concatenate([cmd[:, :3], cmd[:, 3:7]], axis=1).copy(),
+            openness=cmd[:, 7].copy(),
+            grasped=grasped,
+        )
+
+    def gripper_commands(self) -> np.ndarray:
+        """(W, 2, 8) last gripper command of every world."""
+        return self._gripper_cmd.copy()
+
+    def grasped_all(self) -> np.ndarray:
+        """(W, 2) bool: which grippers hold a segment, per world."""
+        return np.array([[bool(s) for s in world] for world in self._grasp_segments])
+
+    def grasped_segments(self, world: int = 0) -> list[list[int]]:
+        """Segment indices held by each gripper of a world (empty when not grasping)."""
+        return [list(s) for s in self._grasp_segments[world]]
