@@ -1,0 +1,164 @@
+"""Centerline stage: rope points -> table-plane raster -> medial-axis skeleton graph.
+
+The rope lies on the table, so its centerline is found in 2D: points are projected into the
+fitted table plane, rasterised (occupancy and top height per cell), cleaned, thinned with
+scikit-image and traced into a graph of ends and junctions with spurs pruned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from core.perception.errors import PerceptionError
+from core.perception.graph import Graph, skeleton_graph
+
+
+def rope_width_px(mask: np.ndarray) -> float:
+    """Typical rope width in pixels: twice the median distance to the background on the skeleton."""
+    from skimage.morphology import skeletonize
+
+    m = np.asarray(mask, bool)
+    if not m.any():
+        return 0.0
+    dt = ndimage.distance_transform_edt(np.pad(m, 1))[1:-1, 1:-1]
+    sk = skeletonize(m)
+    vals = dt[sk]
+    if vals.size == 0:
+        return float(2 * dt.max())
+    return float(max(2.0 * np.median(vals) - 1.0, 1.0))
+
+
+def clean_mask(mask: np.ndarray, width: float | None = None) -> tuple[np.ndarray, float]:
+    """Binary mask -> mask without specks and small holes; returns it and the rope width (px).
+
+    Holes smaller than about half a rope width squared are segmentation noise; larger holes are
+    real loops of the rope and stay open. Gaps between ropes lying side by side are not closed.
+    """
+    m = np.asarray(mask) != 0
+    if width is None:
+        width = rope_width_px(m)
+    area_hole = max(4.0, 0.5 * width * width)
+    holes = ndimage.binary_fill_holes(m) & ~m
+    lab, n = ndimage.label(holes)
+    if n:
+        sizes = ndimage.sum(holes, lab, np.arange(1, n + 1))
+        small = np.isin(lab, np.nonzero(sizes < area_hole)[0] + 1)
+        m = m | small
+    lab, n = ndimage.label(m, structure=np.ones((3, 3)))
+    if n:
+        sizes = ndimage.sum(m, lab, np.arange(1, n + 1))
+        keep = np.nonzero(sizes >= max(4.0, 1.5 * width * width))[0] + 1
+        m = np.isin(lab, keep)
+    if width >= 4:  # smooth ragged edges a little without bridging a gap between ropes
+        m = ndimage.binary_opening(m, structure=np.ones((3, 3)))
+    return m, float(width)
+
+
+def mask_graph(mask: np.ndarray, width: float) -> Graph:
+    """Medial-axis skeleton of a cleaned mask, traced into a graph with spurs pruned."""
+    from skimage.morphology import skeletonize
+
+    sk = skeletonize(np.pad(np.asarray(mask, bool), 1))[1:-1, 1:-1]
+    return skeleton_graph(sk, spur_len=1.2 * width + 2.0, min_component=2.0 * width)
+
+
+@dataclass
+class PlaneFrame:
+    """An orthonormal frame on the table: world = origin + u*e1 + v*e2 + h*normal."""
+
+    origin: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    normal: np.ndarray
+
+    @classmethod
+    def from_plane(cls, normal: np.ndarray, d: float) -> PlaneFrame:
+        n = np.asarray(normal, float)
+        n = n / np.linalg.norm(n)
+        origin = -d * n
+        ref = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        e1 = ref - (ref @ n) * n
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(n, e1)
+        return cls(origin, e1, e2, n)
+
+    def to_plane(self, pts: np.ndarray) -> np.ndarray:
+        """World (P, 3) -> (u, v, height) (P, 3)."""
+        q = np.asarray(pts, float) - self.origin
+        return np.stack([q @ self.e1, q @ self.e2, q @ self.normal], axis=1)
+
+    def to_world(self, uvh: np.ndarray) -> np.ndarray:
+        uvh = np.asarray(uvh, float)
+        return (
+            self.origin + uvh[:, :1] * self.e1 + uvh[:, 1:2] * self.e2 + uvh[:, 2:3] * self.normal
+        )
+
+
+@dataclass
+class Raster:
+    """Rope occupancy and top height (metres above the table) on a grid of `cell` metres."""
+
+    occupancy: np.ndarray
+    height: np.ndarray
+    u0: float
+    v0: float
+    cell: float
+
+    def to_uv(self, xy: np.ndarray) -> np.ndarray:
+        """Raster (x, y) = (column, row) -> plane (u, v)."""
+        xy = np.asarray(xy, float)
+        return np.stack(
+            [self.u0 + (xy[:, 0] + 0.5) * self.cell, self.v0 + (xy[:, 1] + 0.5) * self.cell], 1
+        )
+
+    def to_xy(self, uv: np.ndarray) -> np.ndarray:
+        uv = np.asarray(uv, float)
+        return np.stack(
+            [(uv[:, 0] - self.u0) / self.cell - 0.5, (uv[:, 1] - self.v0) / self.cell - 0.5], 1
+        )
+
+    def height_at(self, xy: np.ndarray, radius: int = 1) -> np.ndarray:
+        """Top height near raster points (max over a (2r+1)^2 window; NaN where nothing seen)."""
+        hm = self.height_max(radius)
+        xy = np.rint(np.asarray(xy, float)).astype(int)
+        h, w = hm.shape
+        x = np.clip(xy[:, 0], 0, w - 1)
+        y = np.clip(xy[:, 1], 0, h - 1)
+        return hm[y, x]
+
+    def height_max(self, radius: int = 1) -> np.ndarray:
+        key = ("_hm", radius)
+        cache = self.__dict__.setdefault("_cache", {})
+        if key not in cache:
+            filled = np.where(np.isnan(self.height), -np.inf, self.height)
+            hm = ndimage.maximum_filter(filled, size=2 * radius + 1)
+            cache[key] = np.where(np.isfinite(hm), hm, np.nan)
+        return cache[key]
+
+
+def rasterise(uvh: np.ndarray, cell: float, margin_cells: int = 6) -> Raster:
+    """Rasterise rope points (u, v, height) into occupancy + max height, closing sparse gaps."""
+    if len(uvh) == 0:
+        raise PerceptionError("centerline", "no rope points to rasterise")
+    u0 = float(uvh[:, 0].min()) - margin_cells * cell
+    v0 = float(uvh[:, 1].min()) - margin_cells * cell
+    x = np.floor((uvh[:, 0] - u0) / cell).astype(int)
+    y = np.floor((uvh[:, 1] - v0) / cell).astype(int)
+    w = int(x.max()) + margin_cells + 1
+    h = int(y.max()) + margin_cells + 1
+    if w * h > 4000 * 4000:
+        raise PerceptionError(
+            "centerline",
+            f"rope points span {w * cell:.2f} x {h * cell:.2f} m: far too large for one rope "
+            "(segmentation picked up more than the rope?)",
+        )
+    height = np.full((h, w), -np.inf)
+    np.maximum.at(height, (y, x), uvh[:, 2])
+    occ = np.isfinite(height)
+    height[~occ] = np.nan
+    # close the gaps between sparse samples (about one voxel) without merging separate strands
+    occ = ndimage.binary_closing(np.pad(occ, 2), structure=np.ones((3, 3)))[2:-2, 2:-2]
+    return Raster(occupancy=occ, height=height, u0=u0, v0=v0, cell=cell)

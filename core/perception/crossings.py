@@ -1,0 +1,188 @@
+"""Crossing detection on a skeleton graph: junctions, Y-Y merging, branch pairing.
+
+Thinning turns a crossing into one 4-way junction (X) or, for shallow angles, two 3-way
+junctions joined by a short edge (Y-Y); the latter are merged. At every junction the branches
+are paired by the straightest continuation (least bending). A 3-way junction whose odd branch
+ends there is a rope end touching the rope: a "touch", not a crossing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from itertools import combinations
+
+import numpy as np
+
+from core.perception.graph import Graph
+
+
+@dataclass
+class Junction:
+    """A graph node where branches meet: which branch continues which, and what kind it is."""
+
+    node: int
+    pos: np.ndarray
+    branches: list[tuple[int, int]]  # (edge, side) incidences
+    directions: np.ndarray  # (B, 2) unit vectors pointing away from the junction
+    pairs: list[tuple[int, int]] = field(default_factory=list)  # indices into branches
+    terminating: list[int] = field(default_factory=list)  # branches that end here (touching end)
+    margin: float = 1.0  # how much straighter the chosen pairing is than the next best
+
+    @property
+    def kind(self) -> str:
+        if len(self.pairs) >= 2:
+            return "crossing"
+        if len(self.pairs) == 1 and self.terminating:
+            return "touch"
+        return "pass"
+
+
+def _y_opening(g: Graph, node: int, via: int, width: float) -> float | None:
+    """Angle (rad) between the two other branches of a 3-way node, seen from edge `via`."""
+    inc = [(e, s) for e, s in g.incidences()[node] if e != via]
+    if len(inc) != 2:
+        return None
+    d = [branch_direction(g.branch_points(e, s), width) for e, s in inc]
+    return float(np.arccos(np.clip(d[0] @ d[1], -1.0, 1.0)))
+
+
+def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None) -> int:
+    """Contract short edges between junctions (crossings thinned into two Ys).
+
+    Two strands of width w crossing at angle a overlap over about w / sin(a / 2) along their
+    bisector, so the allowed edge length grows for shallow crossings (read from the opening
+    angle of each Y). Only merges that leave a node of degree 4 or 6 are made, so a Y next to
+    an unrelated T is left alone. Returns the number of merges.
+    """
+    merges = 0
+    changed = True
+    while changed:
+        changed = False
+        deg = g.degree()
+        cand = sorted(
+            (e.length, eid)
+            for eid, e in g.edges.items()
+            if e.a != e.b and deg[e.a] >= 3 and deg[e.b] >= 3 and e.length < 12 * (width or 1e9)
+        )
+        for length, eid in cand:
+            e = g.edges[eid]
+            limit = merge_len
+            if width and deg[e.a] == 3 and deg[e.b] == 3:
+                ang = [_y_opening(g, n, eid, width) for n in (e.a, e.b)]
+                if all(a is not None for a in ang):
+                    half = max(0.5 * float(np.mean(ang)), 0.15)
+                    limit = min(max(merge_len, 1.2 * width / np.sin(half)), 12 * width)
+            if length >= limit:
+                continue
+            # parallel short edges between the same two nodes (a hole) contract together
+            internal = [k for k, f in g.edges.items() if {f.a, f.b} == {e.a, e.b} and f.a != f.b]
+            new_deg = deg[e.a] + deg[e.b] - 2 * len(internal)
+            if new_deg not in (4, 6):
+                continue
+            a, b = e.a, e.b
+            mids = [g.edges[k].pts[len(g.edges[k].pts) // 2] for k in internal]
+            pos = np.mean(mids, axis=0)
+            for k in internal:
+                g.remove_edge(k)
+            g.nodes[a] = pos
+            for f in g.edges.values():
+                if f.a == b:
+                    f.a = a
+                if f.b == b:
+                    f.b = a
+            del g.nodes[b]
+            merges += 1
+            changed = True
+            break
+    return merges
+
+
+def branch_direction(pts: np.ndarray, width: float, origin: np.ndarray | None = None) -> np.ndarray:
+    """Unit direction of a branch leaving its junction, read between 0.5 and 2.5 rope widths."""
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    L = s[-1]
+    if L <= 0:
+        return np.zeros(2)
+    t0, t1 = min(0.5 * width, 0.3 * L), min(2.5 * width, L)
+    p0 = np.array([np.interp(t0, s, pts[:, k]) for k in range(2)])
+    p1 = np.array([np.interp(t1, s, pts[:, k]) for k in range(2)])
+    v = p1 - p0
+    n = np.linalg.norm(v)
+    return v / n if n > 0 else np.zeros(2)
+
+
+def _matchings(items: list[int]) -> list[list[tuple[int, int]]]:
+    if len(items) < 2:
+        return [[]]
+    first, rest = items[0], items[1:]
+    out = []
+    for k, other in enumerate(rest):
+        remaining = rest[:k] + rest[k + 1 :]
+        for m in _matchings(remaining):
+            out.append([(first, other), *m])
+    return out
+
+
+def pair_junction(
+    g: Graph,
+    node: int,
+    branches: list[tuple[int, int]],
+    width: float,
+    branch_value: Callable[[np.ndarray], float] | None = None,
+    value_scale: float = 1.0,
+) -> Junction:
+    """Pair a junction's branches by the straightest continuation (minimal total bending).
+
+    `branch_value` (e.g. the median depth along a branch) adds a penalty for pairing branches
+    whose values differ by much more than `value_scale`: one strand does not jump in depth.
+    """
+    dirs = np.array([branch_direction(g.branch_points(e, s), width) for e, s in branches])
+    B = len(branches)
+    j = Junction(node=node, pos=g.nodes[node].copy(), branches=list(branches), directions=dirs)
+    straight = -(dirs @ dirs.T)  # 1 = straight continuation, -1 = folding back
+    if branch_value is not None:
+        vals = np.array([branch_value(g.branch_points(e, s)) for e, s in branches], float)
+        diff = np.abs(vals[:, None] - vals[None, :]) / max(value_scale, 1e-12)
+        straight = straight - np.nan_to_num(np.clip(diff - 1.0, 0.0, 4.0), nan=0.0)
+    if B == 2:
+        j.pairs = [(0, 1)]
+        return j
+    if B % 2 == 0 and B <= 6:
+        scored = sorted(
+            ((sum(straight[a, b] for a, b in m), m) for m in _matchings(list(range(B)))),
+            key=lambda t: -t[0],
+        )
+        j.pairs = list(scored[0][1])
+        j.margin = float(scored[0][0] - scored[1][0]) if len(scored) > 1 else 1.0
+        return j
+    # odd degree: the straightest pairs go through, the leftover branch ends here
+    free = set(range(B))
+    cand = sorted(((straight[a, b], a, b) for a, b in combinations(range(B), 2)), reverse=True)
+    for _, a, b in cand:
+        if a in free and b in free:
+            j.pairs.append((a, b))
+            free -= {a, b}
+            if len(free) <= 1:
+                break
+    j.terminating = sorted(free)
+    if len(cand) > 1:
+        j.margin = float(cand[0][0] - cand[1][0])
+    return j
+
+
+def find_junctions(
+    g: Graph,
+    width: float,
+    merge_len: float | None = None,
+    branch_value: Callable[[np.ndarray], float] | None = None,
+    value_scale: float = 1.0,
+) -> dict[int, Junction]:
+    """Merge Y-Y pairs, then pair the branches of every node of degree >= 2."""
+    merge_close_junctions(g, 2.5 * width if merge_len is None else merge_len, width)
+    out: dict[int, Junction] = {}
+    for node, inc in g.incidences().items():
+        if len(inc) >= 2:
+            out[node] = pair_junction(g, node, inc, width, branch_value, value_scale)
+    return out

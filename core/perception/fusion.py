@@ -1,0 +1,164 @@
+"""Fusion stage: back-project every RGB-D view into the world, fit the table plane, fuse the rope.
+
+Each view's depth is lifted with its K and T_world_cam; the table is the dominant plane found by
+RANSAC (open3d) on a subsample of all views; rope points from all views are fused into one
+cloud, voxel-downsampled, and cleaned of outliers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.perception.errors import PerceptionError
+
+
+@dataclass
+class View:
+    """One camera's images with its geometry; `rays` are camera-frame directions with z = 1."""
+
+    name: str
+    K: np.ndarray
+    T_world_cam: np.ndarray
+    depth: np.ndarray  # (H, W) metres, 0 = none
+    rgb: np.ndarray  # (H, W, 3) uint8
+    rays: np.ndarray  # (H, W, 3)
+
+    @property
+    def valid(self) -> np.ndarray:
+        return self.depth > 0
+
+    def points(self, sel: np.ndarray) -> np.ndarray:
+        """World points (P, 3) of the pixels selected by a boolean (H, W) mask."""
+        p_cam = self.rays[sel] * self.depth[sel][:, None]
+        R, t = self.T_world_cam[:3, :3], self.T_world_cam[:3, 3]
+        return p_cam @ R.T + t
+
+    def colours(self, sel: np.ndarray) -> np.ndarray:
+        return self.rgb[sel].astype(np.float64) / 255.0
+
+    def heights(self, normal: np.ndarray, d: float) -> np.ndarray:
+        """Signed height above the plane n.x + d = 0 of every pixel (NaN where no depth)."""
+        R, t = self.T_world_cam[:3, :3], self.T_world_cam[:3, 3]
+        n_cam = R.T @ normal
+        h = self.depth * (self.rays @ n_cam) + float(normal @ t + d)
+        return np.where(self.valid, h, np.nan)
+
+    def project(self, pts_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World points -> pixel (x, y) and depth along the optical axis."""
+        T = np.linalg.inv(self.T_world_cam)
+        p = pts_world @ T[:3, :3].T + T[:3, 3]
+        z = p[:, 2]
+        uv = (p @ self.K.T)[:, :2] / np.where(np.abs(z) > 1e-9, z, 1e-9)[:, None]
+        return uv, z
+
+
+@dataclass
+class Plane:
+    """The table plane n.x + d = 0 with n pointing up (towards the cameras)."""
+
+    normal: np.ndarray
+    d: float
+    inlier_fraction: float
+    noise: float  # robust std of table points about the plane [m]
+
+
+def load_views(snap) -> tuple[list[View], list[str]]:
+    """Views with usable depth; views whose depth is all zero are dropped with a warning."""
+    views, warnings = [], []
+    for cam in snap.cameras:
+        depth = np.asarray(snap.depth(cam.name), dtype=np.float32)
+        if not np.any(depth > 0):
+            warnings.append(f"camera {cam.name}: depth.png is all zero (no measurement); skipped")
+            continue
+        H, W = depth.shape
+        K = np.asarray(cam.K, dtype=np.float64)
+        xs, ys = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+        rays = np.stack(
+            [(xs - K[0, 2]) / K[0, 0], (ys - K[1, 2]) / K[1, 1], np.ones_like(xs)], axis=-1
+        )
+        views.append(
+            View(cam.name, K, np.asarray(cam.T_world_cam, float), depth, snap.rgb(cam.name), rays)
+        )
+    if not views:
+        raise PerceptionError(
+            "fusion", "depth is all zero in every view: nothing to reconstruct", str(snap.path)
+        )
+    return views, warnings
+
+
+def fit_table_plane(
+    views: list[View],
+    up: np.ndarray | None = None,
+    stride: int = 4,
+    voxel: float = 0.004,
+    threshold: float = 0.003,
+    min_fraction: float = 0.2,
+) -> Plane:
+    """RANSAC the dominant plane of all views (subsampled), refined by least squares."""
+    import open3d as o3d
+
+    pts = []
+    for v in views:
+        sel = np.zeros(v.depth.shape, bool)
+        sel[::stride, ::stride] = True
+        pts.append(v.points(sel & v.valid))
+    P = np.concatenate(pts)
+    if len(P) < 100:
+        raise PerceptionError("fusion", f"only {len(P)} depth points: too few to find a table")
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(P))
+    pc = pc.voxel_down_sample(voxel)
+    Q = np.asarray(pc.points)
+    o3d.utility.random.seed(0)
+    model, inl = pc.segment_plane(distance_threshold=threshold, ransac_n=3, num_iterations=300)
+    frac = len(inl) / max(len(Q), 1)
+    if frac < min_fraction:
+        raise PerceptionError(
+            "fusion",
+            f"no table plane found: the largest plane holds only {100 * frac:.0f}% of the points "
+            f"(need {100 * min_fraction:.0f}%)",
+        )
+    n = np.asarray(model[:3], float)
+    d = float(model[3])
+    scale = np.linalg.norm(n)
+    n, d = n / scale, d / scale
+    # least-squares refinement on points near the plane
+    near = Q[np.abs(Q @ n + d) < threshold]
+    c = near.mean(axis=0)
+    _, _, vt = np.linalg.svd(near - c, full_matrices=False)
+    n2 = vt[2]
+    if n2 @ n < 0:
+        n2 = -n2
+    n, d = n2, float(-n2 @ c)
+    ref = np.asarray(up, float) if up is not None else None
+    if ref is None or not np.any(ref):
+        cams = np.array([v.T_world_cam[:3, 3] for v in views])
+        ref = cams.mean(axis=0) - c
+    if n @ ref < 0:
+        n, d = -n, -d
+    res = near @ n + d
+    noise = float(1.4826 * np.median(np.abs(res - np.median(res))))
+    return Plane(normal=n, d=d, inlier_fraction=float(frac), noise=max(noise, 2e-4))
+
+
+def fuse_points(
+    points: list[np.ndarray],
+    colours: list[np.ndarray],
+    voxel: float = 0.0015,
+    nb_neighbors: int = 12,
+    std_ratio: float = 2.5,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fuse per-view rope points: voxel downsampling, then statistical outlier removal."""
+    import open3d as o3d
+
+    P = np.concatenate(points) if points else np.zeros((0, 3))
+    C = np.concatenate(colours) if colours else np.zeros((0, 3))
+    if len(P) == 0:
+        return P, C
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(P))
+    pc.colors = o3d.utility.Vector3dVector(np.clip(C, 0, 1))
+    pc = pc.voxel_down_sample(voxel)
+    if len(pc.points) > nb_neighbors * 2:
+        pc, _ = pc.remove_statistical_outlier(nb_neighbors=nb_neighbors, std_ratio=std_ratio)
+    return np.asarray(pc.points), np.asarray(pc.colors)

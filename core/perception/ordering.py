@@ -1,0 +1,255 @@
+"""Ordering stage: walk the paired skeleton graph into ordered paths, one per rope strand chain.
+
+Each path starts at a rope end (a free end, or an end touching the rope) and continues through
+every junction along the paired branch, so it passes each crossing once per strand. Closed
+rings come back as closed paths. Inside a junction the thinned skeleton bends towards the
+junction centre, so branch ends are trimmed there and bridged with a cubic Hermite curve.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from core.perception.crossings import Junction
+from core.perception.graph import Graph
+
+
+@dataclass
+class Pass:
+    """A path going through a junction: at which point index and along which branch pair."""
+
+    junction: int
+    index: int
+    pair: int
+
+
+@dataclass
+class TracedPath:
+    """One ordered chain of (x, y) points, with the junctions it passes and how it ends."""
+
+    pts: np.ndarray
+    passes: list[Pass] = field(default_factory=list)
+    closed: bool = False
+    start_kind: str = "free"  # "free" end, "touch" (end touching the rope), "loop"
+    end_kind: str = "free"
+
+    def reversed(self) -> TracedPath:
+        m = len(self.pts)
+        return TracedPath(
+            pts=self.pts[::-1].copy(),
+            passes=[Pass(p.junction, m - 1 - p.index, p.pair) for p in self.passes][::-1],
+            closed=self.closed,
+            start_kind=self.end_kind,
+            end_kind=self.start_kind,
+        )
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(np.diff(self.pts, axis=0), axis=1).sum())
+
+
+def _trim(pts: np.ndarray, t_start: float, t_end: float) -> np.ndarray:
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    L = s[-1]
+    if t_start + t_end >= 0.8 * L:  # too short to trim both ends: keep the middle point
+        scale = 0.8 * L / max(t_start + t_end, 1e-9)
+        t_start, t_end = t_start * scale, t_end * scale
+    keep = (s >= t_start) & (s <= L - t_end)
+    out = pts[keep]
+    if len(out) == 0:
+        mid = np.array([np.interp(0.5 * L, s, pts[:, k]) for k in range(pts.shape[1])])
+        out = mid[None]
+    return out
+
+
+def _tangent(pts: np.ndarray, at_end: bool, span: float) -> np.ndarray:
+    p = pts[::-1] if at_end else pts
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if len(p) < 2 or s[-1] == 0:
+        return np.zeros(2)
+    t = min(span, s[-1])
+    q = np.array([np.interp(t, s, p[:, k]) for k in range(2)])
+    v = p[0] - q if at_end else q - p[0]
+    n = np.linalg.norm(v)
+    return v / n if n > 0 else np.zeros(2)
+
+
+def hermite(
+    p0: np.ndarray, t0: np.ndarray, p1: np.ndarray, t1: np.ndarray, step: float
+) -> np.ndarray:
+    """Points strictly between p0 and p1 on a cubic Hermite curve with unit tangents t0, t1."""
+    d = float(np.linalg.norm(p1 - p0))
+    n = max(int(np.ceil(d / max(step, 1e-9))), 2)
+    s = np.linspace(0, 1, n + 1)[1:-1, None]
+    m0, m1 = t0 * d, t1 * d
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    return h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
+
+
+def order_paths(g: Graph, junctions: dict[int, Junction], width: float) -> list[TracedPath]:
+    """Walk every edge once, through junction pairings, into ordered paths."""
+    deg = g.degree()
+    through: dict[tuple[int, int], tuple[tuple[int, int], int]] = {}
+    for j in junctions.values():
+        for k, (a, b) in enumerate(j.pairs):
+            through[j.branches[a]] = (j.branches[b], k)
+            through[j.branches[b]] = (j.branches[a], k)
+
+    def node_at(eid: int, side: int) -> int:
+        e = g.edges[eid]
+        return e.a if side == 0 else e.b
+
+    def is_junction(n: int) -> bool:
+        return deg.get(n, 0) >= 3
+
+    trim = 1.0 * width
+    starts: list[tuple[tuple[int, int], str]] = []
+    for n, d in deg.items():
+        if d == 1:
+            eid = next(k for k, e in g.edges.items() if e.a == n or e.b == n)
+            starts.append(((eid, 0 if g.edges[eid].a == n else 1), "free"))
+    for j in junctions.values():
+        for t in j.terminating:
+            starts.append((j.branches[t], "touch"))
+    used: set[int] = set()
+    paths: list[TracedPath] = []
+
+    def walk(start: tuple[int, int], kind: str) -> TracedPath:
+        chunks: list[np.ndarray] = []
+        passes: list[Pass] = []
+        eid, side = start
+        first_eid = eid
+        closed = False
+        end_kind = "free"
+        count = 0
+        while True:
+            used.add(eid)
+            pts = g.branch_points(eid, side)
+            n0, n1 = node_at(eid, side), node_at(eid, 1 - side)
+            seg = _trim(pts, trim if is_junction(n0) else 0.0, trim if is_junction(n1) else 0.0)
+            if chunks:
+                prev = chunks[-1]
+                if is_junction(n0):
+                    t0 = _tangent(prev, True, width)
+                    t1 = _tangent(seg, False, width)
+                    bridge = hermite(prev[-1], t0, seg[0], t1, 1.0 if width > 2 else 0.5)
+                    idx = sum(len(c) for c in chunks) + len(bridge) // 2
+                    passes.append(Pass(n0, idx, through[(eid, side)][1]))
+                    chunks.append(bridge)
+                else:
+                    seg = seg[1:] if len(seg) > 1 and np.allclose(seg[0], prev[-1]) else seg
+            chunks.append(seg)
+            count += 1
+            nxt = through.get((eid, 1 - side))
+            if nxt is None:
+                end_kind = "free" if deg.get(n1, 0) == 1 else "touch"
+                break
+            (eid2, side2), _ = nxt
+            if eid2 in used:
+                closed = eid2 == first_eid
+                if closed and is_junction(n1):
+                    last, first = chunks[-1], chunks[0]
+                    t0 = _tangent(last, True, width)
+                    t1 = _tangent(first, False, width)
+                    bridge = hermite(last[-1], t0, first[0], t1, 1.0 if width > 2 else 0.5)
+                    idx = sum(len(c) for c in chunks) + len(bridge) // 2
+                    passes.append(Pass(n1, idx, nxt[1]))
+                    chunks.append(bridge)
+                    chunks.append(first[:1])
+                end_kind = "loop" if closed else "touch"
+                break
+            eid, side = eid2, side2
+            if count > 10 * max(len(g.edges), 1):
+                break
+        pts = np.concatenate([c for c in chunks if len(c)], axis=0)
+        return TracedPath(pts, passes, closed, "loop" if closed else kind, end_kind)
+
+    for start, kind in starts:
+        if start[0] not in used:
+            paths.append(walk(start, kind))
+    for eid in list(g.edges):
+        if eid not in used:
+            paths.append(walk((eid, 0), "loop"))
+    return paths
+
+
+def _end_tangent(pts: np.ndarray, at_end: bool, span: float) -> np.ndarray:
+    return _tangent(pts, at_end, span)
+
+
+def chain_paths(
+    paths: list[TracedPath], width: float, max_gap: float
+) -> tuple[TracedPath, list[str]]:
+    """Join the pieces of one rope into one path end to end (bridging gaps up to max_gap).
+
+    Pieces arise where the rope was occluded or left the views. Ends are joined greedily by
+    gap length plus a bending penalty; pieces that cannot be joined are dropped with a warning.
+    """
+    warnings: list[str] = []
+    if not paths:
+        raise ValueError("chain_paths needs at least one path")
+    open_paths = [p for p in paths if not p.closed]
+    closed = [p for p in paths if p.closed]
+    if not open_paths:
+        best = max(closed, key=lambda p: p.length)
+        warnings.append("the rope forms a closed ring: no rope end was found")
+        return best, warnings
+    if closed:
+        warnings.append(
+            f"dropped {len(closed)} closed ring(s) of {sum(p.length for p in closed):.0f} px "
+            "not connected to the rope"
+        )
+    pieces = list(open_paths)
+    while len(pieces) > 1:
+        best = None
+        for i, a in enumerate(pieces):
+            for j, b in enumerate(pieces):
+                if i == j:
+                    continue
+                for ra in (False, True):  # join end of a (maybe reversed) to start of b
+                    pa = a.reversed() if ra else a
+                    for rb in (False, True):
+                        pb = b.reversed() if rb else b
+                        gap = pb.pts[0] - pa.pts[-1]
+                        dist = float(np.linalg.norm(gap))
+                        if dist > max_gap:
+                            continue
+                        ta = _tangent(pa.pts, True, 2 * width)
+                        tb = _tangent(pb.pts, False, 2 * width)
+                        u = gap / dist if dist > 0 else ta
+                        bend = (1 - ta @ u) + (1 - u @ tb)
+                        cost = dist + 2.0 * width * bend
+                        if best is None or cost < best[0]:
+                            best = (cost, i, j, pa, pb, dist)
+        if best is None:
+            keep = max(pieces, key=lambda p: p.length)
+            lost = sum(p.length for p in pieces) - keep.length
+            warnings.append(
+                f"{len(pieces) - 1} rope piece(s) of {lost:.0f} px could not be joined "
+                f"(gap > {max_gap:.0f} px): dropped"
+            )
+            pieces = [keep]
+            break
+        _, i, j, pa, pb, dist = best
+        ta = _tangent(pa.pts, True, 2 * width)
+        tb = _tangent(pb.pts, False, 2 * width)
+        bridge = hermite(pa.pts[-1], ta, pb.pts[0], tb, 1.0)
+        off = len(pa.pts) + len(bridge)
+        joined = TracedPath(
+            pts=np.concatenate([pa.pts, bridge, pb.pts]),
+            passes=pa.passes + [Pass(p.junction, p.index + off, p.pair) for p in pb.passes],
+            closed=False,
+            start_kind=pa.start_kind,
+            end_kind=pb.end_kind,
+        )
+        if dist > 1.5 * width:
+            warnings.append(f"gap of {dist:.0f} px in the rope bridged (occlusion?)")
+        pieces = [p for k, p in enumerate(pieces) if k not in (i, j)] + [joined]
+    return pieces[0], warnings

@@ -1,0 +1,264 @@
+"""`perceive`: snapshot -> fused cloud -> table plane -> skeleton -> crossings -> N particles.
+
+Stages live in their own modules (segmentation, fusion, centerline, crossings, ordering,
+overunder, lift, skeleton); this module runs them in order, times each one and collects the
+warnings a person should check.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from core.perception.errors import PerceptionError
+from core.perception.result import Crossing, Diagnostics, PerceptionResult, PointCloud
+from core.perception.skeleton import Skeleton, arc_length, resample
+
+
+def load_snapshot(path: str | os.PathLike[str]):
+    """Read and validate a snapshot folder (this is core.data.snapshot.read_snapshot)."""
+    from core.data.snapshot import read_snapshot
+
+    return read_snapshot(path)
+
+
+class _Timer:
+    def __init__(self) -> None:
+        self.ms: dict[str, float] = {}
+        self._t = time.perf_counter()
+        self._t0 = self._t
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.ms[name] = round(1000.0 * (now - self._t), 2)
+        self._t = now
+
+    def total(self) -> None:
+        self.ms["total"] = round(1000.0 * (time.perf_counter() - self._t0), 2)
+
+
+def _end_visible(views, end: np.ndarray, margin: float = 8.0) -> bool:
+    for v in views:
+        uv, z = v.project(end[None])
+        H, W = v.depth.shape
+        x, y = uv[0]
+        if z[0] > 0 and margin <= x < W - margin and margin <= y < H - margin:
+            return True
+    return False
+
+
+def _extend_end(xy: np.ndarray, length: float, at_end: bool, span: float) -> np.ndarray:
+    """Extend a path end along its tangent (the medial axis stops ~ a radius short of the tip)."""
+    from core.perception.ordering import _tangent
+
+    if length <= 0 or len(xy) < 3:
+        return xy
+    t = _tangent(xy, at_end, span)
+    steps = np.arange(1, int(np.ceil(length)) + 1, dtype=float)
+    steps[-1] = length
+    if at_end:
+        return np.concatenate([xy, xy[-1] + steps[:, None] * t])
+    return np.concatenate([xy[0] - steps[::-1, None] * t, xy])
+
+
+def perceive(
+    snap,
+    n_particles: int = 100,
+    segmenter: str = "auto",
+    sam2_checkpoint: str | os.PathLike[str] | None = None,
+    cell: float = 0.001,
+    max_gap: float = 0.08,
+) -> PerceptionResult:
+    """Rope state from a snapshot (a `Snapshot` or a folder path): see PerceptionResult.
+
+    `segmenter`: "auto" (mask.png when every view has one, else "plane"), "plane", "mask",
+    "sam2" (needs `sam2_checkpoint`). `cell` is the table-plane raster size in metres;
+    `max_gap` (m) is the longest gap between rope pieces that is bridged.
+    Raises PerceptionError when no trustworthy answer exists; otherwise problems the
+    diagnostics know about are listed in `result.diagnostics.warnings`.
+    """
+    from core.perception.centerline import PlaneFrame, clean_mask, mask_graph, rasterise
+    from core.perception.crossings import find_junctions
+    from core.perception.fusion import fit_table_plane, fuse_points, load_views
+    from core.perception.lift import lift_path, smooth_path
+    from core.perception.ordering import chain_paths, order_paths
+    from core.perception.overunder import decide, hidden_indices
+    from core.perception.segmentation import make_segmenter
+
+    if isinstance(snap, (str, os.PathLike)):
+        snap = load_snapshot(snap)
+    if n_particles < 2:
+        raise PerceptionError("resample", f"n_particles must be >= 2, got {n_particles}")
+    src = str(getattr(snap, "path", ""))
+    timer = _Timer()
+    warnings: list[str] = []
+    info: dict = {}
+
+    views, w = load_views(snap)
+    warnings += w
+    if len(views) == 1:
+        warnings.append(
+            "single view: the rope's far side and strands under others are not seen; "
+            "over/under and hidden parts are less reliable"
+        )
+    timer.lap("load")
+    try:
+        plane = fit_table_plane(views, up=getattr(snap, "up", None))
+    except PerceptionError as exc:
+        raise PerceptionError(exc.stage, exc.reason, src) from None
+    info["plane"] = {
+        "normal": plane.normal.tolist(),
+        "d": plane.d,
+        "inlier_fraction": plane.inlier_fraction,
+        "noise_m": plane.noise,
+    }
+    timer.lap("plane")
+
+    seg = make_segmenter(segmenter, snap, sam2_checkpoint)
+    masks = seg.segment(snap, views, plane)
+    warnings += seg.warnings
+    info["segmenter"] = seg.name
+    n_px = {v.name: int(masks[v.name].sum()) for v in views}
+    info["rope_pixels"] = n_px
+    if sum(n_px.values()) == 0:
+        raise PerceptionError(
+            "segmentation",
+            f"no rope found: no pixel of any view was segmented as rope ({seg.name})",
+            src,
+        )
+    for name, k in n_px.items():
+        if k == 0:
+            warnings.append(f"camera {name}: no rope pixel segmented")
+    timer.lap("segmentation")
+
+    pts = [v.points(masks[v.name] & v.valid) for v in views]
+    cols = [v.colours(masks[v.name] & v.valid) for v in views]
+    P, C = fuse_points(pts, cols, voxel=cell * 1.5)
+    if len(P) < 50:
+        raise PerceptionError(
+            "fusion", f"only {len(P)} rope points after fusion: too few for a rope", src
+        )
+    timer.lap("fusion")
+
+    frame = PlaneFrame.from_plane(plane.normal, plane.d)
+    uvh = frame.to_plane(P)
+    raster = rasterise(uvh, cell)
+    clean, width = clean_mask(raster.occupancy)
+    if not clean.any():
+        raise PerceptionError(
+            "centerline", "rope footprint vanished after cleaning (specks only)", src
+        )
+    g = mask_graph(clean, width)
+    if not g.edges:
+        raise PerceptionError(
+            "centerline", "no skeleton could be traced from the rope footprint", src
+        )
+    timer.lap("centerline")
+    junctions = find_junctions(g, width)
+    timer.lap("crossings")
+    paths = order_paths(g, junctions, width)
+    path, w = chain_paths(paths, width, max_gap / cell)
+    warnings += w
+    for j in junctions.values():
+        if j.kind == "crossing" and j.margin < 0.3:
+            uv = raster.to_uv(j.pos[None])[0]
+            warnings.append(
+                f"ambiguous strand pairing at a crossing near (u, v) = ({uv[0]:.3f}, {uv[1]:.3f}) m"
+            )
+    info["touches"] = sum(1 for j in junctions.values() if j.kind == "touch")
+    timer.lap("ordering")
+
+    # rope diameter from the top heights away from crossings (resting on the table)
+    xy = smooth_path(path.pts, sigma=2.0)
+    s_px = arc_length(xy)
+    near_cross = np.zeros(len(xy), bool)
+    for p in path.passes:
+        near_cross |= np.abs(s_px - s_px[min(p.index, len(xy) - 1)]) < 3 * width
+    top = raster.height_at(xy, radius=1)
+    ok = np.isfinite(top) & ~near_cross
+    diameter = float(np.median(top[ok])) if ok.sum() > 10 else width * cell
+    diameter = max(diameter, 2 * cell)
+    info["rope_diameter_m"] = diameter
+    info["rope_width_m"] = width * cell
+    radius = 0.5 * diameter
+
+    by_junction: dict[int, list] = {}
+    for p in path.passes:
+        if junctions.get(p.junction) is not None and junctions[p.junction].kind == "crossing":
+            by_junction.setdefault(p.junction, []).append(p)
+    decisions = []
+    hidden = np.zeros(len(xy), bool)
+    win = int(4 * width)
+    for jn, plist in by_junction.items():
+        for a in range(len(plist)):
+            for b in range(a + 1, len(plist)):
+                pa, pb = plist[a], plist[b]
+                if pa.pair == pb.pair:
+                    continue
+                ia, ib = min(pa.index, len(xy) - 1), min(pb.index, len(xy) - 1)
+                ou = decide(raster, xy, ia, ib, width, diameter)
+                i_over, i_under = (ia, ib) if ou.a_over else (ib, ia)
+                over_pts = xy[max(i_over - win, 0) : i_over + win + 1]
+                hidden[hidden_indices(xy, i_under, over_pts, width)] = True
+                decisions.append((jn, i_over, i_under, ou))
+    if sum(len(v) for v in by_junction.values()) and not decisions:
+        warnings.append("crossing junctions found but the rope passes them only once")
+    timer.lap("over_under")
+
+    # ends: the medial axis stops about a radius short of each tip
+    ext = radius / cell
+    n0 = len(xy)
+    if path.start_kind == "free":
+        xy = _extend_end(xy, ext, False, 2 * width)
+    shift = len(xy) - n0
+    hidden = np.concatenate([np.zeros(shift, bool), hidden])
+    n1 = len(xy)
+    if path.end_kind == "free":
+        xy = _extend_end(xy, ext, True, 2 * width)
+    hidden = np.concatenate([hidden, np.zeros(len(xy) - n1, bool)])
+    nodes, z = lift_path(raster, frame, xy, hidden, radius)
+    timer.lap("lift")
+
+    s = arc_length(nodes)
+    frac = s / s[-1] if s[-1] > 0 else s
+    crossings: list[Crossing] = []
+    for _, i_over, i_under, ou in decisions:
+        io, iu = i_over + shift, i_under + shift
+        pos = 0.5 * (nodes[io] + nodes[iu])
+        crossings.append(Crossing(float(frac[io]), float(frac[iu]), pos, ou.confidence))
+        if ou.confidence < 0.5:
+            warnings.append(
+                f"ambiguous over/under at s = {frac[io]:.2f} / {frac[iu]:.2f}: heights "
+                f"{1000 * ou.height_a:.1f} vs {1000 * ou.height_b:.1f} mm"
+            )
+    crossings.sort(key=lambda c: min(c.s_over, c.s_under))
+    # canonical direction: start at the end with the smaller world x (then y)
+    if (nodes[-1][0], nodes[-1][1]) < (nodes[0][0], nodes[0][1]):
+        nodes = nodes[::-1].copy()
+        for c in crossings:
+            c.s_over, c.s_under = 1.0 - c.s_over, 1.0 - c.s_under
+        crossings.sort(key=lambda c: min(c.s_over, c.s_under))
+        path = path.reversed()
+    for k, (end, kind) in enumerate(((nodes[0], path.start_kind), (nodes[-1], path.end_kind))):
+        if not _end_visible(views, end):
+            warnings.append(
+                f"rope end {k} (s = {k}) lies at the edge of every view: the rope may continue "
+                "outside the images"
+            )
+        if kind == "touch":
+            warnings.append(f"rope end {k} (s = {k}) touches the rope: check that end")
+    particles = resample(nodes, n_particles)
+    timer.lap("resample")
+    timer.total()
+    info["rope_length_m"] = float(s[-1])
+    info["n_views"] = len(views)
+    cloud = PointCloud(points=P, colours=C)
+    return PerceptionResult(
+        particles=particles,
+        crossings=crossings,
+        skeleton=Skeleton(nodes=nodes, crossings=list(crossings)),
+        cloud=cloud,
+        diagnostics=Diagnostics(timings_ms=timer.ms, warnings=warnings, info=info),
+    )
