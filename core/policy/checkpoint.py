@@ -123,7 +123,8 @@ def load_optimizer(
         state.setdefault(int(pid), {})[name] = value
     groups = json.loads(meta["param_groups"])
     if len(groups) != len(optimizer.param_groups) or any(
-        len(a["params"]) != len(b["params"]) for a, b in zip(groups, optimizer.param_groups)
+        len(a["params"]) != len(b["params"])
+        for a, b in zip(groups, optimizer.param_groups, strict=True)
     ):
         raise CheckpointMismatchError(f"{p}: optimiser state is for other parameters")
     optimizer.load_state_dict({"state": state, "param_groups": groups})

@@ -77,6 +77,20 @@ def _resample_particles(particles: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
+def _warn_if_stale(demo) -> None:
+    """Warn when the playback was made from an older revision than the latest correction."""
+    import warnings
+
+    latest = demo.revisions().latest_number()
+    made_from = demo.provenance().get("playback", {}).get("revision")
+    if latest is not None and made_from != latest:
+        warnings.warn(
+            f"{demo.path}: derived playback is from revision {made_from}, the latest is {latest}; "
+            "re-run `ropetwin process` to train on the corrected state",
+            stacklevel=3,
+        )
+
+
 def load_demo_arrays(
     dataset_path: str | Path,
     splits: Sequence[str],
@@ -105,12 +119,13 @@ def load_demo_arrays(
         poses = np.asarray(demo.poses(), dtype=np.float32)
         arr = DemoArrays(info.id, info.split, info.rope_id, poses)
         if particles:
-            res = demo.playback()
-            if res is None:
+            raw = demo.playback_particles()
+            if raw is None:
                 raise PolicyDataError(
                     f"{demo.path}: no derived/playback.npz; run `ropetwin process {dataset_path}`"
                 )
-            p = np.asarray(res.particles, dtype=np.float32)
+            _warn_if_stale(demo)
+            p = np.asarray(raw, dtype=np.float32)
             if p.shape[0] != poses.shape[0]:
                 raise PolicyDataError(
                     f"{demo.path}: playback has {p.shape[0]} frames, teleop {poses.shape[0]}"
@@ -120,7 +135,8 @@ def load_demo_arrays(
             frames = np.asarray(demo.wrist_frames(cam), dtype=np.uint8)
             if frames.shape[0] != poses.shape[0]:
                 raise PolicyDataError(
-                    f"{demo.path}: wrist/{cam} has {frames.shape[0]} frames, teleop {poses.shape[0]}"
+                    f"{demo.path}: wrist/{cam} has {frames.shape[0]} frames, "
+                    f"teleop {poses.shape[0]}"
                 )
             if image_size is not None:
                 frames = _resize_frames(frames, *image_size)
@@ -130,7 +146,7 @@ def load_demo_arrays(
 
 
 def save_npz(path: str | Path, demos: Sequence[DemoArrays]) -> None:
-    """Write demos into one compressed NPZ (atomically), readable by `load_npz` without core.data."""
+    """Write demos into one compressed NPZ (atomically); `load_npz` reads it without core.data."""
     import io
 
     from core.data.atomic import atomic_write_bytes

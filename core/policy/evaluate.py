@@ -198,7 +198,6 @@ def time_inference(
         peak,
         name,
     )
-    del policy, step
     return res
 
 

@@ -67,9 +67,9 @@ def _demo_inputs(run: PolicyRun, demo) -> dict[str, np.ndarray]:
     cfg = run.config
     arrays: dict[str, Any] = {"poses": np.asarray(demo.poses(), dtype=np.float32)}
     if cfg.variant == "particles":
-        res = demo.playback()
-        if res is not None:
-            parts = np.asarray(res.particles, dtype=np.float32)
+        raw = demo.playback_particles()
+        if raw is not None:
+            parts = np.asarray(raw, dtype=np.float32)
         else:  # no playback yet: only the initial state is known
             parts = np.asarray(demo.current_particles0(), dtype=np.float32)[None]
         if parts.shape[1] != cfg.n_particles:
