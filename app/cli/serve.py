@@ -1,9 +1,89 @@
-"""`ropetwin` subcommands for the inspector server (app.server)."""
+"""`ropetwin serve` (the inspector: viser + REST in one process) and `ropetwin record`."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
+
+DEFAULT_DATASET = Path("sessions/sample")
+
+
+def ensure_sample(path: Path) -> None:
+    """Create the sample dataset (core.synth preset "sample") and process it when missing."""
+    if (path / "dataset.json").exists():
+        return
+    from core.synth.generate import generate_dataset
+
+    typer.echo(f"{path} is missing: generating the sample dataset (a few minutes, once)")
+    generate_dataset(path, preset="sample")
+    from core.pipeline import process_dataset
+
+    process_dataset(path)
 
 
 def register(app: typer.Typer) -> None:
     """Add this module's subcommands to the main app."""
+
+    @app.command()
+    def serve(
+        dataset: Path = typer.Argument(
+            None, help="Dataset folder (default sessions/sample, generated when missing)."
+        ),
+        host: str = typer.Option(
+            "127.0.0.1", help="Interface to bind; anything but loopback needs a write token."
+        ),
+        port: int = typer.Option(8080, help="viser port (moves to the next free one if taken)."),
+        api_port: int = typer.Option(8081, help="REST API port (FastAPI, docs at /docs)."),
+        token: str = typer.Option(
+            None, help="Token for REST writes (Bearer); generated when binding off loopback."
+        ),
+    ) -> None:
+        """Open the inspector in the browser: fix skeletons, scrub playback, compare, export."""
+        import signal
+        import threading
+
+        from app.server.inspector import start_inspector
+
+        path = dataset or DEFAULT_DATASET
+        if dataset is None:
+            ensure_sample(path)
+        if not (path / "dataset.json").exists():
+            raise typer.BadParameter(
+                f"{path / 'dataset.json'}: no dataset here", param_hint="DATASET"
+            )
+        running = start_inspector(path, host=host, port=port, api_port=api_port, token=token)
+        typer.echo(f"inspector (viser): {running.viser_url}")
+        typer.echo(f"REST API:          {running.api_url}/api  (OpenAPI {running.api_url}/docs)")
+        if running.token:
+            typer.echo(f"write token:       {running.token}  (Authorization: Bearer <token>)")
+        typer.echo("Ctrl-C to stop")
+        stop = threading.Event()
+        signal.signal(signal.SIGTERM, lambda *_: stop.set())
+        try:
+            while not stop.wait(0.5):
+                pass
+        except KeyboardInterrupt:
+            pass
+        typer.echo("stopping ...")
+        running.stop()
+
+    @app.command()
+    def record(
+        demo: str = typer.Argument(..., help="Demo id, or a demo folder path."),
+        out: Path = typer.Option(Path("demo.rrd"), "--out", help="Output .rrd file."),
+        dataset: Path = typer.Option(DEFAULT_DATASET, help="Dataset folder holding the demo."),
+    ) -> None:
+        """Write a Rerun recording of a demo: cloud, skeleton, rope, grippers, chunks at 30 Hz."""
+        from app.server.recording import record_demo
+        from core.data.store import Dataset
+
+        p = Path(demo)
+        if (p / "meta.json").exists():
+            ds = Dataset.open(p.parent.parent)
+            demo_obj = ds.demo(p.name)
+        else:
+            ds = Dataset.open(dataset)
+            demo_obj = ds.demo(demo)
+        written = record_demo(demo_obj, out)
+        typer.echo(f"wrote {written}")

@@ -359,9 +359,11 @@ class InspectorService:
         def work(progress: ProgressFn) -> Any:
             progress(0.05, "resampling and settling")
             demo = self.demo(demo_id)
-            if rev == latest:
+            try:
                 from core.pipeline import process_demo
-
+            except ImportError:  # the lead's pipeline not present: simulate, keep in memory
+                process_demo = None
+            if rev == latest and process_demo is not None:
                 progress(0.1, f"simulating revision {rev} (settle + playback)")
                 process_demo(demo)
                 pb = demo.playback()
@@ -369,8 +371,13 @@ class InspectorService:
                 from core.sim.playback import playback
 
                 view = self.skeleton(demo_id, rev)
-                progress(0.1, f"simulating revision {rev} (settle + playback)")
-                pb = playback(view.particles, demo.poses(), demo.rope_params())
+
+                def cb(done: int, total: int) -> None:
+                    progress(
+                        0.1 + 0.9 * done / max(total, 1), f"revision {rev}: frame {done}/{total}"
+                    )
+
+                pb = playback(view.particles, demo.poses(), demo.rope_params(), progress=cb)
             with self._lock:
                 self._playbacks[(demo_id, rev)] = pb
             progress(1.0, "playback ready")
@@ -426,25 +433,35 @@ class InspectorService:
         progress: ProgressFn | None = None,
     ) -> dict[str, Any]:
         """core.data's export of the latest revision of each selected demo."""
-        import inspect
-
         from core.data.export import export_dataset
 
         if fmt not in ("lerobot", "act-hdf5", "npz"):
             raise BadRequestError(f"format must be lerobot, act-hdf5 or npz, got {fmt!r}")
+        if not str(out).strip():
+            raise BadRequestError("'out' must name an output folder")
         out = Path(out).expanduser()
         if not out.is_absolute():
             out = (Path.cwd() / out).resolve()
-        kwargs: dict[str, Any] = {}
-        params = inspect.signature(export_dataset).parameters
-        if "splits" in params:
-            kwargs["splits"] = splits or None
-        if "reviewed_only" in params:
-            kwargs["reviewed_only"] = reviewed_only
-        if progress is not None and "progress" in params:
-            kwargs["progress"] = lambda i, n=None, *a: progress(i / n if n else float(i), "")
-        result = export_dataset(self.path, out, fmt, **kwargs)
-        return {"format": fmt, "out": str(out), "result": _jsonable(result)}
+        known = set(self.dataset.splits)
+        bad = [sp for sp in (splits or []) if sp not in known]
+        if bad:
+            raise BadRequestError(f"unknown split(s) {bad}; the dataset has {sorted(known)}")
+
+        def cb(done: int, total: int) -> None:
+            if progress is not None:
+                progress(done / total if total else 1.0, f"demo {done}/{total}")
+
+        result = export_dataset(
+            self.dataset, out, fmt, splits=splits or None, reviewed_only=reviewed_only, progress=cb
+        )
+        return {
+            "format": fmt,
+            "out": str(result.path),
+            "n_episodes": result.n_episodes,
+            "episodes": [e.get("id", e) if isinstance(e, dict) else e for e in result.episodes],
+            "skipped": _jsonable(result.skipped),
+            "seconds": round(float(result.seconds), 3),
+        }
 
 
 def _jsonable(obj: Any) -> Any:

@@ -1,0 +1,167 @@
+"""Policy comparison for the inspector: chunks at every frame, L1 at the end of the chunk,
+open-loop rollouts, and training the small sample policies when a dataset has none.
+
+Everything model-related goes through core.policy's small API (`load_run`, `predict_chunk`,
+`train_from_source`); the rollout through core.sim's `RopeSim`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from app.server.jobs import Job, ProgressFn
+
+CHUNK = 20
+
+
+@dataclass
+class ChunkSeries:
+    """One run's predictions on one demo: chunks (T, k, 16), L1 at chunk end (T,), timings."""
+
+    run: str
+    variant: str
+    chunks: np.ndarray
+    l1_end: np.ndarray
+    infer_ms: np.ndarray
+
+    def numbers(self) -> dict[str, float]:
+        """The demo's numbers: L1 at k from the initial state (x1e-3) and inference ms."""
+        return {
+            "l1_k_initial_e3": float(self.l1_end[0] * 1e3),
+            "l1_k_mean_e3": float(np.mean(self.l1_end) * 1e3),
+            "infer_ms_mean": float(np.mean(self.infer_ms)),
+            "infer_ms_std": float(np.std(self.infer_ms)),
+        }
+
+
+def l1_end_of_chunk(chunk: np.ndarray, poses: np.ndarray, t: int) -> float:
+    """Mean absolute error over the 16 values between the chunk's last action and the human's.
+
+    ALOHA semantics: the chunk from t is actions[t : t+k] = poses[t+1 : t+k+1], padded with
+    the last pose past the end of the demo.
+    """
+    k = len(chunk)
+    target = poses[min(t + k, len(poses) - 1)]
+    return float(np.mean(np.abs(np.asarray(chunk[-1], dtype=np.float64) - target)))
+
+
+def compute_series(
+    run_obj: Any, run_name: str, demo: Any, progress: ProgressFn | None = None
+) -> ChunkSeries:
+    """predict_chunk at every frame of the demo (the policy sees that frame's observation)."""
+    from core.policy.run import predict_chunk
+
+    poses = demo.poses()
+    n = len(poses)
+    chunks, l1, ms = [], [], []
+    predict_chunk(run_obj, demo, 0)  # warm-up (first call builds caches)
+    for t in range(n):
+        t0 = time.perf_counter()
+        c = np.asarray(predict_chunk(run_obj, demo, t), dtype=np.float64)
+        ms.append((time.perf_counter() - t0) * 1e3)
+        chunks.append(c)
+        l1.append(l1_end_of_chunk(c, poses, t))
+        if progress is not None and (t % 5 == 0 or t == n - 1):
+            progress((t + 1) / n, f"chunk {t + 1}/{n}")
+    variant = _variant(run_obj)
+    return ChunkSeries(run_name, variant, np.stack(chunks), np.asarray(l1), np.asarray(ms))
+
+
+def _variant(run_obj: Any) -> str:
+    cfg = getattr(run_obj, "config", None)
+    return str(getattr(cfg, "variant", getattr(run_obj, "variant", "?")))
+
+
+_series_cache: dict[tuple[str, str, int | None], ChunkSeries] = {}
+
+
+def series_job(service: Any, run: str, demo_id: str, revision: int | None) -> Job:
+    """Background job computing (or returning the cached) ChunkSeries of a run on a demo."""
+    key = (run, demo_id, revision)
+
+    def work(progress: ProgressFn) -> ChunkSeries:
+        if key in _series_cache:
+            return _series_cache[key]
+        progress(0.0, f"loading run {run}")
+        run_obj = service.load_run(run)
+        demo = service.demo(demo_id)
+        s = compute_series(run_obj, run, demo, progress)
+        _series_cache[key] = s
+        return s
+
+    return service.jobs.submit("chunks", f"chunks:{run}:{demo_id}:{revision}", work)
+
+
+def rollout(
+    particles: np.ndarray,
+    pose_now: np.ndarray,
+    chunk: np.ndarray,
+    params: Any,
+    progress: ProgressFn | None = None,
+) -> np.ndarray:
+    """Execute a (k, 16) chunk open-loop in the sim from the rope at the current frame.
+
+    Returns the rope (N, 3) after the last action: the ghost shown beside the human's rope.
+    """
+    from core.sim.playback import playback
+
+    traj = np.concatenate([np.asarray(pose_now, np.float64)[None], np.asarray(chunk, np.float64)])
+
+    def cb(done: int, total: int) -> None:
+        if progress is not None:
+            progress(done / max(total, 1), f"sim step {done}/{total}")
+
+    res = playback(np.asarray(particles, np.float64), traj, params, settle_seconds=0.0, progress=cb)
+    return np.asarray(res.particles[-1], dtype=np.float64)
+
+
+def train_sample_policies(
+    dataset_path: Any, steps: int = 300, progress: ProgressFn | None = None
+) -> list[str]:
+    """Train small CPU versions of both variants into <dataset>/runs/sample-<variant>."""
+    import threading
+    from pathlib import Path
+
+    from core.policy.train import TrainOptions, build_config, train_from_source
+
+    out_names = []
+    variants = ("particles", "vision")
+    for vi, variant in enumerate(variants):
+        out = Path(dataset_path) / "runs" / f"sample-{variant}"
+        cfg = build_config(variant, tiny=True, image_size=None, backbone_weights=None)
+        opts = TrainOptions(steps=steps, device="cpu", eval_every=max(steps // 4, 1))
+        opts.progress = False
+        stop = threading.Event()
+
+        def watch(vi: int = vi, out: Path = out, variant: str = variant, stop: Any = stop) -> None:
+            while not stop.wait(1.0):
+                step = _last_step(out / "curves.csv")
+                if progress is not None:
+                    frac = (vi + min(step / steps, 1.0)) / len(variants)
+                    progress(frac, f"{variant}: step {step}/{steps}")
+
+        th = threading.Thread(target=watch, daemon=True)
+        th.start()
+        try:
+            train_from_source(dataset_path, cfg, out, opts)
+        finally:
+            stop.set()
+        out_names.append(out.name)
+    return out_names
+
+
+def _last_step(csv_path: Any) -> int:
+    try:
+        lines = [ln for ln in open(csv_path, encoding="utf-8").read().splitlines() if ln.strip()]
+    except OSError:
+        return 0
+    if len(lines) < 2:
+        return 0
+    try:
+        return int(float(lines[-1].split(",")[0]))
+    except ValueError:
+        return 0

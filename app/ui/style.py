@@ -1,0 +1,56 @@
+"""Colours of the inspector's scene layers (one place, so the legend and the scene agree)."""
+
+from __future__ import annotations
+
+# RGB 0-255. Human = green, particle policy = orange, vision policy = purple everywhere
+# (3D chunks, plots, legend); the live rope keeps its rope colour from RopeParams.
+HUMAN = (40, 170, 80)
+PARTICLE_POLICY = (245, 130, 20)
+VISION_POLICY = (150, 70, 210)
+GHOST = (120, 200, 255)
+PARTICLES = (230, 230, 230)
+GRIPPER_LEFT = (70, 110, 200)
+GRIPPER_RIGHT = (200, 70, 90)
+GRIPPER_CLOSED_TINT = (30, 30, 30)
+TABLE = (200, 190, 170)
+SELECTED = (255, 40, 200)
+CROSSING_OVER = (255, 255, 255)
+CROSSING_UNDER = (30, 30, 30)
+PENDING = (255, 220, 0)
+
+CHUNK_COLOURS = {"human": HUMAN, "particles": PARTICLE_POLICY, "vision": VISION_POLICY}
+
+
+def hex_colour(rgb: tuple[int, int, int]) -> str:
+    return "#{:02x}{:02x}{:02x}".format(*rgb)
+
+
+def confidence_colour(conf: float) -> tuple[int, int, int]:
+    """Crossing marker colour: red (doubtful) -> yellow -> green (sure)."""
+    c = min(max(float(conf), 0.0), 1.0)
+    if c < 0.5:
+        return (230, int(60 + 340 * c), 40)
+    return (int(230 - 380 * (c - 0.5)), 220, 60)
+
+
+def legend_markdown(rope_rgb: tuple[int, int, int] = (217, 51, 38)) -> str:
+    """The legend panel: every layer with its colour swatch."""
+
+    def sw(rgb: tuple[int, int, int]) -> str:
+        return f'<span style="color:{hex_colour(rgb)}">&#9632;</span>'
+
+    rows = [
+        (sw(rope_rgb), "simulated rope (tube)"),
+        (sw(PARTICLES), "100 particles"),
+        ("<span>&#9632;&#9632;</span>", "skeleton segments: purple (start) → yellow (end)"),
+        (sw(SELECTED), "selected node"),
+        (sw(CROSSING_OVER) + sw(CROSSING_UNDER), "crossing: white bar = over strand, dark = under"),
+        (sw((230, 60, 40)) + sw((90, 220, 60)), "crossing marker: low → high confidence"),
+        (sw(PENDING), "pending (not applied) edit"),
+        (sw(HUMAN), "human next-20 chunk"),
+        (sw(PARTICLE_POLICY), "particle-policy chunk"),
+        (sw(VISION_POLICY), "vision-policy chunk"),
+        (sw(GHOST), "ghost rope: open-loop rollout"),
+        (sw(GRIPPER_LEFT) + sw(GRIPPER_RIGHT), "left / right gripper"),
+    ]
+    return "\n".join(f"{a} {b}  " for a, b in rows)
