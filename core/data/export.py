@@ -373,6 +373,22 @@ def _vec_type(pa, n: int):
     return pa.list_(pa.float32(), n)
 
 
+def _fixed_lists(pa, arr: np.ndarray):
+    """(T, n) float32 -> fixed_size_list<float32>[n] without going through Python lists."""
+    arr = np.ascontiguousarray(arr, dtype=np.float32)
+    return pa.FixedSizeListArray.from_arrays(pa.array(arr.reshape(-1)), arr.shape[1])
+
+
+def _nested_lists(pa, arr: np.ndarray):
+    """(T, N, 3) float32 -> list<list<float32>> (the storage of HF datasets' Array2D)."""
+    arr = np.ascontiguousarray(arr, dtype=np.float32)
+    T, N, C = arr.shape
+    inner = pa.ListArray.from_arrays(
+        pa.array(np.arange(0, T * N * C + 1, C, dtype=np.int32)), pa.array(arr.reshape(-1))
+    )
+    return pa.ListArray.from_arrays(pa.array(np.arange(0, T * N + 1, N, dtype=np.int32)), inner)
+
+
 def _write_lerobot(
     ds: Dataset, root: Path, episodes: Iterator[EpisodeData]
 ) -> list[dict[str, Any]]:
@@ -442,11 +458,9 @@ def _write_lerobot(
             ts = (frame_index / fps).astype(np.float32)
             table = pa.table(
                 {
-                    "observation.state": pa.array(list(ep.state), type=_vec_type(pa, 16)),
-                    "action": pa.array(list(ep.action), type=_vec_type(pa, 16)),
-                    "observation.particles": pa.array(
-                        [p.tolist() for p in ep.particles], type=pa.list_(pa.list_(pa.float32()))
-                    ),
+                    "observation.state": _fixed_lists(pa, ep.state),
+                    "action": _fixed_lists(pa, ep.action),
+                    "observation.particles": _nested_lists(pa, ep.particles),
                     "timestamp": pa.array(ts, type=pa.float32()),
                     "frame_index": pa.array(frame_index),
                     "episode_index": pa.array(np.full(T, ep_index, dtype=np.int64)),

@@ -1,0 +1,225 @@
+"""Exports: each format's keys, dtypes and shapes, read back; revisions; atomic output."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from data_helpers import build_dataset, write_playback
+from typer.testing import CliRunner
+
+from core.data import export as export_mod
+from core.data.export import ExportError, export_dataset
+from core.data.store import Dataset
+from core.data.video import read_mp4, video_info
+
+T, N = 8, 10
+
+
+@pytest.fixture
+def ds(tmp_path: Path) -> Dataset:
+    ds = build_dataset(tmp_path / "ds", T=T, n_particles=N)
+    # d1 was corrected (revision 1) and its playback rebuilt from it; d2 corrected but stale
+    for demo_id in ("d1", "d2"):
+        demo = ds.demo(demo_id)
+        demo.revisions().append(None, "ana", [{"op": "x"}], np.zeros((3, 3)), [], np.ones((N, 3)))
+    write_playback(ds.demo("d1"), T, N, offset=100.0, revision=1)
+    ds.demo("d0").set_review("reviewed", by="ana")
+    return ds
+
+
+def _manifest(out: Path) -> dict:
+    return json.loads((out / "ropetwin_manifest.json").read_text())
+
+
+def test_lerobot_v3(ds: Dataset, tmp_path: Path) -> None:
+    out = tmp_path / "lr"
+    res = export_dataset(ds, out, "lerobot", progress=False)
+    assert res.n_episodes == 3 and res.skipped == []
+    info = json.loads((out / "meta" / "info.json").read_text())
+    assert info["codebase_version"] == "v3.0" and info["fps"] == 30
+    assert (
+        info["total_episodes"] == 3 and info["total_frames"] == 3 * T and info["total_tasks"] == 1
+    )
+    assert info["chunks_size"] == 1000
+    assert info["data_path"] == "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+    assert info["video_path"] == (
+        "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
+    )
+    assert info["splits"] == {"train": "0:1", "val": "1:2", "test": "2:3"}
+    feats = info["features"]
+    assert feats["observation.state"]["shape"] == [16] and feats["action"]["shape"] == [16]
+    assert feats["observation.state"]["dtype"] == "float32"
+    assert len(feats["observation.state"]["names"]) == 16
+    assert feats["observation.particles"] == {
+        "dtype": "float32",
+        "shape": [N, 3],
+        "names": ["particle", "xyz"],
+    }
+    for cam in ("left", "right"):
+        f = feats[f"observation.images.{cam}"]
+        assert f["dtype"] == "video" and f["shape"] == [24, 32, 3]
+        assert f["names"] == ["height", "width", "channels"] and f["info"]["video.fps"] == 30
+    for key in ("timestamp", "frame_index", "episode_index", "index", "task_index"):
+        assert feats[key]["shape"] == [1]
+
+    data = pq.read_table(out / "data" / "chunk-000" / "file-000.parquet")
+    assert data.num_rows == 3 * T
+    assert str(data.schema.field("observation.state").type) == "fixed_size_list<element: float>[16]"
+    assert str(data.schema.field("timestamp").type) == "float"
+    assert str(data.schema.field("index").type) == "int64"
+    df = data.to_pandas()
+    state = np.stack(df["observation.state"].to_numpy())
+    action = np.stack(df["action"].to_numpy())
+    parts = np.array([np.stack(p) for p in df["observation.particles"]])
+    assert state.shape == (3 * T, 16) and parts.shape == (3 * T, N, 3)
+    np.testing.assert_array_equal(df["index"], np.arange(3 * T))
+    np.testing.assert_array_equal(df["episode_index"], np.repeat([0, 1, 2], T))
+    np.testing.assert_array_equal(df["frame_index"], np.tile(np.arange(T), 3))
+    np.testing.assert_allclose(df["timestamp"][:T], np.arange(T) / 30, atol=1e-6)
+    poses1 = ds.demo("d1").poses()
+    np.testing.assert_allclose(state[T : 2 * T], poses1, atol=1e-6)
+    np.testing.assert_allclose(action[T : 2 * T - 1], poses1[1:], atol=1e-6)
+    np.testing.assert_allclose(parts[T : 2 * T], ds.demo("d1").playback_particles(), atol=1e-6)
+
+    eps = pq.read_table(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet").to_pandas()
+    assert list(eps["episode_index"]) == [0, 1, 2] and list(eps["length"]) == [T] * 3
+    assert list(eps["dataset_from_index"]) == [0, T, 2 * T]
+    assert list(eps["dataset_to_index"]) == [T, 2 * T, 3 * T]
+    assert list(eps["tasks"][0]) == ["untangle the rope"]
+    for col in ("data/chunk_index", "data/file_index", "meta/episodes/chunk_index"):
+        assert list(eps[col]) == [0, 0, 0]
+    key = "videos/observation.images.left"
+    np.testing.assert_allclose(eps[f"{key}/from_timestamp"], [0, T / 30, 2 * T / 30])
+    np.testing.assert_allclose(eps[f"{key}/to_timestamp"], [T / 30, 2 * T / 30, 3 * T / 30])
+    assert len(eps["stats/observation.state/mean"][0]) == 16
+
+    tasks = pq.read_table(out / "meta" / "tasks.parquet").to_pandas()
+    assert list(tasks.index) == ["untangle the rope"] and list(tasks["task_index"]) == [0]
+
+    stats = json.loads((out / "meta" / "stats.json").read_text())
+    for k in ("min", "max", "mean", "std", "count"):
+        assert k in stats["observation.state"]
+    assert np.array(stats["observation.state"]["mean"]).shape == (16,)
+    assert np.array(stats["observation.particles"]["max"]).shape == (N, 3)
+    assert np.array(stats["observation.images.left"]["mean"]).shape == (3, 1, 1)
+    assert stats["action"]["count"] == [3 * T]
+    np.testing.assert_allclose(stats["observation.state"]["mean"], state.mean(0), atol=1e-5)
+
+    vid = out / "videos" / "observation.images.left" / "chunk-000" / "file-000.mp4"
+    n, h, w, fps = video_info(vid)
+    assert (n, h, w, fps) == (3 * T, 24, 32, 30.0)
+    frames = read_mp4(vid)
+    src = ds.demo("d1").wrist_frames("left")
+    assert np.abs(frames[T : 2 * T].astype(int) - src.astype(int)).mean() < 8
+
+
+def test_manifest_records_revisions_and_stale_playback(ds: Dataset, tmp_path: Path) -> None:
+    export_dataset(ds, tmp_path / "n", "npz", progress=False)
+    eps = {e["id"]: e for e in _manifest(tmp_path / "n")["episodes"]}
+    assert eps["d0"]["revision"] is None and eps["d0"]["warnings"] == []
+    assert eps["d1"]["revision"] == 1 and eps["d1"]["playback_revision"] == 1
+    assert eps["d1"]["warnings"] == []
+    assert eps["d2"]["revision"] == 1 and eps["d2"]["playback_revision"] is None
+    assert "latest is 1" in eps["d2"]["warnings"][0]
+    assert _manifest(tmp_path / "n")["code_version"].startswith("ropetwin")
+
+
+def test_act_hdf5(ds: Dataset, tmp_path: Path) -> None:
+    out = tmp_path / "act"
+    export_dataset(ds, out, "act-hdf5", progress=False)
+    files = sorted(p.name for p in out.glob("*.hdf5"))
+    assert files == ["episode_0.hdf5", "episode_1.hdf5", "episode_2.hdf5"]
+    with h5py.File(out / "episode_1.hdf5", "r") as f:
+        assert bool(f.attrs["sim"]) is False
+        assert f.attrs["demo_id"] == "d1" and int(f.attrs["revision"]) == 1
+        assert f["/observations/qpos"].shape == (T, 16)
+        assert f["/observations/qpos"].dtype == np.float32
+        assert f["/observations/qvel"].shape == (T, 16)
+        assert f["/action"].shape == (T, 16) and f["/action"].dtype == np.float32
+        assert f["/observations/particles"].shape == (T, N, 3)
+        for cam in ("left", "right"):
+            img = f[f"/observations/images/{cam}"]
+            assert img.shape == (T, 24, 32, 3) and img.dtype == np.uint8
+        poses = ds.demo("d1").poses()
+        np.testing.assert_allclose(f["/observations/qpos"][()], poses, atol=1e-6)
+        np.testing.assert_allclose(f["/action"][:-1], poses[1:], atol=1e-6)
+        np.testing.assert_allclose(
+            f["/observations/particles"][()], ds.demo("d1").playback_particles()
+        )
+
+
+def test_npz(ds: Dataset, tmp_path: Path) -> None:
+    out = tmp_path / "n"
+    export_dataset(ds, out, "npz", progress=False)
+    with np.load(out / "episodes" / "d0.npz") as z:
+        assert set(z.files) == {"t", "state", "action", "particles", "wrist_left", "wrist_right"}
+        assert z["state"].shape == (T, 16) and z["state"].dtype == np.float32
+        assert z["particles"].shape == (T, N, 3)
+        assert z["wrist_left"].shape == (T, 24, 32, 3) and z["wrist_left"].dtype == np.uint8
+        np.testing.assert_allclose(z["t"], np.arange(T) / 30)
+
+
+def test_filters_and_missing_playback(ds: Dataset, tmp_path: Path) -> None:
+    res = export_dataset(ds, tmp_path / "a", "npz", splits=["val", "test"], progress=False)
+    assert [e["id"] for e in res.episodes] == ["d1", "d2"]
+    res = export_dataset(ds, tmp_path / "b", "npz", reviewed_only=True, progress=False)
+    assert [e["id"] for e in res.episodes] == ["d0"]
+    assert {s["id"] for s in res.skipped} == {"d1", "d2"}
+    (ds.demo("d0").derived_dir / "playback.npz").unlink()
+    res = export_dataset(ds, tmp_path / "c", "npz", progress=False)
+    assert [s["id"] for s in res.skipped] == ["d0"] and "playback" in res.skipped[0]["reason"]
+    res = export_dataset(ds, tmp_path / "d", "npz", missing_playback="static", progress=False)
+    assert "no initial particles" in res.skipped[0]["reason"]  # no revision, no perception
+    perception = {"particles": np.full((N, 3), 0.5).tolist()}
+    (ds.demo("d0").derived_dir / "perception.json").write_text(json.dumps(perception))
+    res = export_dataset(ds, tmp_path / "d2", "npz", missing_playback="static", progress=False)
+    e0 = next(e for e in res.episodes if e["id"] == "d0")
+    assert e0["particles_source"] == "static-initial-state"
+    with np.load(tmp_path / "d2" / "episodes" / "d0.npz") as z:
+        np.testing.assert_allclose(z["particles"], np.full((T, N, 3), 0.5))
+    with pytest.raises(ExportError, match="nothing to export"):
+        export_dataset(ds, tmp_path / "e", "npz", splits=["nope"], progress=False)
+    assert not (tmp_path / "e").exists()
+
+
+def test_killed_export_leaves_nothing(ds: Dataset, tmp_path: Path, monkeypatch) -> None:
+    real = export_mod.load_episode
+    calls = []
+
+    def dies_on_second(demo, missing):
+        calls.append(demo.id)
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # as if the process were interrupted mid-export
+        return real(demo, missing)
+
+    monkeypatch.setattr(export_mod, "load_episode", dies_on_second)
+    for fmt in ("lerobot", "act-hdf5"):
+        calls.clear()
+        with pytest.raises(KeyboardInterrupt):
+            export_dataset(ds, tmp_path / "out", fmt, progress=False)
+        assert list(tmp_path.glob("*out*")) == []  # no OUT, no hidden temp folder
+    monkeypatch.setattr(export_mod, "load_episode", real)
+    export_dataset(ds, tmp_path / "out", "npz", progress=False)
+    with pytest.raises(ExportError, match="already exists"):
+        export_dataset(ds, tmp_path / "out", "npz", progress=False)
+    export_dataset(ds, tmp_path / "out", "act-hdf5", progress=False, overwrite=True)
+    assert _manifest(tmp_path / "out")["format"] == "act-hdf5"
+    assert not (tmp_path / "out" / "episodes").exists()
+
+
+def test_cli_export(ds: Dataset, tmp_path: Path) -> None:
+    from app.cli import app
+
+    out = tmp_path / "cli"
+    r = CliRunner().invoke(
+        app, ["export", "--format", "lerobot", str(ds.path), str(out), "--split", "train"]
+    )
+    assert r.exit_code == 0, r.output
+    assert json.loads((out / "meta" / "info.json").read_text())["total_episodes"] == 1
+    r = CliRunner().invoke(app, ["export", "--format", "zip", str(ds.path), str(tmp_path / "z")])
+    assert r.exit_code == 1 and "unknown export format" in r.output
