@@ -8,6 +8,7 @@ Cameras follow DESIGN.md: OpenCV axes, `T_world_cam` maps camera to world coordi
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -293,16 +294,35 @@ def _value_noise(xy: np.ndarray, scale: float, seed: int) -> np.ndarray:
     ) * f[:, 1]
 
 
+WOOD_RES = 0.002  # [m] texel size of the table texture
+WOOD_EXTENT = 1.2  # [m] the texture covers [-extent, extent]^2 and repeats beyond
+
+
+@functools.cache
+def _wood_texture() -> np.ndarray:
+    """Shading factor of the table top (a grainy wood-like pattern), one value per texel."""
+    n = int(round(2 * WOOD_EXTENT / WOOD_RES))
+    g = (np.arange(n) + 0.5) * WOOD_RES - WOOD_EXTENT
+    xy = np.stack(np.meshgrid(g, g, indexing="xy"), -1).reshape(-1, 2)
+    grain = 0.5 + 0.5 * np.sin(xy[:, 0] * 90.0 + 6.0 * _value_noise(xy, 0.05, 1))
+    blotch = _value_noise(xy, 0.12, 2)
+    fine = _value_noise(xy, 0.006, 3)
+    return (0.80 + 0.12 * grain + 0.12 * blotch + 0.08 * fine).reshape(n, n).astype(np.float32)
+
+
+def _wood_lookup(xy: np.ndarray) -> np.ndarray:
+    """Table texture at world points (K,2): the same value whichever camera looks."""
+    tex = _wood_texture()
+    n = tex.shape[0]
+    ij = np.floor((xy + WOOD_EXTENT) / WOOD_RES).astype(np.int64) % n
+    return tex[ij[:, 1], ij[:, 0]].astype(np.float64)
+
+
 def _albedo(mesh: SceneMesh, hit: np.ndarray, prim: np.ndarray, uvs: np.ndarray) -> np.ndarray:
     """Per-hit base colour (K,3) for one mesh, with its procedural texture."""
     base = np.asarray(mesh.colour, dtype=np.float64)[None, :].repeat(len(hit), 0)
     if mesh.texture == "wood":
-        xy = hit[:, :2]
-        grain = 0.5 + 0.5 * np.sin(xy[:, 0] * 90.0 + 6.0 * _value_noise(xy, 0.05, 1))
-        blotch = _value_noise(xy, 0.12, 2)
-        fine = _value_noise(xy, 0.006, 3)
-        shade = 0.80 + 0.12 * grain + 0.12 * blotch + 0.08 * fine
-        base *= shade[:, None]
+        base *= _wood_lookup(hit[:, :2])[:, None]
     elif mesh.texture == "strands" and mesh.ring_size > 0:
         # tube quads are two triangles; recover ring index (along) and side index (around)
         sides = mesh.ring_size
@@ -423,23 +443,6 @@ def _depth_noise(
     return z
 
 
-def gripper_scene_meshes(gripper_poses: np.ndarray, openness: np.ndarray | None = None):
-    """SceneMeshes for the two grippers at poses (2,7) `[x,y,z,qx,qy,qz,qw]` (core.sim's mesh)."""
-    from core.sim.gripper import gripper_mesh
-
-    meshes = []
-    poses = np.asarray(gripper_poses, dtype=np.float64).reshape(-1, 7)
-    for k, p in enumerate(poses):
-        try:
-            mesh = gripper_mesh(None if openness is None else float(openness[k]))
-        except TypeError:
-            mesh = gripper_mesh()
-        T = pose_to_matrix(p)
-        v = np.asarray(mesh.vertices) @ T[:3, :3].T + T[:3, 3]
-        meshes.append(SceneMesh(v, np.asarray(mesh.faces), GRIPPER_COLOUR, label="gripper"))
-    return meshes
-
-
 def pose_to_matrix(pose7: np.ndarray) -> np.ndarray:
     """4x4 transform from `[x, y, z, qx, qy, qz, qw]` (xyzw quaternion)."""
     from scipy.spatial.transform import Rotation
@@ -448,6 +451,45 @@ def pose_to_matrix(pose7: np.ndarray) -> np.ndarray:
     T[:3, :3] = Rotation.from_quat(np.asarray(pose7[3:7], dtype=np.float64)).as_matrix()
     T[:3, 3] = pose7[:3]
     return T
+
+
+def camera_infos(cameras: Sequence[Camera]):
+    """The cameras as core.data.snapshot.CameraInfo (what the snapshot files hold)."""
+    from core.data.snapshot import CameraInfo
+
+    return [
+        CameraInfo(c.name, c.width, c.height, c.K.copy(), c.T_world_cam.copy(), c.depth_scale)
+        for c in cameras
+    ]
+
+
+def snapshot_views(
+    centerline: np.ndarray,
+    radius: float,
+    colour: Sequence[float],
+    cameras: Sequence[Camera],
+    rng: np.random.Generator | None = None,
+    extra_meshes: Iterable[SceneMesh] = (),
+    table: SceneMesh | None = None,
+    with_mask: bool = True,
+) -> dict[str, Any]:
+    """Render table + rope (+ `extra_meshes`, e.g. grippers) from every camera, with noise.
+
+    Returns {"cameras": [CameraInfo], "rgb": {cam: img}, "depth_m": {...}, "mask": {...}|None},
+    the form `core.data.snapshot.write_snapshot` and `Dataset.add_demo(snapshot=...)` take.
+    """
+    scene = [
+        table if table is not None else table_mesh(),
+        rope_scene_mesh(centerline, radius, colour),
+        *extra_meshes,
+    ]
+    views = render_views(scene, cameras, rng=rng, noise=True)
+    return {
+        "cameras": camera_infos(cameras),
+        "rgb": {name: v[0] for name, v in views.items()},
+        "depth_m": {name: v[1] for name, v in views.items()},
+        "mask": {name: v[2] for name, v in views.items()} if with_mask else None,
+    }
 
 
 def render_snapshot(
@@ -461,42 +503,12 @@ def render_snapshot(
     table: SceneMesh | None = None,
     write_mask: bool = True,
 ) -> Path:
-    """Render table + rope (+ `extra_meshes`, e.g. grippers) and write a DESIGN.md snapshot folder.
+    """Render a rope scene (see `snapshot_views`) and write it as a DESIGN.md snapshot folder.
 
-    Returns the folder. Depth is written as 16-bit PNG in units of 1/depth_scale metres.
+    Depth is written as 16-bit PNG in units of 1/depth_scale metres; returns the folder.
     """
-    scene = [
-        table if table is not None else table_mesh(),
-        rope_scene_mesh(centerline, radius, colour),
-    ]
-    scene.extend(extra_meshes)
-    views = render_views(scene, cameras, rng=rng, noise=True)
-    rgb = {name: v[0] for name, v in views.items()}
-    depth = {name: v[1] for name, v in views.items()}
-    mask = {name: v[2] for name, v in views.items()} if write_mask else None
-    return _write_snapshot(Path(directory), list(cameras), rgb, depth, mask)
+    from core.data.snapshot import write_snapshot
 
-
-def _write_snapshot(
-    directory: Path,
-    cameras: list[Camera],
-    rgb: dict[str, np.ndarray],
-    depth: dict[str, np.ndarray],
-    mask: dict[str, np.ndarray] | None,
-) -> Path:
-    """Write the snapshot folder through core.data.snapshot.write_snapshot."""
-    from core.data.snapshot import CameraInfo, write_snapshot
-
-    infos = [
-        CameraInfo(
-            name=c.name,
-            width=c.width,
-            height=c.height,
-            K=c.K,
-            T_world_cam=c.T_world_cam,
-            depth_scale=c.depth_scale,
-        )
-        for c in cameras
-    ]
-    write_snapshot(directory, infos, rgb, depth, mask)
-    return directory
+    v = snapshot_views(centerline, radius, colour, cameras, rng, extra_meshes, table, write_mask)
+    write_snapshot(Path(directory), v["cameras"], v["rgb"], v["depth_m"], v["mask"])
+    return Path(directory)
