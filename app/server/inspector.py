@@ -28,6 +28,11 @@ class Inspector:
         self.service = service
         self.server = viser.ViserServer(host=host, port=port, label="ropetwin", verbose=False)
         self.server.scene.set_up_direction("+z")
+        cam = self.server.initial_camera
+        cam.position = (0.0, -0.75, 0.65)
+        cam.look_at = (0.0, 0.0, 0.0)
+        cam.up = (0.0, 0.0, 1.0)
+        cam.near = 0.005
         self.sessions: dict[int, Any] = {}
         self._lock = threading.Lock()
         self.server.on_client_connect(self._on_connect)

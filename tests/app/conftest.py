@@ -1,0 +1,110 @@
+"""A tiny dataset for the app tests, built with the real writers (core.data, core.sim playback).
+
+Two demos of a rope laid in one loop (one crossing, known over/under), 30 frames of a left
+gripper grasping the free end and pulling it; perception results are written from the
+constructed geometry so the tests do not depend on perception's accuracy.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+N_FRAMES = 30
+
+
+def loop_rope(length: float, radius: float, over_branch: int = 1, n: int = 60) -> tuple:
+    """Nodes (n, 3) of a prolate-cycloid loop with one crossing; (s_over, s_under, position)."""
+    r, d = 0.06, 0.12
+    u = np.linspace(-np.pi - 1.2, np.pi + 1.2, 4000)
+    xy = np.stack([r * u - d * np.sin(u), d * np.cos(u)], axis=1)
+    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    xy = xy * (length * 0.97 / cum[-1])
+    cum = cum * (length * 0.97 / cum[-1])
+    # Crossing at u = +-u0 with r*u0 = d*sin(u0).
+    u0 = 1.8954942670339809
+    s_a = np.interp(-u0, u, cum) / cum[-1]
+    s_b = np.interp(u0, u, cum) / cum[-1]
+    s_over, s_under = (s_b, s_a) if over_branch == 1 else (s_a, s_b)
+    frac = cum / cum[-1]
+    z = np.full(len(u), radius)
+    bump = np.clip(1.0 - np.abs(frac - s_over) * cum[-1] / 0.04, 0.0, 1.0)
+    z += 2.0 * radius * bump * bump * (3 - 2 * bump)
+    pts = np.concatenate([xy, z[:, None]], axis=1)
+    pts[:, 1] -= pts[:, 1].mean()
+    targets = np.linspace(0, cum[-1], n)
+    nodes = np.stack([np.interp(targets, cum, pts[:, k]) for k in range(3)], axis=1)
+    pos = np.array([np.interp(s_over * cum[-1], cum, pts[:, k]) for k in range(3)])
+    return nodes, float(s_over), float(s_under), pos
+
+
+def pull_poses(start: np.ndarray, n_frames: int = N_FRAMES) -> np.ndarray:
+    """Left gripper closes on the rope end and pulls it 12 cm; the right one stays parked."""
+    poses = np.zeros((n_frames, 16))
+    down = np.array([1.0, 0.0, 0.0, 0.0])  # xyzw: approach (+z of the gripper) points down
+    for t in range(n_frames):
+        p = start.copy()
+        if t >= 10:
+            f = (t - 10) / max(n_frames - 11, 1)
+            p = p + np.array([-0.12 * f, 0.0, 0.03 * f])
+        openness = 1.0 if t < 6 else 0.0
+        poses[t, :3], poses[t, 3:7], poses[t, 7] = p, down, openness
+        poses[t, 8:11], poses[t, 11:15], poses[t, 15] = (0.3, 0.35, 0.3), down, 1.0
+    return poses
+
+
+def build_dataset(root: Path) -> Path:
+    from core.data.store import Dataset
+    from core.perception.result import Crossing, Diagnostics, PerceptionResult, PointCloud
+    from core.perception.skeleton import Skeleton, resample
+    from core.sim.params import ROPE_PRESETS
+    from core.sim.playback import playback
+
+    params = ROPE_PRESETS["rope_a"]
+    ds = Dataset.create(root, name="apptest", ropes={"rope_a": params})
+    rng = np.random.default_rng(0)
+    for i, (demo_id, split, conf, warn) in enumerate(
+        [("demo_000", "train", 0.95, []), ("demo_001", "val", 0.35, ["ambiguous crossing"])]
+    ):
+        nodes, s_over, s_under, pos = loop_rope(params.length, params.radius)
+        poses = pull_poses(nodes[0] + np.array([0, 0, 0.0]))
+        demo = ds.add_demo(demo_id, "rope_a", split, "synthetic", poses)
+        particles = resample(nodes, params.n_particles)
+        crossing = Crossing(s_over, s_under, pos, conf)
+        cloud_pts = np.concatenate(
+            [
+                particles + rng.normal(0, 0.001, particles.shape),
+                np.c_[rng.uniform(-0.3, 0.3, (400, 2)), np.zeros(400)],
+            ]
+        )
+        cloud_col = np.concatenate([np.tile([0.85, 0.2, 0.15], (100, 1)), np.full((400, 3), 0.7)])
+        res = PerceptionResult(
+            particles=particles,
+            crossings=[crossing],
+            skeleton=Skeleton(nodes=nodes, crossings=[crossing]),
+            cloud=PointCloud(cloud_pts, cloud_col),
+            diagnostics=Diagnostics(warnings=list(warn)),
+        )
+        res.to_json(demo.derived_dir / "perception.json")
+        pb = playback(particles, poses, params, settle_seconds=0.3)
+        pb.save(demo.derived_dir / "playback.npz")
+        demo.record_provenance("playback", revision=None)
+        _ = i
+    return root
+
+
+@pytest.fixture(scope="session")
+def template_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return build_dataset(tmp_path_factory.mktemp("apptemplate") / "ds")
+
+
+@pytest.fixture
+def dataset(template_dataset: Path, tmp_path: Path) -> Path:
+    """A fresh copy per test (tests write revisions and exports)."""
+    out = tmp_path / "ds"
+    shutil.copytree(template_dataset, out)
+    return out
