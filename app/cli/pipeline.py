@@ -1,0 +1,44 @@
+"""`ropetwin process`: perception + simulated playback for every demo of a dataset."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add this module's subcommands to the main app."""
+
+    @app.command()
+    def process(
+        dataset: Path = typer.Argument(..., help="Dataset folder (holds dataset.json)."),
+        demo: list[str] = typer.Option(
+            None, "--demo", help="Only this demo id (repeatable); default: every demo."
+        ),
+        force: bool = typer.Option(
+            False, help="Redo perception and playback even when up to date."
+        ),
+        device: str = typer.Option("cpu", help="Simulation device: cpu or cuda."),
+        workers: int = typer.Option(
+            1, help="Parallel workers (more than 1 runs through Ray on this machine)."
+        ),
+        address: str = typer.Option(
+            None, help="Join an existing Ray cluster at this address instead (e.g. 'auto')."
+        ),
+    ) -> None:
+        """Perceive each demo's snapshot and replay its teleop in the rope twin (derived/)."""
+        from core.data.driver import summarize
+        from core.pipeline import process_dataset
+
+        outcomes = process_dataset(
+            dataset,
+            demo_ids=demo or None,
+            force=force,
+            device=device,
+            workers=workers,
+            address=address,
+        )
+        typer.echo(summarize(outcomes))
+        if any(not o.ok for o in outcomes.values()):
+            raise typer.Exit(code=1)
