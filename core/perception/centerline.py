@@ -38,6 +38,11 @@ def clean_mask(mask: np.ndarray, width: float | None = None) -> tuple[np.ndarray
     real loops of the rope and stay open. Gaps between ropes lying side by side are not closed.
     """
     m = np.asarray(mask) != 0
+    # pinholes and single-pixel specks first, so they do not shrink the width estimate
+    m = m | (ndimage.binary_fill_holes(m) & ~ndimage.binary_opening(~m, np.ones((2, 2))))
+    m = ndimage.binary_opening(m, structure=np.ones((2, 2))) | (
+        m & ndimage.binary_erosion(m, np.ones((3, 3)), iterations=1)
+    )
     if width is None:
         width = rope_width_px(m)
     area_hole = max(4.0, 0.5 * width * width)

@@ -78,7 +78,18 @@ def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None
             # parallel short edges between the same two nodes (a hole) contract together
             internal = [k for k, f in g.edges.items() if {f.a, f.b} == {e.a, e.b} and f.a != f.b]
             new_deg = deg[e.a] + deg[e.b] - 2 * len(internal)
-            if new_deg not in (4, 6):
+            if new_deg != 4:
+                continue
+            # each Y merges with its nearest Y only (tight knots have several Ys in reach)
+            shortest = True
+            for n in (e.a, e.b):
+                for f_id, f in g.edges.items():
+                    if f_id == eid or f.a == f.b or n not in (f.a, f.b):
+                        continue
+                    other = f.b if f.a == n else f.a
+                    if deg[other] >= 3 and f.length < length:
+                        shortest = False
+            if not shortest:
                 continue
             a, b = e.a, e.b
             mids = [g.edges[k].pts[len(g.edges[k].pts) // 2] for k in internal]

@@ -49,18 +49,36 @@ def _end_visible(views, end: np.ndarray, margin: float = 8.0) -> bool:
     return False
 
 
-def _extend_end(xy: np.ndarray, length: float, at_end: bool, span: float) -> np.ndarray:
-    """Extend a path end along its tangent (the medial axis stops ~ a radius short of the tip)."""
+def _extend_end(
+    xy: np.ndarray, mask: np.ndarray, at_end: bool, span: float, max_len: float
+) -> np.ndarray:
+    """Extend a path end along its tangent to the edge of the rope footprint.
+
+    The medial axis stops about a radius short of a rope tip (more where pruning took a
+    forked tip), while the rope itself ends where its footprint ends.
+    """
     from core.perception.ordering import _tangent
 
-    if length <= 0 or len(xy) < 3:
+    if len(xy) < 3:
         return xy
     t = _tangent(xy, at_end, span)
-    steps = np.arange(1, int(np.ceil(length)) + 1, dtype=float)
-    steps[-1] = length
-    if at_end:
-        return np.concatenate([xy, xy[-1] + steps[:, None] * t])
-    return np.concatenate([xy[0] - steps[::-1, None] * t, xy])
+    p0 = xy[-1] if at_end else xy[0]
+    direction = t if at_end else -t
+    H, W = mask.shape
+    steps = []
+    k = 1
+    while k * 0.5 <= max_len:
+        q = p0 + (k * 0.5) * direction
+        x, y = int(round(q[0])), int(round(q[1]))
+        if not (0 <= x < W and 0 <= y < H) or not mask[y, x]:
+            break
+        steps.append(q)
+        k += 1
+    steps = steps[1::2] if len(steps) > 2 else steps
+    if not steps:
+        return xy
+    ext = np.array(steps)
+    return np.concatenate([xy, ext]) if at_end else np.concatenate([ext[::-1], xy])
 
 
 def perceive(
@@ -207,16 +225,15 @@ def perceive(
         warnings.append("crossing junctions found but the rope passes them only once")
     timer.lap("over_under")
 
-    # ends: the medial axis stops about a radius short of each tip
-    ext = radius / cell
+    # ends: the medial axis stops short of each tip; the footprint does not
     n0 = len(xy)
     if path.start_kind == "free":
-        xy = _extend_end(xy, ext, False, 2 * width)
+        xy = _extend_end(xy, clean, False, 2 * width, 2 * width)
     shift = len(xy) - n0
     hidden = np.concatenate([np.zeros(shift, bool), hidden])
     n1 = len(xy)
     if path.end_kind == "free":
-        xy = _extend_end(xy, ext, True, 2 * width)
+        xy = _extend_end(xy, clean, True, 2 * width, 2 * width)
     hidden = np.concatenate([hidden, np.zeros(len(xy) - n1, bool)])
     nodes, z = lift_path(raster, frame, xy, hidden, radius)
     timer.lap("lift")

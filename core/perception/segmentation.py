@@ -67,12 +67,14 @@ class PlaneSegmenter:
         for v in views:
             h = heights[v.name]
             low = (h > 0.5 * plane.noise) & (h < self.h_max)
-            feat = _chroma(v.rgb.astype(np.float32) / 255.0)
+            idx = np.flatnonzero(low)
+            feat = _chroma(v.rgb.reshape(-1, 3)[idx].astype(np.float32) / 255.0)
             d_t = np.linalg.norm(feat - t_med, axis=-1)
             d_r = np.linalg.norm(feat - r_med, axis=-1)
-            ropeish = d_r < d_t
-            strong = d_r < 0.5 * d_t
-            out[v.name] = (cand[v.name] & ropeish) | (low & strong)
+            keep = (cand[v.name].reshape(-1)[idx] & (d_r < d_t)) | (d_r < 0.5 * d_t)
+            m = np.zeros(h.size, bool)
+            m[idx[keep]] = True
+            out[v.name] = m.reshape(h.shape)
         return out
 
 
