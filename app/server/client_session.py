@@ -163,7 +163,8 @@ class ClientSession:
         self.playback = pb
         self.playback_revision = rev
         if pb is None:
-            job = self.service.rebuild_playback(self.demo_id, rev)
+            latest = self.service.latest_revision_number(self.demo_id)
+            job = self.service.rebuild_playback(self.demo_id, None if rev == latest else rev)
             self.panels.watch_job(job, "playback")
         else:
             self.n_frames = min(len(pb.particles), len(self.poses))

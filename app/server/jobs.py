@@ -30,6 +30,7 @@ class Job:
     message: str = ""
     result: Any = None
     error: str | None = None
+    rerun: bool = False
     started: float = field(default_factory=time.time)
     finished: float | None = None
     done_event: threading.Event = field(default_factory=threading.Event, repr=False)
@@ -75,11 +76,19 @@ class JobRunner:
         with self._lock:
             return self._active.get(key)
 
-    def submit(self, kind: str, key: str, fn: Callable[[ProgressFn], Any]) -> Job:
-        """Run `fn(progress)` in a thread unless a job with the same key is running."""
+    def submit(
+        self, kind: str, key: str, fn: Callable[[ProgressFn], Any], rerun: bool = False
+    ) -> Job:
+        """Run `fn(progress)` in a thread unless a job with the same key is running.
+
+        With `rerun`, a submit while that job runs makes it run `fn` once more when it ends
+        (so a rebuild always sees the newest input; many requests coalesce into few runs).
+        """
         with self._lock:
             running = self._active.get(key)
             if running is not None:
+                if rerun:
+                    running.rerun = True
                 return running
             job = Job(id=next(self._ids), kind=kind, key=key)
             self._jobs[job.id] = job
@@ -111,18 +120,24 @@ class JobRunner:
 
         job.state = "running"
         self._notify(job)
-        try:
-            job.result = fn(progress)
-            job.state = "done"
-            job.progress = 1.0
-        except Exception as exc:
-            job.state = "failed"
-            job.error = f"{type(exc).__name__}: {exc}"
-            traceback.print_exc()
-        finally:
-            job.finished = time.time()
+        while True:
+            try:
+                job.result = fn(progress)
+                job.state = "done"
+                job.progress = 1.0
+                job.error = None
+            except Exception as exc:
+                job.state = "failed"
+                job.error = f"{type(exc).__name__}: {exc}"
+                traceback.print_exc()
             with self._lock:
+                if job.rerun:
+                    job.rerun = False
+                    job.state = "running"
+                    continue
+                job.finished = time.time()
                 if self._active.get(job.key) is job:
                     del self._active[job.key]
-            job.done_event.set()
-            self._notify(job)
+            break
+        job.done_event.set()
+        self._notify(job)

@@ -352,19 +352,23 @@ class InspectorService:
         return stage.get("revision") == latest
 
     def rebuild_playback(self, demo_id: str, revision: int | None = None) -> Job:
-        """Re-run the simulated playback for a revision in the background (progress on the job)."""
-        latest = self.latest_revision_number(demo_id)
-        rev = latest if revision is None else revision
+        """Re-run the simulated playback in the background (progress on the job).
+
+        `revision=None` means the latest: such rebuilds coalesce (one job per demo that reruns
+        while new revisions arrive), so a burst of corrections costs few simulations.
+        """
+        follow = revision is None
 
         def work(progress: ProgressFn) -> Any:
-            progress(0.05, "resampling and settling")
+            latest = self.latest_revision_number(demo_id)
+            rev = latest if follow else revision
             demo = self.demo(demo_id)
             try:
                 from core.pipeline import process_demo
             except ImportError:  # the lead's pipeline not present: simulate, keep in memory
                 process_demo = None
+            progress(0.05, f"revision {rev}: settle + playback")
             if rev == latest and process_demo is not None:
-                progress(0.1, f"simulating revision {rev} (settle + playback)")
                 process_demo(demo)
                 pb = demo.playback()
             else:
@@ -373,9 +377,8 @@ class InspectorService:
                 view = self.skeleton(demo_id, rev)
 
                 def cb(done: int, total: int) -> None:
-                    progress(
-                        0.1 + 0.9 * done / max(total, 1), f"revision {rev}: frame {done}/{total}"
-                    )
+                    frac = 0.1 + 0.9 * done / max(total, 1)
+                    progress(frac, f"revision {rev}: frame {done}/{total}")
 
                 pb = playback(view.particles, demo.poses(), demo.rope_params(), progress=cb)
             with self._lock:
@@ -384,7 +387,8 @@ class InspectorService:
             self.publish(Event("playback", demo_id, {"revision": rev}))
             return rev
 
-        return self.jobs.submit("playback", f"playback:{demo_id}:{rev}", work)
+        key = f"playback:{demo_id}:" + ("latest" if follow else str(revision))
+        return self.jobs.submit("playback", key, work, rerun=follow)
 
     # ------------------------------------------------------------------ runs (policies)
     def runs_dir(self) -> Path:

@@ -37,7 +37,9 @@ class Panels:
         self._jobs: dict[int, tuple[str, Callable[[Any], None] | None]] = {}
         self._suppress = False
         self._last_plot_t = -1
-        gui.configure_theme(control_width="medium", dark_mode=False, show_logo=False, show_share_button=False)
+        gui.configure_theme(
+            control_width="medium", dark_mode=False, show_logo=False, show_share_button=False
+        )
         gui.add_markdown("**ropetwin inspector**")
         self.demo_dd = gui.add_dropdown("Demo", ["(none)"], hint="warnings first, worst first")
         self.demo_info = gui.add_markdown("")
