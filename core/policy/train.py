@@ -105,6 +105,17 @@ class _Dist:
         dist.all_reduce(t, op=dist.ReduceOp.MAX)
         return bool(t.item() > 0)
 
+    def in_sync(self, model: torch.nn.Module, device: torch.device) -> bool:
+        """True when every rank holds the same parameters (checksums compared)."""
+        if not self.active:
+            return True
+        import torch.distributed as dist
+
+        total = sum(p.detach().double().sum() for p in model.parameters())
+        t = torch.stack([total, -total]).to(device)
+        dist.all_reduce(t, op=dist.ReduceOp.MAX)  # (max, -min)
+        return bool(abs(float(t[0] + t[1])) <= 1e-9 * max(1.0, abs(float(t[0]))))
+
     def barrier(self) -> None:
         if self.active:
             import torch.distributed as dist
@@ -335,8 +346,10 @@ def train(
     if pbar is not None:
         pbar.close()
     elapsed = elapsed0 + time.perf_counter() - t0
+    ranks_in_sync = dist_ctx.in_sync(model, device)
     if dist_ctx.main:
         summary = {
+            "ranks_in_sync": ranks_in_sync,
             "variant": config.variant,
             "steps": step,
             "best_step": best_step,
