@@ -268,7 +268,7 @@ def _write_npz(ds: Dataset, root: Path, episodes: Iterator[EpisodeData]) -> list
         for cam, path in ep.wrist.items():
             arrays[f"wrist_{cam}"] = read_mp4(path)
         file = root / "episodes" / f"{ep.demo_id}.npz"
-        np.savez_compressed(file, **arrays)
+        np.savez(file, **arrays)  # uncompressed: zlib on video frames costs ~4 s per demo
         records.append({**ep.record, "episode_index": i, "file": f"episodes/{file.name}"})
     return records
 
