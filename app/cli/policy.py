@@ -184,7 +184,13 @@ def register(app: typer.Typer) -> None:
             "", "--cameras", help="Wrist cameras to include, e.g. left,right (none by default)."
         ),
         image_size: str | None = typer.Option(
-            None, "--image-size", help="Resize wrist frames to HxW, e.g. 240x320."
+            None, "--image-size", help="Resize wrist frames to HxW, e.g. 240x320 (decodes them)."
+        ),
+        decode: bool = typer.Option(
+            False,
+            "--decode/--mp4",
+            help="Store decoded frames, or the wrist MP4s as they are (much smaller; decoded "
+            "when the NPZ is read).",
         ),
     ) -> None:
         """Export the arrays policy training needs into one NPZ (no core.data needed to read it)."""
@@ -203,6 +209,7 @@ def register(app: typer.Typer) -> None:
                 cameras=cams,
                 image_size=size,
                 progress=True,
+                video_bytes=not decode and size is None,
             )
             save_npz(out, demos)
         except (ValueError, FileNotFoundError) as exc:

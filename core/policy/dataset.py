@@ -33,6 +33,7 @@ class DemoArrays:
     poses: np.ndarray  # (T, 16) float32
     particles: np.ndarray | None = None  # (T, N, 3) float32
     frames: dict[str, np.ndarray] = field(default_factory=dict)  # cam -> (T, H, W, 3) uint8
+    videos: dict[str, bytes] = field(default_factory=dict)  # cam -> MP4 bytes (not decoded)
 
     @property
     def n_frames(self) -> int:
@@ -100,8 +101,13 @@ def load_demo_arrays(
     image_size: tuple[int, int] | None = None,
     n_particles: int = 100,
     progress: bool = False,
+    video_bytes: bool = False,
 ) -> list[DemoArrays]:
-    """Read the demos of `splits` from a core.data Dataset (poses, playback particles, frames)."""
+    """Read the demos of `splits` from a core.data Dataset (poses, playback particles, frames).
+
+    With `video_bytes` the wrist MP4s are kept encoded (`DemoArrays.videos`), e.g. to carry a
+    dataset in an NPZ that is decoded where it is used.
+    """
     from core.data.store import Dataset
 
     ds = Dataset.open(dataset_path)
@@ -132,6 +138,16 @@ def load_demo_arrays(
                 )
             arr.particles = p if p.shape[1] == n_particles else _resample_particles(p, n_particles)
         for cam in cameras:
+            if video_bytes:
+                from core.data.video import video_info
+
+                n = video_info(demo.wrist_path(cam))[0]
+                if n != poses.shape[0]:
+                    raise PolicyDataError(
+                        f"{demo.path}: wrist/{cam} has {n} frames, teleop {poses.shape[0]}"
+                    )
+                arr.videos[cam] = demo.wrist_path(cam).read_bytes()
+                continue
             frames = np.asarray(demo.wrist_frames(cam), dtype=np.uint8)
             if frames.shape[0] != poses.shape[0]:
                 raise PolicyDataError(
@@ -165,6 +181,9 @@ def save_npz(path: str | Path, demos: Sequence[DemoArrays]) -> None:
     cams = sorted(set.intersection(*(set(d.frames) for d in demos)))
     for cam in cams:
         arrays[f"frames_{cam}"] = np.concatenate([d.frames[cam] for d in demos])
+    for i, d in enumerate(demos):
+        for cam, data in d.videos.items():
+            arrays[f"video_{cam}_{i}"] = np.frombuffer(data, dtype=np.uint8)
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
@@ -185,20 +204,50 @@ def load_npz(path: str | Path, splits: Sequence[str] | None = None) -> list[Demo
         poses = z["poses"]
         parts = z["particles"] if "particles" in z else None
         frames = {k[len("frames_") :]: z[k] for k in z.files if k.startswith("frames_")}
+        videos: dict[int, dict[str, bytes]] = {}
+        for key in z.files:
+            if key.startswith("video_"):
+                cam, index = key[len("video_") :].rsplit("_", 1)
+                videos.setdefault(int(index), {})[cam] = z[key].tobytes()
         out = []
         for i in keep:
             a, b = bounds[i], bounds[i + 1]
-            out.append(
-                DemoArrays(
-                    str(z["demo_ids"][i]),
-                    str(z["splits"][i]),
-                    str(z["rope_ids"][i]),
-                    poses[a:b],
-                    None if parts is None else parts[a:b],
-                    {cam: f[a:b] for cam, f in frames.items()},
-                )
+            d = DemoArrays(
+                str(z["demo_ids"][i]),
+                str(z["splits"][i]),
+                str(z["rope_ids"][i]),
+                poses[a:b],
+                None if parts is None else parts[a:b],
+                {cam: f[a:b] for cam, f in frames.items()},
             )
+            for cam, data in videos.get(i, {}).items():
+                if cam not in d.frames:
+                    d.frames[cam] = _decode_mp4(data, f"{p} (video_{cam}_{i})")
+                    if d.frames[cam].shape[0] != d.n_frames:
+                        raise PolicyDataError(
+                            f"{p}: video_{cam}_{i} has {d.frames[cam].shape[0]} frames, "
+                            f"poses {d.n_frames}"
+                        )
+            out.append(d)
     return out
+
+
+def _decode_mp4(data: bytes, what: str) -> np.ndarray:
+    """(T, H, W, 3) uint8 RGB frames from MP4 bytes (through a temporary file, OpenCV)."""
+    import os
+    import tempfile
+
+    from core.data.video import read_mp4
+
+    fd, tmp = tempfile.mkstemp(suffix=".mp4")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        return read_mp4(tmp)
+    except Exception as exc:
+        raise PolicyDataError(f"{what}: cannot decode the video ({exc})") from None
+    finally:
+        os.unlink(tmp)
 
 
 def load_split(
