@@ -31,6 +31,9 @@ from core.sim.params import RopeParams
 FPS = 30.0
 DEFAULT_SUBSTEPS = 20
 DEFAULT_ITERATIONS = 2
+DEFAULT_COLLIDE_EVERY = 2
+CONTACT_SKIN = 0.05  # contact skin per capsule, fraction of the radius (absorbs solver slop)
+DEFAULT_CHAIN_SWEEPS = 2
 GRASP_JOINTS_PER_GRIPPER = 2
 PARKED_POSES = np.array(
     [[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0]]
@@ -179,6 +182,11 @@ def separate_crossings(points: np.ndarray, radius: float, iterations: int = 30) 
     return pts
 
 
+def default_segments(n_points: int, params: RopeParams) -> int:
+    """Capsule count: about three radii per capsule (at most one per particle interval)."""
+    return int(min(n_points - 1, max(8, round(params.length / (3.0 * params.radius)))))
+
+
 def prepare_initial(points: np.ndarray, params: RopeParams, n: int | None = None) -> np.ndarray:
     """Perceived points -> simulation start: rest spacing, above the table, crossings apart."""
     pts = validate_particles(points)
@@ -230,26 +238,91 @@ def _kernels():
     @wp.kernel
     def rope_points(
         body_q: wp.array(dtype=wp.transform),
-        half: wp.array(dtype=float),
+        seg: wp.array(dtype=float),
         n_points: int,
+        n_seg: int,
         bodies_per_world: int,
         out: wp.array(dtype=wp.vec3),
     ):
+        # point j sits at arc length j * L / (N - 1) on the capsule axes (uniform resampling)
         tid = wp.tid()
         w = tid // n_points
         j = tid - w * n_points
-        base = w * bodies_per_world
-        h = half[w]
-        if j == 0:
-            out[tid] = wp.transform_point(body_q[base], wp.vec3(0.0, 0.0, -h))
-        elif j == n_points - 1:
-            out[tid] = wp.transform_point(body_q[base + j - 1], wp.vec3(0.0, 0.0, h))
-        else:
-            pa = wp.transform_point(body_q[base + j - 1], wp.vec3(0.0, 0.0, h))
-            pb = wp.transform_point(body_q[base + j], wp.vec3(0.0, 0.0, -h))
-            out[tid] = 0.5 * (pa + pb)
+        sl = seg[w]
+        arc = float(j) * sl * float(n_seg) / float(n_points - 1)
+        i = wp.min(int(arc / sl), n_seg - 1)
+        u = arc - (float(i) + 0.5) * sl
+        out[tid] = wp.transform_point(body_q[w * bodies_per_world + i], wp.vec3(0.0, 0.0, u))
 
-    return set_gripper_poses, rope_points
+    @wp.kernel
+    def chain_project(
+        body_q: wp.array(dtype=wp.transform),
+        body_qd: wp.array(dtype=wp.spatial_vector),
+        inv_m: wp.array(dtype=float),
+        inv_I: wp.array(dtype=wp.mat33),
+        pinned: wp.array(dtype=int),
+        seg: wp.array(dtype=float),
+        n_seg: int,
+        bodies_per_world: int,
+        sweeps: int,
+        inv_dt: float,
+    ):
+        # Gauss-Seidel sweeps (forward, backward) of the joint point constraints along the chain:
+        # XPBD's parallel joint solve propagates tension slowly through a long light chain.
+        w = wp.tid()
+        base = w * bodies_per_world
+        h = 0.5 * seg[w]
+        for sweep in range(sweeps):
+            for k in range(n_seg - 1):
+                i = k
+                if sweep % 2 == 1:
+                    i = n_seg - 2 - k
+                ia = base + i
+                ib = ia + 1
+                qa = body_q[ia]
+                qb = body_q[ib]
+                rota = wp.transform_get_rotation(qa)
+                rotb = wp.transform_get_rotation(qb)
+                xa = wp.transform_get_translation(qa)
+                xb = wp.transform_get_translation(qb)
+                ra = wp.quat_rotate(rota, wp.vec3(0.0, 0.0, h))
+                rb = wp.quat_rotate(rotb, wp.vec3(0.0, 0.0, -h))
+                d = (xb + rb) - (xa + ra)
+                c = wp.length(d)
+                if c > 1.0e-9:
+                    n = d / c
+                    wa = 0.0
+                    wb = 0.0
+                    Ra = wp.quat_to_matrix(rota)
+                    Rb = wp.quat_to_matrix(rotb)
+                    Ia = Ra * inv_I[ia] * wp.transpose(Ra)
+                    Ib = Rb * inv_I[ib] * wp.transpose(Rb)
+                    if pinned[ia] == 0:
+                        rna = wp.cross(ra, n)
+                        wa = inv_m[ia] + wp.dot(rna, Ia * rna)
+                    if pinned[ib] == 0:
+                        rnb = wp.cross(rb, n)
+                        wb = inv_m[ib] + wp.dot(rnb, Ib * rnb)
+                    if wa + wb > 0.0:
+                        p = n * (c / (wa + wb))
+                        if pinned[ia] == 0:
+                            dxa = p * inv_m[ia]
+                            dwa = Ia * wp.cross(ra, p)
+                            qn = rota + 0.5 * wp.quat(dwa[0], dwa[1], dwa[2], 0.0) * rota
+                            body_q[ia] = wp.transform(xa + dxa, wp.normalize(qn))
+                            body_qd[ia] = body_qd[ia] + wp.spatial_vector(
+                                dxa * inv_dt, dwa * inv_dt
+                            )
+                        if pinned[ib] == 0:
+                            dxb = -p * inv_m[ib]
+                            dwb = -(Ib * wp.cross(rb, p))
+                            qn = rotb + 0.5 * wp.quat(dwb[0], dwb[1], dwb[2], 0.0) * rotb
+                            body_q[ib] = wp.transform(xb + dxb, wp.normalize(qn))
+                            body_qd[ib] = body_qd[ib] + wp.spatial_vector(
+                                dxb * inv_dt, dwb * inv_dt
+                            )
+
+    return set_gripper_poses, rope_points, chain_project
 
 
 # ------------------------------------------------------------------------------- simulator
@@ -271,6 +344,10 @@ class RopeSim:
         use_graph: bool = True,
         contact_gap: float | None = None,
         solver_options: dict | None = None,
+        segments: int | None = None,
+        collide_every: int = DEFAULT_COLLIDE_EVERY,
+        chain_sweeps: int = DEFAULT_CHAIN_SWEEPS,
+        broad_phase: str | None = None,
     ):
         import warp as wp
 
@@ -294,7 +371,17 @@ class RopeSim:
             raise ValueError(f"substeps must be an even number >= 2, got {substeps}")
         self.params = plist
         self.n_points = starts.shape[1]
-        self.n_seg = self.n_points - 1
+        if segments is None:
+            segments = default_segments(self.n_points, plist[0])
+        if not 2 <= segments <= self.n_points - 1:
+            raise ValueError(
+                f"segments must be in [2, N - 1 = {self.n_points - 1}], got {segments}"
+            )
+        if collide_every < 1 or substeps % collide_every:
+            raise ValueError(f"collide_every ({collide_every}) must divide substeps ({substeps})")
+        self.n_seg = int(segments)
+        self.collide_every = int(collide_every)
+        self.chain_sweeps = int(chain_sweeps)
         self.substeps = substeps
         self.iterations = iterations
         self.capture_radius = capture_radius
@@ -302,12 +389,13 @@ class RopeSim:
         self.device = wp.get_device(device)
         self.start_points = np.stack(
             [
-                prepare_initial(validate_particles(s, f"particles0[{w}]"), p)
+                prepare_initial(validate_particles(s, f"particles0[{w}]"), p, self.n_seg + 1)
                 for w, (s, p) in enumerate(zip(starts, plist, strict=True))
             ]
         )
         self._contact_gap = contact_gap
         self._solver_options = dict(solver_options or {})
+        self._broad_phase = broad_phase
         self._build()
         self._gripper_cmd = np.repeat(PARKED_POSES[None], self.n_worlds, axis=0)
         self._closed = np.zeros((self.n_worlds, 2), dtype=bool)
@@ -331,7 +419,10 @@ class RopeSim:
         b.rigid_gap = gap
         volume = np.pi * p.radius**2 * seg + 4.0 / 3.0 * np.pi * p.radius**3
         cfg = newton.ModelBuilder.ShapeConfig(
-            density=p.mass_per_m * seg / volume, mu=p.friction, gap=gap
+            density=p.mass_per_m * seg / volume,
+            mu=p.friction,
+            gap=gap,
+            margin=CONTACT_SKIN * p.radius,
         )
         centres, quats = segment_frames(pts)
         bodies, shapes, joints = [], [], []
@@ -395,23 +486,35 @@ class RopeSim:
 
         main = newton.ModelBuilder()
         self._half = []
-        for w in range(self.n_worlds):
-            wb, bodies, grippers, grasp, half = self._world_builder(
-                self.start_points[w], self.params[w]
-            )
-            main.begin_world()
-            body_off = main.body_count
-            joint_off = main.joint_count
-            main.add_builder(wb)
-            main.end_world()
-            if w == 0:
-                self.bodies_per_world = main.body_count
-                self.joints_per_world = main.joint_count
-                self._local_grippers = grippers
-                self._local_grasp = grasp
-            assert body_off == w * self.bodies_per_world
-            assert joint_off == w * self.joints_per_world
-            self._half.append(half)
+        same = all(p == self.params[0] for p in self.params) and np.all(
+            self.start_points == self.start_points[0]
+        )
+        if same:  # identical ropes: one batched replicate instead of a Python loop
+            wb, _, grippers, grasp, half = self._world_builder(self.start_points[0], self.params[0])
+            self.bodies_per_world = wb.body_count
+            self.joints_per_world = wb.joint_count
+            self._local_grippers = grippers
+            self._local_grasp = grasp
+            main.replicate(wb, self.n_worlds)
+            self._half = [half] * self.n_worlds
+        else:
+            for w in range(self.n_worlds):
+                wb, _, grippers, grasp, half = self._world_builder(
+                    self.start_points[w], self.params[w]
+                )
+                body_off = main.body_count
+                joint_off = main.joint_count
+                main.begin_world()
+                main.add_builder(wb)
+                main.end_world()
+                if w == 0:
+                    self.bodies_per_world = main.body_count
+                    self.joints_per_world = main.joint_count
+                    self._local_grippers = grippers
+                    self._local_grasp = grasp
+                if body_off != w * self.bodies_per_world or joint_off != w * self.joints_per_world:
+                    raise ValueError("every rope of a batch needs the same segment count")
+                self._half.append(half)
         ground = newton.ModelBuilder.ShapeConfig(
             mu=float(np.mean([p.friction for p in self.params]))
         )
@@ -425,7 +528,7 @@ class RopeSim:
         self.control = self.model.control()
         per_world = self.n_seg * 6 + 16
         self.pipeline = newton.CollisionPipeline(
-            self.model, rigid_contact_max=per_world * self.n_worlds
+            self.model, rigid_contact_max=per_world * self.n_worlds, broad_phase=self._broad_phase
         )
         self.contacts = self.pipeline.contacts()
         gid = np.array(
@@ -439,7 +542,9 @@ class RopeSim:
         self._gripper_ids = wp.array(gid.reshape(-1), dtype=int, device=self.device)
         self._pose_a = wp.zeros(2 * self.n_worlds, dtype=wp.transform, device=self.device)
         self._pose_b = wp.zeros(2 * self.n_worlds, dtype=wp.transform, device=self.device)
-        self._half_wp = wp.array(np.array(self._half, dtype=np.float32), device=self.device)
+        self._seg_wp = wp.array(2.0 * np.array(self._half, dtype=np.float32), device=self.device)
+        self._pinned = np.zeros(self.model.body_count, dtype=np.int32)
+        self._pinned_wp = wp.array(self._pinned, dtype=int, device=self.device)
         self._points = wp.zeros(self.n_worlds * self.n_points, dtype=wp.vec3, device=self.device)
         self._joint_child = self.model.joint_child.numpy()
         self._joint_X_p = self.model.joint_X_p.numpy()
@@ -459,7 +564,7 @@ class RopeSim:
     def _simulate_frame(self) -> None:
         import warp as wp
 
-        set_poses, _ = _kernels()
+        set_poses, _, project = _kernels()
         dt = self.frame_dt / self.substeps
         for k in range(self.substeps):
             alpha = (k + 1) / self.substeps
@@ -478,9 +583,28 @@ class RopeSim:
                 device=self.device,
             )
             self.state_0.clear_forces()
-            self.pipeline.collide(self.state_0, self.contacts)
+            if k % self.collide_every == 0:
+                self.pipeline.collide(self.state_0, self.contacts)
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
+            if self.chain_sweeps > 0:
+                wp.launch(
+                    project,
+                    dim=self.n_worlds,
+                    inputs=[
+                        self.state_0.body_q,
+                        self.state_0.body_qd,
+                        self.model.body_inv_mass,
+                        self.model.body_inv_inertia,
+                        self._pinned_wp,
+                        self._seg_wp,
+                        self.n_seg,
+                        self.bodies_per_world,
+                        self.chain_sweeps,
+                        1.0 / dt,
+                    ],
+                    device=self.device,
+                )
 
     def _write_gripper_targets(self, start: np.ndarray, end: np.ndarray) -> None:
         a = np.concatenate([start[..., :3], start[..., 3:7]], axis=-1).reshape(-1, 7)
@@ -605,6 +729,12 @@ class RopeSim:
         self.model.joint_X_p.assign(self._joint_X_p.astype(np.float32))
         self.model.joint_X_c.assign(self._joint_X_c.astype(np.float32))
         self.model.joint_enabled.assign(self._joint_enabled)
+        self._pinned[:] = 0
+        for w in range(self.n_worlds):
+            for g in range(2):
+                for seg in self._grasp_segments[w][g]:
+                    self._pinned[w * self.bodies_per_world + seg] = 1
+        self._pinned_wp.assign(self._pinned)
         self.solver.notify_model_changed(newton.ModelFlags.JOINT_PROPERTIES)
 
     # -- read-out ---------------------------------------------------------------------------
@@ -613,11 +743,17 @@ class RopeSim:
         """(W, N, 3) float32 rope points of every world (capsule endpoints, averaged at joints)."""
         import warp as wp
 
-        _, rope_points = _kernels()
+        _, rope_points, _ = _kernels()
         wp.launch(
             rope_points,
             dim=self.n_worlds * self.n_points,
-            inputs=[self.state_0.body_q, self._half_wp, self.n_points, self.bodies_per_world],
+            inputs=[
+                self.state_0.body_q,
+                self._seg_wp,
+                self.n_points,
+                self.n_seg,
+                self.bodies_per_world,
+            ],
             outputs=[self._points],
             device=self.device,
         )
