@@ -520,7 +520,8 @@ def _write_lerobot(
                 row[f"videos/{key}/file_index"] = vfile
                 row[f"videos/{key}/from_timestamp"] = float(from_ts)
                 row[f"videos/{key}/to_timestamp"] = float(from_ts + T / fps)
-                sub = frames[:: max(1, T // 10)].reshape(-1, 3).astype(np.float64) / 255.0
+                # image stats on a subsample (every ~10th frame, every 4th pixel), as LeRobot does
+                sub = frames[:: max(1, T // 10), ::4, ::4].reshape(-1, 3).astype(np.float64) / 255
                 image_stats[cam].add(sub)
                 ep_stats = _Stats()
                 ep_stats.add(sub)
