@@ -198,8 +198,11 @@ def main() -> None:
         t0 = time.perf_counter()
         for split in ("train", "val", "test"):
             demos[split] = load_npz(a.data, [split])
+        from core.policy.dataset import read_npz_meta
+
         results["data"] = {
             "file": a.data,
+            "meta": read_npz_meta(a.data),
             "load_s": time.perf_counter() - t0,
             **{f"n_{k}_demos": len(v) for k, v in demos.items()},
             **{f"n_{k}_frames": int(sum(d.n_frames for d in v)) for k, v in demos.items()},

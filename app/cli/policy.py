@@ -192,6 +192,12 @@ def register(app: typer.Typer) -> None:
             help="Store decoded frames, or the wrist MP4s as they are (much smaller; decoded "
             "when the NPZ is read).",
         ),
+        particles: str = typer.Option(
+            "playback",
+            "--particles",
+            help="playback (derived sim replay of the latest revision) or ground_truth "
+            "(a synthetic demo's true rope, resampled).",
+        ),
     ) -> None:
         """Export the arrays policy training needs into one NPZ (no core.data needed to read it)."""
         from core.policy.dataset import load_demo_arrays, save_npz
@@ -210,8 +216,10 @@ def register(app: typer.Typer) -> None:
                 image_size=size,
                 progress=True,
                 video_bytes=not decode and size is None,
+                particle_source=particles,
             )
-            save_npz(out, demos)
+            meta = {"dataset": str(dataset), "particles": particles, "cameras": cams}
+            save_npz(out, demos, meta)
         except (ValueError, FileNotFoundError) as exc:
             _fail(exc)
         typer.echo(f"{out}: {len(demos)} demos, {sum(d.n_frames for d in demos)} frames")

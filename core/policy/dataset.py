@@ -11,6 +11,7 @@ keeps every array in one tensor per kind on a device and gathers batches by inde
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -102,12 +103,17 @@ def load_demo_arrays(
     n_particles: int = 100,
     progress: bool = False,
     video_bytes: bool = False,
+    particle_source: str = "playback",
 ) -> list[DemoArrays]:
     """Read the demos of `splits` from a core.data Dataset (poses, playback particles, frames).
 
     With `video_bytes` the wrist MP4s are kept encoded (`DemoArrays.videos`), e.g. to carry a
-    dataset in an NPZ that is decoded where it is used.
+    dataset in an NPZ that is decoded where it is used. `particle_source` "playback" (the sim
+    replay of the latest revision, the default) or "ground_truth" (a synthetic demo's true rope,
+    ground_truth/world_particles.npy, arc-length resampled to `n_particles`).
     """
+    if particle_source not in ("playback", "ground_truth"):
+        raise ValueError(f"particle_source must be playback or ground_truth, not {particle_source}")
     from core.data.store import Dataset
 
     ds = Dataset.open(dataset_path)
@@ -124,13 +130,18 @@ def load_demo_arrays(
         demo = ds.demo(info.id)
         poses = np.asarray(demo.poses(), dtype=np.float32)
         arr = DemoArrays(info.id, info.split, info.rope_id, poses)
-        if particles:
+        if particles and particle_source == "ground_truth":
+            raw = demo.ground_truth("world_particles")
+            if raw is None:
+                raise PolicyDataError(f"{demo.path}: no ground_truth/world_particles.npy")
+        elif particles:
             raw = demo.playback_particles()
             if raw is None:
                 raise PolicyDataError(
                     f"{demo.path}: no derived/playback.npz; run `ropetwin process {dataset_path}`"
                 )
             _warn_if_stale(demo)
+        if particles:
             p = np.asarray(raw, dtype=np.float32)
             if p.shape[0] != poses.shape[0]:
                 raise PolicyDataError(
@@ -161,7 +172,7 @@ def load_demo_arrays(
     return out
 
 
-def save_npz(path: str | Path, demos: Sequence[DemoArrays]) -> None:
+def save_npz(path: str | Path, demos: Sequence[DemoArrays], meta: dict | None = None) -> None:
     """Write demos into one compressed NPZ (atomically); `load_npz` reads it without core.data."""
     import io
 
@@ -175,6 +186,7 @@ def save_npz(path: str | Path, demos: Sequence[DemoArrays]) -> None:
         "rope_ids": np.array([d.rope_id for d in demos]),
         "lengths": np.array([d.n_frames for d in demos], dtype=np.int64),
         "poses": np.concatenate([d.poses for d in demos]).astype(np.float32),
+        "meta_json": np.array(json.dumps(meta or {})),
     }
     if all(d.particles is not None for d in demos):
         arrays["particles"] = np.concatenate([d.particles for d in demos]).astype(np.float32)
@@ -187,6 +199,12 @@ def save_npz(path: str | Path, demos: Sequence[DemoArrays]) -> None:
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
+
+
+def read_npz_meta(path: str | Path) -> dict:
+    """The `meta` dict stored by `save_npz` (e.g. where the particles came from)."""
+    with np.load(Path(path), allow_pickle=False) as z:
+        return json.loads(str(z["meta_json"])) if "meta_json" in z else {}
 
 
 def load_npz(path: str | Path, splits: Sequence[str] | None = None) -> list[DemoArrays]:
