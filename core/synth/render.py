@@ -264,11 +264,20 @@ def rope_scene_mesh(centerline: np.ndarray, radius: float, colour, sides: int = 
     )
 
 
+@functools.lru_cache(maxsize=16)
+def _pixel_dirs(width: int, height: int, k_bytes: bytes) -> np.ndarray:
+    """Camera-frame ray directions (H*W, 3) through pixel centres, z component exactly 1."""
+    K = np.frombuffer(k_bytes, dtype=np.float64).reshape(3, 3)
+    u, v = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    pix = np.stack([u, v, np.ones_like(u)], -1).reshape(-1, 3)
+    d = pix @ np.linalg.inv(K).T
+    d[:, 2] = 1.0
+    return d
+
+
 def _camera_rays(cam: Camera) -> tuple[np.ndarray, np.ndarray]:
     """World-space ray origins/directions through pixel centres; directions have camera z = 1."""
-    u, v = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
-    pix = np.stack([u, v, np.ones_like(u)], -1).reshape(-1, 3)
-    d_cam = pix @ np.linalg.inv(cam.K).T  # z component is exactly 1
+    d_cam = _pixel_dirs(cam.width, cam.height, np.ascontiguousarray(cam.K).tobytes())
     R, t = cam.T_world_cam[:3, :3], cam.T_world_cam[:3, 3]
     d_world = d_cam @ R.T
     return np.broadcast_to(t, d_world.shape), d_world
@@ -295,7 +304,7 @@ def _value_noise(xy: np.ndarray, scale: float, seed: int) -> np.ndarray:
 
 
 WOOD_RES = 0.002  # [m] texel size of the table texture
-WOOD_EXTENT = 1.2  # [m] the texture covers [-extent, extent]^2 and repeats beyond
+WOOD_EXTENT = 0.65  # [m] the texture covers [-extent, extent]^2 and repeats beyond
 
 
 @functools.cache
@@ -367,35 +376,50 @@ def render_views(
     light = np.asarray(light_dir, dtype=np.float64)
     light /= np.linalg.norm(light)
     out: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-    for cam in cameras:
-        origins, dirs = _camera_rays(cam)
-        rays = np.concatenate([origins, dirs], axis=1).astype(np.float32)
-        res = scene.cast_rays(o3d.core.Tensor(rays))
-        t = res["t_hit"].numpy().astype(np.float64)
-        gid = res["geometry_ids"].numpy()
-        prim = res["primitive_ids"].numpy()
-        uvs = res["primitive_uvs"].numpy().astype(np.float64)
-        nrm = res["primitive_normals"].numpy().astype(np.float64)
+    # one ray-cast call for all cameras (better use of open3d's threads)
+    all_rays = [_camera_rays(cam) for cam in cameras]
+    rays = np.concatenate([np.concatenate([o, d], axis=1) for o, d in all_rays]).astype(np.float32)
+    cast = {k: v.numpy() for k, v in scene.cast_rays(o3d.core.Tensor(rays)).items()}
+    offset = 0
+    for cam, (origins, dirs) in zip(cameras, all_rays, strict=True):
+        n_px = len(dirs)
+        res = {k: v[offset : offset + n_px] for k, v in cast.items()}
+        offset += n_px
+        t = res["t_hit"]
+        gid = res["geometry_ids"]
         valid = np.isfinite(t) & (gid != scene.INVALID_ID)
-        hit = origins + dirs * np.where(valid, t, 0.0)[:, None]
-        view = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
-        # face the normal towards the camera (meshes may have either winding)
-        nrm = np.where((np.sum(nrm * view, axis=1) > 0)[:, None], -nrm, nrm)
-        cos_view = np.clip(-np.sum(nrm * view, axis=1), 0.0, 1.0)
+        idx = np.flatnonzero(valid)
+        # shade only the pixels that hit something
+        tv = t[idx].astype(np.float64)
+        dv = dirs[idx]
+        hit = origins[idx] + dv * tv[:, None]
+        view = dv / np.linalg.norm(dv, axis=1, keepdims=True)
+        nrm = res["primitive_normals"][idx].astype(np.float64)
+        facing = np.einsum("ij,ij->i", nrm, view)
+        nrm[facing > 0] *= -1.0  # face the normal towards the camera (either winding)
+        cos_v = np.abs(facing)
         lambert = np.clip(nrm @ light, 0.0, 1.0)
-        spec = np.clip(np.sum(nrm * -view, axis=1), 0, 1) ** 20 * 0.06
-        colour = np.zeros((len(t), 3))
+        spec = np.clip(cos_v, 0, 1) ** 20 * 0.06
+        gv = gid[idx]
+        prim = res["primitive_ids"][idx]
+        uvs = res["primitive_uvs"][idx].astype(np.float64)
+        colour = np.empty((len(t), 3))
         colour[:] = (0.18, 0.19, 0.21)  # background (floor far below)
-        rope_mask = np.zeros(len(t), dtype=bool)
+        cv = np.empty((len(idx), 3))
+        rope_hit = np.zeros(len(idx), dtype=bool)
         for m, g in zip(meshes, ids, strict=True):
-            sel = valid & (gid == g)
+            sel = gv == g
             if not np.any(sel):
                 continue
             alb = _albedo(m, hit[sel], prim[sel], uvs[sel])
-            shade = 0.35 + 0.65 * lambert[sel]
-            colour[sel] = alb * shade[:, None] + spec[sel, None]
+            cv[sel] = alb * (0.35 + 0.65 * lambert[sel])[:, None] + spec[sel, None]
             if m.label == "rope":
-                rope_mask |= sel
+                rope_hit |= sel
+        colour[idx] = cv
+        rope_mask = np.zeros(len(t), dtype=bool)
+        rope_mask[idx[rope_hit]] = True
+        cos_view = np.zeros(len(t))
+        cos_view[idx] = cos_v
         H, W = cam.height, cam.width
         rgb = colour.reshape(H, W, 3)
         if noise:
@@ -404,7 +428,7 @@ def render_views(
             rgb = cv2.GaussianBlur(rgb, (3, 3), 0.6)
             rgb = rgb + rng.normal(0.0, 0.012, rgb.shape)
         rgb8 = np.clip(np.round(rgb * 255.0), 0, 255).astype(np.uint8)
-        depth = np.where(valid, t, 0.0)  # direction z = 1, so t is the optical-axis depth
+        depth = np.where(valid, t, 0.0).astype(np.float64)  # dir z = 1: t is the depth
         depth[depth > max_range] = 0.0
         depth = depth.reshape(H, W)
         if noise and not rgb_only:

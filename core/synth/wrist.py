@@ -24,19 +24,23 @@ from core.synth.render import (
 )
 
 WRIST_CAMS = ("left", "right")
-# camera mount in the gripper frame (TCP origin, +z approach, fingers along x)
-MOUNT_EYE = np.array([0.0, 0.075, -0.16])
-MOUNT_TARGET = np.array([0.0, 0.0, 0.08])
+# camera mount in the gripper frame (TCP origin, +z approach, fingers along x); the y offset is
+# mirrored per arm so each camera sits on its arm's outer side (world +y for the left arm
+# with the gripper's usual yaw, whose local +y points to world -y)
+MOUNT_EYE = np.array([0.0, 0.065, -0.11])
+MOUNT_TARGET = np.array([0.0, 0.0, 0.12])
+MOUNT_SIDE = {"left": -1.0, "right": 1.0}
 
 
-def mount_transform() -> np.ndarray:
-    """T_gripper_cam (4x4): OpenCV camera axes in the gripper frame."""
-    z = MOUNT_TARGET - MOUNT_EYE
+def mount_transform(side: float = 1.0) -> np.ndarray:
+    """T_gripper_cam (4x4): OpenCV camera axes in the gripper frame; `side` mirrors y."""
+    eye = MOUNT_EYE * np.array([1.0, side, 1.0])
+    z = MOUNT_TARGET - eye
     z /= np.linalg.norm(z)
-    x = np.array([1.0, 0.0, 0.0])
+    x = np.array([side, 0.0, 0.0])  # keep a right-handed frame when mirrored
     y = np.cross(z, x)
     T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, MOUNT_EYE
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
     return T
 
 
@@ -45,10 +49,9 @@ def wrist_cameras(
 ) -> list[Camera]:
     """The two wrist cameras ("left", "right") for gripper poses (2,7) `[x,y,z,qx,qy,qz,qw]`."""
     K = intrinsics(width, height, hfov_deg)
-    mount = mount_transform()
     poses = np.asarray(gripper_poses, dtype=np.float64).reshape(2, 7)
     return [
-        Camera(name, width, height, K.copy(), pose_to_matrix(p) @ mount)
+        Camera(name, width, height, K.copy(), pose_to_matrix(p) @ mount_transform(MOUNT_SIDE[name]))
         for name, p in zip(WRIST_CAMS, poses, strict=True)
     ]
 
