@@ -38,6 +38,9 @@ def register(app: typer.Typer) -> None:
         token: str = typer.Option(
             None, help="Token for REST writes (Bearer); generated when binding off loopback."
         ),
+        export_root: Path = typer.Option(
+            None, help="Folder REST exports may write into (default: exports/ beside DATASET)."
+        ),
     ) -> None:
         """Open the inspector in the browser: fix skeletons, scrub playback, compare, export."""
         import signal
@@ -52,7 +55,9 @@ def register(app: typer.Typer) -> None:
             raise typer.BadParameter(
                 f"{path / 'dataset.json'}: no dataset here", param_hint="DATASET"
             )
-        running = start_inspector(path, host=host, port=port, api_port=api_port, token=token)
+        running = start_inspector(
+            path, host=host, port=port, api_port=api_port, token=token, export_root=export_root
+        )
         typer.echo(f"inspector (viser): {running.viser_url}")
         typer.echo(f"REST API:          {running.api_url}/api  (OpenAPI {running.api_url}/docs)")
         if running.token:

@@ -110,8 +110,12 @@ def start_inspector(
     port: int = 8080,
     api_port: int = 8081,
     token: str | None = None,
+    export_root: str | Path | None = None,
 ) -> RunningInspector:
-    """Start viser + FastAPI on one dataset; a non-loopback bind always gets a write token."""
+    """Start viser + FastAPI on one dataset; a non-loopback bind always gets a write token.
+
+    REST exports may only write inside `export_root` (default: `exports/` beside the dataset).
+    """
     import socket
 
     import uvicorn
@@ -122,7 +126,9 @@ def start_inspector(
         token = secrets.token_urlsafe(16)
     service = InspectorService(dataset)
     inspector = Inspector(service, host=host, port=port)
-    api = create_api(service, token=token)
+    if export_root is None:
+        export_root = Path(dataset).resolve().parent / "exports"
+    api = create_api(service, token=token, export_root=export_root)
     # Bind the API socket ourselves so a busy port fails loudly here, and port 0 works.
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     sock = socket.socket(family, socket.SOCK_STREAM)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import secrets
 import traceback
+from pathlib import Path
 from typing import Any
 
 from fastapi import Depends, FastAPI, Header, Request
@@ -52,14 +53,36 @@ class ExportBody(BaseModel):
     reviewed_only: bool = False
 
 
+def _inside_root(out: str, root: str | Path) -> str:
+    """`out` taken relative to `root`; ApiError 400 when it resolves outside `root`."""
+    base = Path(root).expanduser().resolve()
+    if not out or "\x00" in out:
+        raise ApiError(400, "bad_path", "'out' must name a folder inside the export root")
+    target = (base / out).resolve()  # an absolute `out` replaces base; symlinks are followed
+    if target == base or not target.is_relative_to(base):
+        raise ApiError(
+            400, "bad_path", f"'out' must be a folder inside the export root {base}, got {out!r}"
+        )
+    return str(target)
+
+
 class ApiError(Exception):
     def __init__(self, status: int, error: str, message: str) -> None:
         self.status, self.error, self.message = status, error, message
 
 
-def create_api(service: InspectorService, token: str | None = None) -> FastAPI:
-    """Build the FastAPI app over one service; `token` (if set) guards every write."""
+def create_api(
+    service: InspectorService, token: str | None = None, export_root: str | Path | None = None
+) -> FastAPI:
+    """Build the FastAPI app over one service; `token` (if set) guards every write.
+
+    `export_root` (if set) is the only folder POST /api/export may write into: `out` is taken
+    relative to it, and anything resolving outside it (`..`, absolute paths, symlinks) is a 400.
+    """
+    import errno
+
     from core.data.errors import DemoFormatError
+    from core.data.export import ExportError
     from core.data.revisions import StaleRevisionError
 
     api = FastAPI(
@@ -107,6 +130,22 @@ def create_api(service: InspectorService, token: str | None = None) -> FastAPI:
     api.add_exception_handler(BadRequestError, _mapped(400, "bad_request"))
     api.add_exception_handler(EditError, _mapped(422, "bad_edit"))
     api.add_exception_handler(DemoFormatError, _mapped(422, "bad_data"))
+    api.add_exception_handler(ExportError, _mapped(400, "export_failed"))
+
+    @api.exception_handler(OSError)
+    async def _storage(_: Request, exc: OSError) -> JSONResponse:
+        # Disk full / read-only / permission: the request's data was not saved, nothing else
+        # changed, and the same request can be sent again once the disk is fixed.
+        where = f" ({exc.filename})" if exc.filename else ""
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM):
+            full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
+            return err(
+                507 if full else 503,
+                "storage_full" if full else "storage_error",
+                f"could not save: {exc.strerror or exc}{where}; nothing was changed, retry later",
+            )
+        traceback.print_exc()
+        return err(500, "internal", f"{type(exc).__name__}: {exc.strerror or exc}{where}")
 
     @api.exception_handler(Exception)
     async def _any(_: Request, exc: Exception) -> JSONResponse:
@@ -167,6 +206,9 @@ def create_api(service: InspectorService, token: str | None = None) -> FastAPI:
     @api.post("/api/export", dependencies=[Depends(require_token)])
     def post_export(body: ExportBody) -> dict[str, Any]:
         """Export the latest revision of each selected demo (same as `ropetwin export`)."""
-        return service.export(body.format, body.out, body.splits, body.reviewed_only)
+        out = body.out if export_root is None else _inside_root(body.out, export_root)
+        if Path(out).exists():
+            raise ApiError(409, "export_exists", f"{out}: already exists; choose another folder")
+        return service.export(body.format, out, body.splits, body.reviewed_only)
 
     return api
