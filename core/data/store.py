@@ -267,6 +267,12 @@ class Dataset:
         path = self.demos_dir / demo_id
         if not (path / "meta.json").exists():
             raise DemoNotFoundError(f"{self.path}: no demo {demo_id!r}")
+        # A symlinked demo (or revisions/derived folder) leading out of the dataset would let
+        # corrections be written anywhere: refuse it.
+        root = self.path.resolve()
+        for sub in (path, path / "revisions", path / "derived"):
+            if not sub.resolve().is_relative_to(root):
+                raise DemoFormatError(sub, "is a link leading outside the dataset folder")
         return Demo(self, path)
 
     def __contains__(self, demo_id: object) -> bool:
