@@ -104,6 +104,11 @@ class MaskSegmenter:
                     f"mask.png is {m.shape} but depth.png is {v.depth.shape}",
                     str(Path(snap.path) / v.name / "mask.png"),
                 )
+            if m.mean() > 0.5:  # a rope never covers half a view: the mask is wrong
+                self.warnings.append(
+                    f"camera {v.name}: mask.png marks {100 * m.mean():.0f}% of the image as rope "
+                    "(implausible); only its pixels standing off the table were used"
+                )
             out[v.name] = m & (h > h_min)
         if not any(m.any() for m in out.values()):
             raise PerceptionError(
