@@ -138,8 +138,9 @@ class ClientSession:
     def _look_at(self, centre: np.ndarray) -> None:
         try:
             cam = self.client.camera
-            cam.look_at = tuple(float(v) for v in (centre[0], centre[1], 0.0))
+            # position first: setting it moves look_at along with it.
             cam.position = (float(centre[0]), float(centre[1]) - 0.55, 0.6)
+            cam.look_at = tuple(float(v) for v in (centre[0], centre[1], 0.0))
             cam.up_direction = (0.0, 0.0, 1.0)
         except Exception:
             pass

@@ -1,0 +1,199 @@
+"""End to end in headless Chromium (Playwright driving Debian's /usr/bin/chromium).
+
+The page renders the scene; a crossing flip clicked in the 3D view + "Apply" writes a
+revision on disk; scrubbing moves the rope; an export from the panel loads back.
+"""
+
+from __future__ import annotations
+
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+VIEW = {"width": 1280, "height": 800}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait(cond, timeout: float, what: str) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not Path(CHROMIUM).exists():
+        pytest.skip("Debian's chromium is not installed (apt-get install -y chromium)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def app(dataset: Path, browser):
+    """The inspector on a fresh dataset copy, one tab connected and its session ready."""
+    from app.server.inspector import start_inspector
+
+    running = start_inspector(dataset, port=_free_port(), api_port=0)
+    page = browser.new_page(viewport=VIEW)
+    try:
+        page.goto(running.viser_url)
+        (session,) = running.inspector.wait_for_sessions(1, timeout=60)
+        _wait(lambda: session.demo_id is not None, 60, "the first demo to open")
+        _wait(lambda: _camera_ready(session), 30, "the client's camera")
+        page.get_by_text("Click on crossing").wait_for(timeout=30_000)
+        time.sleep(2.0)  # first WebGL frames (software rasteriser)
+        yield running, page, session, dataset
+    finally:
+        page.close()
+        running.stop()
+
+
+def _camera_ready(session) -> bool:
+    """The browser reported its camera and it has settled where the session put it."""
+    try:
+        cam = session.client.camera
+        look, pos = np.asarray(cam.look_at), np.asarray(cam.position)
+    except AssertionError:  # not reported yet
+        return False
+    return bool(abs(look[2]) < 1e-3 and abs(pos[2] - 0.6) < 1e-3)
+
+
+def _project(session, point: np.ndarray) -> tuple[float, float]:
+    """World point -> CSS pixel in the page, from the camera the browser reported."""
+    from viser import transforms as tf
+
+    cam = session.client.camera
+    R = tf.SO3(np.asarray(cam.wxyz)).as_matrix()
+    p = R.T @ (np.asarray(point, float) - np.asarray(cam.position))
+    fy = (VIEW["height"] / 2.0) / np.tan(cam.fov / 2.0)
+    u = VIEW["width"] / 2.0 + fy * p[0] / p[2]
+    v = VIEW["height"] / 2.0 + fy * p[1] / p[2]
+    return float(u), float(v)
+
+
+def _rope_pixels(png: bytes) -> int:
+    """Pixels of the rope's red (rope_a) in a screenshot, left of the panel."""
+    import io
+
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)[:, :900]
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(np.sum((r > 140) & (g < 110) & (b < 100) & (r - g > 70)))
+
+
+def _tab(page, name: str) -> None:
+    page.get_by_role("tab", name=name).click()
+    time.sleep(0.5)
+
+
+def test_page_renders_the_scene(app, tmp_path: Path) -> None:
+    running, page, session, _ = app
+    png = page.screenshot(path=str(tmp_path / "scene.png"))
+    import io
+
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("L"))[:, :900]
+    assert img.std() > 10, "the 3D view is blank"
+    assert _rope_pixels(png) > 150, "no rope drawn"
+    assert page.get_by_text("ropetwin inspector").is_visible()
+    # Opening the demo sent the point cloud in float32.
+    assert session.layers.roots["cloud"].visible
+
+
+def test_crossing_flip_through_the_ui_writes_a_revision(app) -> None:
+    running, page, session, dataset = app
+    demo_id = session.demo_id
+    before = session.preview.to_arclength()[0]
+    marker = np.asarray(before["position"]) + np.array([0, 0, 0.012])
+    x, y = _project(session, marker)
+    assert 0 < x < 900 and 0 < y < VIEW["height"], (x, y)
+    page.mouse.click(x, y)
+    _wait(lambda: len(session.pending) == 1, 15, "the click on the crossing marker")
+    assert session.pending == [{"op": "flip", "crossing": 0}]
+    page.get_by_role("button", name="Apply").click()
+    rev_file = dataset / "demos" / demo_id / "revisions" / "000001.json"
+    _wait(rev_file.exists, 20, f"{rev_file}")
+    import json
+
+    doc = json.loads(rev_file.read_text())
+    assert doc["edits"] == [{"op": "flip", "crossing": 0}]
+    assert doc["crossings"][0]["s_over"] == pytest.approx(before["s_under"])
+    # The panel shows the new revision; the rebuilt playback arrives in the background.
+    _wait(lambda: session.view_revision == 1, 10, "the tab to show revision 1")
+    _wait(lambda: session.playback_revision == 1 and session.playback is not None, 120, "playback")
+
+
+def test_scrubbing_moves_the_rope(app) -> None:
+    running, page, session, _ = app
+    _tab(page, "Scrub")
+    first = session.layers._rope.vertices.copy()
+    png0 = page.screenshot()
+    slider = page.get_by_role("slider").first
+    slider.focus()
+    page.keyboard.press("End")
+    last = session.n_frames - 1
+    _wait(lambda: session.frame == last, 10, "the slider to reach the last frame")
+    moved = np.abs(session.layers._rope.vertices - first).max()
+    assert moved > 0.05, f"rope tube moved only {moved} m"
+    time.sleep(1.5)
+    png1 = page.screenshot()
+    import io
+
+    from PIL import Image
+
+    a = np.asarray(Image.open(io.BytesIO(png0)).convert("L"))[:, :900].astype(int)
+    b = np.asarray(Image.open(io.BytesIO(png1)).convert("L"))[:, :900].astype(int)
+    assert np.mean(np.abs(a - b) > 30) > 0.001, "the rendered scene did not change"
+    page.keyboard.press("Home")
+    _wait(lambda: session.frame == 0, 10, "Home to go back to frame 0")
+
+
+def test_export_from_the_panel_loads_back(app, tmp_path: Path) -> None:
+    running, page, session, dataset = app
+    _tab(page, "Export")
+    out = tmp_path / "exported-npz"
+    # viser's <label for> does not match its <input id>: find the input beside the label.
+    row = '//label[text()="Output path"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
+    box = page.locator(f"xpath={row}//input")
+    box.fill(str(out))
+    box.press("Enter")
+    _wait(lambda: session.panels.exp_out.value == str(out), 10, "the output path to sync")
+    page.get_by_role("button", name="Export", exact=True).click()
+    _wait(lambda: "wrote" in session.panels.exp_result.content, 60, "the export to finish")
+    from core.data.store import Dataset
+
+    files = sorted((out / "episodes").glob("*.npz"))
+    assert [f.stem for f in files] == sorted(d.id for d in Dataset.open(dataset).list_demos())
+    with np.load(files[0]) as z:
+        assert z["particles"].shape[1:] == (100, 3)
+        assert z["action"].shape[1] == 16
