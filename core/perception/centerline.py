@@ -144,8 +144,14 @@ class Raster:
         return cache[key]
 
 
-def rasterise(uvh: np.ndarray, cell: float, margin_cells: int = 6) -> Raster:
-    """Rasterise rope points (u, v, height) into occupancy + max height, closing sparse gaps."""
+def rasterise(
+    uvh: np.ndarray, cell: float, footprint: np.ndarray | None = None, margin_cells: int = 6
+) -> Raster:
+    """Rasterise rope points (u, v, height) into occupancy + mean height per cell.
+
+    Each point covers about one camera pixel (`footprint`, metres); points seen from far away
+    are sparser than the cells, so they are splatted as discs of their footprint's size.
+    """
     if len(uvh) == 0:
         raise PerceptionError("centerline", "no rope points to rasterise")
     u0 = float(uvh[:, 0].min()) - margin_cells * cell
@@ -160,10 +166,22 @@ def rasterise(uvh: np.ndarray, cell: float, margin_cells: int = 6) -> Raster:
             f"rope points span {w * cell:.2f} x {h * cell:.2f} m: far too large for one rope "
             "(segmentation picked up more than the rope?)",
         )
-    height = np.full((h, w), -np.inf)
-    np.maximum.at(height, (y, x), uvh[:, 2])
-    occ = np.isfinite(height)
-    height[~occ] = np.nan
+    total = np.zeros((h, w))
+    count = np.zeros((h, w))
+    np.add.at(total, (y, x), uvh[:, 2])
+    np.add.at(count, (y, x), 1.0)
+    occ = count > 0
+    height = np.where(occ, total / np.maximum(count, 1), np.nan)
+    if footprint is not None:
+        k = np.clip(np.rint(0.5 * np.asarray(footprint) / cell - 0.5), 0, 3).astype(int)
+        for r in range(1, 4):
+            sel = k == r
+            if not np.any(sel):
+                continue
+            layer = np.zeros((h, w), bool)
+            layer[y[sel], x[sel]] = True
+            yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+            occ |= ndimage.binary_dilation(layer, structure=(xx * xx + yy * yy) <= r * r)
     # close the gaps between sparse samples (about one voxel) without merging separate strands
     occ = ndimage.binary_closing(np.pad(occ, 2), structure=np.ones((3, 3)))[2:-2, 2:-2]
     return Raster(occupancy=occ, height=height, u0=u0, v0=v0, cell=cell)

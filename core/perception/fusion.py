@@ -35,6 +35,17 @@ class View:
         R, t = self.T_world_cam[:3, :3], self.T_world_cam[:3, 3]
         return p_cam @ R.T + t
 
+    def footprints(self, sel: np.ndarray, normal: np.ndarray | None = None) -> np.ndarray:
+        """Size (metres) of one pixel at each selected pixel: depth / focal length, stretched by
+        1 / cos(view angle) on a surface with `normal` (a grazing view spreads a pixel out)."""
+        f = self.depth[sel].astype(np.float64) / float(0.5 * (self.K[0, 0] + self.K[1, 1]))
+        if normal is not None:
+            r = self.rays[sel]
+            n_cam = self.T_world_cam[:3, :3].T @ np.asarray(normal, float)
+            cos = np.abs(r @ n_cam) / np.linalg.norm(r, axis=1)
+            f = f / np.maximum(cos, 0.2)
+        return f
+
     def colours(self, sel: np.ndarray) -> np.ndarray:
         return self.rgb[sel].astype(np.float64) / 255.0
 
@@ -142,23 +153,63 @@ def fit_table_plane(
     return Plane(normal=n, d=d, inlier_fraction=float(frac), noise=max(noise, 2e-4))
 
 
+def voxel_downsample(
+    P: np.ndarray, C: np.ndarray, F: np.ndarray, voxel: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Average points and colours per voxel; keep the smallest pixel footprint of each voxel."""
+    keys = np.floor(P / voxel).astype(np.int64)
+    keys -= keys.min(axis=0)
+    dims = keys.max(axis=0) + 1
+    flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
+    uniq, inv, counts = np.unique(flat, return_inverse=True, return_counts=True)
+    n = len(uniq)
+    Pm = np.zeros((n, 3))
+    Cm = np.zeros((n, 3))
+    np.add.at(Pm, inv, P)
+    np.add.at(Cm, inv, C)
+    Fm = np.full(n, np.inf)
+    np.minimum.at(Fm, inv, F)
+    return Pm / counts[:, None], Cm / counts[:, None], Fm
+
+
 def fuse_points(
     points: list[np.ndarray],
     colours: list[np.ndarray],
+    footprints: list[np.ndarray] | None = None,
     voxel: float = 0.0015,
     nb_neighbors: int = 12,
     std_ratio: float = 2.5,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Fuse per-view rope points: voxel downsampling, then statistical outlier removal."""
-    import open3d as o3d
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fuse per-view rope points: voxel downsampling, then statistical outlier removal.
 
+    `footprints` (metres per pixel at each point, depth / fx) ride along so that the raster can
+    splat sparse far-away samples wide enough to stay connected. Returns points, colours and
+    footprints.
+    """
     P = np.concatenate(points) if points else np.zeros((0, 3))
     C = np.concatenate(colours) if colours else np.zeros((0, 3))
+    if footprints is None:
+        F = np.full(len(P), voxel)
+    else:
+        F = np.concatenate(footprints) if footprints else np.zeros(0)
     if len(P) == 0:
-        return P, C
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(P))
-    pc.colors = o3d.utility.Vector3dVector(np.clip(C, 0, 1))
-    pc = pc.voxel_down_sample(voxel)
-    if len(pc.points) > nb_neighbors * 2:
-        pc, _ = pc.remove_statistical_outlier(nb_neighbors=nb_neighbors, std_ratio=std_ratio)
-    return np.asarray(pc.points), np.asarray(pc.colors)
+        return P, C, F
+    P, C, F = voxel_downsample(P, C, F, voxel)
+    if len(P) > nb_neighbors * 2:
+        keep = statistical_inliers(P, F, nb_neighbors, std_ratio)
+        P, C, F = P[keep], C[keep], F[keep]
+    return P, C, F
+
+
+def statistical_inliers(
+    P: np.ndarray, F: np.ndarray, nb_neighbors: int = 12, std_ratio: float = 2.5
+) -> np.ndarray:
+    """Statistical outlier test (mean distance to the k nearest neighbours above mean + r std),
+    except that a point whose neighbours are no further than ~3 of its own pixel footprints is
+    kept: far-away parts of the rope are sparse, not outliers."""
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(P).query(P, k=nb_neighbors + 1)
+    md = d[:, 1:].mean(axis=1)
+    thr = md.mean() + std_ratio * md.std()
+    return (md <= thr) | (md <= 3.0 * F)

@@ -77,4 +77,4 @@ def hidden_indices(pts: np.ndarray, ib: int, over_pts: np.ndarray, width: float)
     if len(near) == 0 or len(over_pts) == 0:
         return near[:0]
     d = np.min(np.linalg.norm(pts[near, None, :] - over_pts[None, :, :], axis=2), axis=1)
-    return near[d <= 0.5 * width + 2.0]
+    return near[d <= 0.75 * width + 3.0]

@@ -153,7 +153,8 @@ def perceive(
 
     pts = [v.points(masks[v.name] & v.valid) for v in views]
     cols = [v.colours(masks[v.name] & v.valid) for v in views]
-    P, C = fuse_points(pts, cols, voxel=cell * 1.5)
+    fps = [v.footprints(masks[v.name] & v.valid, plane.normal) for v in views]
+    P, C, F = fuse_points(pts, cols, fps, voxel=cell * 1.5)
     if len(P) < 50:
         raise PerceptionError(
             "fusion", f"only {len(P)} rope points after fusion: too few for a rope", src
@@ -162,16 +163,19 @@ def perceive(
 
     frame = PlaneFrame.from_plane(plane.normal, plane.d)
     uvh = frame.to_plane(P)
-    raster = rasterise(uvh, cell)
+    raster = rasterise(uvh, cell, footprint=F)
     clean, width = clean_mask(raster.occupancy)
     if not clean.any():
         raise PerceptionError(
-            "centerline", "rope footprint vanished after cleaning (specks only)", src
+            "centerline", "no rope found: only specks stand off the table (nothing rope-sized)", src
         )
     g = mask_graph(clean, width)
-    if not g.edges:
+    longest = max((e.length for e in g.edges.values()), default=0.0) * cell
+    if longest < 0.03:
         raise PerceptionError(
-            "centerline", "no skeleton could be traced from the rope footprint", src
+            "centerline",
+            f"no rope found: the longest piece standing off the table is {1000 * longest:.0f} mm",
+            src,
         )
     timer.lap("centerline")
     junctions = find_junctions(g, width)
