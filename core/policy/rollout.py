@@ -71,6 +71,16 @@ class RolloutResult:
         }
 
 
+def executable(actions: np.ndarray) -> np.ndarray:
+    """Predicted poses made valid for the sim: unit quaternions, openness clipped to [0, 1]."""
+    a = np.array(actions, dtype=np.float64, copy=True)
+    for q in (slice(3, 7), slice(11, 15)):
+        n = np.linalg.norm(a[..., q], axis=-1, keepdims=True)
+        a[..., q] = np.where(n > 1e-9, a[..., q] / np.maximum(n, 1e-9), [0.0, 0.0, 0.0, 1.0])
+    a[..., [7, 15]] = np.clip(a[..., [7, 15]], 0.0, 1.0)
+    return a
+
+
 def _start_state(demo) -> tuple[np.ndarray, np.ndarray]:
     """(sim start particles, settled observation at frame 0)."""
     start = np.asarray(demo.current_particles0(), dtype=np.float64)
@@ -97,7 +107,7 @@ def rollout(
     start, _ = _start_state(demo)
     k = cfg.chunk_size
     if not closed_loop:
-        chunk = predict_chunk(run, demo, 0).astype(np.float64)
+        chunk = executable(predict_chunk(run, demo, 0))
         n = k if steps is None else min(steps, k)
         traj = np.concatenate([poses[:1], chunk[:n]], axis=0)
         res = playback(start, traj, params, device=device)
@@ -120,8 +130,7 @@ def rollout(
         frames, acts = [sim.particles().astype(np.float32)], []
         for _ in range(n):
             chunk = predict_from_arrays(run, proprio, particles=frames[-1])
-            action = ens.update(chunk)
-            action[[7, 15]] = np.clip(action[[7, 15]], 0.0, 1.0)
+            action = executable(ens.update(chunk))
             sim.step(action)
             proprio = action
             acts.append(action)
