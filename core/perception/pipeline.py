@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -283,3 +284,31 @@ def perceive(
         cloud=cloud,
         diagnostics=Diagnostics(timings_ms=timer.ms, warnings=warnings, info=info),
     )
+
+
+def perceive_demo(
+    demo,
+    n_particles: int = 100,
+    segmenter: str = "auto",
+    sam2_checkpoint: str | None = None,
+) -> dict:
+    """Perceive one dataset demo's snapshot and write derived/perception.json (atomically).
+
+    Returns a short summary (crossings, warnings, total ms) for the scale-out driver.
+    """
+    res = perceive(
+        demo.snapshot_dir,
+        n_particles=n_particles,
+        segmenter=segmenter,
+        sam2_checkpoint=sam2_checkpoint,
+    )
+    out = Path(demo.derived_dir) / "perception.json"
+    res.to_json(out)
+    params = {"n_particles": n_particles, "segmenter": segmenter}
+    if hasattr(demo, "record_provenance"):
+        demo.record_provenance("perception", params=params)
+    return {
+        "crossings": len(res.crossings),
+        "warnings": list(res.diagnostics.warnings),
+        "total_ms": res.diagnostics.timings_ms.get("total", 0.0),
+    }

@@ -1,0 +1,47 @@
+"""`ropetwin perceive` and `ropetwin perceive-all` through the real Typer app."""
+
+import json
+
+import numpy as np
+from typer.testing import CliRunner
+
+from app.cli import app
+from core.perception import PerceptionResult
+
+
+def test_perceive_cli_writes_result(snapshots, tmp_path):
+    out = tmp_path / "r.json"
+    res = CliRunner().invoke(
+        app, ["perceive", str(snapshots["loop"]), "--out", str(out), "--particles", "40"]
+    )
+    assert res.exit_code == 0, res.output
+    assert "1 crossing" in res.output
+    r = PerceptionResult.from_json(out)
+    assert r.particles.shape == (40, 3)
+
+
+def test_perceive_cli_bad_snapshot_exits_with_message(tmp_path):
+    (tmp_path / "snap").mkdir()
+    res = CliRunner().invoke(app, ["perceive", str(tmp_path / "snap"), "--out", "x.json"])
+    assert res.exit_code == 1
+    assert "cameras.json" in res.output
+
+
+def test_perceive_all_over_a_dataset(snapshots, tmp_path):
+    from core.data.store import Dataset
+    from core.sim.params import ROPE_PRESETS
+
+    ds = Dataset.create(tmp_path / "ds", name="t", ropes={"rope_a": ROPE_PRESETS["rope_a"]})
+    poses = np.zeros((3, 16))
+    poses[:, [6, 14]] = 1.0  # identity quaternions (xyzw)
+    for k in ("loop", "s_curve"):
+        ds.add_demo(k, "rope_a", "test", "synthetic", poses, snapshot=snapshots[k])
+    res = CliRunner().invoke(app, ["perceive-all", str(tmp_path / "ds"), "--workers", "1"])
+    assert res.exit_code == 0, res.output
+    assert "2/2 demos ok" in res.output
+    for k, n in (("loop", 1), ("s_curve", 0)):
+        demo = Dataset.open(tmp_path / "ds").demo(k)
+        r = demo.perception()
+        assert r is not None and len(r.crossings) == n
+        prov = json.loads((demo.derived_dir / "provenance.json").read_text())
+        assert prov["perception"]["params"]["n_particles"] == 100
