@@ -368,18 +368,18 @@ class InspectorService:
             except ImportError:  # the lead's pipeline not present: simulate, keep in memory
                 process_demo = None
             progress(0.05, f"revision {rev}: settle + playback")
+
+            def cb(done: int, total: int) -> None:
+                frac = 0.1 + 0.9 * done / max(total, 1)
+                progress(frac, f"revision {rev}: frame {done}/{total}")
+
             if rev == latest and process_demo is not None:
-                process_demo(demo)
+                process_demo(demo, progress=cb)  # writes derived/playback.npz + provenance
                 pb = demo.playback()
             else:
                 from core.sim.playback import playback
 
                 view = self.skeleton(demo_id, rev)
-
-                def cb(done: int, total: int) -> None:
-                    frac = 0.1 + 0.9 * done / max(total, 1)
-                    progress(frac, f"revision {rev}: frame {done}/{total}")
-
                 pb = playback(view.particles, demo.poses(), demo.rope_params(), progress=cb)
             with self._lock:
                 self._playbacks[(demo_id, rev)] = pb

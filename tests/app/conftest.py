@@ -57,7 +57,8 @@ def pull_poses(start: np.ndarray, n_frames: int = N_FRAMES) -> np.ndarray:
     return poses
 
 
-def build_dataset(root: Path) -> Path:
+def build_dataset(root: Path, n_frames: int = N_FRAMES) -> Path:
+    """Write the two-demo dataset at `root` (n_frames per demo)."""
     from core.data.store import Dataset
     from core.perception.result import Crossing, Diagnostics, PerceptionResult, PointCloud
     from core.perception.skeleton import Skeleton, resample
@@ -71,7 +72,7 @@ def build_dataset(root: Path) -> Path:
         [("demo_000", "train", 0.95, []), ("demo_001", "val", 0.35, ["ambiguous crossing"])]
     ):
         nodes, s_over, s_under, pos = loop_rope(params.length, params.radius)
-        poses = pull_poses(nodes[0] + np.array([0, 0, 0.0]))
+        poses = pull_poses(nodes[0], n_frames)
         demo = ds.add_demo(demo_id, "rope_a", split, "synthetic", poses)
         particles = resample(nodes, params.n_particles)
         crossing = Crossing(s_over, s_under, pos, conf)
