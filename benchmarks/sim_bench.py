@@ -97,7 +97,9 @@ def _accuracy_run(setting: dict, frames: int = 120) -> dict:
     }
 
 
-def bench_gpu(worlds: list[int], frames: int, settings: list[dict]) -> list[dict]:
+def bench_gpu(
+    worlds: list[int], frames: int, settings: list[dict], device: str = "cuda"
+) -> list[dict]:
     """Aggregate simulated rope-seconds per wall second for W ropes in parallel worlds."""
     import warp as wp
 
@@ -108,7 +110,7 @@ def bench_gpu(worlds: list[int], frames: int, settings: list[dict]) -> list[dict
     for setting in settings:
         for w in worlds:
             t0 = time.perf_counter()
-            sim = RopeSim(pts, params, "cuda", n_worlds=w, **setting)
+            sim = RopeSim(pts, params, device, n_worlds=w, **setting)
             build = time.perf_counter() - t0
             sim.set_grippers(traj[0])
             sim.step(traj[1])
@@ -143,6 +145,7 @@ def main() -> None:
     ap.add_argument("--cpu", action="store_true", help="CPU wall s per simulated s (cold + warm)")
     ap.add_argument("--tradeoff", action="store_true", help="stretch / contact margin vs settings")
     ap.add_argument("--gpu", action="store_true", help="GPU batch throughput (needs CUDA)")
+    ap.add_argument("--device", default="cuda", help="device for --gpu (cpu only to try it)")
     ap.add_argument("--worlds", default="1,64,1024", help="world counts for --gpu")
     ap.add_argument("--frames", type=int, default=90, help="timed frames (30 Hz)")
     ap.add_argument(
@@ -175,8 +178,9 @@ def main() -> None:
         for r in res["tradeoff"]:
             print(json.dumps(r), flush=True)
     if args.gpu:
-        res["gpu_name"] = wp.get_device("cuda").name
-        res["gpu"] = bench_gpu([int(w) for w in args.worlds.split(",")], args.frames, settings)
+        res["gpu_name"] = wp.get_device(args.device).name
+        worlds = [int(w) for w in args.worlds.split(",")]
+        res["gpu"] = bench_gpu(worlds, args.frames, settings, args.device)
     Path(args.out).write_text(json.dumps(res, indent=2))
     print(f"wrote {args.out}")
 

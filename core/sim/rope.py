@@ -546,10 +546,10 @@ class RopeSim:
         self._pinned = np.zeros(self.model.body_count, dtype=np.int32)
         self._pinned_wp = wp.array(self._pinned, dtype=int, device=self.device)
         self._points = wp.zeros(self.n_worlds * self.n_points, dtype=wp.vec3, device=self.device)
-        self._joint_child = self.model.joint_child.numpy()
-        self._joint_X_p = self.model.joint_X_p.numpy()
-        self._joint_X_c = self.model.joint_X_c.numpy()
-        self._joint_enabled = self.model.joint_enabled.numpy()
+        self._joint_child = self.model.joint_child.numpy().copy()
+        self._joint_X_p = self.model.joint_X_p.numpy().copy()
+        self._joint_X_c = self.model.joint_X_c.numpy().copy()
+        self._joint_enabled = self.model.joint_enabled.numpy().copy()
 
     def _capture(self) -> None:
         import warp as wp
@@ -613,7 +613,7 @@ class RopeSim:
         self._pose_b.assign(b.astype(np.float32))
 
     def _teleport_grippers(self, cmd: np.ndarray) -> None:
-        q = self.state_0.body_q.numpy()
+        q = self.state_0.body_q.numpy().copy()
         pose = np.concatenate([cmd[..., :3], cmd[..., 3:7]], axis=-1)
         for w in range(self.n_worlds):
             for g in range(2):
@@ -757,7 +757,7 @@ class RopeSim:
             outputs=[self._points],
             device=self.device,
         )
-        return self._points.numpy().reshape(self.n_worlds, self.n_points, 3)
+        return self._points.numpy().reshape(self.n_worlds, self.n_points, 3).copy()
 
     def particles(self) -> np.ndarray:
         """(N, 3) float32 rope points of world 0, ordered end to end."""

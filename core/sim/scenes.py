@@ -19,6 +19,23 @@ def straight_layout(params: RopeParams, n: int | None = None, y: float = 0.0) ->
     return np.stack([x, np.full(n, y), np.full(n, params.radius)], axis=1)
 
 
+def hairpin_layout(params: RopeParams, n: int | None = None, gap: float = 0.12) -> np.ndarray:
+    """Rope laid as a U: two parallel strands `gap` apart joined by a half circle at +x."""
+    n = params.n_particles if n is None else n
+    r = gap / 2
+    straight = (params.length - np.pi * r) / 2
+    if straight <= 0:
+        raise ValueError("rope too short for this hairpin gap")
+    x0 = -straight / 2
+    lower = np.stack([np.linspace(x0, x0 + straight, 200), np.full(200, -r)], 1)
+    ang = np.linspace(-np.pi / 2, np.pi / 2, 200)
+    turn = np.stack([x0 + straight + r * np.cos(ang), r * np.sin(ang)], 1)
+    upper = np.stack([np.linspace(x0 + straight, x0, 200), np.full(200, r)], 1)
+    xy = np.concatenate([lower, turn[1:], upper[1:]])
+    pts = np.concatenate([xy, np.full((len(xy), 1), params.radius)], axis=1)
+    return prepare_initial(pts, params, n)
+
+
 def crossing_layout(params: RopeParams, n: int | None = None, loop: float = 0.35) -> np.ndarray:
     """Rope on the table with one loop and one crossing (a prolate cycloid arc).
 
