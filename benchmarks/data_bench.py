@@ -115,16 +115,18 @@ def clone(ds: Dataset, n: int, splits=("train", "val", "test")) -> None:
     shutil.rmtree(src)
 
 
-def _time(fn, repeats: int = 3) -> tuple[float, float]:
-    ts = []
+def _time(fn, repeats: int = 3) -> tuple[float, float, float]:
+    """(median wall s, half range of wall s, median CPU s of this process) over `repeats`."""
+    ts, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         ts.append(time.perf_counter() - t0)
-    return statistics.median(ts), (max(ts) - min(ts)) / 2
+        cpu.append(time.process_time() - c0)
+    return statistics.median(ts), (max(ts) - min(ts)) / 2, statistics.median(cpu)
 
 
-def bench_listing(n: int, work: Path) -> list[tuple[str, float, float]]:
+def bench_listing(n: int, work: Path) -> list[tuple[str, float, float, float]]:
     ds = make_template(work / "big")
     clone(ds, n)
     rows = []
@@ -155,21 +157,23 @@ def bench_listing(n: int, work: Path) -> list[tuple[str, float, float]]:
     return rows
 
 
-def bench_export(n: int, work: Path) -> list[tuple[str, float, float]]:
+def bench_export(n: int, work: Path) -> list[tuple[str, float, float, float]]:
     ds = make_template(work / "exp")
     clone(ds, n)
     rows = []
     for fmt in ("lerobot", "act-hdf5", "npz"):
-        times = []
+        times, cpu = [], []
         for r in range(2):
             out = work / f"out-{fmt}-{r}"
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = export_dataset(ds, out, fmt, progress=False)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
             assert res.n_episodes == n
             shutil.rmtree(out)
         med = statistics.median(times)
-        rows.append((f"export {fmt}: {n} demos x 300 frames, 2 wrist cams", med, n / med))
+        name = f"export {fmt}: {n} demos x 300 frames, 2 wrist cams"
+        rows.append((name, med, n / med, statistics.median(cpu) / n))
     shutil.rmtree(work / "exp")
     return rows
 
@@ -186,15 +190,15 @@ def main() -> None:
             f"machine: {platform.node()} {platform.processor() or platform.machine()}, "
             f"{os.cpu_count()} CPUs"
         )
-        print("| operation | median time (s) | +/- (half range, 3 runs) |")
-        print("|---|---|---|")
-        for name, t, spread in bench_listing(args.demos, work):
-            print(f"| {name} | {t:.3f} | {spread:.3f} |")
+        print("| operation | median wall (s) | +/- (half range, 3 runs) | CPU (s) |")
+        print("|---|---|---|---|")
+        for name, t, spread, cpu in bench_listing(args.demos, work):
+            print(f"| {name} | {t:.3f} | {spread:.3f} | {cpu:.3f} |")
         print()
-        print("| export | median time (s) | demos/s |")
-        print("|---|---|---|")
-        for name, t, rate in bench_export(args.export_demos, work):
-            print(f"| {name} | {t:.2f} | {rate:.2f} |")
+        print("| export | median wall (s) | demos/s (wall) | CPU s per demo |")
+        print("|---|---|---|---|")
+        for name, t, rate, cpu in bench_export(args.export_demos, work):
+            print(f"| {name} | {t:.2f} | {rate:.2f} | {cpu:.2f} |")
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
