@@ -100,7 +100,8 @@ def _quiet_warp() -> None:
     try:
         import warp as wp
 
-        wp.config.quiet = True
+        wp.config.quiet = True  # no start-up banner
+        wp.config.log_level = getattr(wp, "LOG_WARNING", wp.config.log_level)  # no module loads
     except ImportError:  # pragma: no cover - warp is a dependency
         pass
 
