@@ -17,6 +17,7 @@ import subprocess
 import tempfile
 import time
 import uuid
+import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -476,6 +477,8 @@ class Demo:
             raise DemoFormatError(file, "missing file") from None
         except KeyError as exc:
             raise DemoFormatError(file, f"missing array {exc}") from None
+        except (ValueError, OSError, zipfile.BadZipFile) as exc:
+            raise DemoFormatError(file, f"not a readable NPZ file: {exc}") from None
 
     def poses(self) -> np.ndarray:
         """(T, 16) float64 gripper poses at the demo fps."""
@@ -572,9 +575,12 @@ class Demo:
         file = self.derived_dir / "perception.json"
         if not file.exists():
             return None
-        from core.perception import PerceptionResult
+        from core.perception import PerceptionError, PerceptionResult
 
-        return PerceptionResult.from_json(file)
+        try:
+            return PerceptionResult.from_json(file)
+        except PerceptionError as exc:  # a broken derived file is bad data (REST 422)
+            raise DemoFormatError(file, exc.reason) from None
 
     def playback(self):
         """The derived PlaybackResult (derived/playback.npz), or None before processing."""

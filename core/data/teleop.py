@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import zipfile
 
 import numpy as np
 
@@ -181,7 +182,7 @@ def read_teleop_npz(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarra
         z = np.load(path, allow_pickle=False)
     except FileNotFoundError:
         raise DemoFormatError(file, "missing file") from None
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, zipfile.BadZipFile) as exc:
         raise DemoFormatError(file, f"not a readable NPZ file: {exc}") from None
     with z:
         columns = {k.lower(): np.asarray(z[k]) for k in z.files}

@@ -117,6 +117,10 @@ class PerceptionResult:
     def from_dict(cls, d: dict, source: str = "<dict>") -> PerceptionResult:
         from core.perception.errors import PerceptionError
 
+        if not isinstance(d, dict):
+            raise PerceptionError(
+                "load", f"top level must be an object, got {type(d).__name__}", source
+            )
         if d.get("format") != FORMAT:
             raise PerceptionError(
                 "load", f"not a {FORMAT} file (format={d.get('format')!r})", source
