@@ -69,9 +69,11 @@ def register(app: typer.Typer) -> None:
         left_/right_ + x, y, z, qx, qy, qz, qw, openness (quaternions xyzw, openness 0..1).
         """
         from core.data.errors import DemoFormatError
+        from core.data.store import validate_demo_id
         from core.data.teleop import import_teleop
 
         try:
+            validate_demo_id(demo)
             t, poses = import_teleop(file, fps=fps)  # validated before anything is written
             ds = _open_or_create(dataset, rope)
             if demo in ds:
@@ -106,8 +108,10 @@ def register(app: typer.Typer) -> None:
         """Validate an RGB-D snapshot and copy it into a demo (nothing is written on error)."""
         from core.data.errors import DemoFormatError
         from core.data.snapshot import read_snapshot
+        from core.data.store import validate_demo_id
 
         try:
+            validate_demo_id(demo)
             snap = read_snapshot(directory)
             for cam in snap.cameras:  # decode once: headers can lie about the pixels
                 snap.rgb(cam.name), snap.depth(cam.name), snap.mask(cam.name)
@@ -133,9 +137,9 @@ def register(app: typer.Typer) -> None:
 
         try:
             ds = Dataset.open(dataset)
+            infos = ds.list_demos(split)
         except Exception as exc:
             _fail(exc)
-        infos = ds.list_demos(split)
         for info in infos:
             typer.echo(f"{info.id}\t{info.split}\t{info.rope_id}\t{info.n_frames}\t{info.source}")
         typer.echo(f"{len(infos)} demos")

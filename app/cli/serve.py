@@ -81,14 +81,19 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Write a Rerun recording of a demo: cloud, skeleton, rope, grippers, chunks at 30 Hz."""
         from app.server.recording import record_demo
+        from core.data.errors import DemoFormatError
         from core.data.store import Dataset
 
         p = Path(demo)
-        if (p / "meta.json").exists():
-            ds = Dataset.open(p.parent.parent)
-            demo_obj = ds.demo(p.name)
-        else:
-            ds = Dataset.open(dataset)
-            demo_obj = ds.demo(demo)
-        written = record_demo(demo_obj, out)
+        try:
+            if (p / "meta.json").exists():
+                ds = Dataset.open(p.parent.parent)
+                demo_obj = ds.demo(p.name)
+            else:
+                ds = Dataset.open(dataset)
+                demo_obj = ds.demo(demo)
+            written = record_demo(demo_obj, out)
+        except (DemoFormatError, LookupError, ValueError) as exc:
+            typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
+            raise typer.Exit(code=1) from None
         typer.echo(f"wrote {written}")
