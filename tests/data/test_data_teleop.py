@@ -195,3 +195,9 @@ def test_cli_import_teleop_and_snapshot(tmp_path: Path) -> None:
     )
     assert r.exit_code == 1 and "rgb.png" in r.output
     assert "r3" not in ds and sorted(p.name for p in ds.demos_dir.iterdir()) == ["r1"]
+    # an unsafe demo id is refused before anything (not even the dataset) is created
+    r = runner.invoke(
+        app, ["import-teleop", str(f), "--dataset", str(tmp_path / "new"), "--demo", "../x"]
+    )
+    assert r.exit_code == 1 and "invalid demo id" in r.output
+    assert not (tmp_path / "new").exists() and not (tmp_path / "x").exists()
