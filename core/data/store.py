@@ -66,7 +66,7 @@ def validate_demo_id(demo_id: str) -> str:
 
 @functools.lru_cache(maxsize=1)
 def code_version() -> str:
-    """'ropetwin <version>' plus the git commit (and '-dirty') when run from a checkout."""
+    """'ropetwin <version>' plus the short git commit when run from a checkout."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
