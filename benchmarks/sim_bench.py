@@ -160,6 +160,7 @@ def main() -> None:
     import warp as wp
 
     wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     settings = [_setting(s) for s in args.settings.split(",") if s] or [CHOSEN, CHEAPER, DEARER]
     res: dict = {
         "machine": platform.node(),

@@ -150,6 +150,30 @@ def min_self_distance(points: np.ndarray, radius: float, seg: float | None = Non
     return float(d[i, j].min())
 
 
+def crossings(points: np.ndarray) -> list[tuple[int, int, bool]]:
+    """Crossings of the rope seen from above: (segment i, segment j > i, i is on top).
+
+    Used to check that settling keeps the topology (same crossings, same strand on top).
+    """
+    p = np.asarray(points, dtype=np.float64)
+    a, b = p[:-1, :2], p[1:, :2]
+    d = b - a
+    m = len(a)
+    i, j = np.triu_indices(m, k=2)
+    den = d[i, 0] * d[j, 1] - d[i, 1] * d[j, 0]
+    ok = np.abs(den) > 1e-15
+    w = a[j] - a[i]
+    s = np.where(ok, (w[:, 0] * d[j, 1] - w[:, 1] * d[j, 0]) / np.where(ok, den, 1), -1)
+    t = np.where(ok, (w[:, 0] * d[i, 1] - w[:, 1] * d[i, 0]) / np.where(ok, den, 1), -1)
+    hit = ok & (s >= 0) & (s <= 1) & (t >= 0) & (t <= 1)
+    out = []
+    for k in np.flatnonzero(hit):
+        zi = p[i[k], 2] + s[k] * (p[i[k] + 1, 2] - p[i[k], 2])
+        zj = p[j[k], 2] + t[k] * (p[j[k] + 1, 2] - p[j[k], 2])
+        out.append((int(i[k]), int(j[k]), bool(zi > zj)))
+    return out
+
+
 def separate_crossings(points: np.ndarray, radius: float, iterations: int = 30) -> np.ndarray:
     """Lift the upper strand at each crossing until strands are >= 2.1 radii apart.
 

@@ -14,6 +14,7 @@ def warm_sim():
     import warp as wp
 
     wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     from core.sim.params import ROPE_PRESETS
     from core.sim.rope import RopeSim
     from core.sim.scenes import straight_layout

@@ -1,0 +1,84 @@
+"""Playback on real Newton (CPU): determinism, result files, bad-input errors, batches."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from core.sim.playback import PlaybackResult, batch_playback, playback
+from core.sim.rope import RopeSim
+from core.sim.scenes import PARK_RIGHT, pose16, straight_layout
+
+
+def _trajectory(pts: np.ndarray, frames: int = 20) -> np.ndarray:
+    a = pts[0]
+    return np.array(
+        [
+            pose16(
+                a + np.array([0.0, 0.004 * t, 0.003 * t]), 0.0 if t >= 2 else 1.0, PARK_RIGHT, 1.0
+            )
+            for t in range(frames)
+        ]
+    )
+
+
+def test_same_inputs_same_trajectory(warm_sim, rope_a, tmp_path):
+    pts = straight_layout(rope_a, 40)
+    traj = _trajectory(pts)
+    r1 = playback(pts, traj, rope_a, settle_seconds=0.1)
+    r2 = playback(pts, traj, rope_a, settle_seconds=0.1)
+    assert r1.particles.shape == (20, 40, 3) and r1.particles.dtype == np.float32
+    assert r1.gripper_poses.shape == (20, 2, 7) and r1.openness.shape == (20, 2)
+    assert r1.grasped[:2, 0].tolist() == [False, True] or r1.grasped[2:, 0].all()
+    assert not r1.grasped[:, 1].any()
+    np.testing.assert_array_equal(r1.particles, r2.particles)
+    # the grasped end was lifted, so the trajectory is not trivially constant
+    assert r1.particles[-1, 0, 2] - r1.particles[0, 0, 2] > 0.04
+    path = tmp_path / "pb.npz"
+    r1.save(path)
+    back = PlaybackResult.load(path)
+    np.testing.assert_array_equal(back.particles, r1.particles)
+    np.testing.assert_array_equal(back.grasped, r1.grasped)
+
+
+def test_bad_inputs_raise_clear_errors(warm_sim, rope_a):
+    pts = straight_layout(rope_a, 40)
+    traj = _trajectory(pts, 3)
+    bad = pts.copy()
+    bad[5, 1] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        playback(bad, traj, rope_a)
+    with pytest.raises(ValueError, match="at least 3"):
+        playback(pts[:2], traj, rope_a)
+    with pytest.raises(ValueError, match=r"\(T, 16\)"):
+        playback(pts, traj[:, :14], rope_a)
+    with pytest.raises(ValueError, match="16 values"):
+        RopeSim(pts, rope_a, "cpu", use_graph=False).step(np.zeros(8))
+
+
+def test_unnormalised_quaternions_are_normalised_with_a_warning(warm_sim, rope_a):
+    pts = straight_layout(rope_a, 40)
+    traj = _trajectory(pts, 4)
+    traj[:, 3:7] *= 3.0
+    with pytest.warns(UserWarning, match="normalising"):
+        res = playback(pts, traj, rope_a, settle_seconds=0.0)
+    q = res.gripper_poses[:, 0, 3:]
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-5)
+
+
+def test_batch_matches_single_playback(warm_sim, rope_a):
+    pts = straight_layout(rope_a, 40)
+    other = straight_layout(rope_a, 40, y=0.1)
+    traj = _trajectory(pts, 12)
+    traj2 = _trajectory(other, 8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        batch = batch_playback(
+            [pts, other], [traj, traj2], rope_a, device="cpu", settle_seconds=0.1
+        )
+    single = playback(other, traj2, rope_a, settle_seconds=0.1)
+    assert len(batch) == 2 and len(batch[0]) == 12 and len(batch[1]) == 8
+    np.testing.assert_allclose(batch[1].particles, single.particles, atol=1e-4)
+    assert batch[1].grasped[-1, 0]
