@@ -76,7 +76,11 @@ def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None
             if length >= limit:
                 continue
             # parallel short edges between the same two nodes (a hole) contract together
-            internal = [k for k, f in g.edges.items() if {f.a, f.b} == {e.a, e.b} and f.a != f.b]
+            internal = [
+                k
+                for k, f in g.edges.items()
+                if {f.a, f.b} == {e.a, e.b} and f.a != f.b and f.length < limit
+            ]
             new_deg = deg[e.a] + deg[e.b] - 2 * len(internal)
             if new_deg != 4:
                 continue

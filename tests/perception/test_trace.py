@@ -183,3 +183,14 @@ def test_empty_and_speck_masks_raise():
     m[10, 10] = 1
     with pytest.raises(PerceptionError):
         trace_mask(m)
+
+
+def test_single_loop_whose_two_junctions_are_also_joined_by_the_loop():
+    """The loop edge runs between the same two Y nodes as the short crossing edge."""
+    t = np.linspace(-2.8, 2.8, 400)
+    pts = np.column_stack([90 + 30 * (t - 2.2 * np.sin(t)), 75 - 40 * np.cos(t)])
+    paths, info = trace_mask_detailed(draw_polyline((140, 200), pts, 11))
+    assert len(paths) == 1
+    assert [j.kind for j in info["junctions"].values()] == ["crossing"]
+    assert len(paths[0].passes) == 2
+    assert _monotone(paths[0].pts, pts)
