@@ -105,15 +105,23 @@ def test_wrist_length_mismatch_writes_nothing(tmp_path: Path) -> None:
     assert len(ds) == 0 and _hidden_or_tmp(ds) == []
 
 
+@pytest.fixture(scope="module")
+def light_ds(tmp_path_factory) -> Dataset:
+    from data_helpers import build_dataset
+
+    return build_dataset(tmp_path_factory.mktemp("light") / "ds", wrist=False, playback=False)
+
+
 @pytest.mark.parametrize("bad", ["../escape", "a/b", ".hidden", "", "x..y", "-x", "a\\b", "é"])
-def test_demo_ids_are_validated(tiny_dataset: Dataset, bad: str) -> None:
+def test_demo_ids_are_validated(light_ds: Dataset, bad: str) -> None:
     with pytest.raises(ValueError, match="invalid demo id"):
         validate_demo_id(bad)
     with pytest.raises(ValueError):
-        tiny_dataset.demo(bad)
+        light_ds.demo(bad)
     with pytest.raises(ValueError):
-        tiny_dataset.add_demo(bad, "rope_a", "train", "real", make_poses(2))
-    assert bad not in tiny_dataset
+        light_ds.add_demo(bad, "rope_a", "train", "real", make_poses(2))
+    assert bad not in light_ds
+    assert [p.name for p in light_ds.path.parent.rglob("*") if "escape" in p.name] == []
 
 
 def test_unknown_demo_rope_and_duplicate(tiny_dataset: Dataset) -> None:
