@@ -158,3 +158,42 @@ def test_write_snapshot_validates_before_writing(tmp_path: Path) -> None:
     with pytest.raises(SnapshotError, match="depth must be"):
         write_snapshot(tmp_path / "s", a["cameras"], a["rgb"], a["depth_m"], a["mask"])
     assert not (tmp_path / "s").exists()
+
+
+def _depth_8bit(root: Path) -> Path:
+    cv2.imwrite(str(root / "cam1" / "depth.png"), np.full((24, 32), 9, np.uint8))
+    return root / "cam1" / "depth.png"
+
+
+def _depth_small(root: Path) -> Path:
+    cv2.imwrite(str(root / "cam0" / "depth.png"), np.zeros((12, 16), np.uint16))
+    return root / "cam0" / "depth.png"
+
+
+def _pose_singular(root: Path) -> Path:
+    _edit_cameras(root, _singular)
+    return root / "cameras.json"
+
+
+def _missing_rgb(root: Path) -> Path:
+    (root / "cam0" / "rgb.png").unlink()
+    return root / "cam0" / "rgb.png"
+
+
+@pytest.mark.parametrize("defect", [_depth_8bit, _depth_small, _pose_singular, _missing_rgb])
+def test_import_snapshot_refuses_and_writes_nothing(tmp_path: Path, defect) -> None:
+    from typer.testing import CliRunner
+
+    from app.cli import app
+    from core.data.store import Dataset
+
+    ds = Dataset.create(tmp_path / "ds", "tiny", {"rope_a": {"length": 1.0}})
+    before = sorted(str(p.relative_to(ds.path)) for p in ds.path.rglob("*"))
+    root = write_snapshot_dir(tmp_path / "cap")
+    bad_file = defect(root)
+    r = CliRunner().invoke(
+        app, ["import-snapshot", str(root), "--dataset", str(ds.path), "--demo", "cap1"]
+    )
+    assert r.exit_code == 1
+    assert str(bad_file) in r.output.replace("\n", "")
+    assert sorted(str(p.relative_to(ds.path)) for p in ds.path.rglob("*")) == before
