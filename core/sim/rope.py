@@ -13,6 +13,8 @@ warp graph once (CPU or CUDA) and replayed.
 
 from __future__ import annotations
 
+import functools
+import threading
 import warnings
 from collections.abc import Sequence
 from functools import cache
@@ -352,9 +354,26 @@ def _kernels():
 # ------------------------------------------------------------------------------- simulator
 
 
+# Warp's CPU graph capture is process-wide: kernels launched by any thread while one RopeSim
+# captures land in its graph ("Graph capture already in progress" or a corrupted graph). The
+# inspector simulates several demos at once in threads, so every RopeSim entry point that
+# launches kernels holds this lock.
+_WARP_LOCK = threading.RLock()
+
+
+def _serialized(fn):
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with _WARP_LOCK:
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
 class RopeSim:
     """One rope (or W ropes in parallel Newton worlds) with two kinematic grippers."""
 
+    @_serialized
     def __init__(
         self,
         particles0: np.ndarray,
@@ -653,6 +672,7 @@ class RopeSim:
         else:
             self._simulate_frame()
 
+    @_serialized
     def step(self, poses16: np.ndarray) -> None:
         """Advance one 30 Hz frame; grippers move from their last command to `poses16`.
 
@@ -670,6 +690,7 @@ class RopeSim:
         self._gripper_cmd = cmd.copy()
         self._grasps(cmd[..., 7])
 
+    @_serialized
     def set_grippers(self, poses16: np.ndarray) -> None:
         """Put both grippers at `poses16` at once (no motion), then apply its grasp commands."""
         poses = validate_poses(poses16)
@@ -682,6 +703,7 @@ class RopeSim:
         self._teleport_grippers(cmd)
         self._grasps(cmd[..., 7])
 
+    @_serialized
     def settle(self, seconds: float = 1.0) -> np.ndarray:
         """Let the rope come to rest (gravity, table, self-contact) with the grippers held still.
 
@@ -763,6 +785,7 @@ class RopeSim:
 
     # -- read-out ---------------------------------------------------------------------------
 
+    @_serialized
     def particles_all(self) -> np.ndarray:
         """(W, N, 3) float32 rope points of every world (capsule endpoints, averaged at joints)."""
         import warp as wp
