@@ -181,6 +181,9 @@ def export_dataset(
     start = time.perf_counter()
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     out = Path(out)
+    ds_root, out_abs = Path(ds.path).resolve(), out.resolve()
+    if out_abs == ds_root or out_abs in ds_root.parents or (out_abs / "dataset.json").exists():
+        raise ExportError(f"{out}: refusing to export over a dataset (or a folder holding it)")
     if out.exists() and not overwrite:
         raise ExportError(f"{out}: already exists (pass overwrite=True / --overwrite)")
     demos, skipped = select_demos(ds, splits, reviewed_only)

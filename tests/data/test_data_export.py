@@ -207,6 +207,10 @@ def test_killed_export_leaves_nothing(ds: Dataset, tmp_path: Path, monkeypatch) 
     export_dataset(ds, tmp_path / "out", "npz", progress=False)
     with pytest.raises(ExportError, match="already exists"):
         export_dataset(ds, tmp_path / "out", "npz", progress=False)
+    for target in (ds.path, tmp_path):  # never replace the dataset or a folder holding it
+        with pytest.raises(ExportError, match="refusing"):
+            export_dataset(ds, target, "npz", progress=False, overwrite=True)
+    assert (ds.path / "dataset.json").exists()
     export_dataset(ds, tmp_path / "out", "act-hdf5", progress=False, overwrite=True)
     assert _manifest(tmp_path / "out")["format"] == "act-hdf5"
     assert not (tmp_path / "out" / "episodes").exists()
