@@ -59,6 +59,8 @@ def run_over_demos(
     workers == 1 (and no address) runs in this process. Otherwise Ray runs one task per demo:
     a local Ray instance with num_cpus=workers (default: all cores) unless `address` joins an
     existing cluster ("auto" or "ray://host:10001"). `fn` must be picklable (cloudpickle).
+    On a cluster every node needs ropetwin installed and the dataset at the same path (a
+    shared filesystem): tasks receive the dataset path and a demo id, never the data.
     """
     from tqdm import tqdm
 
