@@ -217,3 +217,15 @@ def test_concurrent_writers_lose_nothing(tmp_path: Path) -> None:
     ds.reload()
     assert len(ds) == 12
     assert sorted(ds.splits["train"] + ds.splits["val"]) == [f"p{i:02d}" for i in range(12)]
+
+
+def test_cli_demos_lists_meta(light_ds: Dataset) -> None:
+    from typer.testing import CliRunner
+
+    from app.cli import app
+
+    r = CliRunner().invoke(app, ["demos", str(light_ds.path), "--split", "val"])
+    assert r.exit_code == 0, r.output
+    assert r.output.splitlines() == ["d1\tval\trope_a\t8\tsynthetic", "1 demos"]
+    r = CliRunner().invoke(app, ["demos", str(light_ds.path / "nope")])
+    assert r.exit_code == 1 and "dataset.json: missing file" in r.output
