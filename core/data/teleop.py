@@ -148,7 +148,7 @@ def read_teleop_csv(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarra
 
     file = str(path)
     try:
-        fh = open(path, newline="", encoding="utf-8")
+        fh = open(path, newline="", encoding="utf-8-sig")  # tolerate a BOM (spreadsheet exports)
     except FileNotFoundError:
         raise DemoFormatError(file, "missing file") from None
     with fh:
