@@ -138,7 +138,8 @@ def make_optimizer(model: ACTPolicy, cfg: ACTConfig) -> torch.optim.AdamW:
     bb = [p for p in model.backbone_parameters() if p.requires_grad]
     if bb:
         groups.append({"params": bb, "lr": cfg.lr_backbone})
-    return torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    fused = all(p.is_cuda for g in groups for p in g["params"])  # one kernel for all tensors
+    return torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay, fused=fused)
 
 
 @torch.no_grad()
@@ -249,7 +250,8 @@ def train(
 
     start_step, best_val, best_step, elapsed0 = 0, math.inf, -1, 0.0
     history: list[dict[str, float]] = []
-    gen = torch.Generator().manual_seed(opts.seed * 1000 + dist_ctx.rank)
+    # sample indices on the device: no host<->device traffic or sync in the step loop
+    gen = torch.Generator(device=device).manual_seed(opts.seed * 1000 + dist_ctx.rank)
     if resuming:
         load_weights(out / "last.safetensors", model, config)
         extra, extra_t = load_optimizer(out / "optimizer.safetensors", optimizer)
@@ -258,7 +260,7 @@ def train(
         elapsed0 = float(extra.get("elapsed_s", 0.0))
         history = [r for r in _read_curves(out / "curves.csv") if r["step"] <= start_step]
         if f"rng_{dist_ctx.rank}" in extra_t:
-            gen.set_state(extra_t[f"rng_{dist_ctx.rank}"])
+            gen.set_state(extra_t[f"rng_{dist_ctx.rank}"].to(torch.uint8))
     elif dist_ctx.main:
         out.mkdir(parents=True, exist_ok=True)
         config.save(out / "config.json")
@@ -302,11 +304,12 @@ def train(
 
         pbar = tqdm(total=opts.steps, initial=start_step, desc=f"train {config.variant}")
     t0 = time.perf_counter()
-    running = {"loss": 0.0, "l1": 0.0, "kl": 0.0}
+    zero = torch.zeros((), device=device)
+    running = {"loss": zero.clone(), "l1": zero.clone(), "kl": zero.clone()}
     n_running = 0
     step = start_step
     while step < opts.steps:
-        idx = torch.randint(0, len(train_data), (opts.batch_size,), generator=gen).to(device)
+        idx = torch.randint(0, len(train_data), (opts.batch_size,), generator=gen, device=device)
         batch = train_data.gather(idx)
         with _autocast(opts.amp, device):
             losses = net(batch)
@@ -316,23 +319,24 @@ def train(
         optimizer.step()
         step += 1
         for k in running:
-            running[k] += float(losses[k].detach())
+            running[k] += losses[k].detach().float()  # summed on the device: no sync per step
         n_running += 1
         elapsed = elapsed0 + time.perf_counter() - t0
         out_of_time = opts.time_limit_s is not None and elapsed >= opts.time_limit_s
         out_of_time = dist_ctx.any_true(out_of_time, device)
         if pbar is not None:
             pbar.update(1)
-            pbar.set_postfix(loss=f"{float(losses['loss'].detach()):.4f}")
         if step % opts.eval_every == 0 or step >= opts.steps or out_of_time:
             val = validation_loss(
                 model, val_data, opts.max_val_samples, opts.val_batch_size, opts.amp
             )
             row = {"step": float(step), "elapsed_s": elapsed}
-            row.update({f"train_{k}": v / max(n_running, 1) for k, v in running.items()})
+            row.update({f"train_{k}": float(v) / max(n_running, 1) for k, v in running.items()})
             row.update({f"val_{k}": v for k, v in val.items()})
             history.append(row)
-            running = {k: 0.0 for k in running}
+            if pbar is not None:
+                pbar.set_postfix(train=f"{row['train_loss']:.4f}", val=f"{val['loss']:.4f}")
+            running = {k: zero.clone() for k in running}
             n_running = 0
             if val["loss"] < best_val:
                 best_val, best_step = val["loss"], step
