@@ -154,6 +154,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("data", nargs="?", help="NPZ from `ropetwin policy-arrays`")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--runs-dir", default=None, help="where run folders go (default: OUT)")
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     ap.add_argument("--variants", default="particles,vision")
     ap.add_argument("--seeds", default="0")
@@ -223,7 +224,7 @@ def main() -> None:
         run_dirs = []
         if not a.timing_only:
             for seed in seeds:
-                run = out / f"run_{variant}_s{seed}"
+                run = Path(a.runs_dir or out) / f"run_{variant}_s{seed}"
                 opts = TrainOptions(
                     steps=a.steps,
                     batch_size=a.batch_size,
