@@ -8,6 +8,7 @@ cloud, voxel-downsampled, and cleaned of outliers.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -25,36 +26,45 @@ class View:
     rgb: np.ndarray  # (H, W, 3) uint8
     rays: np.ndarray  # (H, W, 3)
 
-    @property
-    def valid(self) -> np.ndarray:
-        return self.depth > 0
+    def __post_init__(self) -> None:
+        self.valid = self.depth > 0
+
+    @staticmethod
+    def flat(sel: np.ndarray) -> np.ndarray:
+        """Flat pixel indices of a boolean (H, W) selection (an index array passes through)."""
+        return np.flatnonzero(sel) if sel.dtype == bool else sel
 
     def points(self, sel: np.ndarray) -> np.ndarray:
-        """World points (P, 3) of the pixels selected by a boolean (H, W) mask."""
-        p_cam = self.rays[sel] * self.depth[sel][:, None]
+        """World points (P, 3) of the selected pixels (boolean (H, W) mask or flat indices)."""
+        idx = self.flat(sel)
+        p_cam = self.rays.reshape(-1, 3)[idx].astype(np.float64)
+        p_cam *= self.depth.reshape(-1)[idx][:, None]
         R, t = self.T_world_cam[:3, :3], self.T_world_cam[:3, 3]
         return p_cam @ R.T + t
 
     def footprints(self, sel: np.ndarray, normal: np.ndarray | None = None) -> np.ndarray:
         """Size (metres) of one pixel at each selected pixel: depth / focal length, stretched by
         1 / cos(view angle) on a surface with `normal` (a grazing view spreads a pixel out)."""
-        f = self.depth[sel].astype(np.float64) / float(0.5 * (self.K[0, 0] + self.K[1, 1]))
+        idx = self.flat(sel)
+        f = self.depth.reshape(-1)[idx].astype(np.float64) / float(
+            0.5 * (self.K[0, 0] + self.K[1, 1])
+        )
         if normal is not None:
-            r = self.rays[sel]
+            r = self.rays.reshape(-1, 3)[idx]
             n_cam = self.T_world_cam[:3, :3].T @ np.asarray(normal, float)
             cos = np.abs(r @ n_cam) / np.linalg.norm(r, axis=1)
             f = f / np.maximum(cos, 0.2)
         return f
 
     def colours(self, sel: np.ndarray) -> np.ndarray:
-        return self.rgb[sel].astype(np.float64) / 255.0
+        return self.rgb.reshape(-1, 3)[self.flat(sel)].astype(np.float64) / 255.0
 
     def heights(self, normal: np.ndarray, d: float) -> np.ndarray:
         """Signed height above the plane n.x + d = 0 of every pixel (NaN where no depth)."""
         R, t = self.T_world_cam[:3, :3], self.T_world_cam[:3, 3]
         n_cam = R.T @ normal
-        h = self.depth * (self.rays @ n_cam) + float(normal @ t + d)
-        return np.where(self.valid, h, np.nan)
+        h = self.depth * (self.rays @ n_cam.astype(np.float32)) + np.float32(normal @ t + d)
+        return np.where(self.valid, h, np.float32(np.nan))
 
     def project(self, pts_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World points -> pixel (x, y) and depth along the optical axis."""
@@ -75,6 +85,19 @@ class Plane:
     noise: float  # robust std of table points about the plane [m]
 
 
+@lru_cache(maxsize=16)
+def _rays(shape: tuple[int, int], K: tuple[float, ...]) -> np.ndarray:
+    """Camera-frame ray directions (H, W, 3), z = 1, for intrinsics K (cached: reused per view)."""
+    H, W = shape
+    fx, cx, fy, cy = K[0], K[2], K[4], K[5]
+    rays = np.empty((H, W, 3), np.float32)
+    rays[..., 0] = ((np.arange(W, dtype=np.float32) - cx) / fx)[None, :]
+    rays[..., 1] = ((np.arange(H, dtype=np.float32) - cy) / fy)[:, None]
+    rays[..., 2] = 1.0
+    rays.flags.writeable = False
+    return rays
+
+
 def load_views(snap) -> tuple[list[View], list[str]]:
     """Views with usable depth; views whose depth is all zero are dropped with a warning."""
     views, warnings = [], []
@@ -83,12 +106,8 @@ def load_views(snap) -> tuple[list[View], list[str]]:
         if not np.any(depth > 0):
             warnings.append(f"camera {cam.name}: depth.png is all zero (no measurement); skipped")
             continue
-        H, W = depth.shape
         K = np.asarray(cam.K, dtype=np.float64)
-        xs, ys = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
-        rays = np.stack(
-            [(xs - K[0, 2]) / K[0, 0], (ys - K[1, 2]) / K[1, 1], np.ones_like(xs)], axis=-1
-        )
+        rays = _rays(depth.shape, tuple(K.ravel().tolist()))
         views.append(
             View(cam.name, K, np.asarray(cam.T_world_cam, float), depth, snap.rgb(cam.name), rays)
         )
@@ -102,12 +121,13 @@ def load_views(snap) -> tuple[list[View], list[str]]:
 def fit_table_plane(
     views: list[View],
     up: np.ndarray | None = None,
-    stride: int = 4,
+    stride: int = 8,
     voxel: float = 0.004,
     threshold: float = 0.003,
     min_fraction: float = 0.2,
 ) -> Plane:
-    """RANSAC the dominant plane of all views (subsampled), refined by least squares."""
+    """RANSAC (open3d) the dominant plane of all views' pixels on a `stride` grid (voxel-thinned
+    when many), refined by least squares on the points near it."""
     import open3d as o3d
 
     pts = []
@@ -115,12 +135,13 @@ def fit_table_plane(
         sel = np.zeros(v.depth.shape, bool)
         sel[::stride, ::stride] = True
         pts.append(v.points(sel & v.valid))
-    P = np.concatenate(pts)
-    if len(P) < 100:
-        raise PerceptionError("fusion", f"only {len(P)} depth points: too few to find a table")
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(P))
-    pc = pc.voxel_down_sample(voxel)
-    Q = np.asarray(pc.points)
+    Q = np.concatenate(pts)
+    if len(Q) < 100:
+        raise PerceptionError("fusion", f"only {len(Q)} depth points: too few to find a table")
+    if voxel > 0 and len(Q) > 40000:
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(Q)).voxel_down_sample(voxel)
+        Q = np.asarray(pc.points)
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(Q))
     o3d.utility.random.seed(0)
     model, inl = pc.segment_plane(distance_threshold=threshold, ransac_n=3, num_iterations=300)
     frac = len(inl) / max(len(Q), 1)
@@ -177,7 +198,7 @@ def fuse_points(
     colours: list[np.ndarray],
     footprints: list[np.ndarray] | None = None,
     voxel: float = 0.0015,
-    nb_neighbors: int = 12,
+    nb_neighbors: int = 8,
     std_ratio: float = 2.5,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fuse per-view rope points: voxel downsampling, then statistical outlier removal.
@@ -210,6 +231,7 @@ def statistical_inliers(
     from scipy.spatial import cKDTree
 
     d, _ = cKDTree(P).query(P, k=nb_neighbors + 1)
+    d = d.astype(np.float64)
     md = d[:, 1:].mean(axis=1)
     thr = md.mean() + std_ratio * md.std()
     return (md <= thr) | (md <= 3.0 * F)

@@ -152,9 +152,10 @@ def perceive(
             warnings.append(f"camera {name}: no rope pixel segmented")
     timer.lap("segmentation")
 
-    pts = [v.points(masks[v.name] & v.valid) for v in views]
-    cols = [v.colours(masks[v.name] & v.valid) for v in views]
-    fps = [v.footprints(masks[v.name] & v.valid, plane.normal) for v in views]
+    sel = [np.flatnonzero(masks[v.name] & v.valid) for v in views]
+    pts = [v.points(i) for v, i in zip(views, sel, strict=True)]
+    cols = [v.colours(i) for v, i in zip(views, sel, strict=True)]
+    fps = [v.footprints(i, plane.normal) for v, i in zip(views, sel, strict=True)]
     P, C, F = fuse_points(pts, cols, fps, voxel=cell * 1.5)
     if len(P) < 50:
         raise PerceptionError(

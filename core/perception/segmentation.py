@@ -44,12 +44,11 @@ class PlaneSegmenter:
         # colour models: table from points on the plane, rope from points clearly above it
         tab, rope = [], []
         for v in views:
-            h = heights[v.name]
-            on = np.abs(h) < 1.5 * plane.noise
-            on[1::4, :] = False
-            on[:, 1::4] = False
-            tab.append(v.colours(on)[::8])
-            rope.append(v.colours(cand[v.name] & (h > 2 * h_min)))
+            h = heights[v.name][::4, ::4]
+            rgb = v.rgb[::4, ::4].astype(np.float32) / 255.0
+            tab.append(rgb[np.abs(h) < 1.5 * plane.noise][::4])
+            h2 = heights[v.name][::2, ::2]
+            rope.append(v.rgb[::2, ::2][(h2 > 2 * h_min) & (h2 < self.h_max)] / 255.0)
         tab_c = _chroma(np.concatenate(tab)) if tab else np.zeros((0, 3))
         rope_c = _chroma(np.concatenate(rope)) if rope else np.zeros((0, 3))
         if len(tab_c) < 50 or len(rope_c) < 50:
@@ -66,7 +65,7 @@ class PlaneSegmenter:
         out = {}
         for v in views:
             h = heights[v.name]
-            low = (h > 0.5 * plane.noise) & (h < self.h_max)
+            low = (h > 2.0 * plane.noise) & (h < self.h_max)
             idx = np.flatnonzero(low)
             feat = _chroma(v.rgb.reshape(-1, 3)[idx].astype(np.float32) / 255.0)
             d_t = np.linalg.norm(feat - t_med, axis=-1)
