@@ -167,6 +167,7 @@ def main() -> None:
     ap.add_argument("--tiny", action="store_true", help="tiny models (CPU smoke run)")
     ap.add_argument("--timing-only", action="store_true", help="random weights, no training")
     ap.add_argument("--iters", type=int, default=300)
+    ap.add_argument("--image-size", default="224x224", help="vision HxW without data")
     ap.add_argument("--modes", default="eager:fp32,graph:fp32,graph:bf16,compile:fp32")
     a = ap.parse_args()
 
@@ -214,8 +215,11 @@ def main() -> None:
     tar = tarfile.open(fileobj=tar_buf, mode="w:gz")
     for variant in a.variants.split(","):
         kw: dict = {"variant": variant}
-        if variant == "vision" and demos:
-            h, w = demos["train"][0].frames["left"].shape[1:3]
+        if variant == "vision":
+            if demos:
+                h, w = demos["train"][0].frames["left"].shape[1:3]
+            else:
+                h, w = (int(x) for x in a.image_size.split("x"))
             kw.update(image_height=int(h), image_width=int(w))
         if a.lr is not None:
             kw.update(lr=a.lr, lr_backbone=a.lr)
