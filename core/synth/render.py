@@ -425,9 +425,9 @@ def render_views(
         if noise:
             import cv2
 
-            rgb = cv2.GaussianBlur(rgb, (3, 3), 0.6)
-            rgb = rgb + rng.normal(0.0, 0.012, rgb.shape)
-        rgb8 = np.clip(np.round(rgb * 255.0), 0, 255).astype(np.uint8)
+            rgb = cv2.GaussianBlur(rgb.astype(np.float32), (3, 3), 0.6)
+            rgb += np.float32(0.012) * rng.standard_normal(rgb.shape, dtype=np.float32)
+        rgb8 = np.clip(np.rint(rgb * 255.0), 0, 255).astype(np.uint8)
         depth = np.where(valid, t, 0.0).astype(np.float64)  # dir z = 1: t is the depth
         depth[depth > max_range] = 0.0
         depth = depth.reshape(H, W)
