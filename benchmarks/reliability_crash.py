@@ -111,13 +111,12 @@ def crash_corrections(
         server = start_server(root)
         stop = threading.Event()
         results: list[dict] = []
+
+        def run(demo_id: str, tag0: int, api=server.api_url, results=results, stop=stop) -> None:
+            results.append(_client(api, demo_id, acked, stop, tag0, {}))
+
         threads = [
-            threading.Thread(
-                target=lambda d=d, k=k: results.append(
-                    _client(server.api_url, d, acked, stop, (it * 2 + k) * 100_000, {})
-                ),
-                daemon=True,
-            )
+            threading.Thread(target=run, args=(d, (it * 2 + k) * 100_000), daemon=True)
             for k, d in enumerate(("demo_000", "demo_001"))
         ]
         for th in threads:
@@ -210,9 +209,7 @@ def check_export(out: Path) -> list[str]:
 
 
 def _visible_partial(root: Path, finished: set[str]) -> list[str]:
-    return [
-        p.name for p in root.iterdir() if not p.name.startswith(".") and p.name not in finished
-    ]
+    return [p.name for p in root.iterdir() if not p.name.startswith(".") and p.name not in finished]
 
 
 def crash_exports(root: Path, exports: Path, iterations: int, seed: int = 1, log=print) -> dict:

@@ -79,7 +79,10 @@ def build_dataset(
     rng = np.random.default_rng(0)
     for i in range(n_demos):
         demo = ds.add_demo(
-            f"demo_{i:03d}", "rope_a", "train" if i % 2 == 0 else "val", "synthetic",
+            f"demo_{i:03d}",
+            "rope_a",
+            "train" if i % 2 == 0 else "val",
+            "synthetic",
             parked_poses(n_frames),
         )
         nodes, crossings = rope_nodes(params.length, params.radius)
@@ -181,15 +184,29 @@ def start_server(
     import httpx
 
     cmd = [
-        PYTHON, "-m", "app", "serve", str(dataset), "--host", host,
-        "--port", str(free_port()), "--api-port", str(free_port()),
+        PYTHON,
+        "-m",
+        "app",
+        "serve",
+        str(dataset),
+        "--host",
+        host,
+        "--port",
+        str(free_port()),
+        "--api-port",
+        str(free_port()),
     ]
     if token:
         cmd += ["--token", token]
     env = {**os.environ, "PYTHONUNBUFFERED": "1", **(extra_env or {})}
     proc = subprocess.Popen(
-        cmd, cwd=str(REPO), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        env=env, start_new_session=True,
+        cmd,
+        cwd=str(REPO),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+        start_new_session=True,
     )
     lines: list[str] = []
     threading.Thread(target=_reader, args=(proc, lines), daemon=True).start()

@@ -170,9 +170,7 @@ def _sweep(client: TestClient, demo_ids: list[str]) -> list[tuple[str, int, dict
     return seen
 
 
-DATASET_CASES = sorted(
-    n for n in CASES if n.startswith(("demo_", "revision", "perception_"))
-)
+DATASET_CASES = sorted(n for n in CASES if n.startswith(("demo_", "revision", "perception_")))
 
 
 @pytest.mark.parametrize("name", DATASET_CASES)

@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 from reliability_helpers import REPO, move_edit, start_server
 
 from app.server.rest import create_api
-from app.server.service import InspectorService
+from app.server.service import BadRequestError, InspectorService, NotFoundError
 
 WRITE_METHODS = {"post", "put", "patch", "delete"}
 
@@ -31,9 +31,7 @@ def _non_loopback_ip() -> str | None:
 
 
 def _write_routes(spec: dict) -> list[tuple[str, str]]:
-    return [
-        (m, p) for p, ops in spec["paths"].items() for m in ops if m.lower() in WRITE_METHODS
-    ]
+    return [(m, p) for p, ops in spec["paths"].items() for m in ops if m.lower() in WRITE_METHODS]
 
 
 def _body_for(path: str) -> dict:
@@ -87,9 +85,7 @@ def test_non_loopback_bind_never_serves_writes_without_token(dataset: Path) -> N
         assert httpx.get(f"{api}/api/demos", timeout=30).status_code == 200  # reads stay open
         r = httpx.post(url, json=body, headers=server.headers(), timeout=30)
         assert r.status_code == 200, r.text
-        r = httpx.post(
-            url, json={**body, "base": 1}, headers={"X-Token": server.token}, timeout=30
-        )
+        r = httpx.post(url, json={**body, "base": 1}, headers={"X-Token": server.token}, timeout=30)
         assert r.status_code == 200, r.text
     finally:
         server.stop()
@@ -163,7 +159,9 @@ def test_symlinked_demo_is_refused(dataset: Path, tmp_path: Path) -> None:
     src = dataset / "demos" / "demo_000"
     for name in ("meta.json", "teleop.npz"):
         (outside / name).write_bytes((src / name).read_bytes())
-    (outside / "derived/perception.json").write_bytes((src / "derived/perception.json").read_bytes())
+    (outside / "derived/perception.json").write_bytes(
+        (src / "derived/perception.json").read_bytes()
+    )
     os.symlink(outside, dataset / "demos" / "evil")
     # revisions/ inside a real demo leading out is refused too
     os.symlink(tmp_path / "elsewhere", dataset / "demos" / "demo_001" / "revisions")
@@ -204,9 +202,7 @@ def test_export_paths_stay_inside_export_root(dataset: Path, tmp_path: Path) -> 
     assert not (tmp_path / "escaped").exists() and not (tmp_path / "absolute").exists()
     assert not victim.exists() and not Path("/tmp/ropetwin-absolute-escape").exists()
     # An encoded separator is just a character of a folder name inside the root.
-    client.post(
-        "/api/demos/demo_000/corrections", json={"base": None, "edits": [move_edit(1, 1)]}
-    )
+    client.post("/api/demos/demo_000/corrections", json={"base": None, "edits": [move_edit(1, 1)]})
     r = client.post("/api/export", json={"format": "npz", "out": "..%2Fenc"})
     assert r.status_code in (200, 409), r.text
     for p in tmp_path.iterdir():
@@ -235,13 +231,15 @@ def test_checkpoints_from_the_dataset_never_run_code(dataset: Path, tmp_path: Pa
     (run / "model.safetensors").write_bytes(payload)
     (run / "model.pt").write_bytes(payload)
     (run / "config.json").write_text('{"variant": "particles"}')
+    from core.policy.checkpoint import CheckpointMismatchError
+
     service = InspectorService(dataset)
-    with pytest.raises(Exception) as info:
+    with pytest.raises(CheckpointMismatchError) as info:
         service.load_run("evil")
     assert "safetensors" in str(info.value) or "model.safetensors" in str(info.value)
     assert not marker.exists()
     for name in ("../evil", "/etc", "evil/../../x"):
-        with pytest.raises(Exception):
+        with pytest.raises((BadRequestError, NotFoundError)):
             service.load_run(name)
 
 
