@@ -135,23 +135,28 @@ def generate_demo(
     def lap(name: str) -> None:
         nonlocal tick
         now = time.perf_counter()
-        timings[name] = round(now - tick, 3)
+        timings[name] = round(timings.get(name, 0.0) + now - tick, 3)
         tick = now
 
-    settled = make_settled_layout(spec.kind, pw, rng, seconds=preset.settle_seconds)
-    lap("settle")
-    seen = KnotLayout(spec.kind, settled.particles, settled.crossings, pw.radius)
-    op = script_demo(
-        seen, rng, duration_scale=preset.duration_scale, max_duration=preset.max_duration
-    )
-    t30, poses30 = resample(op.t, op.poses, fps=ds.fps)
-    lap("operator")
-    res = execute(settled.particles, poses30, pw)
-    lap("world_playback")
-    truth0 = np.asarray(res.particles[0], dtype=np.float64)
-    crossings = find_crossings(truth0)
-    if not same_topology(settled.crossings, crossings):
-        raise RuntimeError(f"{spec.demo_id}: rope changed topology between settling and frame 0")
+    redrawn = 0
+    while True:  # a layout whose topology changes before frame 0 is redrawn (twice at most)
+        settled = make_settled_layout(spec.kind, pw, rng, seconds=preset.settle_seconds)
+        lap("settle")
+        seen = KnotLayout(spec.kind, settled.particles, settled.crossings, pw.radius)
+        op = script_demo(
+            seen, rng, duration_scale=preset.duration_scale, max_duration=preset.max_duration
+        )
+        t30, poses30 = resample(op.t, op.poses, fps=ds.fps)
+        lap("operator")
+        res = execute(settled.particles, poses30, pw)
+        lap("world_playback")
+        truth0 = np.asarray(res.particles[0], dtype=np.float64)
+        crossings = find_crossings(truth0)
+        if same_topology(settled.crossings, crossings):
+            break
+        redrawn += 1
+        if redrawn > 2:
+            raise RuntimeError(f"{spec.demo_id}: rope keeps changing topology before frame 0")
     # snapshot before the grasp: 4 hand-held wrist-camera views around the rope
     table = table_mesh()
     centre = np.r_[truth0[:, :2].mean(axis=0), 0.0]
@@ -177,6 +182,7 @@ def generate_demo(
             "design_crossings": [c.to_dict() for c in settled.layout.crossings],
             "params": settled.layout.params,
             "settle_attempts": settled.attempts,
+            "redrawn_after_frame0_check": redrawn,
             "rejected": settled.rejected,
         },
         "operator": {
