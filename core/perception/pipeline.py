@@ -82,6 +82,26 @@ def _extend_end(
     return np.concatenate([xy, ext]) if at_end else np.concatenate([ext[::-1], xy])
 
 
+def _wide_stretches(mask: np.ndarray, g, width: float) -> list[np.ndarray]:
+    """Centres of skeleton stretches (longer than a rope width) where the footprint is much
+    wider than one rope: strands lying side by side in contact, merged into one blob."""
+    from scipy import ndimage
+
+    dt = ndimage.distance_transform_edt(np.pad(mask, 1))[1:-1, 1:-1]
+    out = []
+    for e in g.edges.values():
+        xy = np.rint(e.pts).astype(int)
+        wide = 2.0 * dt[xy[:, 1], xy[:, 0]] > 1.6 * width + 1.0
+        if not wide.any():
+            continue
+        lab, n = ndimage.label(wide)
+        for k in range(1, n + 1):
+            idx = np.nonzero(lab == k)[0]
+            if len(idx) > width:
+                out.append(e.pts[idx[len(idx) // 2]])
+    return out
+
+
 def perceive(
     snap,
     n_particles: int = 100,
@@ -179,6 +199,14 @@ def perceive(
             f"no rope found: the longest piece standing off the table is {1000 * longest:.0f} mm",
             src,
         )
+    contact = _wide_stretches(clean, g, width)
+    for xy_c in contact:
+        uv = raster.to_uv(xy_c[None])[0]
+        warnings.append(
+            f"strands lying in contact near (u, v) = ({uv[0]:.3f}, {uv[1]:.3f}) m: the footprint "
+            "is wider than one rope there, so the centerline and crossings nearby are unreliable"
+        )
+    info["contact_regions"] = len(contact)
     timer.lap("centerline")
     junctions = find_junctions(g, width)
     timer.lap("crossings")
@@ -192,6 +220,12 @@ def perceive(
                 f"ambiguous strand pairing at a crossing near (u, v) = ({uv[0]:.3f}, {uv[1]:.3f}) m"
             )
     info["touches"] = sum(1 for j in junctions.values() if j.kind == "touch")
+    inner_touch = info["touches"] - sum(k == "touch" for k in (path.start_kind, path.end_kind))
+    if inner_touch > 0:
+        warnings.append(
+            f"{inner_touch} place(s) where a strand seems to end against another strand inside "
+            "the rope (strands in contact?): the order and crossings there are unreliable"
+        )
     timer.lap("ordering")
 
     # rope diameter from the top heights away from crossings (resting on the table)
@@ -277,6 +311,7 @@ def perceive(
     timer.total()
     info["rope_length_m"] = float(s[-1])
     info["n_views"] = len(views)
+    info["needs_review"] = bool(warnings)
     cloud = PointCloud(points=P, colours=C)
     return PerceptionResult(
         particles=particles,
