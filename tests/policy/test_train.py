@@ -22,11 +22,12 @@ def test_few_steps_lower_the_loss_on_a_fixed_batch(tiny_demos, variant):
     policy = ACTPolicy(cfg)
     policy.normalizer.set_stats(training_stats(train_demos, cfg.min_std, variant == "particles"))
     data = ChunkDataset(train_demos, cfg.chunk_size, variant, cfg.cameras)
-    batch = data.gather(torch.arange(0, len(data), 11))
+    step = 11 if variant == "particles" else 40  # few samples: ResNet-18 is slow on CPU
+    batch = data.gather(torch.arange(0, len(data), step))
     opt = make_optimizer(policy, cfg)
     policy.train()
     first = float(policy(batch)["loss"].detach())
-    for _ in range(15):
+    for _ in range(12):
         loss = policy(batch)["loss"]
         opt.zero_grad()
         loss.backward()
