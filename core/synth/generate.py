@@ -110,11 +110,22 @@ def generate_demo(
     dataset_path: str | os.PathLike[str], spec: DemoSpec, preset: SynthPreset, overwrite: bool
 ) -> dict[str, Any]:
     """Make one demo and write it into the dataset; returns a short summary."""
+    with tempfile.TemporaryDirectory(prefix="ropetwin-synth-") as tmp:
+        return _generate_demo(dataset_path, spec, preset, overwrite, Path(tmp))
+
+
+def _generate_demo(
+    dataset_path: str | os.PathLike[str],
+    spec: DemoSpec,
+    preset: SynthPreset,
+    overwrite: bool,
+    tmp: Path,
+) -> dict[str, Any]:
     import time
 
     _quiet_warp()
     from core.data.store import Dataset
-    from core.data.teleop import resample
+    from core.data.teleop import import_teleop
     from core.sim.params import ROPE_PRESETS
     from core.synth.knots import KnotLayout, find_crossings, resample_polyline, same_topology
     from core.synth.operator import script_demo
@@ -146,7 +157,10 @@ def generate_demo(
         op = script_demo(
             seen, rng, duration_scale=preset.duration_scale, max_duration=preset.max_duration
         )
-        t30, poses30 = resample(op.t, op.poses, fps=ds.fps)
+        # the rig's 100 Hz recording goes through core.data's importer like a real capture
+        raw = tmp / "teleop_raw.npz"
+        np.savez(raw, t=op.t, poses=op.poses)
+        t30, poses30 = import_teleop(raw, fps=ds.fps)
         lap("operator")
         res = execute(settled.particles, poses30, pw)
         lap("world_playback")
@@ -194,29 +208,26 @@ def generate_demo(
         },
         "world_rope": pw.to_dict(),
     }
-    with tempfile.TemporaryDirectory(prefix="ropetwin-synth-") as tmp:
-        raw = Path(tmp) / "teleop_raw.npz"
-        np.savez(raw, t=op.t, poses=op.poses)
-        ds.add_demo(
-            spec.demo_id,
-            spec.rope_id,
-            spec.split,
-            source="synthetic",
-            poses=poses30,
-            t=t30,
-            snapshot=snap,
-            wrist=wrist,
-            ground_truth=ground_truth,
-            teleop_raw=raw,
-            meta={
-                "knot": spec.kind,
-                "n_crossings": len(crossings),
-                "seed": spec.seed,
-                "world_particles": pw.n_particles,
-                "generator": "core.synth",
-            },
-            overwrite=overwrite,
-        )
+    ds.add_demo(
+        spec.demo_id,
+        spec.rope_id,
+        spec.split,
+        source="synthetic",
+        poses=poses30,
+        t=t30,
+        snapshot=snap,
+        wrist=wrist,
+        ground_truth=ground_truth,
+        teleop_raw=raw,
+        meta={
+            "knot": spec.kind,
+            "n_crossings": len(crossings),
+            "seed": spec.seed,
+            "world_particles": pw.n_particles,
+            "generator": "core.synth",
+        },
+        overwrite=overwrite,
+    )
     lap("write")
     return {
         "demo_id": spec.demo_id,
