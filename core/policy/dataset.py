@@ -207,8 +207,13 @@ def read_npz_meta(path: str | Path) -> dict:
         return json.loads(str(z["meta_json"])) if "meta_json" in z else {}
 
 
-def load_npz(path: str | Path, splits: Sequence[str] | None = None) -> list[DemoArrays]:
-    """Read demos written by `save_npz`, optionally only those of `splits`."""
+def load_npz(
+    path: str | Path, splits: Sequence[str] | None = None, cameras: Sequence[str] | None = None
+) -> list[DemoArrays]:
+    """Read demos written by `save_npz`, optionally only those of `splits`.
+
+    Encoded wrist videos are decoded for `cameras` (None = every camera, () = none).
+    """
     p = Path(path)
     if not p.is_file():
         raise PolicyDataError(f"{p}: array file not found")
@@ -239,7 +244,7 @@ def load_npz(path: str | Path, splits: Sequence[str] | None = None) -> list[Demo
                 {cam: f[a:b] for cam, f in frames.items()},
             )
             for cam, data in videos.get(i, {}).items():
-                if cam not in d.frames:
+                if cam not in d.frames and (cameras is None or cam in cameras):
                     d.frames[cam] = _decode_mp4(data, f"{p} (video_{cam}_{i})")
                     if d.frames[cam].shape[0] != d.n_frames:
                         raise PolicyDataError(
@@ -281,7 +286,7 @@ def load_split(
     """Demos of `splits` from a dataset folder or an NPZ made by `save_npz`."""
     p = Path(source)
     if p.suffix == ".npz":
-        demos = load_npz(p, splits)
+        demos = load_npz(p, splits, cameras=cameras)
         if not demos:
             raise PolicyDataError(f"{p}: no demos in split(s) {list(splits)}")
         for d in demos:
