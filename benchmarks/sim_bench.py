@@ -54,24 +54,26 @@ def bench_cpu(frames: int, setting: dict) -> dict:
     build = time.perf_counter() - t0
     sim.set_grippers(traj[0])
     sim.step(traj[1])
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for t in range(2, 2 + frames):
         sim.step(traj[t % len(traj)])
         sim.particles()
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {
         "setting": setting,
         "segments": sim.n_seg,
         "frames": frames,
         "build_and_capture_s": build,
         "wall_s_per_sim_s": wall / (frames / 30.0),
+        "cpu_s_per_sim_s": cpu / (frames / 30.0),
+        "load_average_1min": os.getloadavg()[0],
         "grasped": sim.grasped_all()[0].tolist(),
     }
 
 
 def _accuracy_run(setting: dict, frames: int = 120) -> dict:
     """Two-gripper lift of a rope with a crossing: worst stretch and self-contact margin."""
-    from core.sim.rope import RopeSim, min_self_distance
+    from core.sim.rope import RopeSim
     from core.sim.scenes import crossing_layout, two_hand_trajectory
 
     params = ROPE_PRESETS["rope_a"]
@@ -80,19 +82,22 @@ def _accuracy_run(setting: dict, frames: int = 120) -> dict:
     sim = RopeSim(pts, params, "cpu", **setting)
     sim.set_grippers(traj[0])
     stretch, margin = 0.0, np.inf
-    t0 = time.perf_counter()
+    wall = cpu = 0.0
     for t in range(1, frames):
+        t0, c0 = time.perf_counter(), time.process_time()
         sim.step(traj[t])
         p = sim.particles().astype(np.float64)
+        wall += time.perf_counter() - t0
+        cpu += time.process_time() - c0
         length = np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
         stretch = max(stretch, abs(length / params.length - 1.0))
-        margin = min(margin, min_self_distance(p, params.radius) / params.radius)
-    wall = time.perf_counter() - t0
+        margin = min(margin, sim.min_strand_distance() / params.radius)
     return {
         "setting": setting,
         "max_stretch_pct": 100 * stretch,
         "min_self_distance_over_radius": margin,
         "wall_s_per_sim_s": wall / ((frames - 1) / 30.0),
+        "cpu_s_per_sim_s": cpu / ((frames - 1) / 30.0),
         "finite": bool(np.all(np.isfinite(sim.particles()))),
     }
 

@@ -141,6 +141,9 @@ def batch_playback(
 
     def record(t: int) -> None:
         out_p[t] = sim.particles_all()
+        if not np.isfinite(out_p[t]).all():
+            bad = np.flatnonzero(~np.isfinite(out_p[t]).all(axis=(1, 2))).tolist()
+            raise RuntimeError(f"simulation diverged at frame {t} (ropes {bad[:10]})")
         cmd = sim.gripper_commands()
         out_g[t] = np.concatenate([cmd[..., :3], cmd[..., 3:7]], axis=-1)
         out_o[t] = cmd[..., 7]

@@ -141,10 +141,19 @@ def min_self_distance(points: np.ndarray, radius: float, seg: float | None = Non
     reach those without folding tighter than its own thickness.
     """
     pts = np.asarray(points, dtype=np.float64)
+    return min_segment_distance(pts[:-1], pts[1:], radius, seg)
+
+
+def min_segment_distance(
+    seg_a: np.ndarray, seg_b: np.ndarray, radius: float, seg: float | None = None
+) -> float:
+    """`min_self_distance` for segments given by their end points a[i] -> b[i] (M, 3) each."""
+    seg_a = np.asarray(seg_a, dtype=np.float64)
+    seg_b = np.asarray(seg_b, dtype=np.float64)
     if seg is None:
-        seg = float(np.mean(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-    d, _, _ = _segment_distances(pts[:-1], pts[1:])
-    m = len(pts) - 1
+        seg = float(np.mean(np.linalg.norm(seg_b - seg_a, axis=1)))
+    d, _, _ = _segment_distances(seg_a, seg_b)
+    m = len(seg_a)
     skip = int(np.ceil(np.pi * radius / seg)) + 2
     i, j = np.triu_indices(m, k=skip)
     if len(i) == 0:
@@ -410,6 +419,8 @@ class RopeSim:
         plist = [params] * self.n_worlds if isinstance(params, RopeParams) else list(params)
         if len(plist) != self.n_worlds:
             raise ValueError(f"{len(plist)} RopeParams for {self.n_worlds} worlds")
+        if iterations < 2:
+            raise ValueError("iterations must be >= 2 (1 lets this XPBD rope diverge)")
         if substeps < 2 or substeps % 2:
             raise ValueError(f"substeps must be an even number >= 2, got {substeps}")
         self.params = plist
@@ -805,6 +816,20 @@ class RopeSim:
             device=self.device,
         )
         return self._points.numpy().reshape(self.n_worlds, self.n_points, 3).copy()
+
+    @_serialized
+    def segment_axes(self, world: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Capsule centrelines of a world: start points (M, 3) and end points (M, 3)."""
+        base = world * self.bodies_per_world
+        caps = self.state_0.body_q.numpy()[base : base + self.n_seg].astype(np.float64)
+        axis = Q.rotate(caps[:, 3:7], np.array([0.0, 0.0, 1.0]))
+        h = self._half[world]
+        return caps[:, :3] - h * axis, caps[:, :3] + h * axis
+
+    def min_strand_distance(self, world: int = 0) -> float:
+        """Smallest distance between non-neighbouring capsule centrelines (>= 2 r: no overlap)."""
+        a, b = self.segment_axes(world)
+        return min_segment_distance(a, b, self.params[world].radius)
 
     def particles(self) -> np.ndarray:
         """(N, 3) float32 rope points of world 0, ordered end to end."""

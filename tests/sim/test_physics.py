@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from core.sim.rope import RopeSim, min_self_distance
+from core.sim.rope import RopeSim
 from core.sim.scenes import (
     PARK_RIGHT,
     drag_end_trajectory,
@@ -40,7 +40,7 @@ def test_dragged_strand_never_passes_through_the_other(warm_sim, rope_a):
     for t in range(1, len(traj)):
         sim.step(traj[t])
         p = sim.particles().astype(np.float64)
-        closest = min(closest, min_self_distance(p, rope_a.radius))
+        closest = min(closest, sim.min_strand_distance())
         crossed |= bool(p[0, 1] > settled[:, 1].max())
     assert crossed, "the dragged end never got past the other strand"
     assert closest >= 1.9 * rope_a.radius, f"strands came to {closest / rope_a.radius:.2f} r"
@@ -126,3 +126,18 @@ def test_hanging_rope_matches_catenary(warm_sim):
     sag = float(np.mean(sags)) - (p[0, 2] - 0.5 * (left[2] + right[2]))
     expect = _catenary_sag(free_len, free_span)
     assert abs(sag - expect) / expect < 0.10, f"sag {sag:.4f} m vs catenary {expect:.4f} m"
+
+
+def test_settle_keeps_the_crossing(warm_sim, rope_a):
+    """A perceived state with one crossing settles onto the table with the same strand on top."""
+    from core.sim.rope import crossings
+    from core.sim.scenes import crossing_layout
+
+    pts = crossing_layout(rope_a, 40, loop=0.5)
+    before = crossings(pts)
+    assert len(before) == 1
+    settled = _sim(pts, rope_a).settle(1.0)
+    after = crossings(settled)
+    assert [c[2] for c in after] == [c[2] for c in before]
+    assert settled[:, 2].max() < 3.5 * rope_a.radius  # at rest on the table / on the other strand
+    assert settled[:, 2].min() > 0.8 * rope_a.radius
