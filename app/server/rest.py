@@ -137,8 +137,10 @@ def create_api(
         # Disk full / read-only / permission: the request's data was not saved, nothing else
         # changed, and the same request can be sent again once the disk is fixed.
         where = f" ({exc.filename})" if exc.filename else ""
-        if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM):
-            full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
+        storage = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM)
+        in_the_way = (errno.ENOTDIR, errno.EISDIR, errno.EEXIST)  # a file where a folder goes
+        if exc.errno in storage + in_the_way:
+            full = exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
             return err(
                 507 if full else 503,
                 "storage_full" if full else "storage_error",
