@@ -3,7 +3,7 @@ different demos. Every accepted edit must be in the revision log exactly once, s
 get 409, and the final state must equal a replay of the log from the perception skeleton.
 
 REST clients post `move` edits (each carries a unique tag) on the base they last saw; on 409
-they re-read the latest revision and try again with a new edit. Every 10th request is sent on
+they re-read the latest revision and try again with a new edit. Every 5th request is sent on
 a deliberately stale base, which must be refused. Websocket clients (viser, `--ws-clients`)
 stay connected during the run and must keep receiving the revision updates the REST edits
 trigger (edits made through REST appear in open browsers).
@@ -42,7 +42,7 @@ from reliability_helpers import (  # noqa: E402
 def rest_client(
     api: str, demo_id: str, n_edits: int, client: int, out: dict, barrier: threading.Barrier
 ) -> None:
-    """Make `n_edits` accepted edits; count 409s; send a stale base every 10th request."""
+    """Make `n_edits` accepted edits; count 409s; send a stale base every 5th request."""
     accepted: list[tuple[int, int]] = []  # (revision, tag)
     stale_ok = stale_bad = conflicts = errors = 0
     latencies = []
@@ -54,7 +54,7 @@ def rest_client(
         while len(accepted) < n_edits:
             sent += 1
             tag += 1
-            deliberate = sent % 10 == 0 and base is not None
+            deliberate = sent % 5 == 0 and base is not None
             use_base = (base - 1 if base > 1 else None) if deliberate else base
             body = {"base": use_base, "author": f"c{client}", "edits": [move_edit(tag % 40, tag)]}
             t = time.perf_counter()

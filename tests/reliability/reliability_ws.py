@@ -38,6 +38,7 @@ class ViserWsClient:
     port: int
     host: str = "127.0.0.1"
     gui: dict[str, str] = field(default_factory=dict)  # label -> uuid (latest)
+    state: dict[str, dict] = field(default_factory=dict)  # uuid -> props/value as last sent
     frames: dict[int, list[float]] = field(default_factory=dict)
     notifications: list[tuple[str, str]] = field(default_factory=list)
     n_frames_rx: int = 0
@@ -102,8 +103,10 @@ class ViserWsClient:
         typ = m.get("type", "")
         if isinstance(props, dict) and "label" in props and "uuid" in m and typ.startswith("Gui"):
             self.gui[str(props["label"])] = m["uuid"]
+            self.state[m["uuid"]] = {**props, "value": m.get("value")}
         if typ == "GuiUpdateMessage":
             upd = m.get("updates", {})
+            self.state.setdefault(m.get("uuid", ""), {}).update(upd)
             content = upd.get("_markdown", upd.get("content"))
             if isinstance(content, str):
                 hit = FRAME_RE.search(content)
@@ -122,6 +125,22 @@ class ViserWsClient:
                 raise RuntimeError(self.error)
             time.sleep(0.02)
         raise TimeoutError(f"GUI element {label!r} did not arrive (have {sorted(self.gui)[:20]})")
+
+    def prop(self, label: str, key: str) -> Any:
+        """A GUI element's property as the server last set it (e.g. "options", "value")."""
+        with self._lock:
+            return self.state.get(self.gui.get(label, ""), {}).get(key)
+
+    def wait_notification(self, text: str, timeout: float = 60.0) -> tuple[str, str]:
+        """The first notification whose title or body contains `text`."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            with self._lock:
+                for n in self.notifications:
+                    if text in n[0] or text in n[1]:
+                        return n
+            time.sleep(0.05)
+        raise TimeoutError(f"no notification with {text!r}; got {self.notifications[-5:]}")
 
     def send_update(self, uuid: str, **updates: Any) -> float:
         """Send a GUI change (as the browser does when a person moves/clicks it)."""
