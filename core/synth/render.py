@@ -184,23 +184,28 @@ def table_mesh(
 
 
 def _frames_along(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Tangents and parallel-transported normals/binormals along a polyline (no twist flips)."""
+    """Tangents and parallel-transported normals/binormals along a polyline (no twist flips).
+
+    The transport is sequential, so it runs on Python floats (a numpy call per point would
+    cost more than the arithmetic).
+    """
     tang = np.gradient(points, axis=0)
     tang /= np.linalg.norm(tang, axis=1, keepdims=True) + 1e-12
     ref = np.array([0.0, 0.0, 1.0]) if abs(tang[0, 2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    n = np.cross(tang[0], ref)
-    n /= np.linalg.norm(n)
-    normals = np.empty_like(points)
-    for i in range(len(points)):
-        n = n - np.dot(n, tang[i]) * tang[i]
-        norm = np.linalg.norm(n)
-        if norm < 1e-9:
-            n = np.cross(tang[i], ref)
-            norm = np.linalg.norm(n)
-        n = n / norm
-        normals[i] = n
-    binormals = np.cross(tang, normals)
-    return tang, normals, binormals
+    n0 = np.cross(tang[0], ref)
+    nx, ny, nz = (n0 / np.linalg.norm(n0)).tolist()
+    normals = []
+    for tx, ty, tz in tang.tolist():
+        d = nx * tx + ny * ty + nz * tz
+        ax, ay, az = nx - d * tx, ny - d * ty, nz - d * tz
+        norm = math.sqrt(ax * ax + ay * ay + az * az)
+        if norm < 1e-9:  # tangent parallel to the carried normal: restart from the reference
+            ax, ay, az = np.cross([tx, ty, tz], ref).tolist()
+            norm = math.sqrt(ax * ax + ay * ay + az * az) or 1.0
+        nx, ny, nz = ax / norm, ay / norm, az / norm
+        normals.append((nx, ny, nz))
+    normals_arr = np.asarray(normals)
+    return tang, normals_arr, np.cross(tang, normals_arr)
 
 
 def rope_tube_mesh(
@@ -244,11 +249,11 @@ def densify_polyline(points: np.ndarray, max_seg: float) -> np.ndarray:
     """Insert points so no segment of the polyline is longer than `max_seg`."""
     seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
     reps = np.maximum(1, np.ceil(seg / max_seg).astype(int))
-    out = [points[:1]]
-    for k in range(len(seg)):
-        t = (np.arange(1, reps[k] + 1) / reps[k])[:, None]
-        out.append(points[k] + t * (points[k + 1] - points[k]))
-    return np.vstack(out)
+    k = np.repeat(np.arange(len(seg)), reps)  # segment of each new point
+    first = np.cumsum(reps) - reps
+    t = (np.arange(len(k)) - first[k] + 1) / reps[k]
+    new = points[k] + t[:, None] * (points[k + 1] - points[k])
+    return np.vstack([points[:1], new])
 
 
 def rope_scene_mesh(centerline: np.ndarray, radius: float, colour, sides: int = 12) -> SceneMesh:
@@ -327,12 +332,11 @@ def _wood_lookup(xy: np.ndarray) -> np.ndarray:
     return tex[ij[:, 1], ij[:, 0]].astype(np.float64)
 
 
-def _albedo(mesh: SceneMesh, hit: np.ndarray, prim: np.ndarray, uvs: np.ndarray) -> np.ndarray:
-    """Per-hit base colour (K,3) for one mesh, with its procedural texture."""
-    base = np.asarray(mesh.colour, dtype=np.float64)[None, :].repeat(len(hit), 0)
+def _texture(mesh: SceneMesh, hit: np.ndarray, prim: np.ndarray, uvs: np.ndarray) -> np.ndarray:
+    """Per-hit brightness factor (K,) of a mesh's procedural texture (1 where it has none)."""
     if mesh.texture == "wood":
-        base *= _wood_lookup(hit[:, :2])[:, None]
-    elif mesh.texture == "strands" and mesh.ring_size > 0:
+        return _wood_lookup(hit[:, :2])
+    if mesh.texture == "strands" and mesh.ring_size > 0:
         # tube quads are two triangles; recover ring index (along) and side index (around)
         sides = mesh.ring_size
         n_body = 2 * sides * (len(mesh.vertices) - 2) // sides - 2 * sides
@@ -341,9 +345,8 @@ def _albedo(mesh: SceneMesh, hit: np.ndarray, prim: np.ndarray, uvs: np.ndarray)
         along = (q // sides).astype(np.float64) + uvs[:, 0]
         around = (q % sides).astype(np.float64) + uvs[:, 1]
         phase = 2 * np.pi * (around / sides * 3.0 + along * 0.35)
-        stripe = np.where(body, 0.86 + 0.14 * np.cos(phase), 1.0)
-        base *= stripe[:, None]
-    return base
+        return np.where(body, 0.86 + 0.14 * np.cos(phase), 1.0)
+    return np.ones(len(hit))
 
 
 def render_views(
@@ -373,6 +376,11 @@ def render_views(
         v = o3d.core.Tensor(np.ascontiguousarray(m.vertices, dtype=np.float32))
         f = o3d.core.Tensor(np.ascontiguousarray(m.faces, dtype=np.uint32))
         ids.append(scene.add_triangles(v, f))
+    palette = np.zeros((max(ids, default=0) + 1, 3))
+    is_rope = np.zeros(len(palette), dtype=bool)
+    for m, g in zip(meshes, ids, strict=True):
+        palette[g] = m.colour
+        is_rope[g] = m.label == "rope"
     light = np.asarray(light_dir, dtype=np.float64)
     light /= np.linalg.norm(light)
     out: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -402,32 +410,32 @@ def render_views(
         spec = np.clip(cos_v, 0, 1) ** 20 * 0.06
         gv = gid[idx]
         prim = res["primitive_ids"][idx]
-        uvs = res["primitive_uvs"][idx].astype(np.float64)
+        uvs = res["primitive_uvs"][idx]
+        # base colour per hit from its mesh, times the textured meshes' pattern
+        alb = palette[gv]
+        for m, g in zip(meshes, ids, strict=True):
+            if m.texture == "none":
+                continue
+            sel = np.flatnonzero(gv == g)
+            if len(sel):
+                alb[sel] *= _texture(m, hit[sel], prim[sel], uvs[sel].astype(np.float64))[:, None]
         colour = np.empty((len(t), 3))
         colour[:] = (0.18, 0.19, 0.21)  # background (floor far below)
-        cv = np.empty((len(idx), 3))
-        rope_hit = np.zeros(len(idx), dtype=bool)
-        for m, g in zip(meshes, ids, strict=True):
-            sel = gv == g
-            if not np.any(sel):
-                continue
-            alb = _albedo(m, hit[sel], prim[sel], uvs[sel])
-            cv[sel] = alb * (0.35 + 0.65 * lambert[sel])[:, None] + spec[sel, None]
-            if m.label == "rope":
-                rope_hit |= sel
-        colour[idx] = cv
+        colour[idx] = alb * (0.35 + 0.65 * lambert)[:, None] + spec[:, None]
+        rope_hit = is_rope[gv]
         rope_mask = np.zeros(len(t), dtype=bool)
         rope_mask[idx[rope_hit]] = True
         cos_view = np.zeros(len(t))
         cos_view[idx] = cos_v
         H, W = cam.height, cam.width
         rgb = colour.reshape(H, W, 3)
-        if noise:
-            import cv2
+        import cv2
 
+        if noise:
             rgb = cv2.GaussianBlur(rgb.astype(np.float32), (3, 3), 0.6)
             rgb += np.float32(0.012) * rng.standard_normal(rgb.shape, dtype=np.float32)
-        rgb8 = np.clip(np.rint(rgb * 255.0), 0, 255).astype(np.uint8)
+        # x255, round and saturate to uint8 in one pass (values are >= 0: |x| is x)
+        rgb8 = cv2.convertScaleAbs(np.asarray(rgb, dtype=np.float32), alpha=255.0)
         depth = np.where(valid, t, 0.0).astype(np.float64)  # dir z = 1: t is the depth
         depth[depth > max_range] = 0.0
         depth = depth.reshape(H, W)
