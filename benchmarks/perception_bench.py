@@ -20,6 +20,7 @@ import platform
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -159,11 +160,15 @@ def main() -> None:
     snaps = [load_snapshot(it["snapshot"]) for it in items]
     perceive(snaps[0], segmenter=args.segmenter)  # warm-up: imports, caches
     rows, stage_ms = [], {}
-    totals = []
+    totals, cpus = [], []
     for it, snap in zip(items, snaps, strict=True):
         row = {"id": it["id"], "kind": it["kind"], "true_crossings": len(it["crossings"])}
         try:
-            runs = [perceive(snap, segmenter=args.segmenter) for _ in range(args.repeats)]
+            runs, cpu = [], []
+            for _ in range(args.repeats):
+                c0 = time.process_time()
+                runs.append(perceive(snap, segmenter=args.segmenter))
+                cpu.append(1000.0 * (time.process_time() - c0))
         except PerceptionError as exc:
             row.update(error=str(exc))
             rows.append(row)
@@ -172,6 +177,7 @@ def main() -> None:
         res = runs[-1]
         t = [r.diagnostics.timings_ms["total"] for r in runs]
         totals.append(statistics.median(t))
+        cpus.append(statistics.median(cpu))
         for r in runs:
             for k, v in r.diagnostics.timings_ms.items():
                 stage_ms.setdefault(k, []).append(v)
@@ -219,6 +225,8 @@ def main() -> None:
         "false_crossings": sum(r.get("false", 0) for r in rows),
         "latency_ms_median": float(np.median(totals)) if totals else None,
         "latency_ms_p90": float(np.percentile(totals, 90)) if totals else None,
+        "cpu_ms_median": float(np.median(cpus)) if cpus else None,
+        "load_average": list(__import__("os").getloadavg()),
         "stage_ms_median": {k: float(np.median(v)) for k, v in stage_ms.items()},
         "rows": rows,
     }

@@ -47,13 +47,39 @@ def _y_opening(g: Graph, node: int, via: int, width: float) -> float | None:
     return float(np.arccos(np.clip(d[0] @ d[1], -1.0, 1.0)))
 
 
+def _contract(g: Graph, eid: int, limit: float) -> bool:
+    """Contract edge `eid` (with any parallel edge shorter than `limit`: a hole) into one node,
+    if that leaves a 4-way node. Returns whether it did."""
+    e = g.edges[eid]
+    deg = g.degree()
+    internal = [
+        k
+        for k, f in g.edges.items()
+        if {f.a, f.b} == {e.a, e.b} and f.a != f.b and f.length < limit
+    ]
+    if deg[e.a] + deg[e.b] - 2 * len(internal) != 4:
+        return False
+    a, b = e.a, e.b
+    mids = [g.edges[k].pts[len(g.edges[k].pts) // 2] for k in internal]
+    for k in internal:
+        g.remove_edge(k)
+    g.nodes[a] = np.mean(mids, axis=0)
+    for f in g.edges.values():
+        if f.a == b:
+            f.a = a
+        if f.b == b:
+            f.b = a
+    del g.nodes[b]
+    return True
+
+
 def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None) -> int:
     """Contract short edges between junctions (crossings thinned into two Ys).
 
     Two strands of width w crossing at angle a overlap over about w / sin(a / 2) along their
     bisector, so the allowed edge length grows for shallow crossings (read from the opening
-    angle of each Y). Only merges that leave a node of degree 4 or 6 are made, so a Y next to
-    an unrelated T is left alone. Returns the number of merges.
+    angle of each Y). Only two 3-way nodes that are each other's nearest junction merge, into
+    one 4-way node, so a Y next to an unrelated T is left alone. Returns the number of merges.
     """
     merges = 0
     changed = True
@@ -75,38 +101,15 @@ def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None
                     limit = min(max(merge_len, 1.2 * width / np.sin(half)), 12 * width)
             if length >= limit:
                 continue
-            # parallel short edges between the same two nodes (a hole) contract together
-            internal = [
-                k
-                for k, f in g.edges.items()
-                if {f.a, f.b} == {e.a, e.b} and f.a != f.b and f.length < limit
-            ]
-            new_deg = deg[e.a] + deg[e.b] - 2 * len(internal)
-            if new_deg != 4:
+            # each Y merges with its nearest junction only (tight knots have several in reach)
+            nearest = all(
+                not (fid != eid and f.a != f.b and n in (f.a, f.b) and f.length < length)
+                or deg[f.b if f.a == n else f.a] < 3
+                for n in (e.a, e.b)
+                for fid, f in g.edges.items()
+            )
+            if not nearest or not _contract(g, eid, limit):
                 continue
-            # each Y merges with its nearest Y only (tight knots have several Ys in reach)
-            shortest = True
-            for n in (e.a, e.b):
-                for f_id, f in g.edges.items():
-                    if f_id == eid or f.a == f.b or n not in (f.a, f.b):
-                        continue
-                    other = f.b if f.a == n else f.a
-                    if deg[other] >= 3 and f.length < length:
-                        shortest = False
-            if not shortest:
-                continue
-            a, b = e.a, e.b
-            mids = [g.edges[k].pts[len(g.edges[k].pts) // 2] for k in internal]
-            pos = np.mean(mids, axis=0)
-            for k in internal:
-                g.remove_edge(k)
-            g.nodes[a] = pos
-            for f in g.edges.values():
-                if f.a == b:
-                    f.a = a
-                if f.b == b:
-                    f.b = a
-            del g.nodes[b]
             merges += 1
             changed = True
             break
@@ -187,17 +190,48 @@ def pair_junction(
     return j
 
 
+def count_ends(g: Graph, junctions: dict[int, Junction]) -> int:
+    """Rope ends the graph implies: free ends plus branches that end at a junction."""
+    free = sum(1 for d in g.degree().values() if d == 1)
+    return free + sum(len(j.terminating) for j in junctions.values())
+
+
 def find_junctions(
     g: Graph,
     width: float,
     merge_len: float | None = None,
     branch_value: Callable[[np.ndarray], float] | None = None,
     value_scale: float = 1.0,
+    expected_ends: int | None = None,
 ) -> dict[int, Junction]:
-    """Merge Y-Y pairs, then pair the branches of every node of degree >= 2."""
+    """Merge Y-Y pairs, then pair the branches of every node of degree >= 2.
+
+    With `expected_ends` (2 for one rope), while the graph implies more rope ends than that,
+    the closest two "touch" junctions joined by an edge (up to 8 rope widths) are taken to be
+    one crossing thinned apart (tight knots press strands together after they cross).
+    """
     merge_close_junctions(g, 2.5 * width if merge_len is None else merge_len, width)
-    out: dict[int, Junction] = {}
-    for node, inc in g.incidences().items():
-        if len(inc) >= 2:
-            out[node] = pair_junction(g, node, inc, width, branch_value, value_scale)
+
+    def pair_all() -> dict[int, Junction]:
+        out: dict[int, Junction] = {}
+        for node, inc in g.incidences().items():
+            if len(inc) >= 2:
+                out[node] = pair_junction(g, node, inc, width, branch_value, value_scale)
+        return out
+
+    out = pair_all()
+    if expected_ends is None:
+        return out
+    for _ in range(12):
+        if count_ends(g, out) <= expected_ends:
+            break
+        touch = {n for n, j in out.items() if j.kind == "touch"}
+        cand = sorted(
+            (e.length, eid)
+            for eid, e in g.edges.items()
+            if e.a != e.b and e.a in touch and e.b in touch and e.length < 8 * width
+        )
+        if not any(_contract(g, eid, 8 * width) for _, eid in cand):
+            break
+        out = pair_all()
     return out

@@ -208,7 +208,7 @@ def perceive(
         )
     info["contact_regions"] = len(contact)
     timer.lap("centerline")
-    junctions = find_junctions(g, width)
+    junctions = find_junctions(g, width, expected_ends=2)
     timer.lap("crossings")
     paths = order_paths(g, junctions, width)
     path, w = chain_paths(paths, width, max_gap / cell)
