@@ -6,6 +6,7 @@ a handle with both URLs; `ropetwin serve` calls it and waits for Ctrl-C.
 
 from __future__ import annotations
 
+import queue
 import secrets
 import threading
 import time
@@ -37,7 +38,14 @@ class Inspector:
         self._lock = threading.Lock()
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
-        service.add_listener(self._on_event)
+        # Service events (e.g. a REST correction) are handed to the tabs on one worker thread,
+        # so the request that caused them never waits for the browsers.
+        self._events: queue.Queue[Event | None] = queue.Queue()
+        self._event_thread = threading.Thread(
+            target=self._dispatch, name="inspector-events", daemon=True
+        )
+        self._event_thread.start()
+        service.add_listener(self._events.put)
 
     def _on_connect(self, client: Any) -> None:
         from app.server.client_session import ClientSession
@@ -57,11 +65,27 @@ class Inspector:
             session.close()
             session.panels.close()
 
-    def _on_event(self, event: Event) -> None:
-        with self._lock:
-            sessions = list(self.sessions.values())
-        for s in sessions:
-            s.on_event(event)
+    def _dispatch(self) -> None:
+        while True:
+            event = self._events.get()
+            try:
+                if event is None:
+                    return
+                with self._lock:
+                    sessions = list(self.sessions.values())
+                for s in sessions:
+                    s.on_event(event)
+            finally:
+                self._events.task_done()
+
+    def idle(self, timeout: float = 10.0) -> bool:
+        """Wait until every queued event reached the tabs (tests, benchmark)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self._events.unfinished_tasks == 0:
+                return True
+            time.sleep(0.02)
+        return False
 
     def session_for(self, client_id: int) -> Any:
         with self._lock:
@@ -78,7 +102,8 @@ class Inspector:
         raise TimeoutError(f"{n} client(s) did not connect within {timeout} s")
 
     def stop(self) -> None:
-        self.service.remove_listener(self._on_event)
+        self.service.remove_listener(self._events.put)
+        self._events.put(None)
         with self._lock:
             sessions = list(self.sessions.values())
         for s in sessions:

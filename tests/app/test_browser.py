@@ -197,3 +197,54 @@ def test_export_from_the_panel_loads_back(app, tmp_path: Path) -> None:
     with np.load(files[0]) as z:
         assert z["particles"].shape[1:] == (100, 3)
         assert z["action"].shape[1] == 16
+
+
+def _pick(page, label: str, option: str) -> None:
+    """Choose an option of a viser dropdown (Mantine Select) by its row label."""
+    row = f'//label[text()="{label}"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
+    for attempt in range(3):  # the software-rendered page can miss a click while busy
+        page.locator(f"xpath={row}//input").first.click(no_wait_after=True)
+        try:
+            page.get_by_role("option", name=option).click(no_wait_after=True, timeout=10_000)
+            return
+        except Exception:
+            if attempt == 2:
+                raise
+            page.keyboard.press("Escape")
+
+
+def test_two_tabs_are_independent_and_rest_edits_reach_open_tabs(app, browser) -> None:
+    import httpx
+
+    running, page, s1, dataset = app
+    page2 = browser.new_page(viewport=VIEW)
+    try:
+        page2.goto(running.viser_url)
+        sessions = running.inspector.wait_for_sessions(2, timeout=60)
+        (s2,) = [s for s in sessions if s is not s1]
+        _wait(lambda: s2.demo_id is not None, 60, "tab 2 to open its first demo")
+        assert s1.demo_id == s2.demo_id == "demo_001"  # warnings first
+        page2.get_by_text("Click on crossing").wait_for(timeout=30_000)
+        _pick(page2, "Demo", "demo_000 conf 0.95 · unreviewed")
+        _wait(lambda: s2.demo_id == "demo_000", 30, "tab 2 to switch demo")
+        assert s1.demo_id == "demo_001"
+        s2.panels.set_frame_slider(20)
+        assert s2.frame == 20 and s1.frame == 0
+        # A correction through REST shows up in the tab that has that demo open.
+        before = s1.preview.to_arclength()[0]
+        body = {"base": None, "author": "rest", "edits": [{"op": "flip", "crossing": 0}]}
+        r = httpx.post(f"{running.api_url}/api/demos/demo_001/corrections", json=body)
+        assert r.status_code == 200, r.text
+        _wait(lambda: s1.view_revision == 1, 20, "tab 1 to show the REST revision")
+        assert s1.preview.to_arclength()[0]["s_over"] == pytest.approx(before["s_under"])
+        assert s2.view_revision is None  # the other demo is untouched
+        # And the reverse: an edit applied in tab 2 is what REST returns.
+        s2.add_edit({"op": "delete", "node": 10})
+        page2.get_by_role("button", name="Apply").click()
+        _wait(lambda: s2.view_revision == 1, 20, "tab 2's revision")
+        revs = httpx.get(f"{running.api_url}/api/demos/demo_000/revisions").json()
+        assert [(r["number"], r["edits"]) for r in revs] == [(1, [{"op": "delete", "node": 10}])]
+        sk = httpx.get(f"{running.api_url}/api/demos/demo_000/skeleton").json()
+        assert len(sk["nodes"]) == 59
+    finally:
+        page2.close()

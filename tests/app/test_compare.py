@@ -1,0 +1,62 @@
+"""Policy comparison behind the Compare panel, on a real (tiny, 2-step) particle run."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.server import compare
+from app.server.service import InspectorService
+
+
+@pytest.fixture(scope="module")
+def with_run(template_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from core.policy.train import TrainOptions, build_config, train_from_source
+
+    ds = tmp_path_factory.mktemp("compare") / "ds"
+    shutil.copytree(template_dataset, ds)
+    cfg = build_config("particles", tiny=True, image_size=None, backbone_weights=None)
+    opts = TrainOptions(steps=2, device="cpu", eval_every=2, progress=False)
+    train_from_source(ds, cfg, ds / "runs" / "tiny-particles", opts)
+    return ds
+
+
+def test_l1_end_of_chunk_by_hand() -> None:
+    poses = np.zeros((5, 16))
+    poses[:, 0] = np.arange(5)
+    chunk = np.zeros((3, 16))
+    chunk[-1, 0] = 2.5  # chunk from t=1 ends at action 3 = poses[4] (x = 4)
+    assert compare.l1_end_of_chunk(chunk, poses, 1) == pytest.approx(1.5 / 16)
+    # Past the end the target is the last pose (padding).
+    assert compare.l1_end_of_chunk(chunk, poses, 4) == pytest.approx(1.5 / 16)
+
+
+def test_series_and_rollout_on_a_real_run(with_run: Path) -> None:
+    service = InspectorService(with_run)
+    assert service.list_runs() == [
+        {
+            "name": "tiny-particles",
+            "variant": "particles",
+            "path": str(with_run / "runs" / "tiny-particles"),
+        }
+    ]
+    demo = service.demo("demo_000")
+    job = compare.series_job(service, "tiny-particles", "demo_000", None)
+    assert job.wait(120) and job.state == "done", job.error
+    s = job.result
+    poses = demo.poses()
+    assert s.variant == "particles" and s.chunks.shape == (len(poses), 20, 16)
+    for t in (0, 7, len(poses) - 1):
+        assert s.l1_end[t] == pytest.approx(compare.l1_end_of_chunk(s.chunks[t], poses, t))
+    nums = s.numbers()
+    assert nums["l1_k_initial_e3"] == pytest.approx(s.l1_end[0] * 1e3)
+    assert nums["infer_ms_mean"] > 0
+    pb = service.playback("demo_000")
+    ghost = compare.rollout(pb.particles[5], poses[5], s.chunks[5], demo.rope_params())
+    assert ghost.shape == pb.particles[5].shape and np.all(np.isfinite(ghost))
+    # A run name that tries to leave the runs folder is refused.
+    with pytest.raises(ValueError):
+        service.load_run("../demos")
