@@ -112,7 +112,8 @@ def default_wrist_cameras(
 
     They stand where a wrist camera is when a person holds the grippers up before the grasp:
     ~0.45 m above the table, tilted ~55 deg down, spread in azimuth. With `rng` and
-    `jitter` > 0 each pose is perturbed (metres for position, x10 degrees for angles).
+    `jitter` > 0 (metres) each pose is perturbed like a hand-held camera: distance and target
+    by `jitter` std, azimuth by 100 x `jitter` degrees, elevation by 50 x `jitter` degrees.
     """
     if n < 1 or n > 8:
         raise ValueError(f"default_wrist_cameras: n must be 1..8, got {n}")
@@ -125,8 +126,8 @@ def default_wrist_cameras(
         d = distance
         target = center.copy()
         if rng is not None and jitter > 0:
-            az += rng.normal(0.0, math.radians(10.0 * jitter * 10))
-            el += rng.normal(0.0, math.radians(5.0 * jitter * 10))
+            az += rng.normal(0.0, math.radians(100.0 * jitter))
+            el += rng.normal(0.0, math.radians(50.0 * jitter))
             d += rng.normal(0.0, jitter)
             target = target + np.r_[rng.normal(0.0, jitter, 2), 0.0]
         eye = center + d * np.array(
@@ -349,6 +350,21 @@ def _texture(mesh: SceneMesh, hit: np.ndarray, prim: np.ndarray, uvs: np.ndarray
     return np.ones(len(hit))
 
 
+def _as_scene_mesh(obj: Any) -> SceneMesh:
+    """A SceneMesh as is; a trimesh.Trimesh (or anything with vertices/faces) wrapped, taking
+    `metadata["label"]` and the face colour when it has them (grey otherwise)."""
+    if isinstance(obj, SceneMesh):
+        return obj
+    if not (hasattr(obj, "vertices") and hasattr(obj, "faces")):
+        raise TypeError(f"render_views: cannot render a {type(obj).__name__} (need a mesh)")
+    label = str(getattr(obj, "metadata", {}).get("label", "object"))
+    colour = (0.5, 0.5, 0.5)
+    fc = getattr(getattr(obj, "visual", None), "face_colors", None)
+    if fc is not None and len(fc):
+        colour = tuple(float(c) / 255.0 for c in np.asarray(fc)[0, :3])
+    return SceneMesh.from_trimesh(obj, colour, label=label)
+
+
 def render_views(
     scene_meshes: Iterable[SceneMesh],
     cameras: Sequence[Camera],
@@ -367,7 +383,7 @@ def render_views(
     """
     import open3d as o3d
 
-    meshes = list(scene_meshes)
+    meshes = [_as_scene_mesh(m) for m in scene_meshes]
     if rng is None:
         rng = np.random.default_rng(0)
     scene = o3d.t.geometry.RaycastingScene()

@@ -140,3 +140,15 @@ def test_snapshot_round_trip(tmp_path):
     again = Camera.from_dict(snap.camera("cam1").to_dict())
     np.testing.assert_allclose(again.T_world_cam, cams[1].T_world_cam)
     assert (again.width, again.height, again.depth_scale) == (128, 96, 1000.0)
+
+
+def test_plain_trimesh_scenes_render():
+    cam = _down_camera(0.5, 64, 48)
+    box = trimesh.creation.box((0.1, 0.1, 0.1))
+    box.apply_translation((0, 0, 0.05))
+    box.metadata["label"] = "rope"
+    rgb, depth, mask = render_views([box], [cam], noise=False)["top"]
+    assert mask[24, 32] and abs(depth[24, 32] - 0.4) < 1e-4
+    assert depth[0, 0] == 0.0 and not mask[0, 0]  # nothing behind the box: no measurement
+    with pytest.raises(TypeError, match="cannot render"):
+        render_views([object()], [cam])
