@@ -59,6 +59,7 @@ def register(app: typer.Typer) -> None:
             import os
 
             workers = os.cpu_count() or 1
+        made: list[dict] = []
         try:
             ds = generate_dataset(
                 out,
@@ -67,10 +68,11 @@ def register(app: typer.Typer) -> None:
                 seed=seed,
                 overwrite=overwrite,
                 n_demos=n_demos,
+                on_demo=made.append,
                 **overrides,
             )
         except (RuntimeError, ValueError, OSError) as exc:
             typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
             raise typer.Exit(code=1) from None
         splits = ", ".join(f"{k} {len(v)}" for k, v in sorted(ds.splits.items()))
-        typer.echo(f"{ds.path}: {len(ds)} demos ({splits})")
+        typer.echo(f"{ds.path}: {len(ds)} demos ({splits}); {len(made)} generated now")
