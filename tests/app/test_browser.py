@@ -56,11 +56,15 @@ def browser():
         b.close()
 
 
-@pytest.fixture
-def app(dataset: Path, browser):
-    """The inspector on a fresh dataset copy, one tab connected and its session ready."""
+@pytest.fixture(scope="module")
+def app(template_dataset: Path, browser, tmp_path_factory: pytest.TempPathFactory):
+    """One inspector + tab for the module (tests run in order and build on each other)."""
+    import shutil
+
     from app.server.inspector import start_inspector
 
+    dataset = tmp_path_factory.mktemp("browser") / "ds"
+    shutil.copytree(template_dataset, dataset)
     running = start_inspector(dataset, port=_free_port(), api_port=0)
     page = browser.new_page(viewport=VIEW)
     try:
@@ -130,6 +134,34 @@ def test_page_renders_the_scene(app, tmp_path: Path) -> None:
     assert session.layers.roots["cloud"].visible
 
 
+def test_scrubbing_moves_the_rope(app) -> None:
+    running, page, session, _ = app
+    _tab(page, "Scrub")
+    session.panels.set_frame_slider(0)
+    time.sleep(1.0)
+    first = session.layers._rope.vertices.copy()
+    png0 = page.screenshot()
+    slider = page.get_by_role("slider").first
+    slider.focus()
+    page.keyboard.press("End")
+    last = session.n_frames - 1
+    _wait(lambda: session.frame == last, 10, "the slider to reach the last frame")
+    moved = np.abs(session.layers._rope.vertices - first).max()
+    assert moved > 0.05, f"rope tube moved only {moved} m"
+    time.sleep(1.5)
+    png1 = page.screenshot()
+    import io
+
+    from PIL import Image
+
+    a = np.asarray(Image.open(io.BytesIO(png0)).convert("L"))[:, :900].astype(int)
+    b = np.asarray(Image.open(io.BytesIO(png1)).convert("L"))[:, :900].astype(int)
+    assert np.mean(np.abs(a - b) > 30) > 0.001, "the rendered scene did not change"
+    page.keyboard.press("Home")
+    _wait(lambda: session.frame == 0, 10, "Home to go back to frame 0")
+    _tab(page, "Fix")
+
+
 def test_crossing_flip_through_the_ui_writes_a_revision(app) -> None:
     running, page, session, dataset = app
     demo_id = session.demo_id
@@ -151,31 +183,6 @@ def test_crossing_flip_through_the_ui_writes_a_revision(app) -> None:
     # The panel shows the new revision; the rebuilt playback arrives in the background.
     _wait(lambda: session.view_revision == 1, 10, "the tab to show revision 1")
     _wait(lambda: session.playback_revision == 1 and session.playback is not None, 120, "playback")
-
-
-def test_scrubbing_moves_the_rope(app) -> None:
-    running, page, session, _ = app
-    _tab(page, "Scrub")
-    first = session.layers._rope.vertices.copy()
-    png0 = page.screenshot()
-    slider = page.get_by_role("slider").first
-    slider.focus()
-    page.keyboard.press("End")
-    last = session.n_frames - 1
-    _wait(lambda: session.frame == last, 10, "the slider to reach the last frame")
-    moved = np.abs(session.layers._rope.vertices - first).max()
-    assert moved > 0.05, f"rope tube moved only {moved} m"
-    time.sleep(1.5)
-    png1 = page.screenshot()
-    import io
-
-    from PIL import Image
-
-    a = np.asarray(Image.open(io.BytesIO(png0)).convert("L"))[:, :900].astype(int)
-    b = np.asarray(Image.open(io.BytesIO(png1)).convert("L"))[:, :900].astype(int)
-    assert np.mean(np.abs(a - b) > 30) > 0.001, "the rendered scene did not change"
-    page.keyboard.press("Home")
-    _wait(lambda: session.frame == 0, 10, "Home to go back to frame 0")
 
 
 def test_export_from_the_panel_loads_back(app, tmp_path: Path) -> None:
@@ -232,10 +239,12 @@ def test_two_tabs_are_independent_and_rest_edits_reach_open_tabs(app, browser) -
         assert s2.frame == 20 and s1.frame == 0
         # A correction through REST shows up in the tab that has that demo open.
         before = s1.preview.to_arclength()[0]
-        body = {"base": None, "author": "rest", "edits": [{"op": "flip", "crossing": 0}]}
+        base = running.service.latest_revision_number("demo_001")  # 1 after the flip test
+        body = {"base": base, "author": "rest", "edits": [{"op": "flip", "crossing": 0}]}
         r = httpx.post(f"{running.api_url}/api/demos/demo_001/corrections", json=body)
         assert r.status_code == 200, r.text
-        _wait(lambda: s1.view_revision == 1, 20, "tab 1 to show the REST revision")
+        new = r.json()["revision"]
+        _wait(lambda: s1.view_revision == new, 20, "tab 1 to show the REST revision")
         assert s1.preview.to_arclength()[0]["s_over"] == pytest.approx(before["s_under"])
         assert s2.view_revision is None  # the other demo is untouched
         # And the reverse: an edit applied in tab 2 is what REST returns.
