@@ -380,7 +380,16 @@ def _serialized(fn):
 
 
 class RopeSim:
-    """One rope (or W ropes in parallel Newton worlds) with two kinematic grippers."""
+    """One rope (or W ropes in parallel Newton worlds) with two kinematic grippers.
+
+    particles0: (N, 3) ordered points (any N >= 3; `particles()` returns the same N), or
+    (W, N, 3) one start per world. The rest length comes from `params.length`: the polyline is
+    resampled to it (centred), lifted above the table and crossings are pulled apart keeping
+    which strand is on top. `segments` capsules (default about 3 radii long) carry the physics.
+    Per frame `step` moves the grippers from their last command to the new one (linear +
+    slerp over the substeps); a gripper that opens releases before the motion, one that closes
+    grasps after it (nearest segments within `capture_radius` of its TCP).
+    """
 
     @_serialized
     def __init__(
