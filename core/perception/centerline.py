@@ -150,7 +150,8 @@ def rasterise(
     """Rasterise rope points (u, v, height) into occupancy + mean height per cell.
 
     Each point covers about one camera pixel (`footprint`, metres); points seen from far away
-    are sparser than the cells, so they are splatted as discs of their footprint's size.
+    are sparser than the cells, so where samples are sparse they are splatted as discs of their
+    footprint's size (not where they are dense: that would close gaps between strands).
     """
     if len(uvh) == 0:
         raise PerceptionError("centerline", "no rope points to rasterise")
@@ -173,9 +174,11 @@ def rasterise(
     occ = count > 0
     height = np.where(occ, total / np.maximum(count, 1), np.nan)
     if footprint is not None:
+        # splat only where the samples are sparse: dense areas keep the gaps between strands
+        sparse = ndimage.uniform_filter(occ.astype(np.float32), size=5)[y, x] < 0.45
         k = np.clip(np.rint(0.5 * np.asarray(footprint) / cell - 0.5), 0, 3).astype(int)
         for r in range(1, 4):
-            sel = k == r
+            sel = (k == r) & sparse
             if not np.any(sel):
                 continue
             layer = np.zeros((h, w), bool)

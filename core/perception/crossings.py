@@ -28,6 +28,7 @@ class Junction:
     pairs: list[tuple[int, int]] = field(default_factory=list)  # indices into branches
     terminating: list[int] = field(default_factory=list)  # branches that end here (touching end)
     margin: float = 1.0  # how much straighter the chosen pairing is than the next best
+    options: list = field(default_factory=list)  # (straightness, pairs), best first
 
     @property
     def kind(self) -> str:
@@ -174,6 +175,7 @@ def pair_junction(
         )
         j.pairs = list(scored[0][1])
         j.margin = float(scored[0][0] - scored[1][0]) if len(scored) > 1 else 1.0
+        j.options = [(float(sc), list(m)) for sc, m in scored]
         return j
     # odd degree: the straightest pairs go through, the leftover branch ends here
     free = set(range(B))

@@ -253,3 +253,77 @@ def chain_paths(
             warnings.append(f"gap of {dist:.0f} px in the rope bridged (occlusion?)")
         pieces = [p for k, p in enumerate(pieces) if k not in (i, j)] + [joined]
     return pieces[0], warnings
+
+
+def order_one_rope(
+    g: Graph, junctions: dict[int, Junction], width: float, max_search: int = 6
+) -> tuple[list[TracedPath], int]:
+    """Order paths, re-pairing the least certain crossings when the first answer is not one
+    open rope (a closed ring split off, or several pieces).
+
+    A single rope is one path from end to end through every crossing: among the alternative
+    pairings of the `max_search` least certain 4-way junctions, the one giving the fewest
+    pieces and rings wins, then the straightest. Returns the paths and how many junctions
+    were re-paired.
+    """
+    from itertools import product
+
+    def quality(paths: list[TracedPath]) -> tuple[int, int]:
+        return (sum(p.closed for p in paths), len(paths))
+
+    paths = order_paths(g, junctions, width)
+    if quality(paths) == (0, 1):
+        return paths, 0
+    cands = sorted((j for j in junctions.values() if len(j.options) > 1), key=lambda j: j.margin)[
+        :max_search
+    ]
+    if not cands:
+        return paths, 0
+    original = {j.node: list(j.pairs) for j in cands}
+    best = (quality(paths), -sum(j.options[0][0] for j in cands), tuple(0 for _ in cands))
+    for choice in product(*[range(min(len(j.options), 2)) for j in cands]):
+        if not any(choice):
+            continue
+        for j, c in zip(cands, choice, strict=True):
+            j.pairs = list(j.options[c][1])
+        q = quality(order_paths(g, junctions, width))
+        score = (q, -sum(j.options[c][0] for j, c in zip(cands, choice, strict=True)), choice)
+        if score < best:
+            best = score
+    changed = 0
+    for j, c in zip(cands, best[2], strict=True):
+        j.pairs = list(j.options[c][1]) if c else original[j.node]
+        if c:
+            j.margin = 0.0
+            changed += 1
+    return order_paths(g, junctions, width), changed
+
+
+def refine_crossing(pts: np.ndarray, ia: int, ib: int, reach: int) -> tuple[int, int]:
+    """Move two pass indices to where the path's two strands actually cross in 2D (segment
+    intersection within `reach` points of each); unchanged when they do not intersect."""
+    n = len(pts)
+    a0, a1 = max(ia - reach, 0), min(ia + reach, n - 2)
+    b0, b1 = max(ib - reach, 0), min(ib + reach, n - 2)
+    if a1 <= a0 or b1 <= b0:
+        return ia, ib
+    P, R = pts[a0:a1], pts[a0 + 1 : a1 + 1] - pts[a0:a1]
+    Q, S = pts[b0:b1], pts[b0 + 1 : b1 + 1] - pts[b0:b1]
+    # solve P_i + t R_i = Q_j + u S_j for all pairs (i, j)
+    rxs = R[:, None, 0] * S[None, :, 1] - R[:, None, 1] * S[None, :, 0]
+    qp = Q[None, :, :] - P[:, None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (qp[..., 0] * S[None, :, 1] - qp[..., 1] * S[None, :, 0]) / rxs
+        u = (qp[..., 0] * R[:, None, 1] - qp[..., 1] * R[:, None, 0]) / rxs
+    hit = (np.abs(rxs) > 1e-12) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+    if abs(ia - ib) <= 2 * reach:  # one strand's window overlaps the other's: not a crossing
+        i_idx = np.arange(a0, a1)[:, None]
+        j_idx = np.arange(b0, b1)[None, :]
+        hit &= np.abs(i_idx - j_idx) > 2
+    if not hit.any():
+        return ia, ib
+    ii, jj = np.nonzero(hit)
+    k = int(np.argmin(np.abs(a0 + ii - ia) + np.abs(b0 + jj - ib)))
+    return int(a0 + ii[k] + round(float(t[ii[k], jj[k]]))), int(
+        b0 + jj[k] + round(float(u[ii[k], jj[k]]))
+    )

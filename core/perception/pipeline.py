@@ -122,7 +122,7 @@ def perceive(
     from core.perception.crossings import find_junctions
     from core.perception.fusion import fit_table_plane, fuse_points, load_views
     from core.perception.lift import lift_path, smooth_path
-    from core.perception.ordering import chain_paths, order_paths
+    from core.perception.ordering import chain_paths, order_one_rope, refine_crossing
     from core.perception.overunder import decide, hidden_indices
     from core.perception.segmentation import make_segmenter
 
@@ -210,7 +210,12 @@ def perceive(
     timer.lap("centerline")
     junctions = find_junctions(g, width, expected_ends=2)
     timer.lap("crossings")
-    paths = order_paths(g, junctions, width)
+    paths, repaired = order_one_rope(g, junctions, width)
+    if repaired:
+        warnings.append(
+            f"re-paired the strands at {repaired} crossing(s) so the rope is one piece from end "
+            "to end (the straightest pairing there gave a ring or loose pieces)"
+        )
     path, w = chain_paths(paths, width, max_gap / cell)
     warnings += w
     for j in junctions.values():
@@ -256,6 +261,7 @@ def perceive(
                 if pa.pair == pb.pair:
                     continue
                 ia, ib = min(pa.index, len(xy) - 1), min(pb.index, len(xy) - 1)
+                ia, ib = refine_crossing(xy, ia, ib, int(3 * width))
                 ou = decide(raster, xy, ia, ib, width, diameter)
                 i_over, i_under = (ia, ib) if ou.a_over else (ib, ia)
                 over_pts = xy[max(i_over - win, 0) : i_over + win + 1]

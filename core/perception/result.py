@@ -136,7 +136,7 @@ class PerceptionResult:
                 cloud=PointCloud.from_dict(d.get("cloud", {})),
                 diagnostics=Diagnostics.from_dict(d.get("diagnostics", {})),
             )
-        except (KeyError, ValueError, TypeError) as exc:
+        except (KeyError, ValueError, TypeError, AttributeError, IndexError) as exc:
             raise PerceptionError("load", f"bad or missing key: {exc}", source) from exc
 
     @classmethod
@@ -146,6 +146,6 @@ class PerceptionResult:
         p = Path(path)
         try:
             d = json.loads(p.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as exc:
+        except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError
             raise PerceptionError("load", f"cannot read JSON: {exc}", str(p)) from exc
         return cls.from_dict(d, source=str(p))
