@@ -295,13 +295,14 @@ def make_layout(
     n_points: int = 300,
     workspace: float = 0.08,
     max_tries: int = 40,
+    bounds: tuple[float, float] = (0.5, 0.36),
 ) -> KnotLayout:
     """A random layout of `kind` for a rope of `length` and `radius` on the table (z = 0).
 
     Size, tail lengths, tail curvature, position (within +-`workspace` m), rotation and mirror
     image are random; the upper strand is lifted by ~2 radii around each crossing. The result
     is checked: the intended number of crossings, strands apart elsewhere, over/under as
-    designed (alternating for the knots).
+    designed (alternating for the knots), and the whole rope within +-`bounds` (x, y) metres.
     """
     if kind not in KNOT_TYPES:
         raise ValueError(f"unknown knot kind {kind!r}; expected one of {KNOT_TYPES}")
@@ -333,6 +334,8 @@ def make_layout(
         R = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
         xy = xy @ R.T
         xy = xy - 0.5 * (xy.min(0) + xy.max(0)) + rng.uniform(-workspace, workspace, 2)
+        if np.any(np.abs(xy) > np.asarray(bounds)):  # keep the rope on the table
+            continue
         flat = np.column_stack([xy, np.full(len(xy), radius)])
         # arc-length resample (the crossing-order height rides along, not part of the length)
         s_old = arc_length(flat)
