@@ -111,6 +111,13 @@ class Inspector:
         self.server.stop()
 
 
+def write_token(host: str, token: str | None) -> str | None:
+    """The REST write token: the given one; a fresh random one when binding off loopback."""
+    if token:
+        return token
+    return None if host in LOOPBACK else secrets.token_urlsafe(16)
+
+
 @dataclass
 class RunningInspector:
     """What `start_inspector` started: both servers, their URLs and the write token."""
@@ -147,8 +154,7 @@ def start_inspector(
 
     from app.server.rest import create_api
 
-    if host not in LOOPBACK and not token:
-        token = secrets.token_urlsafe(16)
+    token = write_token(host, token)
     service = InspectorService(dataset)
     inspector = Inspector(service, host=host, port=port)
     if export_root is None:

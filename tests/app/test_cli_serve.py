@@ -1,0 +1,98 @@
+"""`ropetwin serve` as a real process (URLs printed, REST up, clean exit on Ctrl-C, token when
+bound off loopback) and `ropetwin record` writing a Rerun recording."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+from typer.testing import CliRunner
+
+from app.cli import app as cli_app
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start(args: list[str]) -> tuple[subprocess.Popen, dict[str, str]]:
+    exe = Path(sys.executable).with_name("ropetwin")
+    proc = subprocess.Popen(
+        [str(exe), "serve", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    seen: dict[str, str] = {}
+    lines = []
+    end = time.monotonic() + 90
+    while time.monotonic() < end and "ctrl" not in seen:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if m := re.search(r"inspector \(viser\): (\S+)", line):
+            seen["viser"] = m.group(1)
+        if m := re.search(r"REST API:\s+(\S+)/api", line):
+            seen["api"] = m.group(1)
+        if m := re.search(r"write token:\s+(\S+)", line):
+            seen["token"] = m.group(1)
+        if "Ctrl-C" in line:
+            seen["ctrl"] = "1"
+    assert "ctrl" in seen, "".join(lines)
+    return proc, seen
+
+
+def test_serve_prints_urls_and_stops_on_ctrl_c(dataset: Path) -> None:
+    port, api_port = _free_port(), _free_port()
+    proc, seen = _start([str(dataset), "--port", str(port), "--api-port", str(api_port)])
+    try:
+        assert seen["api"] == f"http://127.0.0.1:{api_port}"
+        assert seen["viser"].startswith("http://127.0.0.1:")
+        assert "token" not in seen  # loopback: no token needed
+        assert httpx.get(f"{seen['api']}/api/health", timeout=10).json()["status"] == "ok"
+        page = httpx.get(seen["viser"], timeout=10)
+        assert page.status_code == 200 and "<html" in page.text.lower()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_off_loopback_binds_always_get_a_write_token() -> None:
+    # Decided before binding (tests bind 127.0.0.1 only); the REST side is test_rest's.
+    from app.server.inspector import write_token
+
+    assert write_token("127.0.0.1", None) is None and write_token("localhost", None) is None
+    t1, t2 = write_token("0.0.0.0", None), write_token("192.168.1.5", None)
+    assert t1 and t2 and t1 != t2 and len(t1) >= 16
+    assert write_token("0.0.0.0", "given") == "given"
+
+
+def test_serve_refuses_a_folder_without_dataset(tmp_path: Path) -> None:
+    r = CliRunner().invoke(cli_app, ["serve", str(tmp_path)])
+    assert r.exit_code != 0 and "dataset.json" in r.output
+
+
+def test_record_writes_a_rerun_recording(dataset: Path, tmp_path: Path) -> None:
+    out = tmp_path / "demo.rrd"
+    r = CliRunner().invoke(
+        cli_app, ["record", "demo_000", "--dataset", str(dataset), "--out", str(out)]
+    )
+    assert r.exit_code == 0, r.output
+    data = out.read_bytes()
+    assert data[:4] == b"RRF2"  # Rerun's file header
+    for entity in (b"world/rope", b"world/chunks/human", b"world/cloud", b"world/gripper"):
+        assert entity in data, entity
