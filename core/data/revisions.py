@@ -97,7 +97,7 @@ class Revision:
             )
         except KeyError as exc:
             raise DemoFormatError(file, f"missing key {exc}") from None
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError, AttributeError) as exc:
             raise DemoFormatError(file, f"malformed revision: {exc}") from None
 
 
@@ -132,8 +132,10 @@ class RevisionStore:
             doc = json.loads(file.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise KeyError(f"{file}: no revision {number}") from None
-        except json.JSONDecodeError as exc:
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise DemoFormatError(file, f"invalid JSON: {exc}") from None
+        if not isinstance(doc, dict):
+            raise DemoFormatError(file, "a revision must be a JSON object")
         return Revision.from_dict(doc, file)
 
     def list(self) -> list[Revision]:

@@ -225,6 +225,8 @@ def parse_cameras_json(path: Path) -> tuple[list[CameraInfo], np.ndarray]:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise SnapshotError(path, "missing file") from None
+    except UnicodeDecodeError as exc:
+        raise SnapshotError(path, f"not UTF-8 text: {exc}") from None
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -234,7 +236,12 @@ def parse_cameras_json(path: Path) -> tuple[list[CameraInfo], np.ndarray]:
     frame = doc.get("frame", "world")
     if frame != "world":
         raise SnapshotError(path, f"frame must be 'world', got {frame!r}")
-    up = np.asarray(doc.get("up", [0.0, 0.0, 1.0]), dtype=float)
+    try:
+        up = np.asarray(doc.get("up", [0.0, 0.0, 1.0]), dtype=float)
+    except (TypeError, ValueError):
+        raise SnapshotError(
+            path, f"up must be a non-zero 3-vector, got {doc.get('up')!r}"
+        ) from None
     if up.shape != (3,) or not np.all(np.isfinite(up)) or np.linalg.norm(up) < 1e-9:
         raise SnapshotError(path, f"up must be a non-zero 3-vector, got {doc.get('up')!r}")
     cams = doc.get("cameras")

@@ -126,16 +126,19 @@ class DemoInfo:
             if not isinstance(d.get(key), str):
                 raise DemoFormatError(file, f"missing or non-string key {key!r}")
         known = {"id", "rope_id", "split", "fps", "source", "n_frames", "created"}
-        return cls(
-            id=d["id"],
-            rope_id=d["rope_id"],
-            split=d["split"],
-            fps=float(d.get("fps", DEFAULT_FPS)),
-            source=str(d.get("source", "real")),
-            n_frames=int(d.get("n_frames", 0)),
-            created=str(d.get("created", "")),
-            extra={k: v for k, v in d.items() if k not in known},
-        )
+        try:
+            return cls(
+                id=d["id"],
+                rope_id=d["rope_id"],
+                split=d["split"],
+                fps=float(d.get("fps", DEFAULT_FPS)),
+                source=str(d.get("source", "real")),
+                n_frames=int(d.get("n_frames", 0)),
+                created=str(d.get("created", "")),
+                extra={k: v for k, v in d.items() if k not in known},
+            )
+        except (TypeError, ValueError, OverflowError) as exc:  # e.g. "n_frames": [1] or inf
+            raise DemoFormatError(file, f"bad fps/n_frames value: {exc}") from None
 
 
 class Dataset:
@@ -258,6 +261,8 @@ class Dataset:
             if not file.exists():
                 continue
             info = DemoInfo.from_dict(_read_json(file), file)
+            if info.id != demo_id:  # the folder is the id every lookup uses
+                raise DemoFormatError(file, f"id {info.id!r} does not match its folder {demo_id!r}")
             if split is None or info.split == split:
                 out.append(info)
         return out
@@ -477,7 +482,7 @@ class Demo:
             raise DemoFormatError(file, "missing file") from None
         except KeyError as exc:
             raise DemoFormatError(file, f"missing array {exc}") from None
-        except (ValueError, OSError, zipfile.BadZipFile) as exc:
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
             raise DemoFormatError(file, f"not a readable NPZ file: {exc}") from None
 
     def poses(self) -> np.ndarray:

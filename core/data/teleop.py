@@ -51,6 +51,10 @@ def check_trajectory(
     for arm, sl in enumerate(QUAT_SLICES):
         q = out[:, sl]
         n = np.linalg.norm(q, axis=1)
+        if not np.all(np.isfinite(n)):
+            raise DemoFormatError(
+                file, f"arm {arm} quaternion too large at rows {_bad_rows(~np.isfinite(n))}"
+            )
         if np.any(n < 1e-6):
             raise DemoFormatError(
                 file, f"arm {arm} quaternion has zero norm at rows {_bad_rows(n < 1e-6)}"
@@ -142,15 +146,10 @@ def _parse_float(value: str, file: str, row: int, col: str) -> float:
         raise DemoFormatError(file, f"row {row}, column {col!r}: not a number: {value!r}") from None
 
 
-def read_teleop_csv(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Read a teleop CSV with a header row; returns raw (t seconds, poses (T,16))."""
+def _read_csv_rows(fh, file: str) -> tuple[list[list[float]], list[str]]:
+    """Header names and float rows of an open teleop CSV (DemoFormatError naming `file`)."""
     import csv
 
-    file = str(path)
-    try:
-        fh = open(path, newline="", encoding="utf-8-sig")  # tolerate a BOM (spreadsheet exports)
-    except FileNotFoundError:
-        raise DemoFormatError(file, "missing file") from None
     with fh:
         reader = csv.reader(fh)
         try:
@@ -167,6 +166,20 @@ def read_teleop_csv(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarra
                     file, f"row {i} has {len(row)} fields, header has {len(names)}"
                 )
             rows.append([_parse_float(v, file, i, names[j]) for j, v in enumerate(row)])
+    return rows, names
+
+
+def read_teleop_csv(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Read a teleop CSV with a header row; returns raw (t seconds, poses (T,16))."""
+    file = str(path)
+    try:
+        fh = open(path, newline="", encoding="utf-8-sig")  # tolerate a BOM (spreadsheet exports)
+    except FileNotFoundError:
+        raise DemoFormatError(file, "missing file") from None
+    try:
+        rows, names = _read_csv_rows(fh, file)
+    except UnicodeDecodeError as exc:
+        raise DemoFormatError(file, f"not UTF-8 text: {exc}") from None
     if not rows:
         raise DemoFormatError(file, "no data rows")
     data = np.asarray(rows, dtype=np.float64)
@@ -182,10 +195,13 @@ def read_teleop_npz(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarra
         z = np.load(path, allow_pickle=False)
     except FileNotFoundError:
         raise DemoFormatError(file, "missing file") from None
-    except (ValueError, OSError, zipfile.BadZipFile) as exc:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
         raise DemoFormatError(file, f"not a readable NPZ file: {exc}") from None
-    with z:
-        columns = {k.lower(): np.asarray(z[k]) for k in z.files}
+    try:
+        with z:
+            columns = {k.lower(): np.asarray(z[k]) for k in z.files}
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise DemoFormatError(file, f"not a readable NPZ file: {exc}") from None
     t = _find_time(columns, file)
     if "poses" in columns:
         poses = np.asarray(columns["poses"], dtype=np.float64)
@@ -201,8 +217,8 @@ def read_teleop_npz(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarra
         poses = _poses_from_columns(flat, file)
     if poses.ndim != 2 or poses.shape[1] != POSE_DIM:
         raise DemoFormatError(file, f"poses must be (T, {POSE_DIM}), got {poses.shape}")
-    if len(t) != len(poses):
-        raise DemoFormatError(file, f"{len(t)} timestamps but {len(poses)} poses")
+    if t.ndim != 1 or len(t) != len(poses):
+        raise DemoFormatError(file, f"{t.shape} timestamps but {len(poses)} poses")
     return t, poses
 
 
