@@ -279,21 +279,23 @@ def order_one_rope(
     ]
     if not cands:
         return paths, 0
-    original = {j.node: list(j.pairs) for j in cands}
-    best = (quality(paths), -sum(j.options[0][0] for j in cands), tuple(0 for _ in cands))
+    original = {j.node: sorted(j.pairs) for j in cands}
+    best = None
     for choice in product(*[range(min(len(j.options), 2)) for j in cands]):
-        if not any(choice):
-            continue
         for j, c in zip(cands, choice, strict=True):
             j.pairs = list(j.options[c][1])
         q = quality(order_paths(g, junctions, width))
         score = (q, -sum(j.options[c][0] for j, c in zip(cands, choice, strict=True)), choice)
-        if score < best:
+        if best is None or score < best:
             best = score
+    if best[0] > quality(paths):  # nothing better than what we had: keep it
+        for j in cands:
+            j.pairs = [tuple(p) for p in original[j.node]]
+        return paths, 0
     changed = 0
     for j, c in zip(cands, best[2], strict=True):
-        j.pairs = list(j.options[c][1]) if c else original[j.node]
-        if c:
+        j.pairs = list(j.options[c][1])
+        if sorted(j.pairs) != original[j.node]:
             j.margin = 0.0
             changed += 1
     return order_paths(g, junctions, width), changed

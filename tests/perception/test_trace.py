@@ -194,3 +194,21 @@ def test_single_loop_whose_two_junctions_are_also_joined_by_the_loop():
     assert [j.kind for j in info["junctions"].values()] == ["crossing"]
     assert len(paths[0].passes) == 2
     assert _monotone(paths[0].pts, pts)
+
+
+def test_one_rope_prior_repairs_a_split_off_ring():
+    """Pairing a junction badly splits a ring off; order_one_rope finds the one-piece pairing."""
+    from core.perception.ordering import order_one_rope, order_paths
+
+    t = np.linspace(-2.8, 2.8, 400)
+    pts = np.column_stack([90 + 30 * (t - 2.2 * np.sin(t)), 75 - 40 * np.cos(t)])
+    _, info = trace_mask_detailed(draw_polyline((140, 200), pts, 11))
+    g, junctions, w = info["graph"], info["junctions"], info["width"]
+    (j,) = [j for j in junctions.values() if j.kind == "crossing"]
+    good = list(j.pairs)
+    j.pairs = list(j.options[1][1])  # force the worse pairing: loop closes on itself
+    bad = order_paths(g, junctions, w)
+    assert any(p.closed for p in bad)
+    paths, changed = order_one_rope(g, junctions, w)
+    assert changed == 1 and len(paths) == 1 and not paths[0].closed
+    assert sorted(j.pairs) == sorted(good) or _monotone(paths[0].pts, pts)
