@@ -31,6 +31,21 @@ def rope_width_px(mask: np.ndarray) -> float:
     return float(max(2.0 * np.median(vals) - 1.0, 1.0))
 
 
+def _holes_smaller_than(m: np.ndarray, area: float) -> np.ndarray:
+    """Background components not touching the border (holes) with fewer than `area` pixels.
+
+    Labelling is O(pixels); scipy's binary_fill_holes iterates dilations and is much slower."""
+    lab, n = ndimage.label(~m)
+    if n == 0:
+        return np.zeros_like(m)
+    border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    sizes = np.bincount(lab.ravel(), minlength=n + 1)
+    small = sizes < area
+    small[border] = False
+    small[0] = False
+    return small[lab]
+
+
 def clean_mask(mask: np.ndarray, width: float | None = None) -> tuple[np.ndarray, float]:
     """Binary mask -> mask without specks and small holes; returns it and the rope width (px).
 
@@ -39,24 +54,18 @@ def clean_mask(mask: np.ndarray, width: float | None = None) -> tuple[np.ndarray
     """
     m = np.asarray(mask) != 0
     # pinholes and single-pixel specks first, so they do not shrink the width estimate
-    m = m | (ndimage.binary_fill_holes(m) & ~ndimage.binary_opening(~m, np.ones((2, 2))))
+    m = m | _holes_smaller_than(m, 3)
     m = ndimage.binary_opening(m, structure=np.ones((2, 2))) | (
         m & ndimage.binary_erosion(m, np.ones((3, 3)), iterations=1)
     )
     if width is None:
         width = rope_width_px(m)
-    area_hole = max(4.0, 0.5 * width * width)
-    holes = ndimage.binary_fill_holes(m) & ~m
-    lab, n = ndimage.label(holes)
-    if n:
-        sizes = ndimage.sum(holes, lab, np.arange(1, n + 1))
-        small = np.isin(lab, np.nonzero(sizes < area_hole)[0] + 1)
-        m = m | small
+    m = m | _holes_smaller_than(m, max(4.0, 0.5 * width * width))
     lab, n = ndimage.label(m, structure=np.ones((3, 3)))
     if n:
         sizes = ndimage.sum(m, lab, np.arange(1, n + 1))
-        keep = np.nonzero(sizes >= max(4.0, 1.5 * width * width))[0] + 1
-        m = np.isin(lab, keep)
+        keep = np.concatenate([[False], sizes >= max(4.0, 1.5 * width * width)])
+        m = keep[lab]
     if width >= 4:  # smooth ragged edges a little without bridging a gap between ropes
         m = ndimage.binary_opening(m, structure=np.ones((3, 3)))
     return m, float(width)
