@@ -18,6 +18,7 @@ import tempfile
 import time
 import uuid
 import zipfile
+import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -482,7 +483,14 @@ class Demo:
             raise DemoFormatError(file, "missing file") from None
         except KeyError as exc:
             raise DemoFormatError(file, f"missing array {exc}") from None
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        except (
+            ValueError,
+            OSError,
+            EOFError,
+            NotImplementedError,
+            zipfile.BadZipFile,
+            zlib.error,
+        ) as exc:
             raise DemoFormatError(file, f"not a readable NPZ file: {exc}") from None
 
     def poses(self) -> np.ndarray:

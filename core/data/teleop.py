@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import zipfile
+import zlib
 
 import numpy as np
 
@@ -195,12 +196,26 @@ def read_teleop_npz(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarra
         z = np.load(path, allow_pickle=False)
     except FileNotFoundError:
         raise DemoFormatError(file, "missing file") from None
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+    except (
+        ValueError,
+        OSError,
+        EOFError,
+        NotImplementedError,
+        zipfile.BadZipFile,
+        zlib.error,
+    ) as exc:
         raise DemoFormatError(file, f"not a readable NPZ file: {exc}") from None
     try:
         with z:
             columns = {k.lower(): np.asarray(z[k]) for k in z.files}
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+    except (
+        ValueError,
+        OSError,
+        EOFError,
+        NotImplementedError,
+        zipfile.BadZipFile,
+        zlib.error,
+    ) as exc:
         raise DemoFormatError(file, f"not a readable NPZ file: {exc}") from None
     t = _find_time(columns, file)
     if "poses" in columns:
