@@ -139,7 +139,7 @@ class ClientSession:
         try:
             cam = self.client.camera
             # position first: setting it moves look_at along with it.
-            cam.position = (float(centre[0]), float(centre[1]) - 0.55, 0.6)
+            cam.position = (float(centre[0]), float(centre[1]) - 0.3, 0.6)
             cam.look_at = tuple(float(v) for v in (centre[0], centre[1], 0.0))
             cam.up_direction = (0.0, 0.0, 1.0)
         except Exception:
@@ -365,7 +365,9 @@ class ClientSession:
                         )
                     self.panels.refresh_fix(self)
                 elif event.kind == "playback":
-                    if event.data.get("revision") == self.view_revision:
+                    if self.base_skel is None:  # processing just made the perception
+                        self.open_demo(self.demo_id)
+                    elif event.data.get("revision") == self.view_revision:
                         self._load_playback()
                         self.panels.on_playback_ready(self)
                         self.show_frame(min(self.frame, self.n_frames - 1))

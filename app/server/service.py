@@ -383,6 +383,7 @@ class InspectorService:
                 pb = playback(view.particles, demo.poses(), demo.rope_params(), progress=cb)
             with self._lock:
                 self._playbacks[(demo_id, rev)] = pb
+                self._summaries.pop(demo_id, None)  # processing may have made a perception
             progress(1.0, "playback ready")
             self.publish(Event("playback", demo_id, {"revision": rev}))
             return rev

@@ -119,7 +119,9 @@ class SceneLayers:
         node_cols[-1] = segment_colours[-1]
         if pending:
             node_cols[:] = (0.5 * node_cols + 0.5 * np.array(style.PENDING)).astype(np.uint8)
-        scales = np.full(m, 0.004, np.float32)
+        # Spheres about the node spacing (dense perception skeletons would hide the rope).
+        spacing = float(np.median(np.linalg.norm(np.diff(nodes, axis=0), axis=1))) if m > 1 else 0
+        scales = np.full(m, np.clip(0.45 * spacing, 0.0015, 0.004), np.float32)
         if selected is not None and 0 <= selected < m:
             node_cols[selected] = style.SELECTED
             scales[selected] = 0.007
@@ -237,6 +239,7 @@ class SceneLayers:
                 self._gripper_meshes[-1],
                 self._gripper_faces,
                 color=colour,
+                opacity=0.55,  # see the rope through the gripper
             )
             self._gripper_level[arm] = OPENNESS_LEVELS - 1
 

@@ -315,7 +315,9 @@ class Panels:
         if s.demo_id is None:
             return
         d = s.service.demo_detail(s.demo_id)
-        warn = "; ".join(d["warnings"]) or "none"
+        w = d["warnings"]
+        warn = "none" if not w else f"{len(w)}: " + "; ".join(x[:60] for x in w[:2])
+        warn += " ..." if len(w) > 2 else ""
         self.demo_info.content = (
             f"`{d['id']}` rope **{d['rope']}** · split {d['split']} · {d['n_frames']} frames  \n"
             f"review: **{d['review']['state']}** · latest revision: {d['revision']}  \n"
