@@ -10,16 +10,22 @@ DEFAULT_DATASET = Path("sessions/sample")
 
 
 def ensure_sample(path: Path) -> None:
-    """Create the sample dataset (core.synth preset "sample") and process it when missing."""
-    if (path / "dataset.json").exists():
-        return
-    from core.synth.generate import generate_dataset
+    """Create the sample dataset (core.synth preset "sample") when missing; process what is not.
 
-    typer.echo(f"{path} is missing: generating the sample dataset (a few minutes, once)")
-    generate_dataset(path, preset="sample")
-    from core.pipeline import process_dataset
+    Processing (perception + playback, core.pipeline) skips demos whose results are current.
+    """
+    if not (path / "dataset.json").exists():
+        from core.synth.generate import generate_dataset
 
-    process_dataset(path)
+        typer.echo(f"{path} is missing: generating the sample dataset (a few minutes, once)")
+        generate_dataset(path, preset="sample")
+    demos = sorted((path / "demos").glob("*/meta.json"))
+    todo = [m.parent.name for m in demos if not (m.parent / "derived" / "playback.npz").exists()]
+    if todo:
+        from core.pipeline import process_dataset
+
+        typer.echo(f"processing {len(todo)} demo(s) of {path} (perception + playback)")
+        process_dataset(path, demo_ids=todo)
 
 
 def register(app: typer.Typer) -> None:

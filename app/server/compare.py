@@ -126,8 +126,18 @@ def train_sample_policies(
     import threading
     from pathlib import Path
 
+    from core.pipeline import process_dataset
     from core.policy.train import TrainOptions, build_config, train_from_source
 
+    todo = [
+        m.parent.name
+        for m in sorted((Path(dataset_path) / "demos").glob("*/meta.json"))
+        if not (m.parent / "derived" / "playback.npz").exists()
+    ]
+    if todo:  # training reads every demo's simulated playback
+        if progress is not None:
+            progress(0.0, f"processing {len(todo)} demo(s) first (perception + playback)")
+        process_dataset(dataset_path, demo_ids=todo, progress=False)
     out_names = []
     variants = ("particles", "vision")
     for vi, variant in enumerate(variants):

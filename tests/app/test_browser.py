@@ -172,6 +172,10 @@ def test_crossing_flip_through_the_ui_writes_a_revision(app) -> None:
     page.mouse.click(x, y)
     _wait(lambda: len(session.pending) == 1, 15, "the click on the crossing marker")
     assert session.pending == [{"op": "flip", "crossing": 0}]
+    page.get_by_role("button", name="Undo").click()
+    _wait(lambda: session.pending == [], 10, "Undo")
+    page.get_by_role("button", name="Redo").click()
+    _wait(lambda: len(session.pending) == 1, 10, "Redo")
     page.get_by_role("button", name="Apply").click()
     rev_file = dataset / "demos" / demo_id / "revisions" / "000001.json"
     _wait(rev_file.exists, 20, f"{rev_file}")
