@@ -198,7 +198,8 @@ class Sam2Segmenter:
             masks, scores, _ = pred.predict(
                 point_coords=coords, point_labels=labels, multimask_output=False
             )
-            out[v.name] = np.asarray(masks[0]) > 0
+            # like mask.png: only mask pixels that stand off the table are rope points
+            out[v.name] = (np.asarray(masks[0]) > 0) & (np.nan_to_num(h, nan=0.0) > plane.noise)
         return out
 
 

@@ -122,16 +122,31 @@ def test_sam2_without_package_or_checkpoint_is_clear(snapshots, tmp_path):
     assert ("checkpoint file not found" in msg) if has_sam2 else ("`sam2` package" in msg)
 
 
-def test_sam2_real_checkpoint(snapshots):
-    """Runs only where the sam2 package and a local checkpoint (ROPETWIN_SAM2_CHECKPOINT) exist."""
-    import os
-
+@pytest.mark.slow
+def test_sam2_plumbing_with_a_random_tiny_model(snapshots, tmp_path):
+    """Real SAM2 loading from a local checkpoint file and prompting, on random weights."""
     pytest.importorskip("sam2", reason="the optional `sam2` package is not installed")
-    ckpt = os.environ.get("ROPETWIN_SAM2_CHECKPOINT")
-    if not ckpt or not os.path.isfile(ckpt):
-        pytest.skip("no SAM2 checkpoint given (set ROPETWIN_SAM2_CHECKPOINT)")
-    res = perceive(load_snapshot(snapshots["s_curve"]), segmenter="sam2", sam2_checkpoint=ckpt)
-    assert res.diagnostics.info["segmenter"] == "sam2"
+    import torch
+    from sam2.build_sam import build_sam2
+
+    from core.perception.fusion import fit_table_plane, load_views
+    from core.perception.segmentation import make_segmenter, sam2_config_for
+
+    cfg = "configs/sam2.1/sam2.1_hiera_t.yaml"
+    ckpt = tmp_path / "sam2.1_hiera_tiny.pt"
+    assert sam2_config_for(ckpt) == cfg
+    torch.manual_seed(0)
+    torch.save({"model": build_sam2(cfg, None, device="cpu").state_dict()}, ckpt)
+    snap = load_snapshot(_rewrite(snapshots["s_curve"], tmp_path / "one", keep={"cam0"}))
+    views, _ = load_views(snap)
+    plane = fit_table_plane(views, snap.up)
+    seg = make_segmenter("sam2", snap, ckpt)
+    masks = seg.segment(snap, views, plane)
+    assert seg.name == "sam2" and seg._predictor is not None
+    m = masks["cam0"]
+    assert m.shape == views[0].depth.shape and m.dtype == bool
+    h = np.nan_to_num(views[0].heights(plane.normal, plane.d), nan=0.0)
+    assert not np.any(m & (h <= plane.noise))  # only pixels standing off the table
 
 
 def test_snapshot_path_is_accepted(snapshots, tmp_path):
