@@ -208,7 +208,20 @@ def perceive(
         )
     info["contact_regions"] = len(contact)
     timer.lap("centerline")
-    junctions = find_junctions(g, width, expected_ends=2)
+    # strands keep their height through a crossing (the upper one stays up): pair branches
+    # by height as well as by straightness
+    edge_pts = np.concatenate([e.pts for e in g.edges.values()])
+    h_all = raster.height_at(edge_pts)
+    d0 = float(np.nanmedian(h_all)) if np.isfinite(h_all).any() else width * cell
+
+    def branch_height(pts: np.ndarray) -> float:
+        seg = pts[int(0.8 * width) : int(3 * width) + 1]
+        h = raster.height_at(seg) if len(seg) else np.array([np.nan])
+        return float(np.nanmedian(h)) if np.isfinite(h).any() else float("nan")
+
+    junctions = find_junctions(
+        g, width, expected_ends=2, branch_value=branch_height, value_scale=0.25 * d0
+    )
     timer.lap("crossings")
     paths, repaired = order_one_rope(g, junctions, width)
     if repaired:
