@@ -10,12 +10,13 @@ from __future__ import annotations
 import secrets
 import traceback
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 from fastapi import Depends, FastAPI, Header, Request
+from fastapi import Path as FastApiPath
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.server.service import (
@@ -26,17 +27,62 @@ from app.server.service import (
     validate_demo_id,
 )
 
+DEMO_ID_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}$"
+Position = Annotated[list[float], Field(min_length=3, max_length=3)]
+Index = Annotated[int, Field(ge=0, le=1_000_000)]
+
+
+class _Edit(BaseModel):
+    model_config = ConfigDict(extra="allow")  # extra keys are stored with the revision
+
+
+class FlipEdit(_Edit):
+    op: Literal["flip"]
+    crossing: Index
+
+
+class RepairEdit(_Edit):
+    op: Literal["repair"]
+    crossing: Index
+
+
+class MoveEdit(_Edit):
+    op: Literal["move"]
+    node: Index
+    position: Position
+
+
+class InsertEdit(_Edit):
+    op: Literal["insert"]
+    segment: Index
+    position: Position | None = None
+
+
+class DeleteEdit(_Edit):
+    op: Literal["delete"]
+    node: Index
+
+
+Edit = Annotated[
+    FlipEdit | RepairEdit | MoveEdit | InsertEdit | DeleteEdit, Field(discriminator="op")
+]
+
 
 class CorrectionsBody(BaseModel):
     """A set of skeleton edits on top of revision `base` (null when the demo has none yet)."""
 
     base: int | None = Field(description="revision the edits were made on; 409 if not latest")
     author: str = Field(default="anonymous", max_length=200)
-    edits: list[dict[str, Any]] = Field(description="edit objects, see app.server.skeleton_edit")
+    edits: list[Edit] = Field(
+        min_length=1, max_length=1000, description="edit objects, see app.server.skeleton_edit"
+    )
 
 
 class ReviewBody(BaseModel):
-    state: str = Field(description="unreviewed | reviewed | rejected")
+    state: str = Field(  # checked by the service (400 naming the allowed states)
+        description="unreviewed | reviewed | rejected",
+        json_schema_extra={"enum": ["unreviewed", "reviewed", "rejected"]},
+    )
     by: str = Field(default="anonymous", max_length=200)
 
 
@@ -47,8 +93,12 @@ class RestoreBody(BaseModel):
 
 
 class ExportBody(BaseModel):
-    format: str = Field(default="npz", description="lerobot | act-hdf5 | npz")
-    out: str = Field(description="output folder")
+    format: str = Field(  # checked by the service (400 naming the formats)
+        default="npz",
+        description="lerobot | act-hdf5 | npz",
+        json_schema_extra={"enum": ["lerobot", "act-hdf5", "npz"]},
+    )
+    out: str = Field(min_length=1, max_length=4096, description="output folder")
     splits: list[str] | None = None
     reviewed_only: bool = False
 
@@ -64,6 +114,28 @@ def _inside_root(out: str, root: str | Path) -> str:
             400, "bad_path", f"'out' must be a folder inside the export root {base}, got {out!r}"
         )
     return str(target)
+
+
+class ErrorBody(BaseModel):
+    """Every error answer: a short machine-readable code and a message for people."""
+
+    error: str
+    message: str
+
+
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    code: {"model": ErrorBody, "description": text}
+    for code, text in {
+        400: "bad request (invalid id, path outside the export root, export failed)",
+        401: "write without the server's token",
+        404: "no such demo, revision or run",
+        409: "stale base revision / the edit does not fit the current skeleton / export exists",
+        422: "malformed request or malformed data in the dataset",
+        500: "unexpected server error",
+        503: "the dataset folder cannot be written (read-only, permissions, a file in the way)",
+        507: "the disk is full",
+    }.items()
+}
 
 
 class ApiError(Exception):
@@ -89,6 +161,7 @@ def create_api(
         title="ropetwin inspector",
         version="1",
         description="Demos, skeleton corrections (append-only revisions), review and export.",
+        responses=ERROR_RESPONSES,
     )
 
     def require_token(
@@ -111,7 +184,9 @@ def create_api(
 
     @api.exception_handler(StarletteHTTPException)
     async def _http_error(_: Request, exc: StarletteHTTPException) -> JSONResponse:
-        return err(exc.status_code, "http", str(exc.detail))
+        resp = err(exc.status_code, "http", str(exc.detail))
+        resp.headers.update(getattr(exc, "headers", None) or {})  # e.g. Allow on a 405
+        return resp
 
     @api.exception_handler(RequestValidationError)
     async def _validation(_: Request, exc: RequestValidationError) -> JSONResponse:
@@ -128,7 +203,9 @@ def create_api(
     api.add_exception_handler(StaleRevisionError, _mapped(409, "stale_revision"))
     api.add_exception_handler(NotFoundError, _mapped(404, "not_found"))
     api.add_exception_handler(BadRequestError, _mapped(400, "bad_request"))
-    api.add_exception_handler(EditError, _mapped(422, "bad_edit"))
+    # An edit that passed the schema but does not fit this skeleton (index past the end,
+    # deleting below 3 nodes) conflicts with the current state of the demo: 409.
+    api.add_exception_handler(EditError, _mapped(409, "bad_edit"))
     api.add_exception_handler(DemoFormatError, _mapped(422, "bad_data"))
     api.add_exception_handler(ExportError, _mapped(400, "export_failed"))
 
@@ -154,7 +231,10 @@ def create_api(
         traceback.print_exc()
         return err(500, "internal", f"{type(exc).__name__}: {exc}")
 
-    def demo_id_param(demo_id: str) -> str:
+    def demo_id_param(
+        # the pattern is documented; the check (400 with the rule) is validate_demo_id's
+        demo_id: str = FastApiPath(json_schema_extra={"pattern": DEMO_ID_PATTERN}),
+    ) -> str:
         try:
             return validate_demo_id(demo_id)
         except BadRequestError as exc:
@@ -194,7 +274,8 @@ def create_api(
         body: CorrectionsBody, demo_id: str = Depends(demo_id_param)
     ) -> dict[str, Any]:
         """Save edits as a new revision; 409 when `base` is not the latest revision."""
-        return service.submit_corrections(demo_id, body.base, body.author, body.edits)
+        edits = [e.model_dump(exclude_unset=True) for e in body.edits]
+        return service.submit_corrections(demo_id, body.base, body.author, edits)
 
     @api.post("/api/demos/{demo_id}/restore", dependencies=[Depends(require_token)])
     def post_restore(body: RestoreBody, demo_id: str = Depends(demo_id_param)) -> dict[str, Any]:
