@@ -198,6 +198,11 @@ def register(app: typer.Typer) -> None:
             help="playback (derived sim replay of the latest revision) or ground_truth "
             "(a synthetic demo's true rope, resampled).",
         ),
+        skip_unprocessed: bool = typer.Option(
+            False,
+            "--skip-unprocessed",
+            help="Leave out demos that have no derived playback (listed) instead of failing.",
+        ),
     ) -> None:
         """Export the arrays policy training needs into one NPZ (no core.data needed to read it)."""
         from core.policy.dataset import load_demo_arrays, save_npz
@@ -207,6 +212,7 @@ def register(app: typer.Typer) -> None:
             h, w = (int(x) for x in image_size.lower().split("x"))
             size = (h, w)
         cams = [c for c in cameras.split(",") if c]
+        skipped: list[str] = []
         try:
             demos = load_demo_arrays(
                 dataset,
@@ -217,9 +223,18 @@ def register(app: typer.Typer) -> None:
                 progress=True,
                 video_bytes=not decode and size is None,
                 particle_source=particles,
+                skip_missing=skip_unprocessed,
+                skipped=skipped,
             )
-            meta = {"dataset": str(dataset), "particles": particles, "cameras": cams}
+            meta = {
+                "dataset": str(dataset),
+                "particles": particles,
+                "cameras": cams,
+                "skipped_unprocessed": skipped,
+            }
             save_npz(out, demos, meta)
         except (ValueError, FileNotFoundError) as exc:
             _fail(exc)
         typer.echo(f"{out}: {len(demos)} demos, {sum(d.n_frames for d in demos)} frames")
+        if skipped:
+            typer.echo(f"left out (no derived playback): {', '.join(skipped)}")

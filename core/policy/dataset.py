@@ -104,13 +104,17 @@ def load_demo_arrays(
     progress: bool = False,
     video_bytes: bool = False,
     particle_source: str = "playback",
+    skip_missing: bool = False,
+    skipped: list[str] | None = None,
 ) -> list[DemoArrays]:
     """Read the demos of `splits` from a core.data Dataset (poses, playback particles, frames).
 
     With `video_bytes` the wrist MP4s are kept encoded (`DemoArrays.videos`), e.g. to carry a
     dataset in an NPZ that is decoded where it is used. `particle_source` "playback" (the sim
     replay of the latest revision, the default) or "ground_truth" (a synthetic demo's true rope,
-    ground_truth/world_particles.npy, arc-length resampled to `n_particles`).
+    ground_truth/world_particles.npy, arc-length resampled to `n_particles`). With
+    `skip_missing`, demos without particles are left out (their ids appended to `skipped`)
+    instead of raising.
     """
     if particle_source not in ("playback", "ground_truth"):
         raise ValueError(f"particle_source must be playback or ground_truth, not {particle_source}")
@@ -136,6 +140,10 @@ def load_demo_arrays(
                 raise PolicyDataError(f"{demo.path}: no ground_truth/world_particles.npy")
         elif particles:
             raw = demo.playback_particles()
+            if raw is None and skip_missing:
+                if skipped is not None:
+                    skipped.append(info.id)
+                continue
             if raw is None:
                 raise PolicyDataError(
                     f"{demo.path}: no derived/playback.npz; run `ropetwin process {dataset_path}`"
