@@ -81,6 +81,11 @@ def test_missing_playback_is_a_clear_error(tmp_path):
     ds.add_demo("x", "rope_a", "train", "synthetic", d.poses.astype(np.float64))
     with pytest.raises(PolicyDataError, match="playback.npz.*ropetwin process"):
         load_demo_arrays(tmp_path / "bare", ["train"], particles=True)
+    skipped: list[str] = []
+    out = load_demo_arrays(
+        tmp_path / "bare", ["train"], particles=True, skip_missing=True, skipped=skipped
+    )
+    assert out == [] and skipped == ["x"]
 
 
 def test_cli_train_eval_and_predict_chunk(store):
