@@ -483,6 +483,7 @@ class ClientSession:
         with self.lock:
             self.runs[variant] = run
             self.series[variant] = None
+            self.panels.refresh_runs()
             if not run or self.demo_id is None:
                 self.panels.on_series(self)
                 self.show_frame(self.frame)

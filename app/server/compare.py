@@ -119,10 +119,18 @@ def rollout(
     return np.asarray(res.particles[-1], dtype=np.float64)
 
 
+SAMPLE_STEPS = {"particles": 300, "vision": 40}  # a few minutes on 2 CPU cores
+
+
 def train_sample_policies(
-    dataset_path: Any, steps: int = 300, progress: ProgressFn | None = None
+    dataset_path: Any,
+    steps: dict[str, int] | int | None = None,
+    progress: ProgressFn | None = None,
 ) -> list[str]:
-    """Train small CPU versions of both variants into <dataset>/runs/sample-<variant>."""
+    """Train small CPU versions of both variants into <dataset>/runs/sample-<variant>.
+
+    `steps` per variant (default SAMPLE_STEPS: the vision ResNet is far dearer per step).
+    """
     import threading
     from pathlib import Path
 
@@ -140,11 +148,22 @@ def train_sample_policies(
         process_dataset(dataset_path, demo_ids=todo, progress=False)
     out_names = []
     variants = ("particles", "vision")
+    per_variant = dict(SAMPLE_STEPS)
+    if isinstance(steps, int):
+        per_variant = {v: steps for v in variants}
+    elif steps:
+        per_variant.update(steps)
     for vi, variant in enumerate(variants):
+        n_steps = per_variant[variant]
         out = Path(dataset_path) / "runs" / f"sample-{variant}"
         cfg = build_config(variant, tiny=True, image_size=None, backbone_weights=None)
-        opts = TrainOptions(steps=steps, device="cpu", eval_every=max(steps // 4, 1))
-        opts.progress = False
+        opts = TrainOptions(
+            steps=n_steps,
+            device="cpu",
+            eval_every=max(n_steps // 4, 1),
+            max_val_samples=64,
+            progress=False,
+        )
         stop = threading.Event()
 
         def watch(vi: int = vi, out: Path = out, variant: str = variant, stop: Any = stop) -> None:

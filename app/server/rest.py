@@ -108,7 +108,12 @@ def _inside_root(out: str, root: str | Path) -> str:
     base = Path(root).expanduser().resolve()
     if not out or "\x00" in out:
         raise ApiError(400, "bad_path", "'out' must name a folder inside the export root")
-    target = (base / out).resolve()  # an absolute `out` replaces base; symlinks are followed
+    if any(len(part.encode()) > 255 for part in Path(out).parts):
+        raise ApiError(400, "bad_path", "'out' has a folder name longer than 255 bytes")
+    try:
+        target = (base / out).resolve()  # an absolute `out` replaces base; symlinks followed
+    except (OSError, RuntimeError) as exc:  # a symlink loop, a name too long
+        raise ApiError(400, "bad_path", f"'out' cannot be resolved: {exc}") from None
     if target == base or not target.is_relative_to(base):
         raise ApiError(
             400, "bad_path", f"'out' must be a folder inside the export root {base}, got {out!r}"

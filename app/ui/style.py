@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
-# RGB 0-255. Human = green, particle policy = orange, vision policy = purple everywhere
-# (3D chunks, plots, legend); the live rope keeps its rope colour from RopeParams.
-HUMAN = (40, 170, 80)
+# RGB 0-255. Human = black, particle policy = orange, vision policy = purple everywhere
+# (3D chunks, plots, legend); the live rope keeps its rope colour from RopeParams (red,
+# blue, yellow, green for the four presets), so none of these reuse those.
+HUMAN = (20, 20, 20)
 PARTICLE_POLICY = (245, 130, 20)
 VISION_POLICY = (150, 70, 210)
-GHOST = (120, 200, 255)
+GHOST = (220, 0, 220)
 PARTICLES = (230, 230, 230)
 GRIPPER_LEFT = (70, 110, 200)
 GRIPPER_RIGHT = (200, 70, 90)
 GRIPPER_CLOSED_TINT = (30, 30, 30)
 TABLE = (200, 190, 170)
-SELECTED = (255, 40, 200)
+SELECTED = (0, 220, 255)
 CROSSING_OVER = (255, 255, 255)
 CROSSING_UNDER = (30, 30, 30)
 PENDING = (255, 220, 0)
