@@ -98,7 +98,7 @@ class ExportBody(BaseModel):
         description="lerobot | act-hdf5 | npz",
         json_schema_extra={"enum": ["lerobot", "act-hdf5", "npz"]},
     )
-    out: str = Field(min_length=1, max_length=4096, description="output folder")
+    out: str = Field(min_length=1, max_length=255, description="output folder (in the export root)")
     splits: list[str] | None = None
     reviewed_only: bool = False
 
