@@ -266,3 +266,34 @@ def test_no_code_path_deserialises_executable_data() -> None:
                 if "torch.load(" in line and "weights_only=True" not in line:
                     found.append(f"{py.relative_to(REPO)}:{i}: torch.load without weights_only")
     assert found == [], "\n".join(found)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="open finding: the viser session does not ask for the token (app/server owns it); "
+    "a browser tab on a token-protected server can still save corrections",
+)
+def test_viser_session_needs_the_token_when_set(dataset: Path) -> None:
+    import time
+
+    from reliability_ws import ViserWsClient
+
+    server = start_server(dataset, token="ui-token-0123456789")
+    tab = None
+    try:
+        tab = ViserWsClient(server.viser_port).connect()
+        tab.wait_for_gui("Apply")
+        time.sleep(1.0)
+        first = next(o for o in tab.prop("Crossing", "options") if str(o).startswith("C"))
+        tab.set_slider("Crossing", first)
+        time.sleep(0.3)
+        tab.click("Flip over/under")
+        time.sleep(0.3)
+        tab.click("Apply")
+        time.sleep(3.0)
+    finally:
+        if tab is not None:
+            tab.close()
+        server.stop()
+    saved = list((dataset / "demos").glob("*/revisions/0*.json"))
+    assert saved == [], f"a tab without the token saved {saved}"
