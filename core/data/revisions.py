@@ -111,6 +111,18 @@ class RevisionStore:
     def _lock(self):
         return file_lock(self.dir / ".lock")
 
+    def _remove_stale_temp_files(self) -> None:
+        """Delete temp files a killed writer left (only called under the lock, so no writer
+        is mid-way: every write into revisions/ happens inside `append`)."""
+        if not self.dir.is_dir():
+            return
+        for name in os.listdir(self.dir):
+            if name.startswith(".") and name.endswith(".tmp"):
+                try:
+                    os.unlink(self.dir / name)
+                except OSError:
+                    pass
+
     def numbers(self) -> list[int]:
         """Sorted revision numbers present on disk."""
         if not self.dir.is_dir():
@@ -178,6 +190,7 @@ class RevisionStore:
         if not isinstance(edits, list) or not all(isinstance(e, dict) for e in edits):
             raise ValueError("edits must be a list of dicts")
         with self._lock():
+            self._remove_stale_temp_files()
             latest = self.latest_number()
             if base != latest:
                 raise StaleRevisionError(base, latest)
