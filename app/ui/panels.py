@@ -310,6 +310,7 @@ class Panels:
         self.refresh_runs()
         self._make_l1_plot()
         self.numbers.content = ""
+        self.legend.content = style.legend_markdown(getattr(s.layers, "rope_colour", (217, 51, 38)))
 
     def refresh_fix(self, s: ClientSession) -> None:
         if s.demo_id is None:

@@ -159,6 +159,14 @@ def test_scrubbing_moves_the_rope(app) -> None:
     assert np.mean(np.abs(a - b) > 30) > 0.001, "the rendered scene did not change"
     page.keyboard.press("Home")
     _wait(lambda: session.frame == 0, 10, "Home to go back to frame 0")
+    # Keyboard shortcuts on the 3D view (viser commands): arrows step, Space plays/pauses.
+    page.mouse.click(60, 760)
+    page.keyboard.press("ArrowRight")
+    _wait(lambda: session.frame == 1, 10, "ArrowRight to step one frame")
+    page.keyboard.press("Space")
+    _wait(lambda: session.playing and session.frame > 2, 10, "Space to start playing")
+    page.keyboard.press("Space")
+    _wait(lambda: not session.playing, 10, "Space to pause")
     _tab(page, "Fix")
 
 
@@ -210,6 +218,36 @@ def test_export_from_the_panel_loads_back(app, tmp_path: Path) -> None:
         assert z["action"].shape[1] == 16
 
 
+def test_select_and_drag_a_node_with_the_gizmo(app) -> None:
+    running, page, session, _ = app
+    _tab(page, "Fix")
+    assert session.pending == []
+    node = 45
+    p0 = session.preview.nodes[node].copy()
+    page.mouse.click(*_project(session, p0))
+    _wait(lambda: session.selected_node == node, 10, "the click on node 45")
+    _wait(lambda: session.gizmo is not None, 10, "the gizmo")
+    time.sleep(1.0)
+    # Drag the gizmo's x arrow (transform controls of scale 0.06 m) 3 cm along +x.
+    a = p0 + np.array([0.03, 0.0, 0.0])
+    (ax, ay), (bx, by) = _project(session, a), _project(session, a + np.array([0.03, 0, 0]))
+    page.mouse.move(ax, ay)
+    page.mouse.down()
+    for k in range(1, 11):
+        page.mouse.move(ax + (bx - ax) * k / 10, ay + (by - ay) * k / 10)
+        time.sleep(0.05)
+    page.mouse.up()
+    _wait(lambda: len(session.pending) == 1, 10, "the drag to become a move edit")
+    (edit,) = session.pending
+    assert edit["op"] == "move" and edit["node"] == node
+    moved = np.asarray(edit["position"]) - p0
+    assert moved[0] > 0.01 and abs(moved[1]) < 0.005 and abs(moved[2]) < 1e-6, moved
+    assert session.preview.nodes[node] == pytest.approx(edit["position"])
+    page.get_by_role("button", name="Undo").click()
+    _wait(lambda: session.pending == [], 10, "Undo of the move")
+    session.select_node(None)
+
+
 def _pick(page, label: str, option: str) -> None:
     """Choose an option of a viser dropdown (Mantine Select) by its row label."""
     row = f'//label[text()="{label}"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
@@ -239,8 +277,9 @@ def test_two_tabs_are_independent_and_rest_edits_reach_open_tabs(app, browser) -
         _pick(page2, "Demo", "demo_000 conf 0.95 · unreviewed")
         _wait(lambda: s2.demo_id == "demo_000", 30, "tab 2 to switch demo")
         assert s1.demo_id == "demo_001"
-        s2.panels.set_frame_slider(20)
-        assert s2.frame == 20 and s1.frame == 0
+        f1 = s1.frame
+        s2.panels.set_frame_slider(20 if f1 != 20 else 21)
+        assert s2.frame in (20, 21) and s2.frame != f1 and s1.frame == f1
         # A correction through REST shows up in the tab that has that demo open.
         before = s1.preview.to_arclength()[0]
         base = running.service.latest_revision_number("demo_001")  # 1 after the flip test
