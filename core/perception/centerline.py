@@ -17,15 +17,14 @@ from core.perception.graph import Graph, skeleton_graph
 
 
 def rope_width_px(mask: np.ndarray) -> float:
-    """Typical rope width in pixels: twice the median distance to the background on the skeleton."""
-    from skimage.morphology import skeletonize
-
+    """Typical rope width in pixels: twice the median distance to the background along the
+    medial ridge (local maxima of the distance transform)."""
     m = np.asarray(mask, bool)
     if not m.any():
         return 0.0
-    dt = ndimage.distance_transform_edt(np.pad(m, 1))[1:-1, 1:-1]
-    sk = skeletonize(m)
-    vals = dt[sk]
+    dt = ndimage.distance_transform_edt(m)
+    ridge = m & (dt >= ndimage.maximum_filter(dt, size=3)) & (dt >= 1.0)
+    vals = dt[ridge]
     if vals.size == 0:
         return float(2 * dt.max())
     return float(max(2.0 * np.median(vals) - 1.0, 1.0))
@@ -176,10 +175,9 @@ def rasterise(
             f"rope points span {w * cell:.2f} x {h * cell:.2f} m: far too large for one rope "
             "(segmentation picked up more than the rope?)",
         )
-    total = np.zeros((h, w))
-    count = np.zeros((h, w))
-    np.add.at(total, (y, x), uvh[:, 2])
-    np.add.at(count, (y, x), 1.0)
+    flat = y * w + x
+    total = np.bincount(flat, weights=uvh[:, 2], minlength=h * w).reshape(h, w)
+    count = np.bincount(flat, minlength=h * w).reshape(h, w).astype(np.float64)
     occ = count > 0
     height = np.where(occ, total / np.maximum(count, 1), np.nan)
     if footprint is not None:
