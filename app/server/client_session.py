@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from app.server.service import Event, NotFoundError
+from app.server.service import RAW, Event, NotFoundError
 from app.server.skeleton_edit import EditableSkeleton, EditError
 from app.ui.layers import SceneLayers
 
@@ -41,6 +41,7 @@ class ClientSession:
         self.demo_id: str | None = None
         self.follow_latest = True
         self.view_revision: int | None = None  # revision the skeleton came from
+        self.view_raw = False  # showing the raw perception although revisions exist
         self.base_skel: EditableSkeleton | None = None
         self.pending: list[dict[str, Any]] = []
         self.redo_stack: list[dict[str, Any]] = []
@@ -145,7 +146,13 @@ class ClientSession:
         except Exception:
             pass
 
+    @property
+    def playback_key(self) -> int | None:
+        """Which playback the tab shows: RAW, a revision number, or None (no revision yet)."""
+        return RAW if self.view_raw else self.view_revision
+
     def _load_skeleton(self, revision: int | None) -> None:
+        self.view_raw = revision == RAW
         try:
             view = self.service.skeleton(self.demo_id, revision)
         except NotFoundError as exc:
@@ -159,7 +166,7 @@ class ClientSession:
         self.redraw_skeleton()
 
     def _load_playback(self) -> None:
-        rev = self.view_revision
+        rev = self.playback_key
         pb = self.service.playback(self.demo_id, rev)
         self.playback = pb
         self.playback_revision = rev
@@ -301,10 +308,11 @@ class ClientSession:
 
     def restore_viewed(self) -> None:
         with self.lock:
-            if self.view_revision is None:
-                raise EditError("the raw perception is shown; pick a revision to restore")
+            target = RAW if self.view_raw else self.view_revision
+            if target is None:
+                raise EditError("nothing to restore: this demo has no revision yet")
             prev = self.service.latest_revision_number(self.demo_id)
-            self._restore(self.view_revision)
+            self._restore(target)
             self.applied_undo.append(prev)
 
     def apply(self) -> None:
@@ -367,7 +375,7 @@ class ClientSession:
                 elif event.kind == "playback":
                     if self.base_skel is None:  # processing just made the perception
                         self.open_demo(self.demo_id)
-                    elif event.data.get("revision") == self.view_revision:
+                    elif event.data.get("revision") == self.playback_key:
                         self._load_playback()
                         self.panels.on_playback_ready(self)
                         self.show_frame(min(self.frame, self.n_frames - 1))
@@ -391,8 +399,8 @@ class ClientSession:
             t = min(t, len(pb.particles) - 1)
             return pb.particles[t], pb.gripper_poses[t], pb.openness[t]
         skel = self.preview
-        if skel is not None and self.view_revision is not None:
-            parts = self.service.skeleton(self.demo_id, self.view_revision).particles
+        if skel is not None and self.playback_key is not None:
+            parts = self.service.skeleton(self.demo_id, self.playback_key).particles
         else:
             parts = self.service.demo(self.demo_id).current_particles0()
         g = self.poses[t]
@@ -404,7 +412,7 @@ class ClientSession:
             from core.sim.rope import RopeSim
 
             demo = self.service.demo(self.demo_id)
-            p0 = self.service.skeleton(self.demo_id, self.view_revision).particles
+            p0 = self.service.skeleton(self.demo_id, self.playback_key).particles
             sim = RopeSim(p0, demo.rope_params())
             sim.settle(0.5)
             self._live_sim, self._live_frame = sim, -1

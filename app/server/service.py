@@ -22,6 +22,7 @@ from app.server.skeleton_edit import EditableSkeleton, EditError, lift_over_stra
 
 DEMO_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")
 REVIEW_STATES = ("unreviewed", "reviewed", "rejected")
+RAW = -1  # "revision" number that means the raw perception result
 
 
 class NotFoundError(LookupError):
@@ -219,10 +220,18 @@ class InspectorService:
 
     # ------------------------------------------------------------------ skeletons
     def skeleton(self, demo_id: str, revision: int | None = None) -> SkeletonView:
-        """The skeleton of a revision (latest when None; perception when there is none)."""
+        """The skeleton of a revision (latest when None; perception when there is none).
+
+        `revision=RAW` (-1) is the raw perception result even when revisions exist.
+        """
         demo = self.demo(demo_id)
         store = self.revision_store(demo_id)
-        rev = store.latest() if revision is None else self._get_revision(store, demo_id, revision)
+        if revision == RAW:
+            rev = None
+        elif revision is None:
+            rev = store.latest()
+        else:
+            rev = self._get_revision(store, demo_id, revision)
         if rev is not None:
             skel = EditableSkeleton.from_arclength(rev.skeleton, list(rev.crossings))
             return SkeletonView(demo_id, rev.number, skel, np.asarray(rev.particles))

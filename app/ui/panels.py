@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from app.server.service import RAW
 from app.ui import style
 from app.ui.layers import DEFAULT_OFF, LAYERS
 
@@ -18,7 +19,7 @@ if TYPE_CHECKING:
     from app.server.client_session import ClientSession
 
 CROSSING_ACTIONS = {"flip over/under": "flip", "re-pair branches": "repair"}
-RAW = "perception (raw)"
+RAW_LABEL = "perception (raw)"
 LATEST = "latest"
 
 
@@ -329,9 +330,11 @@ class Panels:
         for r in reversed(revs):
             what = ",".join(sorted({e.get("op", "?") for e in r["edits"]}))
             self._rev_ids[f"r{r['number']} · {r['author']} · {what} · {r['time']}"] = r["number"]
-        self._rev_ids[RAW] = None
+        self._rev_ids[RAW_LABEL] = RAW
         current = LATEST
-        if not s.follow_latest:
+        if s.view_raw:
+            current = RAW_LABEL
+        elif not s.follow_latest:
             for k, v in self._rev_ids.items():
                 if v == s.view_revision and k != LATEST:
                     current = k
@@ -345,7 +348,11 @@ class Panels:
         self._set_dropdown(self.crossing_dd, labels, self.crossing_dd.value)
         if self.crossing_dd.value not in labels:
             self._set_dropdown(self.crossing_dd, labels, labels[0])
-        base = "raw perception" if s.view_revision is None else f"revision {s.view_revision}"
+        base = (
+            "raw perception"
+            if s.view_revision is None
+            else f"revision {s.view_revision}" + ("" if s.follow_latest else " (not latest)")
+        )
         n_nodes = 0 if skel is None else len(skel.nodes)
         sel = "none" if s.selected_node is None else str(s.selected_node)
         pend = ", ".join(e["op"] for e in s.pending) or "none"
