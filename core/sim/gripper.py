@@ -8,6 +8,7 @@ Openness 1 = fully open (140 mm between the pads), 0 = closed.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +17,11 @@ GRIPPER_MAX_OPENING = 0.140  # [m] pad-to-pad stroke of the 2F-140
 GRASP_CLOSE_BELOW = 0.5  # openness under which a gripper counts as closed (grasps)
 GRASP_OPEN_ABOVE = 0.5  # openness over which a closed gripper releases
 DEFAULT_CAPTURE_RADIUS = 0.02  # [m] TCP to segment centreline distance that still grasps
+# A closed grip holds until the rope between the two grippers would stretch by more than this
+# (fraction of the free span's rest length, plus SLIP_TOLERANCE radii); beyond, the rope slides
+# through the fingers instead of the rigid holds tearing the inextensible chain apart.
+SLIP_STRETCH = 0.01
+SLIP_TOLERANCE = 0.2
 
 # Mesh dimensions [m]
 _PAD_LENGTH = 0.04  # along z (fingertip pad)
@@ -47,13 +53,17 @@ def pick_segments(
     seg_b: np.ndarray,
     capture_radius: float,
     max_segments: int = 2,
+    taken: Collection[int] = (),
 ) -> list[int]:
     """Indices of the segments (a->b endpoints, (S,3) each) within capture_radius of the TCP.
 
     Nearest first, at most `max_segments`, only a contiguous run around the nearest one so a
-    gripper never grabs two strands of a knot at once.
+    gripper never grabs two strands of a knot at once. Segments in `taken` (held by the other
+    gripper) are never picked: two rigid holds on one segment fight each other without bound.
     """
     d = segment_point_distance(seg_a, seg_b, tcp)
+    if len(taken):
+        d[np.asarray(list(taken), dtype=int)] = np.inf
     nearest = int(np.argmin(d))
     if d[nearest] > capture_radius:
         return []

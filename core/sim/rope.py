@@ -24,6 +24,8 @@ import numpy as np
 from core.sim import quat as Q
 from core.sim.gripper import (
     DEFAULT_CAPTURE_RADIUS,
+    SLIP_STRETCH,
+    SLIP_TOLERANCE,
     GripperState,
     is_closed,
     pick_segments,
@@ -37,6 +39,7 @@ DEFAULT_COLLIDE_EVERY = 2
 CONTACT_SKIN = 0.05  # contact skin per capsule, fraction of the radius (absorbs solver slop)
 DEFAULT_CHAIN_SWEEPS = 2
 GRASP_JOINTS_PER_GRIPPER = 2
+SLIP_MAX_SEGMENTS = 1.5  # a grip slides at most this many segments before it moves on
 PARKED_POSES = np.array(
     [[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0]]
 )
@@ -357,7 +360,23 @@ def _kernels():
                                 dxb * inv_dt, dwb * inv_dt
                             )
 
-    return set_gripper_poses, rope_points, chain_project
+    @wp.kernel
+    def slide_grasps(
+        xp_a: wp.array(dtype=wp.transform),
+        xp_b: wp.array(dtype=wp.transform),
+        alpha: float,
+        joint_ids: wp.array(dtype=int),
+        joint_X_p: wp.array(dtype=wp.transform),
+    ):
+        # a slipping grasp: the held segment slides through the fingers smoothly over the frame
+        tid = wp.tid()
+        a = wp.transform_get_translation(xp_a[tid])
+        b = wp.transform_get_translation(xp_b[tid])
+        joint_X_p[joint_ids[tid]] = wp.transform(
+            a + (b - a) * alpha, wp.transform_get_rotation(xp_b[tid])
+        )
+
+    return set_gripper_poses, rope_points, chain_project, slide_grasps
 
 
 # ------------------------------------------------------------------------------- simulator
@@ -463,6 +482,8 @@ class RopeSim:
         self._gripper_cmd = np.repeat(PARKED_POSES[None], self.n_worlds, axis=0)
         self._closed = np.zeros((self.n_worlds, 2), dtype=bool)
         self._grasp_segments: list[list[list[int]]] = [[[], []] for _ in range(self.n_worlds)]
+        self._slid = np.zeros((self.n_worlds, 2))  # rope slid through each grip since its grasp
+        self._slip_count = np.zeros((self.n_worlds, 2), dtype=np.int64)
         self._write_gripper_targets(self._gripper_cmd, self._gripper_cmd)
         self._teleport_grippers(self._gripper_cmd)
         self.graph = None
@@ -613,6 +634,15 @@ class RopeSim:
         self._joint_X_p = self.model.joint_X_p.numpy().copy()
         self._joint_X_c = self.model.joint_X_c.numpy().copy()
         self._joint_enabled = self.model.joint_enabled.numpy().copy()
+        grasp_local = self._local_grasp
+        gj = np.array(
+            [w * self.joints_per_world + j for w in range(self.n_worlds) for j in grasp_local],
+            dtype=np.int32,
+        )
+        self._grasp_jids = gj
+        self._grasp_joint_ids = wp.array(gj, dtype=int, device=self.device)
+        self._xp_a = wp.array(self._joint_X_p[gj], dtype=wp.transform, device=self.device)
+        self._xp_b = wp.array(self._joint_X_p[gj], dtype=wp.transform, device=self.device)
 
     def _capture(self) -> None:
         import warp as wp
@@ -627,7 +657,7 @@ class RopeSim:
     def _simulate_frame(self) -> None:
         import warp as wp
 
-        set_poses, _, project = _kernels()
+        set_poses, _, project, slide = _kernels()
         dt = self.frame_dt / self.substeps
         for k in range(self.substeps):
             alpha = (k + 1) / self.substeps
@@ -643,6 +673,13 @@ class RopeSim:
                     self.state_0.body_q,
                     self.state_0.body_qd,
                 ],
+                device=self.device,
+            )
+            wp.launch(
+                slide,
+                dim=len(self._grasp_joint_ids),
+                inputs=[self._xp_a, self._xp_b, alpha, self._grasp_joint_ids],
+                outputs=[self.model.joint_X_p],
                 device=self.device,
             )
             self.state_0.clear_forces()
@@ -705,8 +742,11 @@ class RopeSim:
             raise ValueError(f"poses must be (16,) or ({self.n_worlds}, 16), got {poses.shape}")
         cmd = poses.reshape(self.n_worlds, 2, 8)
         self._releases(cmd[..., 7])
+        slipping = self._slips(cmd)
         self._write_gripper_targets(self._gripper_cmd, cmd)
         self._run_frame()
+        if slipping:  # the slide is done: later frames hold the grasps where it ended
+            self._xp_a.assign(self._xp_b)
         self._gripper_cmd = cmd.copy()
         self._grasps(cmd[..., 7])
 
@@ -750,6 +790,7 @@ class RopeSim:
                         )
                         self._joint_enabled[j] = False
                     self._grasp_segments[w][g] = []
+                    self._slid[w, g] = 0.0
                     changed = True
         if changed:
             self._push_joints()
@@ -773,26 +814,114 @@ class RopeSim:
             seg_a = caps[:, :3] - h * axis
             seg_b = caps[:, :3] + h * axis
             grip = body_q[self._gripper_body[w, g]]
-            picked = pick_segments(grip[:3], seg_a, seg_b, self.capture_radius)
-            self._grasp_segments[w][g] = picked
-            for k, seg in enumerate(picked):
-                j = w * self.joints_per_world + self._local_grasp[g * GRASP_JOINTS_PER_GRIPPER + k]
-                cap = caps[seg]
-                # relative pose of the segment in the gripper frame: X_p = inv(T_g) * T_seg
-                qg_inv = Q.conjugate(grip[3:7])
-                rel_p = Q.rotate(qg_inv, cap[:3] - grip[:3])
-                rel_q = Q.multiply(qg_inv, cap[3:7])
-                self._joint_child[j] = base + seg
-                self._joint_X_p[j] = np.concatenate([rel_p, rel_q])
-                self._joint_X_c[j] = np.array([0, 0, 0, 0, 0, 0, 1.0])
-                self._joint_enabled[j] = True
+            picked = pick_segments(
+                grip[:3],
+                seg_a,
+                seg_b,
+                self.capture_radius,
+                max_segments=GRASP_JOINTS_PER_GRIPPER,
+                taken=self._grasp_segments[w][1 - g],
+            )
+            self._hold(w, g, picked, body_q)
         self._push_joints()
 
-    def _push_joints(self) -> None:
+    def _grasp_joint(self, w: int, g: int, k: int) -> int:
+        return w * self.joints_per_world + self._local_grasp[g * GRASP_JOINTS_PER_GRIPPER + k]
+
+    def _hold(self, w: int, g: int, segments: list[int], body_q: np.ndarray) -> None:
+        """Gripper g of world w holds `segments` where they are now (fixed joints, current pose)."""
+        base = w * self.bodies_per_world
+        grip = body_q[self._gripper_body[w, g]]
+        qg_inv = Q.conjugate(grip[3:7])
+        self._grasp_segments[w][g] = list(segments)
+        self._slid[w, g] = 0.0
+        for k in range(GRASP_JOINTS_PER_GRIPPER):
+            j = self._grasp_joint(w, g, k)
+            if k >= len(segments):
+                self._joint_enabled[j] = False
+                continue
+            cap = body_q[base + segments[k]]
+            # relative pose of the segment in the gripper frame: X_p = inv(T_g) * T_seg
+            rel_p = Q.rotate(qg_inv, cap[:3] - grip[:3])
+            rel_q = Q.multiply(qg_inv, cap[3:7])
+            self._joint_child[j] = base + segments[k]
+            self._joint_X_p[j] = np.concatenate([rel_p, rel_q])
+            self._joint_X_c[j] = np.array([0, 0, 0, 0, 0, 0, 1.0])
+            self._joint_enabled[j] = True
+
+    def _inner_end(self, w: int, g: int, inward: float, pose: np.ndarray) -> np.ndarray:
+        """World point where the rope leaves gripper g towards the other one, gripper at `pose`."""
+        segs = self._grasp_segments[w][g]
+        k = int(np.argmax([inward * s for s in segs]))
+        xp = self._joint_X_p[self._grasp_joint(w, g, k)]
+        local = xp[:3] + Q.rotate(xp[3:7], np.array([0.0, 0.0, inward * self._half[w]]))
+        return pose[:3] + Q.rotate(pose[3:7], local)
+
+    def _slips(self, cmd: np.ndarray) -> bool:
+        """Let the rope slide through the fingers where the two grips would stretch it.
+
+        Both grippers rigidly holding one inextensible rope cannot move apart further than the
+        rope between them: XPBD then fights the locked joints without bound and diverges. A real
+        grip is friction-limited, so for the coming frame (gripper targets `cmd` (W, 2, 8)) the
+        held segments slide inward along their axes by the excess, split over both grips; after a
+        full segment the grip moves on to the next segment outward, off the end it lets go.
+        """
+        both = [
+            w for w in range(self.n_worlds) if all(self._grasp_segments[w][g] for g in range(2))
+        ]
+        if not both:
+            return False
+        body_q = None
+        sides = {}
+        for w in both:
+            seg = 2.0 * self._half[w]
+            lo = 0 if min(self._grasp_segments[w][0]) < min(self._grasp_segments[w][1]) else 1
+            inward = np.where(np.arange(2) == lo, 1.0, -1.0)  # +z of the segment points inward
+            sides[w] = (lo, inward)
+            for g in range(2):  # rope slid a full segment since the grasp: hold the next one out
+                if self._slid[w, g] >= seg - 1e-9:
+                    if body_q is None:
+                        body_q = self.state_0.body_q.numpy().astype(np.float64)
+                    nxt = [s - int(inward[g]) for s in self._grasp_segments[w][g]]
+                    self._hold(w, g, [s for s in nxt if 0 <= s < self.n_seg], body_q)
+                    self._slip_count[w, g] += 1
+        old = self._joint_X_p[self._grasp_jids].copy()
+        slipping = False
+        for w, (lo, inward) in sides.items():
+            seg = 2.0 * self._half[w]
+            if not all(self._grasp_segments[w][g] for g in range(2)):
+                continue  # slid off the rope's end: that gripper holds nothing now
+            free = abs(max(self._grasp_segments[w][lo]) - min(self._grasp_segments[w][1 - lo])) - 1
+            allowed = free * seg * (1.0 + SLIP_STRETCH) + SLIP_TOLERANCE * self.params[w].radius
+            pose = [np.concatenate([cmd[w, g, :3], cmd[w, g, 3:7]]) for g in range(2)]
+            for _ in range(3):  # the slide changes the ends' distance almost 1:1; refine it
+                ends = [self._inner_end(w, g, inward[g], pose[g]) for g in range(2)]
+                excess = float(np.linalg.norm(ends[1] - ends[0])) - allowed
+                if excess <= 1e-6:
+                    break
+                for g in range(2):
+                    step = min(0.5 * excess, SLIP_MAX_SEGMENTS * seg - self._slid[w, g])
+                    if step <= 0.0:
+                        continue
+                    for k in range(len(self._grasp_segments[w][g])):
+                        j = self._grasp_joint(w, g, k)
+                        xp = self._joint_X_p[j]
+                        xp[:3] += step * inward[g] * Q.rotate(xp[3:7], np.array([0.0, 0.0, 1.0]))
+                    self._slid[w, g] += step
+                slipping = True
+        if body_q is not None or slipping:
+            self._push_joints(xp_start=old if slipping else None)
+        return slipping
+
+    def _push_joints(self, xp_start: np.ndarray | None = None) -> None:
+        """Copy the host joint arrays to the model; grasp poses slide from `xp_start` if given."""
         import newton
 
         self.model.joint_child.assign(self._joint_child)
         self.model.joint_X_p.assign(self._joint_X_p.astype(np.float32))
+        xp = self._joint_X_p[self._grasp_jids].astype(np.float32)
+        self._xp_b.assign(xp)
+        self._xp_a.assign(xp if xp_start is None else xp_start.astype(np.float32))
         self.model.joint_X_c.assign(self._joint_X_c.astype(np.float32))
         self.model.joint_enabled.assign(self._joint_enabled)
         self._pinned[:] = 0
@@ -810,7 +939,7 @@ class RopeSim:
         """(W, N, 3) float32 rope points of every world (capsule endpoints, averaged at joints)."""
         import warp as wp
 
-        _, rope_points, _ = _kernels()
+        _, rope_points, _, _ = _kernels()
         wp.launch(
             rope_points,
             dim=self.n_worlds * self.n_points,
