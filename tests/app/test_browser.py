@@ -248,6 +248,53 @@ def test_select_and_drag_a_node_with_the_gizmo(app) -> None:
     session.select_node(None)
 
 
+def test_live_mode_steps_the_sim_in_the_server(app) -> None:
+    running, page, session, _ = app
+    _tab(page, "Scrub")
+    session.panels.set_frame_slider(0)
+    row = '//p[.//label[text()="Live sim"]]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
+    page.locator(f"xpath={row}//input").first.check()
+    _wait(lambda: session.live, 10, "the Live checkbox")
+    _wait(lambda: session._live_sim is not None, 120, "the live sim to be built")
+    page.mouse.click(60, 760)
+    for _ in range(3):
+        page.keyboard.press("ArrowRight")
+    _wait(lambda: session.frame == 3 and session._live_frame == 3, 60, "three live steps")
+    live = session.layers._rope.vertices.copy()
+    assert np.all(np.isfinite(live))
+    page.locator(f"xpath={row}//input").first.uncheck()
+    _wait(lambda: not session.live, 10, "Live off")
+    _tab(page, "Fix")
+
+
+def test_revision_history_view_restore_undo(app) -> None:
+    running, page, session, dataset = app
+    _tab(page, "Fix")
+    demo_id = session.demo_id
+    n0 = session.service.latest_revision_number(demo_id)
+    nodes_before = len(session.preview.nodes)
+    session.add_edit({"op": "insert", "segment": 3})
+    page.get_by_role("button", name="Apply").click()
+    _wait(lambda: session.view_revision == n0 + 1, 20, "the insert revision")
+    assert len(session.preview.nodes) == nodes_before + 1
+    # View the previous revision from the Revision dropdown, then restore it.
+    label = next(k for k, v in session.panels._rev_ids.items() if v == n0)
+    _pick(page, "Revision", label)
+    _wait(lambda: session.view_revision == n0 and not session.follow_latest, 20, "old revision")
+    assert len(session.preview.nodes) == nodes_before
+    page.get_by_role("button", name="Restore viewed revision").click()
+    _wait(lambda: session.view_revision == n0 + 2, 20, "the restore revision")
+    assert len(session.preview.nodes) == nodes_before
+    # Undo of an applied change appends the revision before it (history is never rewritten).
+    page.get_by_role("button", name="Undo").click()
+    _wait(lambda: session.view_revision == n0 + 3, 20, "undo as a new revision")
+    assert len(session.preview.nodes) == nodes_before + 1
+    files = sorted(p.name for p in (dataset / "demos" / demo_id / "revisions").glob("0*.json"))
+    assert len(files) == n0 + 3
+    page.get_by_role("button", name="Reviewed", exact=True).click()
+    _wait(lambda: session.service.review(demo_id)["state"] == "reviewed", 10, "review")
+
+
 def _pick(page, label: str, option: str) -> None:
     """Choose an option of a viser dropdown (Mantine Select) by its row label."""
     row = f'//label[text()="{label}"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
