@@ -117,7 +117,7 @@ def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None
     return merges
 
 
-def branch_direction(pts: np.ndarray, width: float, origin: np.ndarray | None = None) -> np.ndarray:
+def branch_direction(pts: np.ndarray, width: float) -> np.ndarray:
     """Unit direction of a branch leaving its junction, read between 0.5 and 2.5 rope widths."""
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])

@@ -144,7 +144,7 @@ def _trace_pixels(skel: np.ndarray) -> Graph:
                 nxt = [p for p in nbrs(*cur) if p != prev]
                 nxt_nodes = [p for p in nxt if node_px[p]]
                 if nxt_nodes:
-                    # prefer a node pixel of another cluster than the start when both touch
+                    # reached a node pixel: the edge ends in that node's cluster
                     p = nxt_nodes[0]
                     path.append(p)
                     end_lab = int(labels[p])

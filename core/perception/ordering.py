@@ -180,10 +180,6 @@ def order_paths(g: Graph, junctions: dict[int, Junction], width: float) -> list[
     return paths
 
 
-def _end_tangent(pts: np.ndarray, at_end: bool, span: float) -> np.ndarray:
-    return _tangent(pts, at_end, span)
-
-
 def chain_paths(
     paths: list[TracedPath], width: float, max_gap: float
 ) -> tuple[TracedPath, list[str]]:
