@@ -40,6 +40,7 @@ CONTACT_SKIN = 0.05  # contact skin per capsule, fraction of the radius (absorbs
 DEFAULT_CHAIN_SWEEPS = 2
 GRASP_JOINTS_PER_GRIPPER = 2
 SLIP_MAX_SEGMENTS = 1.5  # a grip slides at most this many segments before it moves on
+SLIP_MAX_HANDOVERS = 6  # segments a grip may let go of in one frame
 PARKED_POSES = np.array(
     [[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0]]
 )
@@ -243,6 +244,27 @@ def segment_frames(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     for i in range(1, len(d)):  # parallel transport: minimal rotation from segment to segment
         quats[i] = Q.normalize(Q.multiply(Q.from_two_vectors(d[i - 1], d[i]), quats[i - 1]))
     return 0.5 * (points[:-1] + points[1:]), quats
+
+
+def slide_length(ends: Sequence[np.ndarray], axes: Sequence[np.ndarray], allowed: float):
+    """How far two grips slide their rope ends inward (along `axes`) to come `allowed` apart.
+
+    Solves |(e1 + s a1) - (e0 + s a0)| = allowed for the smallest s >= 0. Returns (s, reached):
+    where sliding cannot bring the ends that close (the rope bends away at a grip, or the grippers
+    moved across it), s is the closest approach and reached is False.
+    """
+    delta = np.asarray(ends[1]) - np.asarray(ends[0])
+    w = np.asarray(axes[1]) - np.asarray(axes[0])
+    ww, dw, dd = float(w @ w), float(delta @ w), float(delta @ delta)
+    if dd <= allowed * allowed:
+        return 0.0, True
+    if ww < 1e-12:
+        return 0.0, False
+    disc = dw * dw - ww * (dd - allowed * allowed)
+    if disc < 0.0:
+        return max(0.0, -dw / ww), False
+    root = (-dw - np.sqrt(disc)) / ww
+    return (root, True) if root >= 0.0 else (0.0, False)
 
 
 # ----------------------------------------------------------------------------- warp kernels
@@ -849,13 +871,21 @@ class RopeSim:
             self._joint_X_c[j] = np.array([0, 0, 0, 0, 0, 0, 1.0])
             self._joint_enabled[j] = True
 
-    def _inner_end(self, w: int, g: int, inward: float, pose: np.ndarray) -> np.ndarray:
-        """World point where the rope leaves gripper g towards the other one, gripper at `pose`."""
+    def _inner_end(self, w: int, g: int, inward: float, pose: np.ndarray):
+        """Where the rope leaves gripper g towards the other one (gripper at `pose`): the inner
+        end of its innermost held segment (world point) and that segment's inward axis."""
         segs = self._grasp_segments[w][g]
         k = int(np.argmax([inward * s for s in segs]))
         xp = self._joint_X_p[self._grasp_joint(w, g, k)]
-        local = xp[:3] + Q.rotate(xp[3:7], np.array([0.0, 0.0, inward * self._half[w]]))
-        return pose[:3] + Q.rotate(pose[3:7], local)
+        axis = Q.rotate(xp[3:7], np.array([0.0, 0.0, inward]))
+        local = xp[:3] + self._half[w] * axis
+        return pose[:3] + Q.rotate(pose[3:7], local), Q.rotate(pose[3:7], axis)
+
+    def _hand_over(self, w: int, g: int, inward: float, body_q: np.ndarray) -> None:
+        """Gripper g lets its innermost segment go and holds the next one outward instead."""
+        nxt = [s - int(inward) for s in self._grasp_segments[w][g]]
+        self._hold(w, g, [s for s in nxt if 0 <= s < self.n_seg], body_q)
+        self._slip_count[w, g] += 1
 
     def _slips(self, cmd: np.ndarray) -> bool:
         """Let the rope slide through the fingers where the two grips would stretch it.
@@ -871,45 +901,54 @@ class RopeSim:
         ]
         if not both:
             return False
-        body_q = None
-        sides = {}
+        body_q = self.state_0.body_q.numpy().astype(np.float64)
+        old = self._joint_X_p[self._grasp_jids].copy()
+        handed = np.zeros((self.n_worlds, 2), dtype=bool)
+        slipping = False
         for w in both:
             seg = 2.0 * self._half[w]
             lo = 0 if min(self._grasp_segments[w][0]) < min(self._grasp_segments[w][1]) else 1
             inward = np.where(np.arange(2) == lo, 1.0, -1.0)  # +z of the segment points inward
-            sides[w] = (lo, inward)
+            pose = [np.concatenate([cmd[w, g, :3], cmd[w, g, 3:7]]) for g in range(2)]
             for g in range(2):  # rope slid a full segment since the grasp: hold the next one out
                 if self._slid[w, g] >= seg - 1e-9:
-                    if body_q is None:
-                        body_q = self.state_0.body_q.numpy().astype(np.float64)
-                    nxt = [s - int(inward[g]) for s in self._grasp_segments[w][g]]
-                    self._hold(w, g, [s for s in nxt if 0 <= s < self.n_seg], body_q)
-                    self._slip_count[w, g] += 1
-        old = self._joint_X_p[self._grasp_jids].copy()
-        slipping = False
-        for w, (lo, inward) in sides.items():
-            seg = 2.0 * self._half[w]
-            if not all(self._grasp_segments[w][g] for g in range(2)):
-                continue  # slid off the rope's end: that gripper holds nothing now
-            free = abs(max(self._grasp_segments[w][lo]) - min(self._grasp_segments[w][1 - lo])) - 1
-            allowed = free * seg * (1.0 + SLIP_STRETCH) + SLIP_TOLERANCE * self.params[w].radius
-            pose = [np.concatenate([cmd[w, g, :3], cmd[w, g, 3:7]]) for g in range(2)]
-            for _ in range(3):  # the slide changes the ends' distance almost 1:1; refine it
-                ends = [self._inner_end(w, g, inward[g], pose[g]) for g in range(2)]
-                excess = float(np.linalg.norm(ends[1] - ends[0])) - allowed
-                if excess <= 1e-6:
-                    break
+                    self._hand_over(w, g, inward[g], body_q)
+                    handed[w, g] = True
+            for _ in range(SLIP_MAX_HANDOVERS):
+                if not all(self._grasp_segments[w][g] for g in range(2)):
+                    break  # slid off the rope's end: that gripper holds nothing now
+                free = abs(max(self._grasp_segments[w][lo]) - min(self._grasp_segments[w][1 - lo]))
+                allowed = (free - 1) * seg * (1.0 + SLIP_STRETCH)
+                allowed += SLIP_TOLERANCE * self.params[w].radius
+                ends, axes = zip(
+                    *(self._inner_end(w, g, inward[g], pose[g]) for g in range(2)), strict=True
+                )
+                step, reached = slide_length(ends, axes, allowed)
                 for g in range(2):
-                    step = min(0.5 * excess, SLIP_MAX_SEGMENTS * seg - self._slid[w, g])
-                    if step <= 0.0:
+                    sg = min(step, SLIP_MAX_SEGMENTS * seg - self._slid[w, g])
+                    reached &= sg >= step - 1e-12
+                    if sg <= 0.0:
                         continue
+                    # the held segments move together (a rigid shift keeps their joint closed)
+                    shift = sg * Q.rotate(Q.conjugate(pose[g][3:7]), axes[g])
                     for k in range(len(self._grasp_segments[w][g])):
-                        j = self._grasp_joint(w, g, k)
-                        xp = self._joint_X_p[j]
-                        xp[:3] += step * inward[g] * Q.rotate(xp[3:7], np.array([0.0, 0.0, 1.0]))
-                    self._slid[w, g] += step
-                slipping = True
-        if body_q is not None or slipping:
+                        self._joint_X_p[self._grasp_joint(w, g, k)][:3] += shift
+                    self._slid[w, g] += sg
+                    slipping = True
+                if reached:
+                    break
+                # sliding along the held segments cannot take up the pull (the rope bends away
+                # at a grip): let the innermost segments go, they bend freely, and check again
+                for g in range(2):
+                    self._hand_over(w, g, inward[g], body_q)
+                    handed[w, g] = True
+        if handed.any():  # re-held joints start at their new pose: nothing to slide from
+            new = self._joint_X_p[self._grasp_jids]
+            per = 2 * GRASP_JOINTS_PER_GRIPPER
+            for w, g in zip(*np.nonzero(handed), strict=True):
+                i0 = w * per + g * GRASP_JOINTS_PER_GRIPPER
+                old[i0 : i0 + GRASP_JOINTS_PER_GRIPPER] = new[i0 : i0 + GRASP_JOINTS_PER_GRIPPER]
+        if handed.any() or slipping:
             self._push_joints(xp_start=old if slipping else None)
         return slipping
 
