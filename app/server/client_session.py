@@ -65,6 +65,7 @@ class ClientSession:
         self.series: dict[str, Any] = {"particles": None, "vision": None}
         self.ghost: np.ndarray | None = None
         self.closed = False
+        self.write_ok = inspector.token is None  # a token-protected server: locked until given
         self.panels = panels.build_panels(client.gui, self)
         demos = self.service.list_demos()
         if demos:
@@ -87,6 +88,19 @@ class ClientSession:
             traceback.print_exc()
             self.notify("Error", f"{type(exc).__name__}: {exc}", error=True)
             return None
+
+    def unlock(self, token: str) -> bool:
+        """Accept the server's write token for this tab (compared in constant time)."""
+        import secrets
+
+        expected = self.inspector.token
+        self.write_ok = expected is None or secrets.compare_digest(str(token), expected)
+        return self.write_ok
+
+    def require_write(self) -> None:
+        """Saving needs the token on a protected server, as REST writes do."""
+        if not self.write_ok:
+            raise PermissionError("this server needs its write token: enter it under 'Write token'")
 
     @property
     def preview(self) -> EditableSkeleton | None:
@@ -302,6 +316,7 @@ class ClientSession:
                 self.notify("Nothing to redo")
 
     def _restore(self, number: int) -> None:
+        self.require_write()
         latest = self.service.latest_revision_number(self.demo_id)
         self.service.restore_revision(self.demo_id, number, latest, self.panels.author())
         self.follow_latest = True
@@ -319,6 +334,7 @@ class ClientSession:
         """Save the pending edits as a new revision at once; the playback rebuilds behind."""
         from core.data.revisions import StaleRevisionError
 
+        self.require_write()
         with self.lock:
             if not self.pending:
                 self.notify("Nothing to apply", "make an edit first")
@@ -348,6 +364,7 @@ class ClientSession:
             self.notify("Saved", f"revision {out['revision']} of {self.demo_id}")
 
     def set_review(self, state: str) -> None:
+        self.require_write()
         self.service.set_review(self.demo_id, state, self.panels.author())
 
     # ------------------------------------------------------------------ service events

@@ -23,10 +23,17 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1")
 class Inspector:
     """Owns the viser server and the per-tab sessions over one InspectorService."""
 
-    def __init__(self, service: InspectorService, host: str = "127.0.0.1", port: int = 8080):
+    def __init__(
+        self,
+        service: InspectorService,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        token: str | None = None,
+    ):
         import viser
 
         self.service = service
+        self.token = token  # when set, a tab must be given it before it may save anything
         self.server = viser.ViserServer(host=host, port=port, label="ropetwin", verbose=False)
         self.server.scene.set_up_direction("+z")
         cam = self.server.initial_camera
@@ -156,7 +163,7 @@ def start_inspector(
 
     token = write_token(host, token)
     service = InspectorService(dataset)
-    inspector = Inspector(service, host=host, port=port)
+    inspector = Inspector(service, host=host, port=port, token=token)
     if export_root is None:
         export_root = Path(dataset).resolve().parent / "exports"
     api = create_api(service, token=token, export_root=export_root)

@@ -42,6 +42,14 @@ class Panels:
             control_width="medium", dark_mode=False, show_logo=False, show_share_button=False
         )
         gui.add_markdown("**ropetwin inspector**")
+        if s.inspector.token is not None:
+            self.token_text = gui.add_text("Write token", initial_value="", hint="needed to save")
+
+            @self.token_text.on_update
+            def _(_: Any) -> None:
+                ok = s.unlock(self.token_text.value)
+                s.notify("Unlocked" if ok else "Wrong token", "" if ok else "saving stays off")
+
         self.demo_dd = gui.add_dropdown("Demo", ["(none)"], hint="warnings first, worst first")
         self.demo_info = gui.add_markdown("")
         self.progress = gui.add_progress_bar(0.0, visible=False)
@@ -438,6 +446,7 @@ class Panels:
         from app.server import compare
 
         s = self.s
+        s.require_write()
         job = s.service.jobs.submit(
             "train",
             "train-sample",
@@ -525,6 +534,7 @@ class Panels:
     # ------------------------------------------------------------------ export / record
     def _export(self) -> None:
         s = self.s
+        s.require_write()
         splits = [name for name, cb in self.exp_splits.items() if cb.value]
         fmt = self.exp_format.value
         out = self.exp_out.value
@@ -557,6 +567,7 @@ class Panels:
         from app.server.recording import record_demo
 
         s = self.s
+        s.require_write()
         out = s.service.path / "recordings" / f"{s.demo_id}.rrd"
         demo_id = s.demo_id
         series = {k: v for k, v in s.series.items() if v is not None}

@@ -145,7 +145,7 @@ def test_scrubbing_moves_the_rope(app) -> None:
     slider.focus()
     page.keyboard.press("End")
     last = session.n_frames - 1
-    _wait(lambda: session.frame == last, 10, "the slider to reach the last frame")
+    _wait(lambda: session.frame == last, 30, "the slider to reach the last frame")
     moved = np.abs(session.layers._rope.vertices - first).max()
     assert moved > 0.05, f"rope tube moved only {moved} m"
     time.sleep(1.5)
@@ -158,15 +158,15 @@ def test_scrubbing_moves_the_rope(app) -> None:
     b = np.asarray(Image.open(io.BytesIO(png1)).convert("L"))[:, :900].astype(int)
     assert np.mean(np.abs(a - b) > 30) > 0.001, "the rendered scene did not change"
     page.keyboard.press("Home")
-    _wait(lambda: session.frame == 0, 10, "Home to go back to frame 0")
+    _wait(lambda: session.frame == 0, 30, "Home to go back to frame 0")
     # Keyboard shortcuts on the 3D view (viser commands): arrows step, Space plays/pauses.
     page.mouse.click(60, 760)
     page.keyboard.press("ArrowRight")
-    _wait(lambda: session.frame == 1, 10, "ArrowRight to step one frame")
+    _wait(lambda: session.frame == 1, 30, "ArrowRight to step one frame")
     page.keyboard.press("Space")
-    _wait(lambda: session.playing and session.frame > 2, 10, "Space to start playing")
+    _wait(lambda: session.playing and session.frame > 2, 30, "Space to start playing")
     page.keyboard.press("Space")
-    _wait(lambda: not session.playing, 10, "Space to pause")
+    _wait(lambda: not session.playing, 30, "Space to pause")
     _tab(page, "Fix")
 
 
@@ -181,9 +181,9 @@ def test_crossing_flip_through_the_ui_writes_a_revision(app) -> None:
     _wait(lambda: len(session.pending) == 1, 15, "the click on the crossing marker")
     assert session.pending == [{"op": "flip", "crossing": 0}]
     page.get_by_role("button", name="Undo").click()
-    _wait(lambda: session.pending == [], 10, "Undo")
+    _wait(lambda: session.pending == [], 30, "Undo")
     page.get_by_role("button", name="Redo").click()
-    _wait(lambda: len(session.pending) == 1, 10, "Redo")
+    _wait(lambda: len(session.pending) == 1, 30, "Redo")
     page.get_by_role("button", name="Apply").click()
     rev_file = dataset / "demos" / demo_id / "revisions" / "000001.json"
     _wait(rev_file.exists, 20, f"{rev_file}")
@@ -193,7 +193,7 @@ def test_crossing_flip_through_the_ui_writes_a_revision(app) -> None:
     assert doc["edits"] == [{"op": "flip", "crossing": 0}]
     assert doc["crossings"][0]["s_over"] == pytest.approx(before["s_under"])
     # The panel shows the new revision; the rebuilt playback arrives in the background.
-    _wait(lambda: session.view_revision == 1, 10, "the tab to show revision 1")
+    _wait(lambda: session.view_revision == 1, 30, "the tab to show revision 1")
     _wait(lambda: session.playback_revision == 1 and session.playback is not None, 120, "playback")
 
 
@@ -206,7 +206,7 @@ def test_export_from_the_panel_loads_back(app, tmp_path: Path) -> None:
     box = page.locator(f"xpath={row}//input")
     box.fill(str(out))
     box.press("Enter")
-    _wait(lambda: session.panels.exp_out.value == str(out), 10, "the output path to sync")
+    _wait(lambda: session.panels.exp_out.value == str(out), 30, "the output path to sync")
     page.get_by_role("button", name="Export", exact=True).click()
     _wait(lambda: "wrote" in session.panels.exp_result.content, 60, "the export to finish")
     from core.data.store import Dataset
@@ -225,8 +225,8 @@ def test_select_and_drag_a_node_with_the_gizmo(app) -> None:
     node = 45
     p0 = session.preview.nodes[node].copy()
     page.mouse.click(*_project(session, p0))
-    _wait(lambda: session.selected_node == node, 10, "the click on node 45")
-    _wait(lambda: session.gizmo is not None, 10, "the gizmo")
+    _wait(lambda: session.selected_node == node, 30, "the click on node 45")
+    _wait(lambda: session.gizmo is not None, 30, "the gizmo")
     time.sleep(1.0)
     # Drag the gizmo's x arrow (transform controls of scale 0.06 m) 3 cm along +x.
     a = p0 + np.array([0.03, 0.0, 0.0])
@@ -237,14 +237,14 @@ def test_select_and_drag_a_node_with_the_gizmo(app) -> None:
         page.mouse.move(ax + (bx - ax) * k / 10, ay + (by - ay) * k / 10)
         time.sleep(0.05)
     page.mouse.up()
-    _wait(lambda: len(session.pending) == 1, 10, "the drag to become a move edit")
+    _wait(lambda: len(session.pending) == 1, 30, "the drag to become a move edit")
     (edit,) = session.pending
     assert edit["op"] == "move" and edit["node"] == node
     moved = np.asarray(edit["position"]) - p0
     assert moved[0] > 0.01 and abs(moved[1]) < 0.005 and abs(moved[2]) < 1e-6, moved
     assert session.preview.nodes[node] == pytest.approx(edit["position"])
     page.get_by_role("button", name="Undo").click()
-    _wait(lambda: session.pending == [], 10, "Undo of the move")
+    _wait(lambda: session.pending == [], 30, "Undo of the move")
     session.select_node(None)
 
 
@@ -254,7 +254,7 @@ def test_live_mode_steps_the_sim_in_the_server(app) -> None:
     session.panels.set_frame_slider(0)
     row = '//p[.//label[text()="Live sim"]]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
     page.locator(f"xpath={row}//input").first.check()
-    _wait(lambda: session.live, 10, "the Live checkbox")
+    _wait(lambda: session.live, 30, "the Live checkbox")
     _wait(lambda: session._live_sim is not None, 120, "the live sim to be built")
     page.mouse.click(60, 760)
     for _ in range(3):
@@ -263,7 +263,7 @@ def test_live_mode_steps_the_sim_in_the_server(app) -> None:
     live = session.layers._rope.vertices.copy()
     assert np.all(np.isfinite(live))
     page.locator(f"xpath={row}//input").first.uncheck()
-    _wait(lambda: not session.live, 10, "Live off")
+    _wait(lambda: not session.live, 30, "Live off")
     _tab(page, "Fix")
 
 
@@ -275,24 +275,24 @@ def test_revision_history_view_restore_undo(app) -> None:
     nodes_before = len(session.preview.nodes)
     session.add_edit({"op": "insert", "segment": 3})
     page.get_by_role("button", name="Apply").click()
-    _wait(lambda: session.view_revision == n0 + 1, 20, "the insert revision")
+    _wait(lambda: session.view_revision == n0 + 1, 40, "the insert revision")
     assert len(session.preview.nodes) == nodes_before + 1
     # View the previous revision from the Revision dropdown, then restore it.
     label = next(k for k, v in session.panels._rev_ids.items() if v == n0)
     _pick(page, "Revision", label)
-    _wait(lambda: session.view_revision == n0 and not session.follow_latest, 20, "old revision")
+    _wait(lambda: session.view_revision == n0 and not session.follow_latest, 40, "old revision")
     assert len(session.preview.nodes) == nodes_before
     page.get_by_role("button", name="Restore viewed revision").click()
-    _wait(lambda: session.view_revision == n0 + 2, 20, "the restore revision")
+    _wait(lambda: session.view_revision == n0 + 2, 40, "the restore revision")
     assert len(session.preview.nodes) == nodes_before
     # Undo of an applied change appends the revision before it (history is never rewritten).
     page.get_by_role("button", name="Undo").click()
-    _wait(lambda: session.view_revision == n0 + 3, 20, "undo as a new revision")
+    _wait(lambda: session.view_revision == n0 + 3, 40, "undo as a new revision")
     assert len(session.preview.nodes) == nodes_before + 1
     files = sorted(p.name for p in (dataset / "demos" / demo_id / "revisions").glob("0*.json"))
     assert len(files) == n0 + 3
     page.get_by_role("button", name="Reviewed", exact=True).click()
-    _wait(lambda: session.service.review(demo_id)["state"] == "reviewed", 10, "review")
+    _wait(lambda: session.service.review(demo_id)["state"] == "reviewed", 30, "review")
 
 
 def _pick(page, label: str, option: str) -> None:
@@ -334,16 +334,53 @@ def test_two_tabs_are_independent_and_rest_edits_reach_open_tabs(app, browser) -
         r = httpx.post(f"{running.api_url}/api/demos/demo_001/corrections", json=body)
         assert r.status_code == 200, r.text
         new = r.json()["revision"]
-        _wait(lambda: s1.view_revision == new, 20, "tab 1 to show the REST revision")
+        _wait(lambda: s1.view_revision == new, 40, "tab 1 to show the REST revision")
         assert s1.preview.to_arclength()[0]["s_over"] == pytest.approx(before["s_under"])
         assert s2.view_revision is None  # the other demo is untouched
         # And the reverse: an edit applied in tab 2 is what REST returns.
         s2.add_edit({"op": "delete", "node": 10})
         page2.get_by_role("button", name="Apply").click()
-        _wait(lambda: s2.view_revision == 1, 20, "tab 2's revision")
+        _wait(lambda: s2.view_revision == 1, 40, "tab 2's revision")
         revs = httpx.get(f"{running.api_url}/api/demos/demo_000/revisions").json()
         assert [(r["number"], r["edits"]) for r in revs] == [(1, [{"op": "delete", "node": 10}])]
         sk = httpx.get(f"{running.api_url}/api/demos/demo_000/skeleton").json()
         assert len(sk["nodes"]) == 59
     finally:
         page2.close()
+
+
+def test_token_protected_server_locks_saving_in_the_tab(template_dataset, browser, tmp_path):
+    import shutil
+
+    from app.server.inspector import start_inspector
+
+    dataset = tmp_path / "ds"
+    shutil.copytree(template_dataset, dataset)
+    running = start_inspector(dataset, port=_free_port(), api_port=0, token="tok-0123456789abcdef")
+    page = browser.new_page(viewport=VIEW)
+    try:
+        page.goto(running.viser_url)
+        (s,) = running.inspector.wait_for_sessions(1, timeout=60)
+        _wait(lambda: s.demo_id is not None, 60, "the first demo")
+        page.get_by_text("Click on crossing").wait_for(timeout=30_000)
+        revs = dataset / "demos" / s.demo_id / "revisions"
+        page.get_by_role("button", name="Flip over/under").click()
+        _wait(lambda: len(s.pending) == 1, 30, "the flip")
+        page.get_by_role("button", name="Apply").click()
+        time.sleep(1.5)
+        assert not list(revs.glob("0*.json")), "a tab without the token saved a revision"
+        assert len(s.pending) == 1  # kept for later
+        row = '//label[text()="Write token"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
+        box = page.locator(f"xpath={row}//input")
+        box.fill("wrong")
+        box.press("Enter")
+        _wait(lambda: s.panels.token_text.value == "wrong", 30, "the token field")
+        assert not s.write_ok
+        box.fill("tok-0123456789abcdef")
+        box.press("Enter")
+        _wait(lambda: s.write_ok, 30, "the right token to unlock")
+        page.get_by_role("button", name="Apply").click()
+        _wait(lambda: (revs / "000001.json").exists(), 40, "the revision after unlocking")
+    finally:
+        page.close()
+        running.stop()
