@@ -246,6 +246,20 @@ def segment_frames(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * (points[:-1] + points[1:]), quats
 
 
+def _rotate1(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """One vector rotated by one xyzw quaternion (plain floats: called per frame per grip)."""
+    x, y, z, w = (float(c) for c in q)
+    vx, vy, vz = (float(c) for c in v)
+    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+    return np.array(
+        [
+            vx + w * tx + (y * tz - z * ty),
+            vy + w * ty + (z * tx - x * tz),
+            vz + w * tz + (x * ty - y * tx),
+        ]
+    )
+
+
 def slide_length(ends: Sequence[np.ndarray], axes: Sequence[np.ndarray], allowed: float):
     """How far two grips slide their rope ends inward (along `axes`) to come `allowed` apart.
 
@@ -877,9 +891,9 @@ class RopeSim:
         segs = self._grasp_segments[w][g]
         k = int(np.argmax([inward * s for s in segs]))
         xp = self._joint_X_p[self._grasp_joint(w, g, k)]
-        axis = Q.rotate(xp[3:7], np.array([0.0, 0.0, inward]))
+        axis = _rotate1(xp[3:7], np.array([0.0, 0.0, inward]))
         local = xp[:3] + self._half[w] * axis
-        return pose[:3] + Q.rotate(pose[3:7], local), Q.rotate(pose[3:7], axis)
+        return pose[:3] + _rotate1(pose[3:7], local), _rotate1(pose[3:7], axis)
 
     def _hand_over(self, w: int, g: int, inward: float, body_q: np.ndarray) -> None:
         """Gripper g lets its innermost segment go and holds the next one outward instead."""
@@ -901,7 +915,13 @@ class RopeSim:
         ]
         if not both:
             return False
-        body_q = self.state_0.body_q.numpy().astype(np.float64)
+        cache: list[np.ndarray] = []
+
+        def body_q() -> np.ndarray:  # read back only when a grip hands over
+            if not cache:
+                cache.append(self.state_0.body_q.numpy().astype(np.float64))
+            return cache[0]
+
         old = self._joint_X_p[self._grasp_jids].copy()
         handed = np.zeros((self.n_worlds, 2), dtype=bool)
         slipping = False
@@ -912,7 +932,7 @@ class RopeSim:
             pose = [np.concatenate([cmd[w, g, :3], cmd[w, g, 3:7]]) for g in range(2)]
             for g in range(2):  # rope slid a full segment since the grasp: hold the next one out
                 if self._slid[w, g] >= seg - 1e-9:
-                    self._hand_over(w, g, inward[g], body_q)
+                    self._hand_over(w, g, inward[g], body_q())
                     handed[w, g] = True
             for _ in range(SLIP_MAX_HANDOVERS):
                 if not all(self._grasp_segments[w][g] for g in range(2)):
@@ -930,7 +950,7 @@ class RopeSim:
                     if sg <= 0.0:
                         continue
                     # the held segments move together (a rigid shift keeps their joint closed)
-                    shift = sg * Q.rotate(Q.conjugate(pose[g][3:7]), axes[g])
+                    shift = sg * _rotate1(Q.conjugate(pose[g][3:7]), axes[g])
                     for k in range(len(self._grasp_segments[w][g])):
                         self._joint_X_p[self._grasp_joint(w, g, k)][:3] += shift
                     self._slid[w, g] += sg
@@ -940,7 +960,7 @@ class RopeSim:
                 # sliding along the held segments cannot take up the pull (the rope bends away
                 # at a grip): let the innermost segments go, they bend freely, and check again
                 for g in range(2):
-                    self._hand_over(w, g, inward[g], body_q)
+                    self._hand_over(w, g, inward[g], body_q())
                     handed[w, g] = True
         if handed.any():  # re-held joints start at their new pose: nothing to slide from
             new = self._joint_X_p[self._grasp_jids]
