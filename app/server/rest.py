@@ -98,7 +98,7 @@ class ExportBody(BaseModel):
         description="lerobot | act-hdf5 | npz",
         json_schema_extra={"enum": ["lerobot", "act-hdf5", "npz"]},
     )
-    out: str = Field(min_length=1, max_length=255, description="output folder (in the export root)")
+    out: str = Field(min_length=1, max_length=200, description="output folder (in the export root)")
     splits: list[str] | None = None
     reviewed_only: bool = False
 
@@ -108,8 +108,8 @@ def _inside_root(out: str, root: str | Path) -> str:
     base = Path(root).expanduser().resolve()
     if not out or "\x00" in out:
         raise ApiError(400, "bad_path", "'out' must name a folder inside the export root")
-    if any(len(part.encode()) > 255 for part in Path(out).parts):
-        raise ApiError(400, "bad_path", "'out' has a folder name longer than 255 bytes")
+    if any(len(part.encode()) > 200 for part in Path(out).parts):  # + the temp-folder suffix
+        raise ApiError(400, "bad_path", "'out' has a folder name longer than 200 bytes")
     try:
         target = (base / out).resolve()  # an absolute `out` replaces base; symlinks followed
     except (OSError, RuntimeError) as exc:  # a symlink loop, a name too long
@@ -295,6 +295,13 @@ def create_api(
     def post_export(body: ExportBody) -> dict[str, Any]:
         """Export the latest revision of each selected demo (same as `ropetwin export`)."""
         out = body.out if export_root is None else _inside_root(body.out, export_root)
+        unknown = sorted(set(body.splits or []) - set(service.dataset.splits))
+        if unknown:  # a split the dataset does not have: nothing by that name to export
+            raise ApiError(
+                404,
+                "not_found",
+                f"unknown split(s) {unknown}; the dataset has {sorted(service.dataset.splits)}",
+            )
         if Path(out).exists():
             raise ApiError(409, "export_exists", f"{out}: already exists; choose another folder")
         return service.export(body.format, out, body.splits, body.reviewed_only)
