@@ -42,7 +42,9 @@ def register(app: typer.Typer) -> None:
         port: int = typer.Option(8080, help="viser port (moves to the next free one if taken)."),
         api_port: int = typer.Option(8081, help="REST API port (FastAPI, docs at /docs)."),
         token: str = typer.Option(
-            None, help="Token for REST writes (Bearer); generated when binding off loopback."
+            None,
+            help="Token for writes (REST Bearer header; browser tabs enter it under 'Write "
+            "token'); generated when binding off loopback.",
         ),
         export_root: Path = typer.Option(
             None, help="Folder REST exports may write into (default: exports/ beside DATASET)."
@@ -67,7 +69,10 @@ def register(app: typer.Typer) -> None:
         typer.echo(f"inspector (viser): {running.viser_url}")
         typer.echo(f"REST API:          {running.api_url}/api  (OpenAPI {running.api_url}/docs)")
         if running.token:
-            typer.echo(f"write token:       {running.token}  (Authorization: Bearer <token>)")
+            typer.echo(
+                f"write token:       {running.token}  (REST: Authorization: Bearer <token>; "
+                "browser: 'Write token' field)"
+            )
         typer.echo("Ctrl-C to stop")
         stop = threading.Event()
         signal.signal(signal.SIGTERM, lambda *_: stop.set())
