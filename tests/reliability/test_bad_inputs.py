@@ -8,7 +8,6 @@ import json
 import shutil
 from pathlib import Path
 
-import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 from make_bad_corpus import CASES, generate
@@ -223,4 +222,3 @@ def test_server_refuses_to_start_on_a_foreign_dataset(corpus: Path) -> None:
     r = CliRunner().invoke(cli_app, ["serve", str(d), "--port", "0", "--api-port", "0"])
     assert r.exit_code != 0
     assert "not a ropetwin dataset" in str(r.exception) + r.output
-    assert np.isfinite(1.0)

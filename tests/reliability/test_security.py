@@ -268,21 +268,22 @@ def test_no_code_path_deserialises_executable_data() -> None:
     assert found == [], "\n".join(found)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open finding: the viser session does not ask for the token (app/server owns it); "
-    "a browser tab on a token-protected server can still save corrections",
-)
 def test_viser_session_needs_the_token_when_set(dataset: Path) -> None:
+    """A tab on a token-protected server cannot save until the token is typed in, both ways."""
     import time
 
     from reliability_ws import ViserWsClient
 
     server = start_server(dataset, token="ui-token-0123456789")
     tab = None
+
+    def saved() -> list[Path]:
+        return sorted((dataset / "demos").glob("*/revisions/0*.json"))
+
     try:
         tab = ViserWsClient(server.viser_port).connect()
         tab.wait_for_gui("Apply")
+        tab.wait_for_gui("Write token")
         time.sleep(1.0)
         first = next(o for o in tab.prop("Crossing", "options") if str(o).startswith("C"))
         tab.set_slider("Crossing", first)
@@ -290,10 +291,20 @@ def test_viser_session_needs_the_token_when_set(dataset: Path) -> None:
         tab.click("Flip over/under")
         time.sleep(0.3)
         tab.click("Apply")
-        time.sleep(3.0)
+        tab.wait_notification("token")
+        time.sleep(1.0)
+        assert saved() == [], "a tab without the token saved a revision"
+        tab.send_update(tab.wait_for_gui("Write token"), value="wrong-token")
+        tab.wait_notification("Wrong token")
+        tab.click("Apply")
+        time.sleep(2.0)
+        assert saved() == []
+        tab.send_update(tab.wait_for_gui("Write token"), value="ui-token-0123456789")
+        tab.wait_notification("Unlocked")
+        tab.click("Apply")  # the pending edit was kept all along
+        tab.wait_notification("Saved")
+        assert len(saved()) == 1
     finally:
         if tab is not None:
             tab.close()
         server.stop()
-    saved = list((dataset / "demos").glob("*/revisions/0*.json"))
-    assert saved == [], f"a tab without the token saved {saved}"
