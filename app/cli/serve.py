@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import typer
@@ -18,7 +19,7 @@ def ensure_sample(path: Path) -> None:
         from core.synth.generate import generate_dataset
 
         typer.echo(f"{path} is missing: generating the sample dataset (a few minutes, once)")
-        generate_dataset(path, preset="sample")
+        generate_dataset(path, preset="sample", workers=os.cpu_count() or 1)
     demos = sorted((path / "demos").glob("*/meta.json"))
     todo = [m.parent.name for m in demos if not (m.parent / "derived" / "playback.npz").exists()]
     if todo:
