@@ -98,7 +98,12 @@ class ExportBody(BaseModel):
         description="lerobot | act-hdf5 | npz",
         json_schema_extra={"enum": ["lerobot", "act-hdf5", "npz"]},
     )
-    out: str = Field(min_length=1, max_length=200, description="output folder (in the export root)")
+    out: str = Field(
+        min_length=1,
+        max_length=200,
+        pattern=r"^[^\x00]+$",
+        description="output folder (in the export root)",
+    )
     splits: list[str] | None = None
     reviewed_only: bool = False
 
