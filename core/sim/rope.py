@@ -519,7 +519,6 @@ class RopeSim:
         self._closed = np.zeros((self.n_worlds, 2), dtype=bool)
         self._grasp_segments: list[list[list[int]]] = [[[], []] for _ in range(self.n_worlds)]
         self._slid = np.zeros((self.n_worlds, 2))  # rope slid through each grip since its grasp
-        self._slip_count = np.zeros((self.n_worlds, 2), dtype=np.int64)
         self._write_gripper_targets(self._gripper_cmd, self._gripper_cmd)
         self._teleport_grippers(self._gripper_cmd)
         self.graph = None
@@ -899,7 +898,6 @@ class RopeSim:
         """Gripper g lets its innermost segment go and holds the next one outward instead."""
         nxt = [s - int(inward) for s in self._grasp_segments[w][g]]
         self._hold(w, g, [s for s in nxt if 0 <= s < self.n_seg], body_q)
-        self._slip_count[w, g] += 1
 
     def _slips(self, cmd: np.ndarray) -> bool:
         """Let the rope slide through the fingers where the two grips would stretch it.
@@ -907,8 +905,10 @@ class RopeSim:
         Both grippers rigidly holding one inextensible rope cannot move apart further than the
         rope between them: XPBD then fights the locked joints without bound and diverges. A real
         grip is friction-limited, so for the coming frame (gripper targets `cmd` (W, 2, 8)) the
-        held segments slide inward along their axes by the excess, split over both grips; after a
-        full segment the grip moves on to the next segment outward, off the end it lets go.
+        held segments slide inward along the rope as far as that closes the excess (both grips
+        alike, spread over the substeps); after a full segment, or where the rope bends away so
+        sliding cannot help, a grip lets its inner segment go and holds the next one outward
+        (that one bends freely); off the rope's end it lets go. Returns whether any grip slides.
         """
         both = [
             w for w in range(self.n_worlds) if all(self._grasp_segments[w][g] for g in range(2))
@@ -937,8 +937,8 @@ class RopeSim:
             for _ in range(SLIP_MAX_HANDOVERS):
                 if not all(self._grasp_segments[w][g] for g in range(2)):
                     break  # slid off the rope's end: that gripper holds nothing now
-                free = abs(max(self._grasp_segments[w][lo]) - min(self._grasp_segments[w][1 - lo]))
-                allowed = (free - 1) * seg * (1.0 + SLIP_STRETCH)
+                apart = abs(max(self._grasp_segments[w][lo]) - min(self._grasp_segments[w][1 - lo]))
+                allowed = (apart - 1) * seg * (1.0 + SLIP_STRETCH)  # the free segments between
                 allowed += SLIP_TOLERANCE * self.params[w].radius
                 ends, axes = zip(
                     *(self._inner_end(w, g, inward[g], pose[g]) for g in range(2)), strict=True
