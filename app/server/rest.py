@@ -243,7 +243,9 @@ def create_api(
 
     def demo_id_param(
         # the pattern is documented; the check (400 with the rule) is validate_demo_id's
-        demo_id: str = FastApiPath(json_schema_extra={"pattern": DEMO_ID_PATTERN}),
+        demo_id: str = FastApiPath(
+            json_schema_extra={"pattern": DEMO_ID_PATTERN}, examples=["demo_000"]
+        ),
     ) -> str:
         try:
             return validate_demo_id(demo_id)
