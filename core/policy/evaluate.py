@@ -140,6 +140,9 @@ def time_inference(
     """
     cuda = device.type == "cuda"
     if cuda:
+        import gc
+
+        gc.collect()  # free earlier models now, not in the middle of this measurement
         torch.cuda.synchronize(device)
         torch.cuda.empty_cache()
         torch.cuda.reset_peak_memory_stats(device)

@@ -94,7 +94,10 @@ class _Dist:
     def device(self, device: str) -> torch.device:
         if device.startswith("cuda") and self.active:
             return torch.device("cuda", self.local_rank)
-        return torch.device(device)
+        dev = torch.device(device)
+        if dev.type == "cuda" and dev.index is None:
+            dev = torch.device("cuda", torch.cuda.current_device())
+        return dev
 
     def any_true(self, flag: bool, device: torch.device) -> bool:
         if not self.active:
