@@ -2,22 +2,26 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import typer
 
 
 def write_recording(result, out: Path) -> None:
-    """Rerun recording of a demo: rope as a line strip, grippers as meshes, table as a box."""
+    """Rerun recording of the demo: rope, grippers, table; own stream, flushed, then renamed."""
     import numpy as np
     import rerun as rr
 
     from core.sim.gripper import gripper_mesh
 
-    rr.init("ropetwin_sim_demo", spawn=False)
-    rr.save(str(out))
-    rr.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    rr.log(
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    rec = rr.RecordingStream(application_id="ropetwin_sim_demo")
+    rec.save(str(tmp))
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log(
         "world/table",
         rr.Boxes3D(
             centers=[[0, 0, -0.005]], half_sizes=[[0.6, 0.4, 0.005]], colors=[[180, 170, 150]]
@@ -26,20 +30,20 @@ def write_recording(result, out: Path) -> None:
     )
     colour = [int(255 * c) for c in result.params.colour]
     for t, pts in enumerate(result.particles):
-        rr.set_time("frame", sequence=t)
-        rr.log(
+        rec.set_time("frame", sequence=t)
+        rec.log(
             "world/rope",
             rr.LineStrips3D([pts], colors=[colour], radii=[result.params.radius]),
         )
         for arm, name in enumerate(("left", "right")):
             cmd = result.poses[t, 8 * arm : 8 * arm + 8]
-            rr.log(
+            rec.log(
                 f"world/{name}_gripper",
                 rr.Transform3D(translation=cmd[:3], quaternion=rr.Quaternion(xyzw=cmd[3:7])),
             )
             mesh = gripper_mesh(float(cmd[7]))
             grey = [90, 200, 90] if result.grasped[t, arm] else [70, 70, 80]
-            rr.log(
+            rec.log(
                 f"world/{name}_gripper/mesh",
                 rr.Mesh3D(
                     vertex_positions=np.asarray(mesh.vertices, dtype=np.float32),
@@ -47,6 +51,9 @@ def write_recording(result, out: Path) -> None:
                     albedo_factor=grey,
                 ),
             )
+    rec.flush()
+    rec.disconnect()
+    os.replace(tmp, out)
 
 
 def register(app: typer.Typer) -> None:
