@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import zipfile
+import zlib
 
 
 class DemoFormatError(ValueError):
@@ -15,3 +17,14 @@ class DemoFormatError(ValueError):
 
     def __reduce__(self):  # keep the two-argument form picklable (Ray, multiprocessing)
         return (type(self), (self.file, self.reason))
+
+
+# What numpy raises on a truncated, corrupt or non-NPZ file (np.load and reading its arrays).
+NPZ_READ_ERRORS: tuple[type[BaseException], ...] = (
+    ValueError,
+    OSError,
+    EOFError,
+    NotImplementedError,
+    zipfile.BadZipFile,
+    zlib.error,
+)

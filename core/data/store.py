@@ -17,8 +17,6 @@ import subprocess
 import tempfile
 import time
 import uuid
-import zipfile
-import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -26,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from core.data.atomic import atomic_write_bytes, atomic_write_json
-from core.data.errors import DemoFormatError
+from core.data.errors import NPZ_READ_ERRORS, DemoFormatError
 from core.data.locking import file_lock
 from core.data.snapshot import Snapshot, SnapshotError, read_snapshot, write_snapshot
 
@@ -483,14 +481,7 @@ class Demo:
             raise DemoFormatError(file, "missing file") from None
         except KeyError as exc:
             raise DemoFormatError(file, f"missing array {exc}") from None
-        except (
-            ValueError,
-            OSError,
-            EOFError,
-            NotImplementedError,
-            zipfile.BadZipFile,
-            zlib.error,
-        ) as exc:
+        except NPZ_READ_ERRORS as exc:
             raise DemoFormatError(file, f"not a readable NPZ file: {exc}") from None
 
     def poses(self) -> np.ndarray:

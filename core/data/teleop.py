@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import os
-import zipfile
-import zlib
 
 import numpy as np
 
-from core.data.errors import DemoFormatError
+from core.data.errors import NPZ_READ_ERRORS, DemoFormatError
 
 POSE_DIM = 16  # per arm [x, y, z, qx, qy, qz, qw, openness], left then right
 QUAT_SLICES = (slice(3, 7), slice(11, 15))
@@ -196,26 +194,12 @@ def read_teleop_npz(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarra
         z = np.load(path, allow_pickle=False)
     except FileNotFoundError:
         raise DemoFormatError(file, "missing file") from None
-    except (
-        ValueError,
-        OSError,
-        EOFError,
-        NotImplementedError,
-        zipfile.BadZipFile,
-        zlib.error,
-    ) as exc:
+    except NPZ_READ_ERRORS as exc:
         raise DemoFormatError(file, f"not a readable NPZ file: {exc}") from None
     try:
         with z:
             columns = {k.lower(): np.asarray(z[k]) for k in z.files}
-    except (
-        ValueError,
-        OSError,
-        EOFError,
-        NotImplementedError,
-        zipfile.BadZipFile,
-        zlib.error,
-    ) as exc:
+    except NPZ_READ_ERRORS as exc:
         raise DemoFormatError(file, f"not a readable NPZ file: {exc}") from None
     t = _find_time(columns, file)
     if "poses" in columns:
