@@ -244,6 +244,39 @@ def perceive(
             f"{inner_touch} place(s) where a strand seems to end against another strand inside "
             "the rope (strands in contact?): the order and crossings there are unreliable"
         )
+    # strands pressed together (a tight knot): when the standard route shows trouble and the
+    # height shows strands lying on strands, choose the pairings at those junctions jointly
+    n_cross = sum(1 for j in junctions.values() if j.kind == "crossing")
+    ambiguous = any(j.kind == "crossing" and j.margin < 0.3 for j in junctions.values())
+    trouble = bool(contact) or inner_touch > 0 or bool(repaired) or ambiguous
+    trouble = trouble or any("gap" in x for x in w)
+    if trouble or n_cross > 0:
+        from core.perception.layers import upper_blobs
+
+        blobs = upper_blobs(clean, raster.height_max(1), d0, width)[0]
+        n_blobs = len(blobs)
+        info["upper_blobs"] = n_blobs
+        # each crossing junction should sit on an upper blob (a strand lying on a strand)
+        off_blob = (
+            any(
+                min(float(np.linalg.norm(j.pos - b.centre)) for b in blobs) > 1.5 * width
+                for j in junctions.values()
+                if j.kind == "crossing"
+            )
+            if blobs
+            else False
+        )
+        if n_blobs and (trouble or off_blob or n_cross != n_blobs):
+            from core.perception.layers import pair_by_bending
+
+            found = pair_by_bending(g, junctions, blobs, width)
+            if found is not None:
+                path, w = chain_paths(found, width, max_gap / cell)
+                info["bending_paired"] = True
+                warnings.append(
+                    f"strands in contact at {n_blobs} crossing(s) (height blobs): strands paired "
+                    "there jointly for one smooth open rope (straightest pairing is unreliable)"
+                )
     timer.lap("ordering")
 
     # rope diameter from the top heights away from crossings (resting on the table)
