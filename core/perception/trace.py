@@ -50,6 +50,10 @@ def trace_mask_detailed(
 
     junctions = find_junctions(g, width, branch_value=branch_value, value_scale=scale)
     paths = order_paths(g, junctions, width)
+    # smoothing near the border can push an end a pixel past the image: keep paths on it
+    h, w = m.shape
+    for p in paths:
+        p.pts = np.column_stack((np.clip(p.pts[:, 0], 0, w - 1), np.clip(p.pts[:, 1], 0, h - 1)))
     paths.sort(key=lambda p: -p.length)
     return paths, {"width": width, "junctions": junctions, "graph": g}
 
