@@ -14,6 +14,7 @@ warp graph once (CPU or CUDA) and replayed.
 from __future__ import annotations
 
 import functools
+import os
 import threading
 import warnings
 from collections.abc import Sequence
@@ -287,6 +288,10 @@ def slide_length(ends: Sequence[np.ndarray], axes: Sequence[np.ndarray], allowed
 @cache
 def _kernels():
     import warp as wp
+
+    # Per-module "load took N ms" lines drown the CLI's output; ROPETWIN_WARP_VERBOSE=1 keeps them.
+    if not os.environ.get("ROPETWIN_WARP_VERBOSE"):
+        wp.config.quiet = True
 
     @wp.kernel
     def set_gripper_poses(
