@@ -12,7 +12,7 @@ import traceback
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from fastapi import Depends, FastAPI, Header, Request
+from fastapi import Depends, FastAPI, Header, HTTPException, Request
 from fastapi import Path as FastApiPath
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
@@ -28,6 +28,8 @@ from app.server.service import (
 )
 
 DEMO_ID_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}$"
+# Largest request body accepted: a correction of a few thousand skeleton nodes is ~1 MB.
+MAX_BODY_BYTES = 8 * 1024 * 1024
 Position = Annotated[list[float], Field(min_length=3, max_length=3)]
 Index = Annotated[int, Field(ge=0, le=1_000_000)]
 
@@ -148,6 +150,53 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
 }
 
 
+class BodySizeLimit:
+    """ASGI wrapper: 413 once a request body passes `limit` bytes (declared or streamed)."""
+
+    def __init__(self, app: Any, limit: int = MAX_BODY_BYTES) -> None:
+        self.app, self.limit = app, limit
+
+    async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        declared = dict(scope.get("headers") or []).get(b"content-length")
+        if declared is not None and declared.isdigit() and int(declared) > self.limit:
+            await self._too_large(send)
+            return
+        seen = 0
+
+        async def counted() -> dict:
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > self.limit:
+                    raise _BodyTooLarge(self.limit)
+            return message
+
+        try:
+            await self.app(scope, counted, send)
+        except _BodyTooLarge:
+            await self._too_large(send)
+
+    async def _too_large(self, send: Any) -> None:
+        await JSONResponse(
+            status_code=413,
+            content={
+                "error": "too_large",
+                "message": f"request body over the {self.limit} byte limit",
+            },
+        )({"type": "http"}, None, send)
+
+
+class _BodyTooLarge(HTTPException):
+    """From the counted receive; an HTTPException, so FastAPI's body parsing re-raises it."""
+
+    def __init__(self, limit: int) -> None:
+        super().__init__(413, f"request body over the {limit} byte limit")
+
+
 class ApiError(Exception):
     def __init__(self, status: int, error: str, message: str) -> None:
         self.status, self.error, self.message = status, error, message
@@ -173,6 +222,7 @@ def create_api(
         description="Demos, skeleton corrections (append-only revisions), review and export.",
         responses=ERROR_RESPONSES,
     )
+    api.add_middleware(BodySizeLimit)
 
     def require_token(
         authorization: str | None = Header(default=None), x_token: str | None = Header(default=None)

@@ -238,3 +238,28 @@ def test_real_socket_conflict_and_concurrent_editors_lose_nothing(running) -> No
     # Both editors' last moves survive in the final skeleton (each built on the other's).
     assert final["nodes"][3] == pytest.approx([0.01 * (per_editor - 1), 0.06, 0.005])
     assert final["nodes"][7] == pytest.approx([0.01 * (per_editor - 1), 0.14, 0.005])
+
+
+def test_oversized_bodies_are_refused_and_the_server_keeps_serving(client: TestClient) -> None:
+    from app.server.rest import MAX_BODY_BYTES
+
+    big = b'{"base": null, "author": "' + b"x" * (MAX_BODY_BYTES + 10) + b'", "edits": []}'
+    declared = client.post(
+        "/api/demos/demo_000/corrections",
+        content=big,
+        headers={"content-type": "application/json"},
+    )
+    assert declared.status_code == 413 and declared.json()["error"] == "too_large"
+
+    def chunks():  # no Content-Length: counted while streaming
+        for i in range(0, len(big), 1 << 20):
+            yield big[i : i + (1 << 20)]
+
+    streamed = client.post(
+        "/api/demos/demo_000/corrections",
+        content=chunks(),
+        headers={"content-type": "application/json"},
+    )
+    assert streamed.status_code == 413 and "limit" in streamed.json()["message"]
+    assert client.get("/api/health").json()["status"] == "ok"
+    assert client.get("/api/demos/demo_000/revisions").json() == []  # nothing was saved
