@@ -2,11 +2,15 @@
 different demos. Every accepted edit must be in the revision log exactly once, stale bases must
 get 409, and the final state must equal a replay of the log from the perception skeleton.
 
-REST clients post `move` edits (each carries a unique tag) on the base they last saw; on 409
-they re-read the latest revision and try again with a new edit. Every 5th request is sent on
-a deliberately stale base, which must be refused. Websocket clients (viser, `--ws-clients`)
-stay connected during the run and must keep receiving the revision updates the REST edits
-trigger (edits made through REST appear in open browsers).
+Half of the clients are REST clients, half are viser tabs (headless websocket clients that
+send the GUI messages a browser sends). REST clients post `move` edits (each carries a unique
+tag) on the base they last saw; on 409 they re-read the latest revision and try again with a
+new edit. Every 5th request is sent on a deliberately stale base, which must get 409.
+A tab clicks "Flip over/under" then "Apply" (author `tab<i>`); the app refuses an Apply on a
+stale view ("Someone saved first", the pending edit kept) and the tab then goes back to the
+latest revision through the Revision dropdown and tries again. Every 5th tab edit is made
+while viewing an older revision (picked in the Revision dropdown), which must be refused.
+`--ws-clients` idle tabs may stay connected too, receiving the updates.
 
     .venv/bin/python benchmarks/reliability_concurrency.py [--clients 4] [--edits 250]
 """
@@ -17,6 +21,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import shutil
 import statistics
 import sys
@@ -76,6 +81,7 @@ def rest_client(
                 if errors > 20:
                     break
     out[client] = {
+        "kind": "rest",
         "demo": demo_id,
         "accepted": accepted,
         "conflicts_409": conflicts,
@@ -86,8 +92,128 @@ def rest_client(
     }
 
 
-def run_mode(root: Path, demos: list[str], n_edits: int, ws_clients: int = 0) -> dict[str, Any]:
-    """One server, len(demos) clients (client i edits demos[i]); checks the log afterwards."""
+RAW_LABEL, LATEST = "perception (raw)", "latest"  # app/ui/panels.py's Revision options
+REPLIES = ("Saved", "Someone saved first", "Error", "Nothing to apply")
+
+
+def tab_client(
+    port: int, demo_id: str, n_edits: int, client: int, out: dict, barrier: threading.Barrier
+) -> None:
+    """A viser tab making `n_edits` accepted Flip + Apply edits through the GUI messages."""
+    from reliability_ws import ViserWsClient
+
+    accepted: list[tuple[int, None]] = []
+    stale_ok = stale_bad = conflicts = errors = kept = 0
+    latencies: list[float] = []
+    problems: list[str] = []
+    tab = ViserWsClient(port).connect()
+
+    def status() -> str:
+        return tab.markdown_with("pending edits (") or ""
+
+    def on_latest() -> bool:
+        st = status()
+        return "pending edits (0)" in st and "(not latest)" not in st
+
+    def choose_revision(label: str) -> None:
+        tab.send_update(tab.wait_for_gui("Revision"), value=label)
+
+    try:
+        tab.wait_for_gui("Apply")
+        tab.send_update(tab.wait_for_gui("Author"), value=f"tab{client}")
+        tab.wait_until(lambda: tab.markdown_with("rope **"), "a demo opened")
+        if not tab.markdown_with(f"`{demo_id}`"):
+
+            def label() -> str | None:
+                opts = tab.prop("Demo", "options") or []
+                return next((o for o in opts if re.search(rf"\b{demo_id}\b", o)), None)
+
+            tab.send_update(tab.gui["Demo"], value=tab.wait_until(label, "the demo list"))
+        tab.wait_until(lambda: tab.markdown_with(f"`{demo_id}`"), f"{demo_id} opened")
+        tab.wait_until(on_latest, "the Fix status")
+        barrier.wait()
+        sent = 0
+        while len(accepted) < n_edits and errors <= 20:
+            sent += 1
+            deliberate = False
+            if sent % 5 == 0:
+                older = [o for o in (tab.prop("Revision", "options") or [])[2:] if o[:1] == "r"]
+                if older:
+                    deliberate = True
+                    choose_revision(older[0])
+                    tab.wait_until(lambda: "(not latest)" in status(), "viewing an old revision")
+            k = tab.n_notifications()
+            tab.click("Flip over/under")
+            tab.wait_until(
+                lambda k=k: "pending edits (1)" in status() or tab.n_notifications() > k,
+                "the flip",
+            )
+            if "pending edits (1)" not in status():
+                errors += 1
+                problems.append(f"tab{client}: flip refused: {tab.notifications[k:]}")
+                continue
+            k = tab.n_notifications()
+            t = time.perf_counter()
+            tab.click("Apply")
+            title, body = tab.wait_new_notification(k, REPLIES)
+            latencies.append(time.perf_counter() - t)
+            if title == "Saved":
+                hit = re.search(r"revision (\d+) of (\S+)", body)
+                if hit is None or hit.group(2) != demo_id:
+                    problems.append(f"tab{client}: odd Saved notification {body!r}")
+                    errors += 1
+                    continue
+                accepted.append((int(hit.group(1)), None))
+                if deliberate:
+                    stale_bad += 1  # an Apply on an old revision overwrote the latest one
+                    problems.append(f"tab{client}: Apply on an old revision was saved")
+                    choose_revision(LATEST)
+                    tab.wait_until(on_latest, "back on the latest revision")
+            elif title == "Someone saved first":
+                if deliberate:
+                    stale_ok += 1
+                else:
+                    conflicts += 1
+                if "pending edits (1)" in status():
+                    kept += 1  # the refused edit is still there to redo
+                if not deliberate:  # the Revision dropdown says "latest": leave it and come back
+                    choose_revision(RAW_LABEL)
+                    tab.wait_until(lambda: "pending edits (0)" in status(), "edits dropped")
+                choose_revision(LATEST)
+                tab.wait_until(on_latest, "back on the latest revision")
+            else:
+                errors += 1
+                problems.append(f"tab{client}: {title}: {body}")
+    except Exception as exc:  # a wait that timed out: report it, do not hang the run
+        errors += 1
+        problems.append(f"tab{client}: {type(exc).__name__}: {exc} (status {status()!r})")
+    finally:
+        tab.close()
+    out[client] = {
+        "kind": "tab",
+        "demo": demo_id,
+        "author": f"tab{client}",
+        "accepted": accepted,
+        "conflicts_409": conflicts,
+        "deliberate_stale_refused": stale_ok,
+        "deliberate_stale_accepted": stale_bad,
+        "refused_edit_kept": kept,
+        "errors": errors,
+        "latencies": latencies,
+        "problems": problems + ([f"tab{client}: {tab.error}"] if tab.error else []),
+    }
+
+
+def run_mode(
+    root: Path, demos: list[str], n_edits: int, ws_clients: int = 0, tabs: int = 0
+) -> dict[str, Any]:
+    """One server, len(demos) clients (client i edits demos[i]); checks the log afterwards.
+
+    Clients 1, 3, ... (the odd ones, `tabs` of them) are viser tabs, the others REST clients.
+    """
+    tab_ids = set(range(1, 2 * tabs, 2))
+    if max(tab_ids, default=0) >= len(demos):
+        raise ValueError(f"{tabs} tabs need at least {2 * tabs} clients")
     server = start_server(root)
     ws = None
     try:
@@ -97,9 +223,13 @@ def run_mode(root: Path, demos: list[str], n_edits: int, ws_clients: int = 0) ->
             ws = WsFleet(server.viser_port, ws_clients)
             ws.start()
         out: dict[int, dict] = {}
-        barrier = threading.Barrier(len(demos))
+        barrier = threading.Barrier(len(demos), timeout=120)
         threads = [
-            threading.Thread(target=rest_client, args=(server.api_url, d, n_edits, i, out, barrier))
+            threading.Thread(
+                target=tab_client if i in tab_ids else rest_client,
+                args=(server.viser_port if i in tab_ids else server.api_url, d, n_edits, i),
+                kwargs={"out": out, "barrier": barrier},
+            )
             for i, d in enumerate(demos)
         ]
         t0 = time.perf_counter()
@@ -118,20 +248,35 @@ def run_mode(root: Path, demos: list[str], n_edits: int, ws_clients: int = 0) ->
         if ws is not None:
             ws.stop()
         server.stop()
-    problems: list[str] = []
+    problems: list[str] = [p for c in out.values() for p in c.get("problems", [])]
+    if len(out) != len(demos):
+        problems.append(f"only {len(out)} of {len(demos)} clients finished")
     report = check_dataset(root)
     problems += report["problems"]
     for d in sorted(set(demos)):
         log = report["revisions"][d]
-        tags = [e.get("tag") for rev in log for e in rev["edits"]]
-        accepted = [(n, t) for c in out.values() if c["demo"] == d for n, t in c["accepted"]]
+        tags = [e["tag"] for rev in log for e in rev["edits"] if e.get("tag") is not None]
+        accepted = [
+            (n, t, c["kind"], c.get("author"))
+            for c in out.values()
+            if c["demo"] == d
+            for n, t in c["accepted"]
+        ]
         if len(log) != len(accepted):
             problems.append(f"{d}: {len(log)} revisions in the log, {len(accepted)} accepted")
+        if sorted(n for n, *_ in accepted) != sorted(rev["number"] for rev in log):
+            problems.append(f"{d}: accepted revision numbers differ from the log's")
         by_number = {rev["number"]: rev for rev in log}
-        for n, t in accepted:
+        for n, t, kind, author in accepted:
             rev = by_number.get(n)
-            if rev is None or [e.get("tag") for e in rev["edits"]] != [t]:
+            if rev is None:
+                problems.append(f"{d}: accepted revision {n} ({kind}) is not in the log")
+            elif kind == "rest" and [e.get("tag") for e in rev["edits"]] != [t]:
                 problems.append(f"{d}: accepted edit {t} is not revision {n}")
+            elif kind == "tab" and (
+                rev["author"] != author or [e.get("op") for e in rev["edits"]] != ["flip"]
+            ):
+                problems.append(f"{d}: revision {n} is not {author}'s flip")
         if len(set(tags)) != len(tags):
             problems.append(f"{d}: some edit appears twice in the log")
         replayed, stored = replay_revisions(root, d)
@@ -143,7 +288,8 @@ def run_mode(root: Path, demos: list[str], n_edits: int, ws_clients: int = 0) ->
             problems.append(
                 f"{d}: server says revision {served[d]['revision']}, log has {len(log)}"
             )
-    lat = [x for c in out.values() for x in c["latencies"]]
+    lat = [x for c in out.values() if c["kind"] == "rest" for x in c["latencies"]]
+    tab_lat = [x for c in out.values() if c["kind"] == "tab" for x in c["latencies"]]
     res = {
         "clients": len(demos),
         "demos": sorted(set(demos)),
@@ -153,9 +299,28 @@ def run_mode(root: Path, demos: list[str], n_edits: int, ws_clients: int = 0) ->
         "deliberate_stale_refused": sum(c["deliberate_stale_refused"] for c in out.values()),
         "deliberate_stale_accepted": sum(c["deliberate_stale_accepted"] for c in out.values()),
         "errors": sum(c["errors"] for c in out.values()),
+        "per_kind": {
+            kind: {
+                key: sum(c[key] for c in out.values() if c["kind"] == kind)
+                for key in (
+                    "conflicts_409",
+                    "deliberate_stale_refused",
+                    "deliberate_stale_accepted",
+                    "errors",
+                )
+            }
+            | {
+                "clients": sum(1 for c in out.values() if c["kind"] == kind),
+                "accepted": sum(len(c["accepted"]) for c in out.values() if c["kind"] == kind),
+            }
+            for kind in ("rest", "tab")
+        },
+        "tab_refused_edit_kept": sum(c.get("refused_edit_kept", 0) for c in out.values()),
         "seconds": round(seconds, 1),
         "post_latency_ms_median": round(1000 * statistics.median(lat), 1) if lat else None,
         "post_latency_ms_p99": round(1000 * float(np.percentile(lat, 99)), 1) if lat else None,
+        "tab_apply_ms_median": round(1000 * statistics.median(tab_lat), 1) if tab_lat else None,
+        "tab_apply_ms_p99": round(1000 * float(np.percentile(tab_lat, 99)), 1) if tab_lat else None,
         "problems": problems[:20],
     }
     if ws_stats is not None:
@@ -165,20 +330,23 @@ def run_mode(root: Path, demos: list[str], n_edits: int, ws_clients: int = 0) ->
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--clients", type=int, default=4, help="REST clients")
+    ap.add_argument("--clients", type=int, default=4, help="clients in all (REST and tabs)")
+    ap.add_argument("--tabs", type=int, default=2, help="how many of them are viser tabs")
     ap.add_argument("--edits", type=int, default=250, help="accepted edits per client")
-    ap.add_argument("--ws-clients", type=int, default=2, help="viser websocket clients")
+    ap.add_argument("--ws-clients", type=int, default=0, help="extra idle viser tabs")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="ropetwin-conc-"))
     try:
         res: dict[str, Any] = {"machine": f"{platform.node()} ({os.cpu_count()} cores)"}
         ds = build_dataset(work / "same", n_demos=1, n_frames=6)
-        res["same_demo"] = run_mode(ds, ["demo_000"] * args.clients, args.edits, args.ws_clients)
+        res["same_demo"] = run_mode(
+            ds, ["demo_000"] * args.clients, args.edits, args.ws_clients, args.tabs
+        )
         print(json.dumps(res["same_demo"], indent=2), flush=True)
         ds = build_dataset(work / "diff", n_demos=args.clients, n_frames=6)
         ids = [f"demo_{i:03d}" for i in range(args.clients)]
-        res["different_demos"] = run_mode(ds, ids, args.edits, args.ws_clients)
+        res["different_demos"] = run_mode(ds, ids, args.edits, args.ws_clients, args.tabs)
         print(json.dumps(res["different_demos"], indent=2), flush=True)
     finally:
         shutil.rmtree(work, ignore_errors=True)

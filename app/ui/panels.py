@@ -5,6 +5,7 @@ refresh what is shown. Progress of background jobs is shown on one progress bar 
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,7 +37,7 @@ class Panels:
         self._demo_ids: dict[str, str] = {}
         self._rev_ids: dict[str, int | None] = {}
         self._jobs: dict[int, tuple[str, Callable[[Any], None] | None]] = {}
-        self._suppress = False
+        self._local = threading.local()  # holds `_suppress`, per thread
         self._last_plot_t = -1
         gui.configure_theme(
             control_width="medium", dark_mode=False, show_logo=False, show_share_button=False
@@ -280,6 +281,19 @@ class Panels:
             cmd.on_trigger(lambda _, fn=fn: s.guarded(fn))
 
     # ------------------------------------------------------------------ helpers
+    @property
+    def _suppress(self) -> bool:
+        """True while this thread sets a widget itself (its own on_update must not act).
+
+        Per thread: viser runs a server-side set's callbacks in the setting thread, while a
+        person's choice arrives on another; a shared flag silently dropped that choice.
+        """
+        return getattr(self._local, "suppress", False)
+
+    @_suppress.setter
+    def _suppress(self, value: bool) -> None:
+        self._local.suppress = value
+
     def author(self) -> str:
         return (self.author_text.value or "").strip() or "anonymous"
 

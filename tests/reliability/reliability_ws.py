@@ -101,8 +101,9 @@ class ViserWsClient:
     def _note(self, m: dict[str, Any], now: float) -> None:
         props = m.get("props")
         typ = m.get("type", "")
-        if isinstance(props, dict) and "label" in props and "uuid" in m and typ.startswith("Gui"):
-            self.gui[str(props["label"])] = m["uuid"]
+        if isinstance(props, dict) and "uuid" in m and typ.startswith("Gui"):
+            if "label" in props:
+                self.gui[str(props["label"])] = m["uuid"]
             self.state[m["uuid"]] = {**props, "value": m.get("value")}
         if typ == "GuiUpdateMessage":
             upd = m.get("updates", {})
@@ -130,6 +131,45 @@ class ViserWsClient:
         """A GUI element's property as the server last set it (e.g. "options", "value")."""
         with self._lock:
             return self.state.get(self.gui.get(label, ""), {}).get(key)
+
+    def markdown_with(self, text: str) -> str | None:
+        """The content of a markdown element that contains `text` (e.g. the Fix status line)."""
+        with self._lock:
+            for st in self.state.values():
+                content = st.get("_markdown", st.get("content"))
+                if isinstance(content, str) and text in content:
+                    return content
+        return None
+
+    def wait_until(self, pred: Any, what: str, timeout: float = 60.0) -> Any:
+        """Poll `pred()` until it returns something truthy; TimeoutError naming `what`."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            got = pred()
+            if got:
+                return got
+            if self.error:
+                raise RuntimeError(self.error)
+            time.sleep(0.005)
+        raise TimeoutError(f"tab: {what} did not happen in {timeout:.0f} s")
+
+    def n_notifications(self) -> int:
+        with self._lock:
+            return len(self.notifications)
+
+    def wait_new_notification(
+        self, start: int, texts: tuple[str, ...], timeout: float = 60.0
+    ) -> tuple[str, str]:
+        """The first notification after index `start` whose title contains one of `texts`."""
+
+        def hit() -> tuple[str, str] | None:
+            with self._lock:
+                for n in self.notifications[start:]:
+                    if any(t in n[0] for t in texts):
+                        return n
+            return None
+
+        return self.wait_until(hit, f"a notification among {texts}", timeout)
 
     def wait_notification(self, text: str, timeout: float = 60.0) -> tuple[str, str]:
         """The first notification whose title or body contains `text`."""
