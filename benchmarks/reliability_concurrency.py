@@ -176,9 +176,19 @@ def tab_client(
                     conflicts += 1
                 if "pending edits (1)" in status():
                     kept += 1  # the refused edit is still there to redo
-                if not deliberate:  # the Revision dropdown says "latest": leave it and come back
-                    choose_revision(RAW_LABEL)
-                    tab.wait_until(lambda: "pending edits (0)" in status(), "edits dropped")
+                if not deliberate:  # the dropdown says "latest": view a fixed revision, come back
+                    pick = tab.wait_until(
+                        lambda: next(
+                            (o for o in (tab.prop("Revision", "options") or []) if o[:1] == "r"),
+                            None,
+                        ),
+                        "a saved revision in the list",
+                    )
+                    choose_revision(pick)
+                    tab.wait_until(
+                        lambda: "(not latest)" in status() and "pending edits (0)" in status(),
+                        "edits dropped",
+                    )
                 choose_revision(LATEST)
                 tab.wait_until(on_latest, "back on the latest revision")
             else:
