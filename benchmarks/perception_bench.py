@@ -137,6 +137,7 @@ def main() -> None:
     ap.add_argument("--split", default="test")
     ap.add_argument("--own", type=int, default=0, help="render N own snapshots instead")
     ap.add_argument("--segmenter", default="plane")
+    ap.add_argument("--only", default="", help="comma list of demo ids to run (default: all)")
     ap.add_argument("--repeats", type=int, default=3, help="warm timing runs per snapshot")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "perception.json")
     args = ap.parse_args()
@@ -152,6 +153,9 @@ def main() -> None:
         source = f"own: {n} core.synth layouts of rope_d rendered by core.synth.render"
     else:
         items = dataset_snapshots(args.dataset, args.split)
+        if args.only:
+            keep = set(args.only.split(","))
+            items = [it for it in items if it["id"] in keep]
         source = f"{args.dataset.name} dataset, split {args.split} ({len(items)} snapshots)"
     if not items:
         raise SystemExit(f"no snapshots in {args.dataset} split {args.split}")

@@ -29,6 +29,8 @@ class Junction:
     terminating: list[int] = field(default_factory=list)  # branches that end here (touching end)
     margin: float = 1.0  # how much straighter the chosen pairing is than the next best
     options: list = field(default_factory=list)  # (straightness, pairs), best first
+    upper: int | None = None  # index into pairs of the strand on top, when the layers tell
+    upper_margin: float = 0.0  # how clearly (height units), with `upper`
 
     @property
     def kind(self) -> str:
@@ -72,6 +74,105 @@ def _contract(g: Graph, eid: int, limit: float) -> bool:
             f.b = a
     del g.nodes[b]
     return True
+
+
+@dataclass
+class StackedCrossing:
+    """A crossing where one strand lies on the other along a stretch (contracted into `node`).
+
+    `upper` / `lower`: the (edge, side) incidences at `node` that one strand uses, on top and
+    underneath; `margin`: how clearly the arm heights tell them apart (height units)."""
+
+    node: int
+    upper: tuple[tuple[int, int], tuple[int, int]]
+    lower: tuple[tuple[int, int], tuple[int, int]]
+    margin: float
+
+
+def _extend_arm(g: Graph, f: int, side: int, stem_half: np.ndarray) -> None:
+    """Make edge f's end at `side` continue along `stem_half` (points from that end to the
+    stretch's middle), so the path keeps the stretch's shape once the stem is contracted."""
+    e = g.edges[f]
+    if side == 0:
+        e.pts = np.concatenate([stem_half[::-1], e.pts[1:]])
+    else:
+        e.pts = np.concatenate([e.pts[:-1], stem_half])
+
+
+def _left_arm(g: Graph, arms: list[tuple[int, int]], travel: np.ndarray, width: float) -> int:
+    """Which of a Y's two arms lies further to the left of `travel` (the stretch's direction)."""
+    d = [branch_direction(g.branch_points(f, sd), 0.5 * width) for f, sd in arms]
+    cross = [travel[0] * v[1] - travel[1] * v[0] for v in d]
+    return int(np.argmax(cross))
+
+
+def contract_stacked_edges(
+    g: Graph,
+    width: float,
+    cover: Callable[[np.ndarray], float],
+    arm_value: Callable[[np.ndarray], float],
+    min_cover: float = 0.75,
+    min_len: float = 1.5,
+) -> dict[int, StackedCrossing]:
+    """Contract edges between two 3-way nodes that lie on strands stacked on strands.
+
+    Where two strands cross at a shallow angle and press together (a tight knot), one lies on
+    the other along a stretch several widths long: thinning makes that stretch one edge
+    between two Ys, which the rope passes twice. `cover(points)` is the fraction of the edge on
+    such a stacked layer (from height); each edge covered by at least `min_cover` and at least
+    `min_len` rope widths long becomes one 4-way crossing, most covered first (shorter ones are
+    ordinary crossings thinned into two Ys, left to `merge_close_junctions`). Each Y's arms
+    open to either side of the stretch and the strands cross inside it, so the left arm at one
+    end continues as the right arm at the other. The strand whose arms start higher
+    (`arm_value`, e.g. the top height just off the Y: it climbs onto the other) is on top.
+    """
+    out: dict[int, StackedCrossing] = {}
+    while True:
+        deg = g.degree()
+        inc = g.incidences()
+        cand = sorted(
+            (-cover(e.pts), eid)
+            for eid, e in g.edges.items()
+            if e.a != e.b
+            and deg[e.a] == 3
+            and deg[e.b] == 3
+            and min_len * width <= e.length < 12 * width
+        )
+        done = False
+        for neg, eid in cand:
+            if -neg < min_cover:
+                break
+            e = g.edges[eid]
+            u, v = e.a, e.b
+            arms_u = [(f, sd) for f, sd in inc[u] if f != eid]
+            arms_v = [(f, sd) for f, sd in inc[v] if f != eid]
+            if any({g.edges[f].a, g.edges[f].b} & {u, v} == {u, v} for f, _ in arms_u + arms_v):
+                continue  # an arm joins the two Ys itself (a hole): not a plain stretch
+            if any(g.edges[f].a == g.edges[f].b for f, _ in arms_u + arms_v):
+                continue
+            stem = e.pts
+            # the Y's arms open to either side of the stretch; crossing strands swap sides
+            lu = _left_arm(g, arms_u, branch_direction(stem, 0.6 * width), width)
+            lv = _left_arm(g, arms_v, -branch_direction(stem[::-1], 0.6 * width), width)
+            strand_a = (arms_u[lu], arms_v[1 - lv])
+            strand_b = (arms_u[1 - lu], arms_v[lv])
+            ha = sum(arm_value(g.branch_points(f, sd)) for f, sd in strand_a)
+            hb = sum(arm_value(g.branch_points(f, sd)) for f, sd in strand_b)
+            if not (np.isfinite(ha) and np.isfinite(hb)):
+                continue
+            upper, lower = (strand_a, strand_b) if ha >= hb else (strand_b, strand_a)
+            k = len(stem) // 2
+            for f, sd in arms_u:
+                _extend_arm(g, f, sd, stem[: k + 1])
+            for f, sd in arms_v:
+                _extend_arm(g, f, sd, stem[k:][::-1])
+            if not _contract(g, eid, e.length + 1e-6):
+                continue
+            out[u] = StackedCrossing(node=u, upper=upper, lower=lower, margin=0.5 * abs(ha - hb))
+            done = True
+            break
+        if not done:
+            return out
 
 
 def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None) -> int:
@@ -205,20 +306,36 @@ def find_junctions(
     branch_value: Callable[[np.ndarray], float] | None = None,
     value_scale: float = 1.0,
     expected_ends: int | None = None,
+    stacked_cover: Callable[[np.ndarray], float] | None = None,
+    arm_value: Callable[[np.ndarray], float] | None = None,
 ) -> dict[int, Junction]:
     """Merge Y-Y pairs, then pair the branches of every node of degree >= 2.
+
+    With `stacked_cover` (fraction of an edge's points on strands lying on strands) and
+    `arm_value` (top height just off a junction), edges between two Ys on such a layer are
+    contracted first, whatever their length, and their pairing and upper strand come from the
+    arm heights (`contract_stacked_edges`).
 
     With `expected_ends` (2 for one rope), while the graph implies more rope ends than that,
     the closest two "touch" junctions joined by an edge (up to 8 rope widths) are taken to be
     one crossing thinned apart (tight knots press strands together after they cross).
     """
+    stacked: dict[int, StackedCrossing] = {}
+    if stacked_cover is not None and arm_value is not None:
+        stacked = contract_stacked_edges(g, width, stacked_cover, arm_value)
     merge_close_junctions(g, 2.5 * width if merge_len is None else merge_len, width)
 
     def pair_all() -> dict[int, Junction]:
         out: dict[int, Junction] = {}
         for node, inc in g.incidences().items():
             if len(inc) >= 2:
-                out[node] = pair_junction(g, node, inc, width, branch_value, value_scale)
+                j = pair_junction(g, node, inc, width, branch_value, value_scale)
+                sc = stacked.get(node)
+                if sc is not None and set(inc) == {*sc.upper, *sc.lower}:
+                    at = {b: k for k, b in enumerate(j.branches)}
+                    j.pairs = [(at[a], at[b]) for a, b in (sc.upper, sc.lower)]
+                    j.upper, j.upper_margin, j.margin, j.options = 0, sc.margin, 1.0, []
+                out[node] = j
         return out
 
     out = pair_all()

@@ -51,6 +51,16 @@ def upper_blobs(
     return out, keep
 
 
+def stacked_fraction(labels: np.ndarray, pts: np.ndarray) -> float:
+    """Fraction of raster points (x, y) that lie on an upper blob (`labels` from upper_blobs)."""
+    if len(pts) == 0:
+        return 0.0
+    xy = np.rint(pts).astype(int)
+    h, w = labels.shape
+    xs, ys = np.clip(xy[:, 0], 0, w - 1), np.clip(xy[:, 1], 0, h - 1)
+    return float((labels[ys, xs] > 0).mean())
+
+
 def pair_by_bending(
     g, junctions: dict, blobs: list[UpperBlob], width: float, max_combos: int = 729
 ) -> list | None:
@@ -65,7 +75,7 @@ def pair_by_bending(
 
     nodes = []
     for node, j in junctions.items():
-        if j.kind != "crossing" or len(j.branches) != 4 or not blobs:
+        if j.kind != "crossing" or len(j.branches) != 4 or not blobs or j.upper is not None:
             continue
         if min(float(np.linalg.norm(j.pos - b.centre)) for b in blobs) <= 1.5 * width:
             nodes.append(node)

@@ -28,9 +28,12 @@ def lift_path(
     hidden: np.ndarray,
     radius: float,
     smooth: float = 3.0,
+    resting: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """World (M, 3) centerline for raster path `xy`; `hidden` marks lower-strand points.
 
+    `resting` marks hidden points known to lie on the table (the lower of two strands stacked
+    along a stretch, whose neighbours on both sides climb other strands): they get one radius.
     Returns the points and the centre heights above the table (M,).
     """
     top = raster.height_at(xy, radius=1)
@@ -42,6 +45,8 @@ def lift_path(
     elif np.any(bad):
         z = z.copy()
         z[bad] = np.interp(s[bad], s[~bad], z[~bad])
+    if resting is not None:
+        z[resting & bad] = radius
     z = ndimage.median_filter(z, size=5, mode="nearest")
     z = ndimage.gaussian_filter1d(z, smooth, mode="nearest")
     z = np.maximum(z, 0.5 * radius)

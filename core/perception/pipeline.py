@@ -123,7 +123,7 @@ def perceive(
     from core.perception.fusion import fit_table_plane, fuse_points, load_views
     from core.perception.lift import lift_path, smooth_path
     from core.perception.ordering import chain_paths, order_one_rope, refine_crossing
-    from core.perception.overunder import decide, hidden_indices
+    from core.perception.overunder import OverUnder, decide, hidden_indices
     from core.perception.segmentation import make_segmenter
 
     if isinstance(snap, (str, os.PathLike)):
@@ -219,8 +219,22 @@ def perceive(
         h = raster.height_at(seg) if len(seg) else np.array([np.nan])
         return float(np.nanmedian(h)) if np.isfinite(h).any() else float("nan")
 
+    def arm_top(pts: np.ndarray) -> float:
+        """Highest top just off a junction (0.3-1.2 widths): a strand climbing onto another."""
+        h = raster.height_at(pts[int(0.3 * width) : int(1.2 * width) + 1])
+        return float(np.nanmax(h)) if np.isfinite(h).any() else float("nan")
+
+    from core.perception.layers import stacked_fraction, upper_blobs
+
+    blobs, blob_labels = upper_blobs(clean, raster.height_max(1), d0, width)
     junctions = find_junctions(
-        g, width, expected_ends=2, branch_value=branch_height, value_scale=0.25 * d0
+        g,
+        width,
+        expected_ends=2,
+        branch_value=branch_height,
+        value_scale=0.25 * d0,
+        stacked_cover=lambda pts: stacked_fraction(blob_labels, pts),
+        arm_value=arm_top,
     )
     timer.lap("crossings")
     paths, repaired = order_one_rope(g, junctions, width)
@@ -251,9 +265,6 @@ def perceive(
     trouble = bool(contact) or inner_touch > 0 or bool(repaired) or ambiguous
     trouble = trouble or any("gap" in x for x in w)
     if trouble or n_cross > 0:
-        from core.perception.layers import upper_blobs
-
-        blobs = upper_blobs(clean, raster.height_max(1), d0, width)[0]
         n_blobs = len(blobs)
         info["upper_blobs"] = n_blobs
         # each crossing junction should sit on an upper blob (a strand lying on a strand)
@@ -299,6 +310,7 @@ def perceive(
             by_junction.setdefault(p.junction, []).append(p)
     decisions = []
     hidden = np.zeros(len(xy), bool)
+    resting = np.zeros(len(xy), bool)
     win = int(4 * width)
     for jn, plist in by_junction.items():
         for a in range(len(plist)):
@@ -308,10 +320,19 @@ def perceive(
                     continue
                 ia, ib = min(pa.index, len(xy) - 1), min(pb.index, len(xy) - 1)
                 ia, ib = refine_crossing(xy, ia, ib, int(3 * width))
-                ou = decide(raster, xy, ia, ib, width, diameter)
+                jj = junctions[jn]
+                if jj.upper is not None:  # one strand lies on the other: known from the layers
+                    conf = float(np.tanh(jj.upper_margin / max(0.25 * diameter, 1e-4)))
+                    ou = OverUnder(pa.pair == jj.upper, conf, float("nan"), float("nan"))
+                else:
+                    ou = decide(raster, xy, ia, ib, width, diameter)
                 i_over, i_under = (ia, ib) if ou.a_over else (ib, ia)
                 over_pts = xy[max(i_over - win, 0) : i_over + win + 1]
-                hidden[hidden_indices(xy, i_under, over_pts, width)] = True
+                # stacked strands: the lower one is covered up to where the two separate
+                under = hidden_indices(xy, i_under, over_pts, width)
+                hidden[under] = True
+                if jj.upper is not None:
+                    resting[under] = True
                 decisions.append((jn, i_over, i_under, ou))
     if sum(len(v) for v in by_junction.values()) and not decisions:
         warnings.append("crossing junctions found but the rope passes them only once")
@@ -323,11 +344,13 @@ def perceive(
         xy = _extend_end(xy, clean, False, 2 * width, 2 * width)
     shift = len(xy) - n0
     hidden = np.concatenate([np.zeros(shift, bool), hidden])
+    resting = np.concatenate([np.zeros(shift, bool), resting])
     n1 = len(xy)
     if path.end_kind == "free":
         xy = _extend_end(xy, clean, True, 2 * width, 2 * width)
     hidden = np.concatenate([hidden, np.zeros(len(xy) - n1, bool)])
-    nodes, z = lift_path(raster, frame, xy, hidden, radius)
+    resting = np.concatenate([resting, np.zeros(len(xy) - n1, bool)])
+    nodes, z = lift_path(raster, frame, xy, hidden, radius, resting=resting)
     timer.lap("lift")
 
     s = arc_length(nodes)
@@ -337,7 +360,12 @@ def perceive(
         io, iu = i_over + shift, i_under + shift
         pos = 0.5 * (nodes[io] + nodes[iu])
         crossings.append(Crossing(float(frac[io]), float(frac[iu]), pos, ou.confidence))
-        if ou.confidence < 0.5:
+        if ou.confidence < 0.5 and not np.isfinite(ou.height_a):
+            warnings.append(
+                f"ambiguous over/under at s = {frac[io]:.2f} / {frac[iu]:.2f}: strands lie on "
+                "each other there and their tops just off the stacked stretch are alike"
+            )
+        elif ou.confidence < 0.5:
             warnings.append(
                 f"ambiguous over/under at s = {frac[io]:.2f} / {frac[iu]:.2f}: heights "
                 f"{1000 * ou.height_a:.1f} vs {1000 * ou.height_b:.1f} mm"
