@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from itertools import combinations
 
 import numpy as np
+from scipy import ndimage
 
 from core.perception.graph import Graph
 
@@ -99,6 +100,19 @@ def _extend_arm(g: Graph, f: int, side: int, stem_half: np.ndarray) -> None:
         e.pts = np.concatenate([e.pts[:-1], stem_half])
 
 
+def _offset_half(
+    stem: np.ndarray, k: int, side: float, width: float, at_start: bool
+) -> np.ndarray:
+    """Half of a stacked stretch (start..k or k..end) shifted to one side, most at its Y end
+    and none in the middle, so the two strands cross there as an X instead of coinciding."""
+    t = np.gradient(ndimage.gaussian_filter1d(stem, 2.0, axis=0, mode="nearest"), axis=0)
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
+    left = np.column_stack([-t[:, 1], t[:, 0]])
+    idx = np.arange(k + 1) if at_start else np.arange(k, len(stem))
+    frac = (k - idx) / max(k, 1) if at_start else (idx - k) / max(len(stem) - 1 - k, 1)
+    return stem[idx] + side * 0.2 * width * frac[:, None] * left[idx]
+
+
 def _left_arm(g: Graph, arms: list[tuple[int, int]], travel: np.ndarray, width: float) -> int:
     """Which of a Y's two arms lies further to the left of `travel` (the stretch's direction)."""
     d = [branch_direction(g.branch_points(f, sd), 0.5 * width) for f, sd in arms]
@@ -162,10 +176,12 @@ def contract_stacked_edges(
                 continue
             upper, lower = (strand_a, strand_b) if ha >= hb else (strand_b, strand_a)
             k = len(stem) // 2
-            for f, sd in arms_u:
-                _extend_arm(g, f, sd, stem[: k + 1])
-            for f, sd in arms_v:
-                _extend_arm(g, f, sd, stem[k:][::-1])
+            for i, (f, sd) in enumerate(arms_u):
+                half = _offset_half(stem, k, 1.0 if i == lu else -1.0, width, at_start=True)
+                _extend_arm(g, f, sd, half)
+            for i, (f, sd) in enumerate(arms_v):
+                half = _offset_half(stem, k, 1.0 if i == lv else -1.0, width, at_start=False)
+                _extend_arm(g, f, sd, half[::-1])
             if not _contract(g, eid, e.length + 1e-6):
                 continue
             out[u] = StackedCrossing(node=u, upper=upper, lower=lower, margin=0.5 * abs(ha - hb))
