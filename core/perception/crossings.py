@@ -100,9 +100,7 @@ def _extend_arm(g: Graph, f: int, side: int, stem_half: np.ndarray) -> None:
         e.pts = np.concatenate([e.pts[:-1], stem_half])
 
 
-def _offset_half(
-    stem: np.ndarray, k: int, side: float, width: float, at_start: bool
-) -> np.ndarray:
+def _offset_half(stem: np.ndarray, k: int, side: float, width: float, at_start: bool) -> np.ndarray:
     """Half of a stacked stretch (start..k or k..end) shifted to one side, most at its Y end
     and none in the middle, so the two strands cross there as an X instead of coinciding."""
     t = np.gradient(ndimage.gaussian_filter1d(stem, 2.0, axis=0, mode="nearest"), axis=0)
