@@ -178,6 +178,9 @@ def memory_run(root: Path, n: int, seconds: float, n_frames: int, churn_every: f
     warm = ts >= min(30.0, seconds / 4)  # after connections and first caches
     half = ts >= seconds / 2
     slope = float(np.polyfit(ts[half], mb[half], 1)[0] * 60) if half.sum() > 2 else float("nan")
+    third = ts >= 2 * seconds / 3
+    slope3 = float(np.polyfit(ts[third], mb[third], 1)[0] * 60) if third.sum() > 2 else float("nan")
+    thirds = [mb[(ts >= k * seconds / 3) & (ts < (k + 1) * seconds / 3)] for k in range(3)]
     return {
         "clients": n,
         "seconds": seconds,
@@ -187,6 +190,9 @@ def memory_run(root: Path, n: int, seconds: float, n_frames: int, churn_every: f
         "rss_mb_max": round(float(mb.max()), 1),
         "growth_mb_after_warmup": round(float(mb[-1] - mb[warm][0]), 1) if warm.any() else None,
         "slope_mb_per_min_second_half": round(slope, 2),
+        "slope_mb_per_min_last_third": round(slope3, 2),
+        "rss_mb_max_per_third": [round(float(t.max()), 1) if len(t) else None for t in thirds],
+        "churn_every_s": churn_every,
         "scrub": scrub_result,
         "samples": [
             (round(float(a), 1), round(float(b), 1))
@@ -201,6 +207,10 @@ def main() -> None:
     ap.add_argument("--scrub-seconds", type=float, default=30.0, help="scrubbing per run")
     ap.add_argument("--memory-seconds", type=float, default=600.0, help="memory run (0 = skip)")
     ap.add_argument("--frames", type=int, default=300, help="frames of the demo")
+    ap.add_argument(
+        "--churn-every", type=float, default=30.0, help="memory run: seconds between reconnects"
+    )
+    ap.add_argument("--memory-only", action="store_true", help="skip the latency runs")
     ap.add_argument("--no-all-scrub", action="store_true", help="skip the every-tab-scrubs runs")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     args = ap.parse_args()
@@ -208,13 +218,15 @@ def main() -> None:
     res: dict[str, Any] = {"machine": f"{platform.node()} ({os.cpu_count()} cores)", "runs": []}
     try:
         ds = build_dataset(work / "ds", n_demos=1, n_frames=args.frames)
-        for n in args.clients:
+        for n in [] if args.memory_only else args.clients:
             for all_scrub in (False,) if args.no_all_scrub else (False, True):
                 r = latency_run(ds, n, args.scrub_seconds, args.frames, all_scrub)
                 res["runs"].append(r)
                 print(json.dumps({k: v for k, v in r.items() if k != "per_client"}), flush=True)
         if args.memory_seconds > 0:
-            res["memory"] = memory_run(ds, max(args.clients), args.memory_seconds, args.frames)
+            res["memory"] = memory_run(
+                ds, max(args.clients), args.memory_seconds, args.frames, args.churn_every
+            )
             print(
                 json.dumps({k: v for k, v in res["memory"].items() if k != "samples"}), flush=True
             )
