@@ -25,10 +25,11 @@ import numpy as np
 from core.sim import quat as Q
 from core.sim.gripper import (
     DEFAULT_CAPTURE_RADIUS,
+    GRASP_CLOSE_BELOW,
+    GRASP_OPEN_ABOVE,
     SLIP_STRETCH,
     SLIP_TOLERANCE,
     GripperState,
-    is_closed,
     pick_segments,
 )
 from core.sim.params import RopeParams
@@ -524,6 +525,9 @@ class RopeSim:
         self._closed = np.zeros((self.n_worlds, 2), dtype=bool)
         self._grasp_segments: list[list[list[int]]] = [[[], []] for _ in range(self.n_worlds)]
         self._slid = np.zeros((self.n_worlds, 2))  # rope slid through each grip since its grasp
+        # per world: gripper distance up to which no grip can need to slide (inf: not both held)
+        self._slip_free = np.full(self.n_worlds, np.inf)
+        self._slip_dirty: set[int] = set()
         self._write_gripper_targets(self._gripper_cmd, self._gripper_cmd)
         self._teleport_grippers(self._gripper_cmd)
         self.graph = None
@@ -818,30 +822,23 @@ class RopeSim:
     # -- grasping ---------------------------------------------------------------------------
 
     def _releases(self, openness: np.ndarray) -> None:
-        changed = False
-        for w in range(self.n_worlds):
-            for g in range(2):
-                if self._closed[w, g] and not is_closed(openness[w, g], True):
-                    self._closed[w, g] = False
-                    for k in range(GRASP_JOINTS_PER_GRIPPER):
-                        j = (
-                            w * self.joints_per_world
-                            + self._local_grasp[g * GRASP_JOINTS_PER_GRIPPER + k]
-                        )
-                        self._joint_enabled[j] = False
-                    self._grasp_segments[w][g] = []
-                    self._slid[w, g] = 0.0
-                    changed = True
-        if changed:
-            self._push_joints()
+        # the decision of is_closed for closed grips, over all worlds at once
+        opening = self._closed & (np.asarray(openness) > GRASP_OPEN_ABOVE)
+        if not opening.any():
+            return
+        for w, g in zip(*(i.tolist() for i in np.nonzero(opening)), strict=True):
+            self._closed[w, g] = False
+            for k in range(GRASP_JOINTS_PER_GRIPPER):
+                self._joint_enabled[self._grasp_joint(w, g, k)] = False
+            self._grasp_segments[w][g] = []
+            self._slid[w, g] = 0.0
+            self._slip_dirty.add(w)
+        self._push_joints()
 
     def _grasps(self, openness: np.ndarray) -> None:
-        want = [
-            (w, g)
-            for w in range(self.n_worlds)
-            for g in range(2)
-            if not self._closed[w, g] and is_closed(openness[w, g], False)
-        ]
+        # the decision of is_closed for open grips, over all worlds at once
+        closing = ~self._closed & (np.asarray(openness) < GRASP_CLOSE_BELOW)
+        want = list(zip(*(i.tolist() for i in np.nonzero(closing)), strict=True))
         if not want:
             return
         body_q = self.state_0.body_q.numpy().astype(np.float64)
@@ -875,6 +872,7 @@ class RopeSim:
         qg_inv = Q.conjugate(grip[3:7])
         self._grasp_segments[w][g] = list(segments)
         self._slid[w, g] = 0.0
+        self._slip_dirty.add(w)
         for k in range(GRASP_JOINTS_PER_GRIPPER):
             j = self._grasp_joint(w, g, k)
             if k >= len(segments):
@@ -915,11 +913,22 @@ class RopeSim:
         sliding cannot help, a grip lets its inner segment go and holds the next one outward
         (that one bends freely); off the rope's end it lets go. Returns whether any grip slides.
         """
+        for w in self._slip_dirty:
+            self._slip_free[w] = self._slip_free_distance(w)
+        self._slip_dirty.clear()
+        # exact pre-filter, all worlds at once: each inner rope end lies within its reach of the
+        # gripper, so gripper targets closer than `_slip_free` leave nothing to slide
+        apart = np.linalg.norm(cmd[:, 0, :3] - cmd[:, 1, :3], axis=1)
+        seg_all = 2.0 * np.asarray(self._half)
+        due = (self._slid >= seg_all[:, None] - 1e-9).any(axis=1)
         both = [
-            w for w in range(self.n_worlds) if all(self._grasp_segments[w][g] for g in range(2))
+            w
+            for w in np.flatnonzero((apart > self._slip_free) | due).tolist()
+            if all(self._grasp_segments[w][g] for g in range(2))
         ]
         if not both:
             return False
+        self._slip_dirty.update(both)
         cache: list[np.ndarray] = []
 
         def body_q() -> np.ndarray:  # read back only when a grip hands over
@@ -976,6 +985,26 @@ class RopeSim:
         if handed.any() or slipping:
             self._push_joints(xp_start=old if slipping else None)
         return slipping
+
+    def _slip_free_distance(self, w: int) -> float:
+        """Gripper distance below which world w's two grips cannot stretch the rope between
+        them (`_slips` would do nothing): the rope allowed between the held segments less how
+        far each inner end can lie from its gripper. inf when not both grips hold."""
+        if not all(self._grasp_segments[w][g] for g in range(2)):
+            return float("inf")
+        seg = 2.0 * self._half[w]
+        lo = 0 if min(self._grasp_segments[w][0]) < min(self._grasp_segments[w][1]) else 1
+        apart = abs(max(self._grasp_segments[w][lo]) - min(self._grasp_segments[w][1 - lo]))
+        allowed = (apart - 1) * seg * (1.0 + SLIP_STRETCH) + SLIP_TOLERANCE * self.params[w].radius
+        reach = [
+            max(
+                float(np.linalg.norm(self._joint_X_p[self._grasp_joint(w, g, k)][:3]))
+                for k in range(len(self._grasp_segments[w][g]))
+            )
+            + self._half[w]
+            for g in range(2)
+        ]
+        return allowed - reach[0] - reach[1]
 
     def _push_joints(self, xp_start: np.ndarray | None = None) -> None:
         """Copy the host joint arrays to the model; grasp poses slide from `xp_start` if given."""
