@@ -38,14 +38,14 @@ def register(app: typer.Typer) -> None:
             None, help="Dataset folder (default sessions/sample, generated when missing)."
         ),
         host: str = typer.Option(
-            "127.0.0.1", help="Interface to bind; anything but loopback needs a write token."
+            "127.0.0.1", help="Interface to bind; anything but loopback needs --token."
         ),
         port: int = typer.Option(8080, help="viser port (moves to the next free one if taken)."),
         api_port: int = typer.Option(8081, help="REST API port (FastAPI, docs at /docs)."),
         token: str = typer.Option(
             None,
             help="Token for writes (REST Bearer header; browser tabs enter it under 'Write "
-            "token'); generated when binding off loopback.",
+            "token'). Required off loopback; 'generate' makes a random one and prints it.",
         ),
         export_root: Path = typer.Option(
             None, help="Folder REST exports may write into (default: exports/ beside DATASET)."
@@ -64,6 +64,13 @@ def register(app: typer.Typer) -> None:
             raise typer.BadParameter(
                 f"{path / 'dataset.json'}: no dataset here", param_hint="DATASET"
             )
+        from app.server.inspector import write_token
+
+        try:
+            token = write_token(host, token)
+        except ValueError as exc:
+            typer.echo(f"Error: {exc}", err=True)
+            raise typer.Exit(2) from None
         running = start_inspector(
             path, host=host, port=port, api_port=api_port, token=token, export_root=export_root
         )

@@ -118,11 +118,22 @@ class Inspector:
         self.server.stop()
 
 
+GENERATE_TOKEN = "generate"
+
+
 def write_token(host: str, token: str | None) -> str | None:
-    """The REST write token: the given one; a fresh random one when binding off loopback."""
+    """The write token: the given one, a fresh random one for `--token generate`, none on
+    loopback. Binding off loopback without one is refused (anyone on the network could write)."""
+    if token == GENERATE_TOKEN:
+        return secrets.token_urlsafe(16)
     if token:
         return token
-    return None if host in LOOPBACK else secrets.token_urlsafe(16)
+    if host in LOOPBACK:
+        return None
+    raise ValueError(
+        f"refusing to serve on {host} without a write token: anyone who can reach it could "
+        "change the dataset; pass --token T, or --token generate for a random one (printed)"
+    )
 
 
 @dataclass
@@ -151,7 +162,8 @@ def start_inspector(
     token: str | None = None,
     export_root: str | Path | None = None,
 ) -> RunningInspector:
-    """Start viser + FastAPI on one dataset; a non-loopback bind always gets a write token.
+    """Start viser + FastAPI on one dataset; a non-loopback bind needs a write token
+    (ValueError before anything binds without one).
 
     REST exports may only write inside `export_root` (default: `exports/` beside the dataset).
     """

@@ -71,14 +71,26 @@ def test_serve_prints_urls_and_stops_on_ctrl_c(dataset: Path) -> None:
             proc.wait()
 
 
-def test_off_loopback_binds_always_get_a_write_token() -> None:
+def test_off_loopback_binds_need_a_write_token() -> None:
     # Decided before binding (tests bind 127.0.0.1 only); the REST side is test_rest's.
+    import pytest
+
     from app.server.inspector import write_token
 
     assert write_token("127.0.0.1", None) is None and write_token("localhost", None) is None
-    t1, t2 = write_token("0.0.0.0", None), write_token("192.168.1.5", None)
+    for host in ("0.0.0.0", "192.168.1.5"):
+        with pytest.raises(ValueError, match=f"refusing to serve on {host} without a write token"):
+            write_token(host, None)
+    t1, t2 = write_token("0.0.0.0", "generate"), write_token("192.168.1.5", "generate")
     assert t1 and t2 and t1 != t2 and len(t1) >= 16
     assert write_token("0.0.0.0", "given") == "given"
+
+
+def test_serve_refuses_an_off_loopback_bind_without_token(dataset: Path) -> None:
+    r = CliRunner().invoke(cli_app, ["serve", str(dataset), "--host", "0.0.0.0"])
+    assert r.exit_code == 2  # refused before anything binds
+    text = " ".join(r.output.split())
+    assert "without a write token" in text and "--token generate" in text
 
 
 def test_serve_refuses_a_folder_without_dataset(tmp_path: Path) -> None:

@@ -67,10 +67,15 @@ def test_default_bind_is_loopback_only(dataset: Path) -> None:
         server.stop()
 
 
+def test_non_loopback_bind_refuses_to_start_without_token(dataset: Path) -> None:
+    with pytest.raises(RuntimeError, match="without a write token"):
+        start_server(dataset, host="0.0.0.0", timeout=60)  # no --token given
+
+
 def test_non_loopback_bind_never_serves_writes_without_token(dataset: Path) -> None:
-    server = start_server(dataset, host="0.0.0.0")  # no --token given
+    server = start_server(dataset, host="0.0.0.0", token="generate")
     try:
-        assert server.token, "a non-loopback bind must print a generated write token"
+        assert server.token and server.token != "generate", "the generated token is printed"
         assert len(server.token) >= 16
         api = server.api_url
         body = {"base": None, "edits": [move_edit(2, 1)]}
