@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from core.data.atomic import atomic_write_json
+from core.data.atomic import atomic_write_json, exchange_paths
 from core.data.store import Dataset, Demo, code_version
 
 FORMATS = ("lerobot", "act-hdf5", "npz")
@@ -160,6 +160,23 @@ def select_demos(
     return chosen, skipped
 
 
+def recover_interrupted_export(out: str | os.PathLike[str]) -> bool:
+    """Undo what a killed overwrite can leave (where the atomic swap is not available): the
+    previous export set aside as `.OUT.old-*` with OUT missing is renamed back; set-aside
+    copies next to a present OUT are removed. Returns whether a previous export was restored."""
+    out = Path(out)
+    if not out.parent.is_dir():
+        return False
+    olds = sorted(out.parent.glob(f".{out.name}.old-*"), key=lambda p: p.stat().st_mtime)
+    restored = False
+    if olds and not out.exists() and (olds[-1] / MANIFEST).exists():
+        os.rename(olds.pop(), out)
+        restored = True
+    for p in olds:
+        shutil.rmtree(p, ignore_errors=True)
+    return restored
+
+
 def export_dataset(
     dataset: Dataset | str | os.PathLike[str],
     out: str | os.PathLike[str],
@@ -184,8 +201,12 @@ def export_dataset(
     ds_root, out_abs = Path(ds.path).resolve(), out.resolve()
     if out_abs == ds_root or out_abs in ds_root.parents or (out_abs / "dataset.json").exists():
         raise ExportError(f"{out}: refusing to export over a dataset (or a folder holding it)")
+    restored = recover_interrupted_export(out)
     if out.exists() and not overwrite:
-        raise ExportError(f"{out}: already exists (pass overwrite=True / --overwrite)")
+        again = " (restored the previous export an interrupted overwrite had set aside)"
+        raise ExportError(
+            f"{out}: already exists{again if restored else ''} (pass overwrite=True / --overwrite)"
+        )
     demos, skipped = select_demos(ds, splits, reviewed_only)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
@@ -239,10 +260,13 @@ def export_dataset(
         }
         atomic_write_json(tmp / MANIFEST, manifest)
         if out.exists():
-            trash = out.parent / f".{out.name}.old-{uuid.uuid4().hex[:8]}"
-            os.rename(out, trash)
-            os.rename(tmp, out)
-            shutil.rmtree(trash, ignore_errors=True)
+            if exchange_paths(tmp, out):  # one atomic swap: `out` is never missing
+                shutil.rmtree(tmp, ignore_errors=True)
+            else:
+                trash = out.parent / f".{out.name}.old-{uuid.uuid4().hex[:8]}"
+                os.rename(out, trash)
+                os.rename(tmp, out)
+                shutil.rmtree(trash, ignore_errors=True)
         else:
             os.rename(tmp, out)
     except BaseException:
