@@ -317,7 +317,9 @@ def crash_exports(root: Path, exports: Path, iterations: int, seed: int = 1, log
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--iterations", type=int, default=200, help="server kills during corrections")
+    ap.add_argument(
+        "--iterations", type=int, default=200, help="server kills during corrections (0: skip)"
+    )
     ap.add_argument("--export-iterations", type=int, default=40, help="kills during exports")
     ap.add_argument("--export-demos", type=int, default=12, help="demos in the export dataset")
     ap.add_argument("--export-frames", type=int, default=150, help="frames per export demo")
@@ -330,7 +332,8 @@ def main() -> None:
     try:
         ds = build_dataset(work / "ds", n_demos=2, n_frames=6)
         res = {"machine": f"{platform.node()} ({os.cpu_count()} cores)"}
-        res["corrections"] = crash_corrections(ds, args.iterations, seed=args.seed)
+        if args.iterations > 0:
+            res["corrections"] = crash_corrections(ds, args.iterations, seed=args.seed)
         eds = build_dataset(work / "eds", n_demos=args.export_demos, n_frames=args.export_frames)
         res["exports"] = crash_exports(eds, work / "exports", args.export_iterations, args.seed)
     finally:
