@@ -227,3 +227,34 @@ def test_cli_export(ds: Dataset, tmp_path: Path) -> None:
     assert json.loads((out / "meta" / "info.json").read_text())["total_episodes"] == 1
     r = CliRunner().invoke(app, ["export", "--format", "zip", str(ds.path), str(tmp_path / "z")])
     assert r.exit_code == 1 and "unknown export format" in r.output
+
+
+def test_overwrite_without_the_atomic_swap(ds: Dataset, tmp_path: Path, monkeypatch) -> None:
+    """Where the system cannot swap folders atomically, the two-rename fallback replaces the
+    export, and a kill between its renames is undone by the next export."""
+    exports = tmp_path / "exports"
+    out = exports / "out"
+    export_dataset(ds, out, "npz", progress=False)
+    monkeypatch.setattr(export_mod, "exchange_paths", lambda a, b: False)
+    export_dataset(ds, out, "act-hdf5", progress=False, overwrite=True)
+    assert _manifest(out)["format"] == "act-hdf5"
+    assert [p.name for p in exports.iterdir()] == ["out"]  # nothing set aside or left over
+
+    real_rename = export_mod.os.rename
+    renames = []
+
+    def dies_after_setting_aside(src, dst):
+        real_rename(src, dst)
+        renames.append(dst)
+        if ".old-" in str(dst):
+            raise KeyboardInterrupt  # killed between the two renames
+
+    monkeypatch.setattr(export_mod.os, "rename", dies_after_setting_aside)
+    with pytest.raises(KeyboardInterrupt):
+        export_dataset(ds, out, "npz", progress=False, overwrite=True)
+    monkeypatch.setattr(export_mod.os, "rename", real_rename)
+    assert not out.exists() and list(exports.glob(".out.old-*"))
+    with pytest.raises(ExportError, match="restored the previous export"):
+        export_dataset(ds, out, "npz", progress=False)  # no --overwrite: restored, kept
+    assert _manifest(out)["format"] == "act-hdf5"
+    assert not list(exports.glob(".out.old-*"))
