@@ -50,25 +50,37 @@ def l1_end_of_chunk(chunk: np.ndarray, poses: np.ndarray, t: int) -> float:
 
 
 def compute_series(
-    run_obj: Any, run_name: str, demo: Any, progress: ProgressFn | None = None
+    run_obj: Any,
+    run_name: str,
+    demo: Any,
+    progress: ProgressFn | None = None,
+    batch_size: int | None = None,
 ) -> ChunkSeries:
-    """predict_chunk at every frame of the demo (the policy sees that frame's observation)."""
-    from core.policy.run import predict_chunk
+    """The chunk at every frame of the demo (the policy sees that frame's observation),
+    `batch_size` frames per forward pass; `ms` is each frame's share of its batch's time.
 
+    Default batch: 16 frames for particle policies (1.9x faster on CPU), 1 for vision ones
+    (their ResNet on 640x480 images is no faster batched on CPU: benchmarks/chunk_series_bench.py).
+    """
+    from core.policy.run import predict_chunks
+
+    if batch_size is None:
+        batch_size = 16 if _variant(run_obj) == "particles" else 1
     poses = demo.poses()
     n = len(poses)
-    chunks, l1, ms = [], [], []
-    predict_chunk(run_obj, demo, 0)  # warm-up (first call builds caches)
-    for t in range(n):
+    predict_chunks(run_obj, demo, [0], batch_size=1)  # warm-up (first call builds caches)
+    chunks, ms = [], []
+    for b in range(0, n, batch_size):
+        frames = list(range(b, min(n, b + batch_size)))
         t0 = time.perf_counter()
-        c = np.asarray(predict_chunk(run_obj, demo, t), dtype=np.float64)
-        ms.append((time.perf_counter() - t0) * 1e3)
-        chunks.append(c)
-        l1.append(l1_end_of_chunk(c, poses, t))
-        if progress is not None and (t % 5 == 0 or t == n - 1):
-            progress((t + 1) / n, f"chunk {t + 1}/{n}")
+        chunks.append(np.asarray(predict_chunks(run_obj, demo, frames, batch_size), np.float64))
+        ms += [(time.perf_counter() - t0) * 1e3 / len(frames)] * len(frames)
+        if progress is not None:
+            progress((frames[-1] + 1) / n, f"chunk {frames[-1] + 1}/{n}")
+    all_chunks = np.concatenate(chunks)
+    l1 = np.array([l1_end_of_chunk(all_chunks[t], poses, t) for t in range(n)])
     variant = _variant(run_obj)
-    return ChunkSeries(run_name, variant, np.stack(chunks), np.asarray(l1), np.asarray(ms))
+    return ChunkSeries(run_name, variant, all_chunks, l1, np.asarray(ms))
 
 
 def _variant(run_obj: Any) -> str:

@@ -7,6 +7,7 @@ metrics.json (after `ropetwin eval`), curves.csv and curves.png.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -105,6 +106,31 @@ def predict_chunk(run: PolicyRun, demo, frame: int) -> np.ndarray:
         imgs = np.stack([arrays["frames"][c][frame] for c in run.config.cameras])
         inp["images"] = torch.as_tensor(imgs[None], device=dev)
     return run.policy.predict(**inp)[0].float().cpu().numpy()
+
+
+def predict_chunks(run: PolicyRun, demo, frames: Sequence[int], batch_size: int = 16) -> np.ndarray:
+    """(len(frames), k, 16) chunks at several frames of a Demo, `batch_size` frames per
+    forward pass (the same model as `predict_chunk`, many times faster for a whole demo)."""
+    arrays = _demo_inputs(run, demo)
+    n = arrays["poses"].shape[0]
+    idx = np.asarray(list(frames), dtype=int)
+    if len(idx) and (idx.min() < 0 or idx.max() >= n):
+        raise IndexError(f"{demo.path}: frames outside 0..{n - 1}")
+    if run.config.variant == "particles" and len(idx) and idx.max() >= arrays["particles"].shape[0]:
+        raise ValueError(f"{demo.path}: no playback particles for frame {idx.max()}; process it")
+    dev = run.device
+    out = []
+    with torch.no_grad():
+        for b in range(0, len(idx), max(1, batch_size)):
+            sel = idx[b : b + batch_size]
+            inp = {"proprio": torch.as_tensor(arrays["poses"][sel], device=dev)}
+            if run.config.variant == "particles":
+                inp["particles"] = torch.as_tensor(arrays["particles"][sel], device=dev)
+            else:
+                cams = [arrays["frames"][c][sel] for c in run.config.cameras]
+                inp["images"] = torch.as_tensor(np.stack(cams, axis=1), device=dev)
+            out.append(run.policy.predict(**inp).float().cpu().numpy())
+    return np.concatenate(out) if out else np.zeros((0, run.config.chunk_size, 16), np.float32)
 
 
 def predict_from_arrays(

@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from app.cli import app
 from core.data.store import Dataset
 from core.policy.dataset import PolicyDataError, load_demo_arrays, load_npz, save_npz
-from core.policy.run import load_run, predict_chunk
+from core.policy.run import load_run, predict_chunk, predict_chunks
 from core.sim.playback import PlaybackResult
 
 ROPE = {"length": 0.4, "radius": 0.005, "name": "rope_a"}
@@ -124,5 +124,13 @@ def test_cli_train_eval_and_predict_chunk(store):
         assert chunk.shape == (20, 16) and np.isfinite(chunk).all()
         with pytest.raises(IndexError):
             predict_chunk(loaded, demo, 26)
+        # batched over frames (the inspector's series): the same chunks as one at a time
+        frames = [0, 3, 5, 9, 25]
+        many = predict_chunks(loaded, demo, frames, batch_size=2)
+        one = np.stack([predict_chunk(loaded, demo, t) for t in frames])
+        assert many.shape == (5, 20, 16)
+        np.testing.assert_allclose(many, one, rtol=1e-4, atol=1e-5)
+        with pytest.raises(IndexError):
+            predict_chunks(loaded, demo, [1, 26])
     r = runner.invoke(app, ["eval", str(store / "runs" / "nope"), str(store)])
     assert r.exit_code == 1 and "not a policy run" in r.output
