@@ -5,7 +5,9 @@ refresh what is shown. Progress of background jobs is shown on one progress bar 
 
 from __future__ import annotations
 
+import asyncio
 import threading
+import traceback
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -26,6 +28,12 @@ LATEST = "latest"
 
 def build_panels(gui: Any, session: ClientSession) -> Panels:
     return Panels(gui, session)
+
+
+def _print_error(fut: Any) -> None:
+    exc = fut.exception()
+    if exc is not None:
+        traceback.print_exception(exc)
 
 
 class Panels:
@@ -68,13 +76,12 @@ class Panels:
             self._build_layers(gui)
         self._build_hotkeys(gui)
 
-        @self.demo_dd.on_update
-        def _(_: Any) -> None:
-            if self._suppress:
-                return
-            demo_id = self._demo_ids.get(self.demo_dd.value)
+        def open_choice(label: str) -> None:
+            demo_id = self._demo_ids.get(label)
             if demo_id and demo_id != s.demo_id:
                 s.guarded(s.open_demo, demo_id)
+
+        self._on_choice(self.demo_dd, open_choice)
 
         s.service.jobs.add_listener(self._on_job)
         self.refresh_demo_list(s)
@@ -103,11 +110,9 @@ class Panels:
         review = gui.add_button_group("Review", ["Reviewed", "Rejected", "Unreviewed"])
         self.record_btn = gui.add_button("Record to Rerun (.rrd)")
 
-        @self.rev_dd.on_update
-        def _(_: Any) -> None:
-            if self._suppress:
-                return
-            s.guarded(s.view_revision_choice, self._rev_ids.get(self.rev_dd.value))
+        self._on_choice(
+            self.rev_dd, lambda label: s.guarded(s.view_revision_choice, self._rev_ids.get(label))
+        )
 
         def crossing_index() -> int:
             v = self.crossing_dd.value
@@ -203,13 +208,10 @@ class Panels:
 
         for variant, dd in self.run_dd.items():
 
-            def changed(_: Any, variant: str = variant, dd: Any = dd) -> None:
-                if self._suppress:
-                    return
-                run = None if dd.value == "(none)" else dd.value
-                s.guarded(s.select_run, variant, run)
+            def changed(value: str, variant: str = variant) -> None:
+                s.guarded(s.select_run, variant, None if value == "(none)" else value)
 
-            dd.on_update(changed)
+            self._on_choice(dd, changed)
 
         self.train_btn.on_click(lambda _: s.guarded(self._train))
         self.rollout_btn.on_click(lambda _: s.guarded(s.rollout, self.rollout_dd.value))
@@ -299,6 +301,23 @@ class Panels:
 
     def crossing_action(self) -> str:
         return CROSSING_ACTIONS.get(self.cross_action.value, "flip")
+
+    def _on_choice(self, dd: Any, act: Callable[[str], None]) -> None:
+        """Run `act(value)` in a worker thread when the person picks a value of `dd`.
+
+        The value is read on viser's event loop the moment the tab's message has set it: read
+        later in viser's thread pool, a refresh from another thread (another client saved)
+        could already have put the old value back, and the person's choice was lost. Values
+        the server sets itself (client_id None) are not choices and are ignored.
+        """
+
+        @dd.on_update
+        async def _(event: Any) -> None:
+            if event.client_id is None:
+                return
+            value = dd.value
+            fut = asyncio.get_running_loop().run_in_executor(None, act, value)
+            fut.add_done_callback(_print_error)
 
     def _set_dropdown(self, dd: Any, options: list[str], value: str) -> None:
         self._suppress = True
