@@ -100,12 +100,19 @@ def _extend_arm(g: Graph, f: int, side: int, stem_half: np.ndarray) -> None:
         e.pts = np.concatenate([e.pts[:-1], stem_half])
 
 
-def _offset_half(stem: np.ndarray, k: int, side: float, width: float, at_start: bool) -> np.ndarray:
-    """Half of a stacked stretch (start..k or k..end) shifted to one side, most at its Y end
-    and none in the middle, so the two strands cross there as an X instead of coinciding."""
+def _left_normals(stem: np.ndarray) -> np.ndarray:
+    """Unit normals to the left of a polyline's (smoothed) direction, one per point."""
     t = np.gradient(ndimage.gaussian_filter1d(stem, 2.0, axis=0, mode="nearest"), axis=0)
     t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
-    left = np.column_stack([-t[:, 1], t[:, 0]])
+    return np.column_stack([-t[:, 1], t[:, 0]])
+
+
+def _offset_half(
+    stem: np.ndarray, left: np.ndarray, k: int, side: float, width: float, at_start: bool
+) -> np.ndarray:
+    """Half of a stacked stretch (start..k or k..end) shifted to one side (`left`: the stem's
+    left normals), most at its Y end and none in the middle, so the two strands cross there as
+    an X instead of coinciding."""
     idx = np.arange(k + 1) if at_start else np.arange(k, len(stem))
     frac = (k - idx) / max(k, 1) if at_start else (idx - k) / max(len(stem) - 1 - k, 1)
     return stem[idx] + side * 0.2 * width * frac[:, None] * left[idx]
@@ -173,15 +180,15 @@ def contract_stacked_edges(
             if not (np.isfinite(ha) and np.isfinite(hb)):
                 continue
             upper, lower = (strand_a, strand_b) if ha >= hb else (strand_b, strand_a)
-            k = len(stem) // 2
+            k, left = len(stem) // 2, _left_normals(stem)
             for i, (f, sd) in enumerate(arms_u):
-                half = _offset_half(stem, k, 1.0 if i == lu else -1.0, width, at_start=True)
+                half = _offset_half(stem, left, k, 1.0 if i == lu else -1.0, width, True)
                 _extend_arm(g, f, sd, half)
             for i, (f, sd) in enumerate(arms_v):
-                half = _offset_half(stem, k, 1.0 if i == lv else -1.0, width, at_start=False)
+                half = _offset_half(stem, left, k, 1.0 if i == lv else -1.0, width, False)
                 _extend_arm(g, f, sd, half[::-1])
-            if not _contract(g, eid, e.length + 1e-6):
-                continue
+            # no arm joins u and v (checked above), so two 3-way nodes always give one 4-way
+            _contract(g, eid, e.length + 1e-6)
             out[u] = StackedCrossing(node=u, upper=upper, lower=lower, margin=0.5 * abs(ha - hb))
             done = True
             break

@@ -70,14 +70,11 @@ def decide(
     return OverUnder(bool(diff >= 0), conf, ha, hb)
 
 
-def hidden_indices(
-    pts: np.ndarray, ib: int, over_pts: np.ndarray, width: float, reach: float = 0.75
-) -> np.ndarray:
-    """Indices of the lower strand near index ib that lie under the upper strand's footprint
-    (within `reach` rope widths of its centreline)."""
+def hidden_indices(pts: np.ndarray, ib: int, over_pts: np.ndarray, width: float) -> np.ndarray:
+    """Indices of the lower strand near index ib that lie under the upper strand's footprint."""
     s = _arc(pts)
     near = _window(pts, s, ib, 4.0 * width)
     if len(near) == 0 or len(over_pts) == 0:
         return near[:0]
     d = np.min(np.linalg.norm(pts[near, None, :] - over_pts[None, :, :], axis=2), axis=1)
-    return near[d <= reach * width + 3.0]
+    return near[d <= 0.75 * width + 3.0]

@@ -328,10 +328,9 @@ def perceive(
                     ou = decide(raster, xy, ia, ib, width, diameter)
                 i_over, i_under = (ia, ib) if ou.a_over else (ib, ia)
                 over_pts = xy[max(i_over - win, 0) : i_over + win + 1]
-                # stacked strands: the lower one is covered up to where the two separate
                 under = hidden_indices(xy, i_under, over_pts, width)
                 hidden[under] = True
-                if jj.upper is not None:
+                if jj.upper is not None:  # the lower of two stacked strands lies on the table
                     resting[under] = True
                 decisions.append((jn, i_over, i_under, ou))
     if sum(len(v) for v in by_junction.values()) and not decisions:
@@ -356,11 +355,11 @@ def perceive(
     s = arc_length(nodes)
     frac = s / s[-1] if s[-1] > 0 else s
     crossings: list[Crossing] = []
-    for _, i_over, i_under, ou in decisions:
+    for jn, i_over, i_under, ou in decisions:
         io, iu = i_over + shift, i_under + shift
         pos = 0.5 * (nodes[io] + nodes[iu])
         crossings.append(Crossing(float(frac[io]), float(frac[iu]), pos, ou.confidence))
-        if ou.confidence < 0.5 and not np.isfinite(ou.height_a):
+        if ou.confidence < 0.5 and junctions[jn].upper is not None:
             warnings.append(
                 f"ambiguous over/under at s = {frac[io]:.2f} / {frac[iu]:.2f}: strands lie on "
                 "each other there and their tops just off the stacked stretch are alike"

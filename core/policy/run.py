@@ -91,21 +91,7 @@ def _demo_inputs(run: PolicyRun, demo) -> dict[str, np.ndarray]:
 @torch.no_grad()
 def predict_chunk(run: PolicyRun, demo, frame: int) -> np.ndarray:
     """The (k, 16) action chunk the policy predicts at `frame` of a core.data Demo."""
-    arrays = _demo_inputs(run, demo)
-    n = arrays["poses"].shape[0]
-    if not 0 <= frame < n:
-        raise IndexError(f"{demo.path}: frame {frame} outside 0..{n - 1}")
-    dev = run.device
-    inp = {"proprio": torch.as_tensor(arrays["poses"][frame][None], device=dev)}
-    if run.config.variant == "particles":
-        parts = arrays["particles"]
-        if frame >= parts.shape[0]:
-            raise ValueError(f"{demo.path}: no playback particles for frame {frame}; process it")
-        inp["particles"] = torch.as_tensor(parts[frame][None], device=dev)
-    else:
-        imgs = np.stack([arrays["frames"][c][frame] for c in run.config.cameras])
-        inp["images"] = torch.as_tensor(imgs[None], device=dev)
-    return run.policy.predict(**inp)[0].float().cpu().numpy()
+    return predict_chunks(run, demo, [frame], batch_size=1)[0]
 
 
 def predict_chunks(run: PolicyRun, demo, frames: Sequence[int], batch_size: int = 16) -> np.ndarray:

@@ -40,11 +40,13 @@ class GripperState:
     grasped: np.ndarray
 
 
-def is_closed(openness: float, was_closed: bool) -> bool:
-    """Closed/open decision with the thresholds above (hysteresis if they differ)."""
-    if was_closed:
-        return not openness > GRASP_OPEN_ABOVE
-    return openness < GRASP_CLOSE_BELOW
+def is_closed(openness, was_closed):
+    """Closed/open decision with the thresholds above (hysteresis if they differ).
+
+    Scalars give a bool; arrays (e.g. every world's grips at once) give a bool array."""
+    o = np.asarray(openness)
+    out = np.where(was_closed, ~(o > GRASP_OPEN_ABOVE), o < GRASP_CLOSE_BELOW)
+    return bool(out) if out.ndim == 0 else out
 
 
 def pick_segments(

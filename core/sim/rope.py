@@ -25,11 +25,10 @@ import numpy as np
 from core.sim import quat as Q
 from core.sim.gripper import (
     DEFAULT_CAPTURE_RADIUS,
-    GRASP_CLOSE_BELOW,
-    GRASP_OPEN_ABOVE,
     SLIP_STRETCH,
     SLIP_TOLERANCE,
     GripperState,
+    is_closed,
     pick_segments,
 )
 from core.sim.params import RopeParams
@@ -822,8 +821,7 @@ class RopeSim:
     # -- grasping ---------------------------------------------------------------------------
 
     def _releases(self, openness: np.ndarray) -> None:
-        # the decision of is_closed for closed grips, over all worlds at once
-        opening = self._closed & (np.asarray(openness) > GRASP_OPEN_ABOVE)
+        opening = self._closed & ~is_closed(openness, self._closed)  # all worlds at once
         if not opening.any():
             return
         for w, g in zip(*(i.tolist() for i in np.nonzero(opening)), strict=True):
@@ -836,8 +834,7 @@ class RopeSim:
         self._push_joints()
 
     def _grasps(self, openness: np.ndarray) -> None:
-        # the decision of is_closed for open grips, over all worlds at once
-        closing = ~self._closed & (np.asarray(openness) < GRASP_CLOSE_BELOW)
+        closing = ~self._closed & is_closed(openness, self._closed)  # all worlds at once
         want = list(zip(*(i.tolist() for i in np.nonzero(closing)), strict=True))
         if not want:
             return
