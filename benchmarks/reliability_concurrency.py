@@ -196,7 +196,11 @@ def tab_client(
                 problems.append(f"tab{client}: {title}: {body}")
     except Exception as exc:  # a wait that timed out: report it, do not hang the run
         errors += 1
-        problems.append(f"tab{client}: {type(exc).__name__}: {exc} (status {status()!r})")
+        problems.append(
+            f"tab{client}: {type(exc).__name__}: {exc} (status {status()!r}; "
+            f"Revision shows {tab.prop('Revision', 'value')!r}; "
+            f"last notifications {tab.notifications[-3:]!r})"
+        )
     finally:
         tab.close()
     out[client] = {

@@ -382,7 +382,7 @@ class ClientSession:
                         self._load_skeleton(None)
                         self._load_playback()
                         self.show_frame(self.frame)
-                    elif self.pending:
+                    elif self.pending and event.data.get("revision") != self.view_revision:
                         self.notify(
                             "Demo changed",
                             f"{event.data.get('author')} saved revision "

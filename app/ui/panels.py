@@ -170,7 +170,8 @@ class Panels:
 
         @self.frame_slider.on_update
         def _(_: Any) -> None:
-            s.guarded(s.show_frame, int(self.frame_slider.value))
+            if not self._suppress:
+                s.guarded(s.show_frame, int(self.frame_slider.value))
 
         @self.play_btns.on_click
         def _(event: Any) -> None:
@@ -320,13 +321,35 @@ class Panels:
             fut.add_done_callback(_print_error)
 
     def _set_dropdown(self, dd: Any, options: list[str], value: str) -> None:
-        self._suppress = True
-        try:
+        """Set a dropdown's options and value on viser's event loop, and wait for it.
+
+        A person's choice is stored and read on that loop too (`_on_choice`), so no server
+        refresh can land between the two: from another thread it could (the GIL switches
+        threads at any bytecode), the callback then read the refresh's value and the choice
+        was lost for good, since viser ignores a later pick of a value it already holds.
+        """
+
+        def put() -> None:
             dd.options = options
             if value in options:
                 dd.value = value
-        finally:
-            self._suppress = False
+
+        loop = getattr(self.gui, "_event_loop", None)
+        try:
+            on_loop = asyncio.get_running_loop() is loop
+        except RuntimeError:
+            on_loop = False
+        if loop is None or on_loop or loop.is_closed():
+            put()
+            return
+
+        async def put_async() -> None:
+            put()
+
+        try:
+            asyncio.run_coroutine_threadsafe(put_async(), loop).result(timeout=30.0)
+        except RuntimeError:  # the loop stopped (server shutting down)
+            put()
 
     # ------------------------------------------------------------------ session callbacks
     def refresh_demo_list(self, s: ClientSession) -> None:
