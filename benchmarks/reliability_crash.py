@@ -299,6 +299,14 @@ def crash_exports(root: Path, exports: Path, iterations: int, seed: int = 1, log
                 os.rename(olds[-1], target)
             continue
         cli_problems += check_export(target)
+    leftovers_during = sorted(p.name for p in exports.glob(".cli.*"))
+    subprocess.run(  # one export that is not killed: it removes the dead writers' temp folders
+        [PYTHON, "-m", "app", "export", str(root), str(target), "-f", "lerobot", "--overwrite"],
+        cwd=REPO,
+        check=True,
+        capture_output=True,
+    )
+    cli_problems += check_export(target)
     log(f"exports: REST {iterations} kills ({killed_mid} mid-export), CLI {cli_killed} kills")
     return {
         "iterations": iterations,
@@ -311,6 +319,7 @@ def crash_exports(root: Path, exports: Path, iterations: int, seed: int = 1, log
         "cli_killed": cli_killed,
         "cli_target_missing_after_kill": missing_after,
         "cli_problems": cli_problems[:20],
+        "cli_hidden_leftovers_before_last_export": leftovers_during[:10],
         "cli_hidden_leftovers": sorted(p.name for p in exports.glob(".cli.*"))[:10],
     }
 

@@ -158,17 +158,15 @@ class InspectorService:
         min_conf = 1.0
         n_cross = 0
         try:
-            res = demo.perception()
+            summary = demo.perception_summary()
         except Exception as exc:  # a broken derived file is itself a warning
-            res = None
+            summary = None
             warnings.append(f"perception unreadable: {exc}")
-        if res is None and not warnings:
+        if summary is None and not warnings:
             warnings.append("no perception result (run `ropetwin process`)")
-        if res is not None:
-            warnings.extend(res.diagnostics.warnings)
-            n_cross = len(res.crossings)
-            if res.crossings:
-                min_conf = min(float(c.confidence) for c in res.crossings)
+        if summary is not None:
+            warnings.extend(summary.warnings)
+            n_cross, min_conf = summary.n_crossings, summary.min_confidence
         out = {"warnings": warnings, "min_confidence": min_conf, "n_crossings": n_cross}
         with self._lock:
             self._summaries[demo_id] = out

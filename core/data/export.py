@@ -4,13 +4,16 @@ Each demo is exported with its latest revision: particles come from derived/play
 the manifest (ropetwin_manifest.json) records, per demo, which revision the export is based
 on and which revision its playback was made from (stale or missing playback is recorded, not
 hidden). The export is built in a hidden temp folder beside OUT and renamed into place at the
-end, so an interrupted export never leaves a half one that looks valid.
+end, so an interrupted export never leaves a half one that looks valid; the next export to
+the same OUT removes the temp folders of writers that died.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
+import socket
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -160,13 +163,44 @@ def select_demos(
     return chosen, skipped
 
 
+WRITER = ".writer.json"  # inside a temp export folder: which process is writing it
+ORPHAN_AGE_S = 24 * 3600  # a temp folder with no readable writer is dropped after this
+
+
+def _writer_gone(tmp: Path) -> bool:
+    """Whether the process that made temp folder `tmp` is no longer running on this host."""
+    try:
+        w = json.loads((tmp / WRITER).read_text())
+        host, pid = str(w["host"]), int(w["pid"])
+    except (OSError, ValueError, KeyError, TypeError):
+        try:
+            return time.time() - tmp.stat().st_mtime > ORPHAN_AGE_S
+        except OSError:
+            return False
+    if host != socket.gethostname():
+        return False  # another machine's export (shared disk): not ours to judge
+    if pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:
+        return False  # alive, another user's
+    return False
+
+
 def recover_interrupted_export(out: str | os.PathLike[str]) -> bool:
-    """Undo what a killed overwrite can leave (where the atomic swap is not available): the
-    previous export set aside as `.OUT.old-*` with OUT missing is renamed back; set-aside
-    copies next to a present OUT are removed. Returns whether a previous export was restored."""
+    """Undo what a killed export can leave: the previous export set aside as `.OUT.old-*`
+    with OUT missing (where the atomic swap is not available) is renamed back; set-aside
+    copies next to a present OUT are removed, as are `.OUT.tmp-*` folders whose writer
+    process has died. Returns whether a previous export was restored."""
     out = Path(out)
     if not out.parent.is_dir():
         return False
+    for tmp in out.parent.glob(f".{out.name}.tmp-*"):
+        if tmp.is_dir() and _writer_gone(tmp):
+            shutil.rmtree(tmp, ignore_errors=True)
     olds = sorted(out.parent.glob(f".{out.name}.old-*"), key=lambda p: p.stat().st_mtime)
     restored = False
     if olds and not out.exists() and (olds[-1] / MANIFEST).exists():
@@ -211,6 +245,7 @@ def export_dataset(
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
     tmp.mkdir()
+    (tmp / WRITER).write_text(json.dumps({"host": socket.gethostname(), "pid": os.getpid()}))
     total = len(demos)
     bar = None
     if progress is True:
@@ -259,6 +294,7 @@ def export_dataset(
             "skipped": skipped,
         }
         atomic_write_json(tmp / MANIFEST, manifest)
+        (tmp / WRITER).unlink()
         if out.exists():
             if exchange_paths(tmp, out):  # one atomic swap: `out` is never missing
                 shutil.rmtree(tmp, ignore_errors=True)

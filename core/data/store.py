@@ -99,6 +99,18 @@ def _read_json(path: Path) -> Any:
         raise DemoFormatError(path, f"invalid JSON: {exc}") from None
 
 
+SUMMARY_FILE = "perception_summary.json"
+
+
+@dataclass(frozen=True)
+class PerceptionSummary:
+    """What a demo list shows of a perception result: its warnings and crossing confidences."""
+
+    warnings: list[str]
+    n_crossings: int
+    min_confidence: float  # 1.0 when there is no crossing
+
+
 @dataclass(frozen=True)
 class DemoInfo:
     """A demo's meta.json: what listing a dataset returns (no images read)."""
@@ -585,6 +597,45 @@ class Demo:
             return PerceptionResult.from_json(file)
         except PerceptionError as exc:  # a broken derived file is bad data (REST 422)
             raise DemoFormatError(file, exc.reason) from None
+
+    def perception_summary(self) -> PerceptionSummary | None:
+        """Warnings and crossing confidences of derived/perception.json, without its cloud.
+
+        Listing a dataset needs only these, and perception.json (~0.5 MB with the cloud) is
+        slow to parse by the hundred, so they are kept in derived/perception_summary.json,
+        tied to the perception file's size and mtime: a newer perception is read again.
+        """
+        file = self.derived_dir / "perception.json"
+        try:
+            st = file.stat()
+        except FileNotFoundError:
+            return None
+        key = [st.st_size, st.st_mtime_ns]
+        side = self.derived_dir / SUMMARY_FILE
+        try:
+            doc = json.loads(side.read_text())
+            if doc.get("key") == key:
+                return PerceptionSummary(
+                    warnings=[str(w) for w in doc["warnings"]],
+                    n_crossings=int(doc["n_crossings"]),
+                    min_confidence=float(doc["min_confidence"]),
+                )
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            pass  # missing, stale or unreadable: read the perception itself
+        res = self.perception()
+        if res is None:
+            return None
+        conf = [float(c.confidence) for c in res.crossings]
+        out = PerceptionSummary(
+            warnings=list(res.diagnostics.warnings),
+            n_crossings=len(conf),
+            min_confidence=min(conf, default=1.0),
+        )
+        try:
+            atomic_write_json(side, {"key": key, **asdict(out)})
+        except OSError:
+            pass  # read-only or full disk: the summary is a cache, the listing still works
+        return out
 
     def playback(self):
         """The derived PlaybackResult (derived/playback.npz), or None before processing."""

@@ -56,3 +56,49 @@ def test_recover_ignores_a_set_aside_folder_that_is_no_export(tmp_path: Path) ->
     (tmp_path / ".export.old-deadbeef").mkdir()  # no manifest: not a finished export
     assert recover_interrupted_export(tmp_path / "export") is False
     assert not (tmp_path / "export").exists()
+
+
+def _tmp_export(parent: Path, pid: int, host: str | None = None) -> Path:
+    import socket
+
+    from core.data.export import WRITER
+
+    tmp = parent / f".export.tmp-{pid:08x}"
+    tmp.mkdir()
+    (tmp / "half-written.parquet").write_bytes(b"x")
+    (tmp / WRITER).write_text(json.dumps({"host": host or socket.gethostname(), "pid": pid}))
+    return tmp
+
+
+def test_recover_drops_temp_folders_of_dead_writers_only(tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    dead = _tmp_export(tmp_path, int(done.stdout))
+    alive = _tmp_export(tmp_path, os.getppid())  # a running process: maybe still writing
+    elsewhere = _tmp_export(tmp_path, int(done.stdout) + 1, host="another-machine")
+    recover_interrupted_export(tmp_path / "export")
+    assert not dead.exists()
+    assert alive.exists() and elsewhere.exists()
+
+
+def test_recover_drops_an_unowned_temp_folder_only_when_old(tmp_path: Path) -> None:
+    import os
+    import time
+
+    from core.data.export import ORPHAN_AGE_S
+
+    young, old = tmp_path / ".export.tmp-young", tmp_path / ".export.tmp-old"
+    young.mkdir()
+    old.mkdir()
+    then = time.time() - ORPHAN_AGE_S - 60
+    os.utime(old, (then, then))
+    recover_interrupted_export(tmp_path / "export")
+    assert young.exists() and not old.exists()
