@@ -10,8 +10,9 @@ the same OUT removes the temp folders of writers that died.
 
 from __future__ import annotations
 
-import json
+import hashlib
 import os
+import re
 import shutil
 import socket
 import time
@@ -163,24 +164,27 @@ def select_demos(
     return chosen, skipped
 
 
-WRITER = ".writer.json"  # inside a temp export folder: which process is writing it
-ORPHAN_AGE_S = 24 * 3600  # a temp folder with no readable writer is dropped after this
+HOST_TAG = hashlib.sha1(socket.gethostname().encode()).hexdigest()[:8]
+TEMP_RE = re.compile(r"^\..+\.tmp-(?P<host>[0-9a-f]{8})-(?P<pid>\d+)-[0-9a-f]{8}$")
+ORPHAN_AGE_S = 24 * 3600  # an unstamped temp folder (older versions) is dropped after this
+
+
+def temp_name(out: Path) -> str:
+    """`.OUT.tmp-<host>-<pid>-<random>`: the writer is in the name, made with the folder."""
+    return f".{out.name}.tmp-{HOST_TAG}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
 
 
 def _writer_gone(tmp: Path) -> bool:
     """Whether the process that made temp folder `tmp` is no longer running on this host."""
-    try:
-        w = json.loads((tmp / WRITER).read_text())
-        host, pid = str(w["host"]), int(w["pid"])
-    except (OSError, ValueError, KeyError, TypeError):
+    m = TEMP_RE.match(tmp.name)
+    if m is None:
         try:
             return time.time() - tmp.stat().st_mtime > ORPHAN_AGE_S
         except OSError:
             return False
-    if host != socket.gethostname():
-        return False  # another machine's export (shared disk): not ours to judge
-    if pid == os.getpid():
-        return False
+    pid = int(m["pid"])
+    if m["host"] != HOST_TAG or pid == os.getpid():
+        return False  # another machine's export (shared disk), or this process's own
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -193,12 +197,14 @@ def _writer_gone(tmp: Path) -> bool:
 def recover_interrupted_export(out: str | os.PathLike[str]) -> bool:
     """Undo what a killed export can leave: the previous export set aside as `.OUT.old-*`
     with OUT missing (where the atomic swap is not available) is renamed back; set-aside
-    copies next to a present OUT are removed, as are `.OUT.tmp-*` folders whose writer
-    process has died. Returns whether a previous export was restored."""
+    copies next to a present OUT are removed, as are the temp folders of exports beside OUT
+    whose writer process has died. Returns whether a previous export was restored."""
     out = Path(out)
     if not out.parent.is_dir():
         return False
-    for tmp in out.parent.glob(f".{out.name}.tmp-*"):
+    mine = set(out.parent.glob(f".{out.name}.tmp-*"))
+    stamped = {p for p in out.parent.glob(".*.tmp-*") if TEMP_RE.match(p.name)}  # beside OUT
+    for tmp in mine | stamped:
         if tmp.is_dir() and _writer_gone(tmp):
             shutil.rmtree(tmp, ignore_errors=True)
     olds = sorted(out.parent.glob(f".{out.name}.old-*"), key=lambda p: p.stat().st_mtime)
@@ -243,9 +249,8 @@ def export_dataset(
         )
     demos, skipped = select_demos(ds, splits, reviewed_only)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
+    tmp = out.parent / temp_name(out)
     tmp.mkdir()
-    (tmp / WRITER).write_text(json.dumps({"host": socket.gethostname(), "pid": os.getpid()}))
     total = len(demos)
     bar = None
     if progress is True:
@@ -294,7 +299,6 @@ def export_dataset(
             "skipped": skipped,
         }
         atomic_write_json(tmp / MANIFEST, manifest)
-        (tmp / WRITER).unlink()
         if out.exists():
             if exchange_paths(tmp, out):  # one atomic swap: `out` is never missing
                 shutil.rmtree(tmp, ignore_errors=True)

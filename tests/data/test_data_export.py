@@ -239,7 +239,6 @@ def test_overwrite_without_the_atomic_swap(ds: Dataset, tmp_path: Path, monkeypa
     export_dataset(ds, out, "act-hdf5", progress=False, overwrite=True)
     assert _manifest(out)["format"] == "act-hdf5"
     assert [p.name for p in exports.iterdir()] == ["out"]  # nothing set aside or left over
-    assert not (out / export_mod.WRITER).exists()  # the writer stamp is not part of an export
 
     real_rename = export_mod.os.rename
     renames = []

@@ -58,15 +58,12 @@ def test_recover_ignores_a_set_aside_folder_that_is_no_export(tmp_path: Path) ->
     assert not (tmp_path / "export").exists()
 
 
-def _tmp_export(parent: Path, pid: int, host: str | None = None) -> Path:
-    import socket
+def _tmp_export(parent: Path, pid: int, host: str | None = None, out: str = "export") -> Path:
+    from core.data.export import HOST_TAG
 
-    from core.data.export import WRITER
-
-    tmp = parent / f".export.tmp-{pid:08x}"
+    tmp = parent / f".{out}.tmp-{host or HOST_TAG}-{pid}-0123abcd"
     tmp.mkdir()
     (tmp / "half-written.parquet").write_bytes(b"x")
-    (tmp / WRITER).write_text(json.dumps({"host": host or socket.gethostname(), "pid": pid}))
     return tmp
 
 
@@ -83,9 +80,10 @@ def test_recover_drops_temp_folders_of_dead_writers_only(tmp_path: Path) -> None
     )
     dead = _tmp_export(tmp_path, int(done.stdout))
     alive = _tmp_export(tmp_path, os.getppid())  # a running process: maybe still writing
-    elsewhere = _tmp_export(tmp_path, int(done.stdout) + 1, host="another-machine")
+    elsewhere = _tmp_export(tmp_path, int(done.stdout) + 1, host="ffffffff")
+    sibling = _tmp_export(tmp_path, int(done.stdout), out="another")  # killed, beside OUT
     recover_interrupted_export(tmp_path / "export")
-    assert not dead.exists()
+    assert not dead.exists() and not sibling.exists()
     assert alive.exists() and elsewhere.exists()
 
 
