@@ -339,7 +339,7 @@ class Panels:
             on_loop = asyncio.get_running_loop() is loop
         except RuntimeError:
             on_loop = False
-        if loop is None or on_loop or loop.is_closed():
+        if loop is None or on_loop or not loop.is_running():
             put()
             return
 
