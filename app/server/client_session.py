@@ -454,7 +454,7 @@ class ClientSession:
             chunks: dict[str, np.ndarray | None] = {"human": self.human_chunk(t)}
             for variant in ("particles", "vision"):
                 s = self.series.get(variant)
-                chunks[variant] = None if s is None else s.chunks[min(t, len(s.chunks) - 1)]
+                chunks[variant] = None if s is None else s.chunk_at(t)
             with self.client.atomic():
                 self.layers.update_frame(particles, gposes, openness, chunks)
                 self.panels.on_frame(self, t)
@@ -516,13 +516,24 @@ class ClientSession:
             job = compare.series_job(self.service, run, self.demo_id, self.view_revision)
             demo_id = self.demo_id
 
-            def done(j: Any) -> None:
-                if j.state == "done" and self.demo_id == demo_id and self.runs[variant] == run:
-                    self.series[variant] = j.result
+            def show(series: Any) -> None:
+                with self.lock:
+                    if self.demo_id != demo_id or self.runs[variant] != run:
+                        return  # the person moved on
+                    current = self.series.get(variant)
+                    if current is not None and current.done >= series.done:
+                        return
+                    self.series[variant] = series
                     self.panels.on_series(self)
                     self.show_frame(self.frame)
 
-            self.panels.watch_job(job, f"{variant} chunks", on_done=done)
+            def done(j: Any) -> None:
+                if j.state == "done":
+                    show(j.result)
+
+            self.panels.watch_job(
+                job, f"{variant} chunks", on_done=done, on_partial=lambda j: show(j.partial)
+            )
 
     def rollout(self, variant: str) -> None:
         """Run the chosen policy's chunk at the current frame open-loop; show the ghost rope."""
@@ -534,7 +545,9 @@ class ClientSession:
                 raise EditError(f"pick a {variant} run first (its chunks are not computed)")
             t = self.frame
             particles, _, _ = self.frame_state(t)
-            chunk = s.chunks[t]
+            chunk = s.chunk_at(t)
+            if chunk is None:
+                raise EditError(f"the {variant} chunk at frame {t} is not computed yet")
             demo = self.service.demo(self.demo_id)
 
         def work(progress: Any) -> Any:

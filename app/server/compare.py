@@ -8,6 +8,7 @@ Everything model-related goes through core.policy's small API (`load_run`, `pred
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,21 +21,41 @@ CHUNK = 20
 
 @dataclass
 class ChunkSeries:
-    """One run's predictions on one demo: chunks (T, k, 16), L1 at chunk end (T,), timings."""
+    """One run's predictions on one demo: chunks (T, k, 16), L1 at chunk end (T,), timings.
+
+    While it is being computed, only frames [0, n_done) hold values (the rest are zeros):
+    the Compare tab shows those at once instead of waiting for the whole demo.
+    """
 
     run: str
     variant: str
     chunks: np.ndarray
     l1_end: np.ndarray
     infer_ms: np.ndarray
+    n_done: int | None = None  # None: every frame is computed
+
+    @property
+    def done(self) -> int:
+        """How many frames (from frame 0) are computed."""
+        return len(self.chunks) if self.n_done is None else self.n_done
+
+    @property
+    def complete(self) -> bool:
+        return self.done == len(self.chunks)
+
+    def chunk_at(self, t: int) -> np.ndarray | None:
+        """The (k, 16) chunk predicted at frame t, or None while it is not computed yet."""
+        t = min(t, len(self.chunks) - 1)
+        return self.chunks[t] if 0 <= t < self.done else None
 
     def numbers(self) -> dict[str, float]:
-        """The demo's numbers: L1 at k from the initial state (x1e-3) and inference ms."""
+        """The demo's numbers (so far): L1 at k from the initial state (x1e-3), inference ms."""
+        d = max(self.done, 1)
         return {
             "l1_k_initial_e3": float(self.l1_end[0] * 1e3),
-            "l1_k_mean_e3": float(np.mean(self.l1_end) * 1e3),
-            "infer_ms_mean": float(np.mean(self.infer_ms)),
-            "infer_ms_std": float(np.std(self.infer_ms)),
+            "l1_k_mean_e3": float(np.mean(self.l1_end[:d]) * 1e3),
+            "infer_ms_mean": float(np.mean(self.infer_ms[:d])),
+            "infer_ms_std": float(np.std(self.infer_ms[:d])),
         }
 
 
@@ -55,9 +76,12 @@ def compute_series(
     demo: Any,
     progress: ProgressFn | None = None,
     batch_size: int | None = None,
+    on_partial: Callable[[ChunkSeries], None] | None = None,
+    partial_every_s: float = 1.0,
 ) -> ChunkSeries:
     """The chunk at every frame of the demo (the policy sees that frame's observation),
     `batch_size` frames per forward pass; `ms` is each frame's share of its batch's time.
+    `on_partial` gets the series so far after the first batch, then every `partial_every_s`.
 
     Default batch: 16 frames for particle policies (1.9x faster on CPU), 1 for vision ones
     (their ResNet on 640x480 images is no faster batched on CPU: benchmarks/chunk_series_bench.py).
@@ -68,19 +92,32 @@ def compute_series(
         batch_size = 16 if _variant(run_obj) == "particles" else 1
     poses = demo.poses()
     n = len(poses)
+    variant = _variant(run_obj)
     predict_chunks(run_obj, demo, [0], batch_size=1)  # warm-up (first call builds caches)
-    chunks, ms = [], []
+    all_chunks: np.ndarray | None = None
+    l1, ms = np.zeros(n), np.zeros(n)
+    last_partial = -np.inf
     for b in range(0, n, batch_size):
         frames = list(range(b, min(n, b + batch_size)))
         t0 = time.perf_counter()
-        chunks.append(np.asarray(predict_chunks(run_obj, demo, frames, batch_size), np.float64))
-        ms += [(time.perf_counter() - t0) * 1e3 / len(frames)] * len(frames)
+        got = np.asarray(predict_chunks(run_obj, demo, frames, batch_size), np.float64)
+        ms[frames] = (time.perf_counter() - t0) * 1e3 / len(frames)
+        if all_chunks is None:
+            all_chunks = np.zeros((n, *got.shape[1:]))
+        all_chunks[frames] = got
+        for t in frames:
+            l1[t] = l1_end_of_chunk(all_chunks[t], poses, t)
+        done = frames[-1] + 1
         if progress is not None:
-            progress((frames[-1] + 1) / n, f"chunk {frames[-1] + 1}/{n}")
-    all_chunks = np.concatenate(chunks)
-    l1 = np.array([l1_end_of_chunk(all_chunks[t], poses, t) for t in range(n)])
-    variant = _variant(run_obj)
-    return ChunkSeries(run_name, variant, all_chunks, l1, np.asarray(ms))
+            progress(done / n, f"chunk {done}/{n}")
+        now = time.monotonic()
+        if on_partial is not None and done < n and now - last_partial >= partial_every_s:
+            last_partial = now
+            snap = (all_chunks.copy(), l1.copy(), ms.copy())
+            on_partial(ChunkSeries(run_name, variant, *snap, n_done=done))
+    if all_chunks is None:
+        raise ValueError(f"{getattr(demo, 'path', demo)}: the demo has no frames")
+    return ChunkSeries(run_name, variant, all_chunks, l1, ms)
 
 
 def _variant(run_obj: Any) -> str:
@@ -101,7 +138,11 @@ def series_job(service: Any, run: str, demo_id: str, revision: int | None) -> Jo
         progress(0.0, f"loading run {run}")
         run_obj = service.load_run(run)
         demo = service.demo(demo_id)
-        s = compute_series(run_obj, run, demo, progress)
+
+        def partial(p: ChunkSeries) -> None:
+            progress(p.done / len(p.chunks), f"chunk {p.done}/{len(p.chunks)}", partial=p)
+
+        s = compute_series(run_obj, run, demo, progress, on_partial=partial)
         _series_cache[key] = s
         return s
 

@@ -15,7 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-ProgressFn = Callable[[float, str], None]
+ProgressFn = Callable[..., None]
+"""`progress(fraction, message="", partial=None)`: `partial` is the result so far, for jobs whose
+result can be shown before it is finished (a policy's chunk series)."""
 
 
 @dataclass
@@ -29,6 +31,7 @@ class Job:
     progress: float = 0.0
     message: str = ""
     result: Any = None
+    partial: Any = None  # the result so far, where the work can show part of it
     error: str | None = None
     rerun: bool = False
     started: float = field(default_factory=time.time)
@@ -109,12 +112,14 @@ class JobRunner:
     def _run(self, job: Job, fn: Callable[[ProgressFn], Any]) -> None:
         last = [0.0]
 
-        def progress(fraction: float, message: str = "") -> None:
+        def progress(fraction: float, message: str = "", partial: Any = None) -> None:
             job.progress = float(min(max(fraction, 0.0), 1.0))
             if message:
                 job.message = message
+            if partial is not None:
+                job.partial = partial
             now = time.monotonic()
-            if now - last[0] > 0.1:  # at most ~10 notifications per second
+            if partial is not None or now - last[0] > 0.1:  # else at most ~10 per second
                 last[0] = now
                 self._notify(job)
 

@@ -71,8 +71,9 @@ def record_demo(
         idx = np.minimum(np.arange(t + 1, t + 1 + CHUNK), len(poses) - 1)
         chunks = {"human": poses[idx]}
         for variant, s in (series or {}).items():
-            if s is not None and t < len(s.chunks):
-                chunks[variant] = s.chunks[t]
+            c = None if s is None else s.chunk_at(t)
+            if c is not None:
+                chunks[variant] = c
         for name, c in chunks.items():
             rec.log(
                 f"world/chunks/{name}",

@@ -44,7 +44,7 @@ class Panels:
         self.s = s
         self._demo_ids: dict[str, str] = {}
         self._rev_ids: dict[str, int | None] = {}
-        self._jobs: dict[int, tuple[str, Callable[[Any], None] | None]] = {}
+        self._jobs: dict[int, tuple] = {}  # id -> (label, on_done, on_partial, partial seen)
         self._local = threading.local()  # holds `_suppress`, per thread
         self._last_plot_t = -1
         gui.configure_theme(
@@ -426,8 +426,16 @@ class Panels:
         )
         self.node_num.max = max(n_nodes - 1, 0)
 
-    def watch_job(self, job: Any, label: str, on_done: Callable[[Any], None] | None = None) -> None:
-        self._jobs[job.id] = (label, on_done)
+    def watch_job(
+        self,
+        job: Any,
+        label: str,
+        on_done: Callable[[Any], None] | None = None,
+        on_partial: Callable[[Any], None] | None = None,
+    ) -> None:
+        """Show the job's progress; `on_done(job)` when it ends, `on_partial(job)` whenever
+        it has a newer `job.partial` (the result so far)."""
+        self._jobs[job.id] = (label, on_done, on_partial, None)
         if job.done_event.is_set():
             self._on_job(job)
         else:
@@ -444,7 +452,7 @@ class Panels:
         entry = self._jobs.get(job.id)
         if entry is None or self.s.closed:
             return
-        label, on_done = entry
+        label, on_done, on_partial, seen = entry
         if job.state in ("done", "failed"):
             self._jobs.pop(job.id, None)
             if job.state == "failed":
@@ -461,6 +469,13 @@ class Panels:
                 self.progress_text.content = f"{label}: {job.state}"
         else:
             self._show_progress(job, label)
+            part = job.partial
+            if on_partial is not None and part is not None and part is not seen:
+                self._jobs[job.id] = (label, on_done, on_partial, part)
+                try:
+                    on_partial(job)
+                except Exception as exc:
+                    self.s.notify(f"{label}", f"{type(exc).__name__}: {exc}", error=True)
 
     def _set_frame_value(self, t: int) -> None:
         self._suppress = True
@@ -571,8 +586,11 @@ class Panels:
             if ser is None:
                 continue
             n = ser.numbers()
+            run = ser.run
+            if not ser.complete:
+                run += f" (computing: {ser.done}/{len(ser.chunks)} frames)"
             lines.append(
-                f"| {variant} | {ser.run} | {n['l1_k_initial_e3']:.2f} | {n['l1_k_mean_e3']:.2f} "
+                f"| {variant} | {run} | {n['l1_k_initial_e3']:.2f} | {n['l1_k_mean_e3']:.2f} "
                 f"| {n['infer_ms_mean']:.1f} ± {n['infer_ms_std']:.1f} |"
             )
         self.numbers.content = "\n".join(lines) if len(lines) > 2 else ""

@@ -57,8 +57,21 @@ def pull_poses(start: np.ndarray, n_frames: int = N_FRAMES) -> np.ndarray:
     return poses
 
 
-def build_dataset(root: Path, n_frames: int = N_FRAMES) -> Path:
-    """Write the two-demo dataset at `root` (n_frames per demo)."""
+def wrist_frames(n_frames: int, h: int, w: int, cam: int) -> np.ndarray:
+    """(T, h, w, 3) uint8: a bright square sliding across a dark view (what a vision policy
+    needs to run; nothing to learn from)."""
+    frames = np.full((n_frames, h, w, 3), 30, np.uint8)
+    for t in range(n_frames):
+        x = (t * 2 + cam * w // 3) % (w - 8)
+        frames[t, h // 3 : h // 3 + 8, x : x + 8] = (220, 200, 40)
+    return frames
+
+
+def build_dataset(
+    root: Path, n_frames: int = N_FRAMES, wrist_hw: tuple[int, int] | None = None
+) -> Path:
+    """Write the two-demo dataset at `root` (n_frames per demo); `wrist_hw` adds two wrist
+    streams ("left", "right") of that size to each demo."""
     from core.data.store import Dataset
     from core.perception.result import Crossing, Diagnostics, PerceptionResult, PointCloud
     from core.perception.skeleton import Skeleton, resample
@@ -73,7 +86,12 @@ def build_dataset(root: Path, n_frames: int = N_FRAMES) -> Path:
     ):
         nodes, s_over, s_under, pos = loop_rope(params.length, params.radius)
         poses = pull_poses(nodes[0], n_frames)
-        demo = ds.add_demo(demo_id, "rope_a", split, "synthetic", poses)
+        wrist = None
+        if wrist_hw is not None:
+            wrist = {
+                c: wrist_frames(n_frames, *wrist_hw, i) for i, c in enumerate(("left", "right"))
+            }
+        demo = ds.add_demo(demo_id, "rope_a", split, "synthetic", poses, wrist=wrist)
         particles = resample(nodes, params.n_particles)
         crossing = Crossing(s_over, s_under, pos, conf)
         cloud_pts = np.concatenate(
@@ -109,3 +127,17 @@ def dataset(template_dataset: Path, tmp_path: Path) -> Path:
     out = tmp_path / "ds"
     shutil.copytree(template_dataset, out)
     return out
+
+
+@pytest.fixture(scope="session")
+def compare_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The dataset with 48x64 wrist streams and two tiny runs (2 training steps each):
+    `tiny-particles` and `tiny-vision`, for the Compare tab."""
+    from core.policy.train import TrainOptions, build_config, train_from_source
+
+    ds = build_dataset(tmp_path_factory.mktemp("comparetemplate") / "ds", wrist_hw=(48, 64))
+    opts = TrainOptions(steps=2, device="cpu", eval_every=2, progress=False)
+    for variant, size in (("particles", None), ("vision", "48x64")):
+        cfg = build_config(variant, tiny=True, image_size=size, backbone_weights=None)
+        train_from_source(ds, cfg, ds / "runs" / f"tiny-{variant}", opts)
+    return ds

@@ -1,7 +1,8 @@
 """End to end in headless Chromium (Playwright driving Debian's /usr/bin/chromium).
 
 The page renders the scene; a crossing flip clicked in the 3D view + "Apply" writes a
-revision on disk; scrubbing moves the rope; an export from the panel loads back.
+revision on disk; scrubbing moves the rope; an export from the panel loads back; the Compare
+tab shows a particle and a vision policy side by side and rolls one out.
 """
 
 from __future__ import annotations
@@ -381,6 +382,50 @@ def test_token_protected_server_locks_saving_in_the_tab(template_dataset, browse
         _wait(lambda: s.write_ok, 30, "the right token to unlock")
         page.get_by_role("button", name="Apply").click()
         _wait(lambda: (revs / "000001.json").exists(), 40, "the revision after unlocking")
+    finally:
+        page.close()
+        running.stop()
+
+
+def test_compare_two_policies_side_by_side(compare_template: Path, browser, tmp_path) -> None:
+    """The Compare tab: pick a particle run and a vision run, both chunk series are computed
+    and shown (table, L1 plot, chunk lines), and a rollout puts the ghost rope beside the
+    human's."""
+    import shutil
+
+    from app.server.inspector import start_inspector
+
+    dataset = tmp_path / "ds"
+    shutil.copytree(compare_template, dataset)
+    running = start_inspector(dataset, port=_free_port(), api_port=0)
+    page = browser.new_page(viewport=VIEW)
+    try:
+        page.goto(running.viser_url)
+        (session,) = running.inspector.wait_for_sessions(1, timeout=60)
+        _wait(lambda: session.demo_id is not None, 60, "the first demo to open")
+        page.get_by_text("Click on crossing").wait_for(timeout=30_000)
+        _tab(page, "Compare")
+        _pick(page, "Particle run", "tiny-particles")
+        _pick(page, "Vision run", "tiny-vision")
+
+        def computed(variant: str) -> bool:
+            s = session.series.get(variant)
+            return s is not None and s.complete
+
+        _wait(lambda: computed("particles") and computed("vision"), 120, "both chunk series")
+        for run in ("tiny-particles", "tiny-vision"):  # the numbers table, as rendered
+            page.locator("td", has_text=run).first.wait_for(timeout=20_000)
+        assert {"particles", "vision", "human"} <= set(session.layers._chunks)
+        assert page.locator("canvas").count() >= 2  # the 3D view and the L1 plot
+        t = session.frame
+        shown = session.series["vision"].chunk_at(t)
+        assert shown is not None and shown.shape == (20, 16)
+        _pick(page, "Rollout policy", "vision")
+        page.get_by_role("button", name="Rollout").click()
+        page.get_by_text("Rollout done").first.wait_for(timeout=120_000)
+        ghost = session.ghost
+        assert ghost is not None and ghost.shape == (100, 3) and np.isfinite(ghost).all()
+        page.get_by_text("vision chunk from frame").first.wait_for(timeout=20_000)
     finally:
         page.close()
         running.stop()

@@ -60,3 +60,41 @@ def test_series_and_rollout_on_a_real_run(with_run: Path) -> None:
     # A run name that tries to leave the runs folder is refused.
     with pytest.raises(ValueError):
         service.load_run("../demos")
+
+
+def test_partial_series_show_the_frames_computed_so_far(with_run: Path) -> None:
+    """The Compare tab gets the series while it is computed: each partial holds exactly the
+    final chunks for frames [0, done) and no chunk after them."""
+    service = InspectorService(with_run)
+    run, demo = service.load_run("tiny-particles"), service.demo("demo_000")
+    partials: list[compare.ChunkSeries] = []
+    full = compare.compute_series(
+        run, "tiny-particles", demo, batch_size=3, on_partial=partials.append, partial_every_s=0
+    )
+    n = len(demo.poses())
+    assert full.complete and full.done == n and full.chunk_at(n - 1) is not None
+    assert [p.done for p in partials] == list(range(3, n, 3))
+    for p in partials:
+        assert not p.complete and p.chunks.shape == full.chunks.shape
+        assert np.allclose(p.chunks[: p.done], full.chunks[: p.done], atol=1e-6)
+        assert np.allclose(p.l1_end[: p.done], full.l1_end[: p.done], atol=1e-9)
+        assert p.chunk_at(p.done - 1) is not None and p.chunk_at(p.done) is None
+        assert p.numbers()["l1_k_mean_e3"] == pytest.approx(np.mean(p.l1_end[: p.done]) * 1e3)
+
+
+def test_series_job_publishes_partials_to_listeners(with_run: Path) -> None:
+    """A job's `partial` reaches its listeners as soon as it is set (the panels redraw)."""
+    from app.server.jobs import JobRunner
+
+    runner = JobRunner()
+    seen: list[int] = []
+    runner.add_listener(lambda j: seen.append(j.partial) if j.partial is not None else None)
+
+    def work(progress) -> str:
+        for i in range(1, 4):
+            progress(i / 4, f"step {i}", partial=i)  # faster than the 0.1 s throttle
+        return "done"
+
+    job = runner.submit("demo", "k", work)
+    assert job.wait(10) and job.result == "done"
+    assert seen[:3] == [1, 2, 3] and job.partial == 3
