@@ -125,16 +125,15 @@ def _variant(run_obj: Any) -> str:
     return str(getattr(cfg, "variant", getattr(run_obj, "variant", "?")))
 
 
-_series_cache: dict[tuple[str, str, int | None], ChunkSeries] = {}
-
-
 def series_job(service: Any, run: str, demo_id: str, revision: int | None) -> Job:
-    """Background job computing (or returning the cached) ChunkSeries of a run on a demo."""
-    key = (run, demo_id, revision)
+    """Background job computing (or returning the service's cached) ChunkSeries of a run on
+    a demo; the cache is keyed on the run's weights too, so a retrained run is recomputed."""
+    key = (run, service.run_version(run), demo_id, revision)
+    cache = service.series_cache
 
     def work(progress: ProgressFn) -> ChunkSeries:
-        if key in _series_cache:
-            return _series_cache[key]
+        if key in cache:
+            return cache[key]
         progress(0.0, f"loading run {run}")
         run_obj = service.load_run(run)
         demo = service.demo(demo_id)
@@ -143,7 +142,7 @@ def series_job(service: Any, run: str, demo_id: str, revision: int | None) -> Jo
             progress(p.done / len(p.chunks), f"chunk {p.done}/{len(p.chunks)}", partial=p)
 
         s = compute_series(run_obj, run, demo, progress, on_partial=partial)
-        _series_cache[key] = s
+        cache[key] = s
         return s
 
     return service.jobs.submit("chunks", f"chunks:{run}:{demo_id}:{revision}", work)

@@ -89,7 +89,8 @@ class InspectorService:
         self._demo_locks: dict[str, threading.Lock] = {}
         self._playbacks: dict[tuple[str, int | None], Any] = {}
         self._summaries: dict[str, dict[str, Any]] = {}
-        self._runs: dict[str, Any] = {}
+        self._runs: dict[str, tuple[int, Any]] = {}  # name -> (weights version, PolicyRun)
+        self.series_cache: dict[tuple, Any] = {}  # (run, version, demo, revision) -> ChunkSeries
 
     # ------------------------------------------------------------------ events
     def add_listener(self, fn: Callable[[Event], None]) -> None:
@@ -430,10 +431,19 @@ class InspectorService:
         path = self.runs_dir() / name
         if not path.is_dir():
             raise NotFoundError(f"no run {name!r} in {self.runs_dir()}")
+        version = self.run_version(name)
         with self._lock:
-            if name not in self._runs:
-                self._runs[name] = load_run(path)
-            return self._runs[name]
+            cached = self._runs.get(name)
+            if cached is None or cached[0] != version:  # new, or retrained under its name
+                cached = self._runs[name] = (version, load_run(path))
+            return cached[1]
+
+    def run_version(self, name: str) -> int:
+        """Which weights a run folder holds now (mtime of model.safetensors; 0 if none)."""
+        try:
+            return (self.runs_dir() / name / "model.safetensors").stat().st_mtime_ns
+        except OSError:
+            return 0
 
     # ------------------------------------------------------------------ export
     def export(

@@ -429,3 +429,43 @@ def test_compare_two_policies_side_by_side(compare_template: Path, browser, tmp_
     finally:
         page.close()
         running.stop()
+
+
+def test_compare_shows_a_series_while_it_is_computed(
+    compare_template: Path, browser, tmp_path, monkeypatch
+) -> None:
+    """A slow policy (each forward pass held back 0.15 s, as a big vision model on CPU) shows
+    its first frames' chunks and '(computing: i/n frames)' long before the series ends."""
+    import shutil
+
+    import core.policy.run as policy_run
+    from app.server.inspector import start_inspector
+
+    real = policy_run.predict_chunks
+
+    def slow(*args, **kwargs):
+        time.sleep(0.15)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(policy_run, "predict_chunks", slow)
+    dataset = tmp_path / "ds"
+    shutil.copytree(compare_template, dataset)
+    running = start_inspector(dataset, port=_free_port(), api_port=0)
+    page = browser.new_page(viewport=VIEW)
+    try:
+        page.goto(running.viser_url)
+        (session,) = running.inspector.wait_for_sessions(1, timeout=60)
+        _wait(lambda: session.demo_id is not None, 60, "the first demo to open")
+        page.get_by_text("Click on crossing").wait_for(timeout=30_000)
+        _tab(page, "Compare")
+        _pick(page, "Vision run", "tiny-vision")
+        page.get_by_text("(computing:").first.wait_for(timeout=30_000)
+        part = session.series["vision"]
+        assert part is not None and not part.complete and part.done >= 1
+        assert part.chunk_at(0) is not None and part.chunk_at(part.done) is None
+        _wait(lambda: session.series["vision"].complete, 120, "the whole series")
+        page.locator("td", has_text="tiny-vision").first.wait_for(timeout=20_000)
+        _wait(lambda: page.get_by_text("(computing:").count() == 0, 20, "the final table")
+    finally:
+        page.close()
+        running.stop()

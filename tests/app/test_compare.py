@@ -98,3 +98,28 @@ def test_series_job_publishes_partials_to_listeners(with_run: Path) -> None:
     job = runner.submit("demo", "k", work)
     assert job.wait(10) and job.result == "done"
     assert seen[:3] == [1, 2, 3] and job.partial == 3
+
+
+def test_a_retrained_run_is_reloaded_and_its_series_recomputed(
+    with_run: Path, tmp_path: Path
+) -> None:
+    import os
+
+    ds = tmp_path / "ds"
+    shutil.copytree(with_run, ds)
+    service = InspectorService(ds)
+    first = compare.series_job(service, "tiny-particles", "demo_000", None)
+    assert first.wait(120) and first.state == "done", first.error
+    run_before = service.load_run("tiny-particles")
+    again = compare.series_job(service, "tiny-particles", "demo_000", None)
+    assert again.wait(60) and again.result is first.result  # cached
+    weights = ds / "runs" / "tiny-particles" / "model.safetensors"
+    st = weights.stat()
+    os.utime(weights, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))  # retrained
+    assert service.load_run("tiny-particles") is not run_before
+    fresh = compare.series_job(service, "tiny-particles", "demo_000", None)
+    assert fresh.wait(120) and fresh.state == "done"
+    assert fresh.result is not first.result
+    other = InspectorService(ds)  # another service (a server per dataset) has its own cache
+    mine = compare.series_job(other, "tiny-particles", "demo_000", None)
+    assert mine.wait(120) and mine.state == "done" and mine.result is not fresh.result
