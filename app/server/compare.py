@@ -172,6 +172,7 @@ def rollout(
 
 
 SAMPLE_STEPS = {"particles": 300, "vision": 40}  # a few minutes on 2 CPU cores
+PROGRESS_POLL_S = 1.0  # how often training progress is read from the run's curves.csv
 
 
 def train_sample_policies(
@@ -218,12 +219,14 @@ def train_sample_policies(
         )
         stop = threading.Event()
 
-        def watch(vi: int = vi, out: Path = out, variant: str = variant, stop: Any = stop) -> None:
-            while not stop.wait(1.0):
+        def watch(
+            vi: int = vi, out: Path = out, variant: str = variant, n: int = n_steps, stop=stop
+        ) -> None:
+            while not stop.wait(PROGRESS_POLL_S):
                 step = _last_step(out / "curves.csv")
                 if progress is not None:
-                    frac = (vi + min(step / steps, 1.0)) / len(variants)
-                    progress(frac, f"{variant}: step {step}/{steps}")
+                    frac = (vi + min(step / n, 1.0)) / len(variants)
+                    progress(frac, f"{variant}: step {step}/{n}")
 
         th = threading.Thread(target=watch, daemon=True)
         th.start()

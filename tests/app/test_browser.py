@@ -469,3 +469,36 @@ def test_compare_shows_a_series_while_it_is_computed(
     finally:
         page.close()
         running.stop()
+
+
+def test_train_sample_policies_from_the_compare_tab(
+    compare_template: Path, browser, tmp_path, monkeypatch
+) -> None:
+    """A dataset without runs (the README's sample) offers "Train sample policies"; the button
+    trains both (steps cut to a few here), lists them, and the new run can be compared."""
+    import shutil
+
+    from app.server import compare
+    from app.server.inspector import start_inspector
+
+    monkeypatch.setattr(compare, "SAMPLE_STEPS", {"particles": 4, "vision": 2})
+    dataset = tmp_path / "ds"
+    shutil.copytree(compare_template, dataset, ignore=shutil.ignore_patterns("runs"))
+    running = start_inspector(dataset, port=_free_port(), api_port=0)
+    page = browser.new_page(viewport=VIEW)
+    try:
+        page.goto(running.viser_url)
+        (session,) = running.inspector.wait_for_sessions(1, timeout=60)
+        _wait(lambda: session.demo_id is not None, 60, "the first demo to open")
+        page.get_by_text("Click on crossing").wait_for(timeout=30_000)
+        _tab(page, "Compare")
+        page.get_by_role("button", name="Train sample policies").click()
+        page.get_by_text("Sample policies trained").first.wait_for(timeout=180_000)
+        assert (dataset / "runs" / "sample-vision" / "model.safetensors").is_file()
+        _wait(lambda: not session.panels.train_btn.visible, 20, "the button to go")
+        _pick(page, "Vision run", "sample-vision")
+        _wait(lambda: session.series["vision"] is not None, 60, "the sample run's series")
+        _wait(lambda: session.series["vision"].complete, 120, "the whole series")
+    finally:
+        page.close()
+        running.stop()

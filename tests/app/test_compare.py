@@ -123,3 +123,22 @@ def test_a_retrained_run_is_reloaded_and_its_series_recomputed(
     other = InspectorService(ds)  # another service (a server per dataset) has its own cache
     mine = compare.series_job(other, "tiny-particles", "demo_000", None)
     assert mine.wait(120) and mine.state == "done" and mine.result is not fresh.result
+
+
+def test_train_sample_policies_reports_progress(
+    compare_template: Path, tmp_path: Path, monkeypatch
+) -> None:
+    """What the Compare tab's "Train sample policies" button runs: both variants trained into
+    runs/sample-*, listed by the service, progress reported per step (default steps: None)."""
+    ds = tmp_path / "ds"
+    shutil.copytree(compare_template, ds, ignore=shutil.ignore_patterns("runs"))
+    monkeypatch.setattr(compare, "SAMPLE_STEPS", {"particles": 40, "vision": 4})
+    monkeypatch.setattr(compare, "PROGRESS_POLL_S", 0.01)
+    seen: list[tuple[float, str]] = []
+    names = compare.train_sample_policies(ds, progress=lambda f, m="": seen.append((f, m)))
+    assert names == ["sample-particles", "sample-vision"]
+    runs = {r["name"]: r["variant"] for r in InspectorService(ds).list_runs()}
+    assert runs == {"sample-particles": "particles", "sample-vision": "vision"}
+    steps = [m for _, m in seen if "step" in m]
+    assert any(m.startswith("particles: step") and m.endswith("/40") for m in steps), seen[-5:]
+    assert all(0.0 <= f <= 1.0 for f, _ in seen)
