@@ -655,7 +655,7 @@ class Panels:
             if j.state == "done":
                 s.notify("Recording written", str(out))
                 try:
-                    client.send_file_download(out.name, out.read_bytes())
+                    client.send_file_download(out.name, out.read_bytes(), save_immediately=True)
                 except Exception:
                     pass
 

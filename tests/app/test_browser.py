@@ -296,6 +296,47 @@ def test_revision_history_view_restore_undo(app) -> None:
     _wait(lambda: session.service.review(demo_id)["state"] == "reviewed", 30, "review")
 
 
+def test_layers_recording_and_node_buttons(app, tmp_path: Path) -> None:
+    """Layers: unticking "simulated rope" removes the rope from the rendered page. Fix:
+    "Record to Rerun" downloads a .rrd of the demo; Re-pair, Select, Insert and Delete add
+    their edits from the buttons."""
+    running, page, session, dataset = app
+    _tab(page, "Layers")
+    shown = _rope_pixels(page.screenshot())
+    page.get_by_text("simulated rope", exact=True).click()
+    _wait(lambda: not session.layers.roots["rope"].visible, 20, "the rope layer to hide")
+    time.sleep(1.5)  # software rendering
+    hidden = _rope_pixels(page.screenshot())
+    assert shown > 200 and hidden < shown * 0.3, (shown, hidden)
+    page.get_by_text("simulated rope", exact=True).click()
+    _wait(lambda: session.layers.roots["rope"].visible, 20, "the rope layer to come back")
+
+    _tab(page, "Fix")
+    with page.expect_download(timeout=120_000) as dl:
+        page.get_by_role("button", name="Record to Rerun (.rrd)").click()
+    out = tmp_path / "from_the_tab.rrd"
+    dl.value.save_as(out)
+    data = out.read_bytes()
+    assert data[:4] == b"RRF2" and b"world/rope" in data and b"world/chunks/human" in data
+
+    n = len(session.pending)
+    page.get_by_role("button", name="Re-pair branches").click()
+    _wait(lambda: len(session.pending) == n + 1, 20, "the re-pair edit")
+    assert session.pending[-1]["op"] == "repair"
+    page.get_by_role("button", name="Select node (gizmo)").click()
+    _wait(lambda: session.selected_node == 0, 20, "node 0 selected")
+    nodes = len(session.preview.nodes)
+    page.get_by_role("button", name="Insert node after selected").click()
+    _wait(lambda: len(session.preview.nodes) == nodes + 1, 20, "the inserted node")
+    page.get_by_role("button", name="Delete selected node").click()
+    _wait(lambda: len(session.preview.nodes) == nodes, 20, "the deleted node")
+    assert [e["op"] for e in session.pending[-3:]][0] == "repair"
+    for left in (n + 2, n + 1, n):  # Undo takes pending edits back, newest first
+        page.get_by_role("button", name="Undo").click()
+        _wait(lambda left=left: len(session.pending) == left, 20, "a pending edit undone")
+    assert len(session.preview.to_arclength()) >= 1  # the crossing is back for later tests
+
+
 def _pick(page, label: str, option: str) -> None:
     """Choose an option of a viser dropdown (Mantine Select) by its row label."""
     row = f'//label[text()="{label}"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
