@@ -337,6 +337,25 @@ def test_layers_recording_and_node_buttons(app, tmp_path: Path) -> None:
     assert len(session.preview.to_arclength()) >= 1  # the crossing is back for later tests
 
 
+def test_a_save_warns_tabs_with_pending_edits_but_not_the_saver(app, monkeypatch) -> None:
+    """The revision event of a tab's own Apply can arrive after it has started its next edit:
+    that is no conflict. Someone else's revision is, and the tab says so."""
+    from app.server.service import Event
+
+    running, page, session, dataset = app
+    said: list[str] = []
+    monkeypatch.setattr(session, "notify", lambda title, *a, **k: said.append(title))
+    session.add_edit({"op": "flip", "crossing": 0})
+    own = session.view_revision
+    session.on_event(Event("revision", session.demo_id, {"revision": own, "author": "me"}))
+    assert "Demo changed" not in said
+    other = (own or 0) + 1
+    session.on_event(Event("revision", session.demo_id, {"revision": other, "author": "ana"}))
+    assert "Demo changed" in said
+    session.undo()
+    assert not session.pending
+
+
 def _pick(page, label: str, option: str) -> None:
     """Choose an option of a viser dropdown (Mantine Select) by its row label."""
     row = f'//label[text()="{label}"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
