@@ -144,10 +144,13 @@ def tab_client(
                     tab.wait_until(lambda: "(not latest)" in status(), "viewing an old revision")
             k = tab.n_notifications()
             tab.click("Flip over/under")
-            tab.wait_until(
-                lambda k=k: "pending edits (1)" in status() or tab.n_notifications() > k,
-                "the flip",
-            )
+
+            def flip_done(k: int = k) -> bool:  # other news (a playback rebuild) is not an answer
+                with tab._lock:
+                    refused = any(title == "Error" for title, _ in tab.notifications[k:])
+                return "pending edits (1)" in status() or refused
+
+            tab.wait_until(flip_done, "the flip")
             if "pending edits (1)" not in status():
                 errors += 1
                 problems.append(f"tab{client}: flip refused: {tab.notifications[k:]}")

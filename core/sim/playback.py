@@ -143,7 +143,13 @@ def batch_playback(
         out_p[t] = sim.particles_all()
         if not np.isfinite(out_p[t]).all():
             bad = np.flatnonzero(~np.isfinite(out_p[t]).all(axis=(1, 2))).tolist()
-            raise RuntimeError(f"simulation diverged at frame {t} (ropes {bad[:10]})")
+            why = (
+                ": the starting rope did not settle on the table (look at its shape, e.g. in "
+                "the corrected revision)"
+                if t == 0
+                else ""
+            )
+            raise RuntimeError(f"simulation diverged at frame {t} (ropes {bad[:10]}){why}")
         cmd = sim.gripper_commands()
         out_g[t] = np.concatenate([cmd[..., :3], cmd[..., 3:7]], axis=-1)
         out_o[t] = cmd[..., 7]
