@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 DEFAULT_DATASET = Path("sessions/sample")
+STOP_GRACE_S = 25.0  # after Ctrl-C: longer than this and the stacks are printed, exit 1
 
 
 def ensure_sample(path: Path) -> None:
@@ -52,6 +53,7 @@ def register(app: typer.Typer) -> None:
         ),
     ) -> None:
         """Open the inspector in the browser: fix skeletons, scrub playback, compare, export."""
+        import faulthandler
         import signal
         import threading
 
@@ -71,26 +73,37 @@ def register(app: typer.Typer) -> None:
         except ValueError as exc:
             typer.echo(f"Error: {exc}", err=True)
             raise typer.Exit(2) from None
+        stop = threading.Event()
+
+        def on_signal(*_: object) -> None:
+            stop.set()
+            signal.signal(signal.SIGINT, signal.SIG_DFL)  # a second Ctrl-C ends it at once
+
+        # Before anything starts: a Ctrl-C at any moment (even while the URLs are printed)
+        # stops the servers cleanly; as an exception it could skip the stop and hang the exit.
+        signal.signal(signal.SIGINT, on_signal)
+        signal.signal(signal.SIGTERM, on_signal)
         running = start_inspector(
             path, host=host, port=port, api_port=api_port, token=token, export_root=export_root
         )
-        typer.echo(f"inspector (viser): {running.viser_url}")
-        typer.echo(f"REST API:          {running.api_url}/api  (OpenAPI {running.api_url}/docs)")
-        if running.token:
-            typer.echo(
-                f"write token:       {running.token}  (REST: Authorization: Bearer <token>; "
-                "browser: 'Write token' field)"
-            )
-        typer.echo("Ctrl-C to stop")
-        stop = threading.Event()
-        signal.signal(signal.SIGTERM, lambda *_: stop.set())
         try:
+            typer.echo(f"inspector (viser): {running.viser_url}")
+            api = running.api_url
+            typer.echo(f"REST API:          {api}/api  (OpenAPI {api}/docs)")
+            if running.token:
+                typer.echo(
+                    f"write token:       {running.token}  (REST: Authorization: Bearer <token>; "
+                    "browser: 'Write token' field)"
+                )
+            typer.echo("Ctrl-C to stop")
             while not stop.wait(0.5):
                 pass
-        except KeyboardInterrupt:
-            pass
-        typer.echo("stopping ...")
-        running.stop()
+        finally:
+            typer.echo("stopping ...")
+            # Stopping is bounded (uvicorn 10 s, viser ~6 s); should it or the interpreter's exit
+            # ever hang, print every thread's stack and exit with 1 instead of hanging.
+            faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
+            running.stop()
 
     @app.command()
     def record(

@@ -64,7 +64,8 @@ def test_serve_prints_urls_and_stops_on_ctrl_c(dataset: Path) -> None:
         page = httpx.get(seen["viser"], timeout=10)
         assert page.status_code == 200 and "<html" in page.text.lower()
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=30) == 0
+        rc = proc.wait(timeout=40)  # the server prints its threads' stacks after 25 s
+        assert rc == 0, proc.stdout.read()[-6000:]
     finally:
         if proc.poll() is None:
             proc.kill()
