@@ -36,7 +36,7 @@ def perceive_demo(demo: Demo, n_particles: int = 100, segmenter: str = "auto") -
 
     result = perceive(demo.snapshot_dir, n_particles=n_particles, segmenter=segmenter)
     result.to_json(demo.derived_dir / "perception.json")
-    demo.perception_summary()  # the demo list reads this, not the 0.5 MB result
+    demo.write_perception_summary(result)  # the demo list reads this, not the 0.5 MB result
     demo.record_provenance(
         "perception", params={"n_particles": n_particles, "segmenter": segmenter}
     )

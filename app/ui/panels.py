@@ -286,11 +286,9 @@ class Panels:
     # ------------------------------------------------------------------ helpers
     @property
     def _suppress(self) -> bool:
-        """True while this thread sets a widget itself (its own on_update must not act).
-
-        Per thread: viser runs a server-side set's callbacks in the setting thread, while a
-        person's choice arrives on another; a shared flag silently dropped that choice.
-        """
+        """True while this thread moves the frame slider itself (its callback must not render
+        the frame again). Per thread: viser runs a server-side set's callbacks in the setting
+        thread, while a person's drag arrives on another."""
         return getattr(self._local, "suppress", False)
 
     @_suppress.setter

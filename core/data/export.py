@@ -202,10 +202,9 @@ def recover_interrupted_export(out: str | os.PathLike[str]) -> bool:
     out = Path(out)
     if not out.parent.is_dir():
         return False
-    mine = set(out.parent.glob(f".{out.name}.tmp-*"))
-    stamped = {p for p in out.parent.glob(".*.tmp-*") if TEMP_RE.match(p.name)}  # beside OUT
-    for tmp in mine | stamped:
-        if tmp.is_dir() and _writer_gone(tmp):
+    for tmp in out.parent.glob(".*.tmp-*"):  # stamped ones of any export here, OUT's unstamped
+        ours = TEMP_RE.match(tmp.name) or tmp.name.startswith(f".{out.name}.tmp-")
+        if ours and tmp.is_dir() and _writer_gone(tmp):
             shutil.rmtree(tmp, ignore_errors=True)
     olds = sorted(out.parent.glob(f".{out.name}.old-*"), key=lambda p: p.stat().st_mtime)
     restored = False

@@ -605,15 +605,11 @@ class Demo:
         slow to parse by the hundred, so they are kept in derived/perception_summary.json,
         tied to the perception file's size and mtime: a newer perception is read again.
         """
-        file = self.derived_dir / "perception.json"
-        try:
-            st = file.stat()
-        except FileNotFoundError:
+        key = self._perception_key()
+        if key is None:
             return None
-        key = [st.st_size, st.st_mtime_ns]
-        side = self.derived_dir / SUMMARY_FILE
         try:
-            doc = json.loads(side.read_text())
+            doc = json.loads((self.derived_dir / SUMMARY_FILE).read_text())
             if doc.get("key") == key:
                 return PerceptionSummary(
                     warnings=[str(w) for w in doc["warnings"]],
@@ -623,18 +619,32 @@ class Demo:
         except (OSError, ValueError, KeyError, TypeError, AttributeError):
             pass  # missing, stale or unreadable: read the perception itself
         res = self.perception()
-        if res is None:
+        return None if res is None else self._save_summary(res, key)
+
+    def write_perception_summary(self, result: Any) -> PerceptionSummary:
+        """Cache the summary of `result`, just written to derived/perception.json (so the
+        first demo list need not parse it back)."""
+        return self._save_summary(result, self._perception_key())
+
+    def _perception_key(self) -> list[int] | None:
+        try:
+            st = (self.derived_dir / "perception.json").stat()
+        except FileNotFoundError:
             return None
+        return [st.st_size, st.st_mtime_ns]
+
+    def _save_summary(self, res: Any, key: list[int] | None) -> PerceptionSummary:
         conf = [float(c.confidence) for c in res.crossings]
         out = PerceptionSummary(
             warnings=list(res.diagnostics.warnings),
             n_crossings=len(conf),
             min_confidence=min(conf, default=1.0),
         )
-        try:
-            atomic_write_json(side, {"key": key, **asdict(out)})
-        except OSError:
-            pass  # read-only or full disk: the summary is a cache, the listing still works
+        if key is not None:
+            try:
+                atomic_write_json(self.derived_dir / SUMMARY_FILE, {"key": key, **asdict(out)})
+            except OSError:
+                pass  # read-only or full disk: the summary is a cache, the listing still works
         return out
 
     def playback(self):

@@ -7,6 +7,8 @@ tab shows a particle and a vision policy side by side and rolls one out.
 
 from __future__ import annotations
 
+import contextlib
+import shutil
 import socket
 import time
 from pathlib import Path
@@ -45,6 +47,27 @@ def _wait(cond, timeout: float, what: str) -> None:
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
+@contextlib.contextmanager
+def _serve_tab(browser, template: Path, dataset: Path, no_runs: bool = False, **inspector_kw):
+    """Copy `template` (without its runs if `no_runs`) to `dataset`, serve it and open one
+    tab; yields (running, page, session) once the tab shows its first demo."""
+    from app.server.inspector import start_inspector
+
+    ignore = shutil.ignore_patterns("runs") if no_runs else None
+    shutil.copytree(template, dataset, ignore=ignore)
+    running = start_inspector(dataset, port=_free_port(), api_port=0, **inspector_kw)
+    page = browser.new_page(viewport=VIEW)
+    try:
+        page.goto(running.viser_url)
+        (session,) = running.inspector.wait_for_sessions(1, timeout=60)
+        _wait(lambda: session.demo_id is not None, 60, "the first demo to open")
+        page.get_by_text("Click on crossing").wait_for(timeout=30_000)
+        yield running, page, session
+    finally:
+        page.close()
+        running.stop()
+
+
 @pytest.fixture(scope="module")
 def browser():
     if not Path(CHROMIUM).exists():
@@ -60,25 +83,11 @@ def browser():
 @pytest.fixture(scope="module")
 def app(template_dataset: Path, browser, tmp_path_factory: pytest.TempPathFactory):
     """One inspector + tab for the module (tests run in order and build on each other)."""
-    import shutil
-
-    from app.server.inspector import start_inspector
-
     dataset = tmp_path_factory.mktemp("browser") / "ds"
-    shutil.copytree(template_dataset, dataset)
-    running = start_inspector(dataset, port=_free_port(), api_port=0)
-    page = browser.new_page(viewport=VIEW)
-    try:
-        page.goto(running.viser_url)
-        (session,) = running.inspector.wait_for_sessions(1, timeout=60)
-        _wait(lambda: session.demo_id is not None, 60, "the first demo to open")
+    with _serve_tab(browser, template_dataset, dataset) as (running, page, session):
         _wait(lambda: _camera_ready(session), 30, "the client's camera")
-        page.get_by_text("Click on crossing").wait_for(timeout=30_000)
         time.sleep(2.0)  # first WebGL frames (software rasteriser)
         yield running, page, session, dataset
-    finally:
-        page.close()
-        running.stop()
 
 
 def _camera_ready(session) -> bool:
@@ -411,19 +420,9 @@ def test_two_tabs_are_independent_and_rest_edits_reach_open_tabs(app, browser) -
 
 
 def test_token_protected_server_locks_saving_in_the_tab(template_dataset, browser, tmp_path):
-    import shutil
-
-    from app.server.inspector import start_inspector
-
     dataset = tmp_path / "ds"
-    shutil.copytree(template_dataset, dataset)
-    running = start_inspector(dataset, port=_free_port(), api_port=0, token="tok-0123456789abcdef")
-    page = browser.new_page(viewport=VIEW)
-    try:
-        page.goto(running.viser_url)
-        (s,) = running.inspector.wait_for_sessions(1, timeout=60)
-        _wait(lambda: s.demo_id is not None, 60, "the first demo")
-        page.get_by_text("Click on crossing").wait_for(timeout=30_000)
+    tab = _serve_tab(browser, template_dataset, dataset, token="tok-0123456789abcdef")
+    with tab as (running, page, s):
         revs = dataset / "demos" / s.demo_id / "revisions"
         page.get_by_role("button", name="Flip over/under").click()
         _wait(lambda: len(s.pending) == 1, 30, "the flip")
@@ -442,28 +441,14 @@ def test_token_protected_server_locks_saving_in_the_tab(template_dataset, browse
         _wait(lambda: s.write_ok, 30, "the right token to unlock")
         page.get_by_role("button", name="Apply").click()
         _wait(lambda: (revs / "000001.json").exists(), 40, "the revision after unlocking")
-    finally:
-        page.close()
-        running.stop()
 
 
 def test_compare_two_policies_side_by_side(compare_template: Path, browser, tmp_path) -> None:
     """The Compare tab: pick a particle run and a vision run, both chunk series are computed
     and shown (table, L1 plot, chunk lines), and a rollout puts the ghost rope beside the
     human's."""
-    import shutil
-
-    from app.server.inspector import start_inspector
-
     dataset = tmp_path / "ds"
-    shutil.copytree(compare_template, dataset)
-    running = start_inspector(dataset, port=_free_port(), api_port=0)
-    page = browser.new_page(viewport=VIEW)
-    try:
-        page.goto(running.viser_url)
-        (session,) = running.inspector.wait_for_sessions(1, timeout=60)
-        _wait(lambda: session.demo_id is not None, 60, "the first demo to open")
-        page.get_by_text("Click on crossing").wait_for(timeout=30_000)
+    with _serve_tab(browser, compare_template, dataset) as (running, page, session):
         _tab(page, "Compare")
         _pick(page, "Particle run", "tiny-particles")
         _pick(page, "Vision run", "tiny-vision")
@@ -486,9 +471,6 @@ def test_compare_two_policies_side_by_side(compare_template: Path, browser, tmp_
         ghost = session.ghost
         assert ghost is not None and ghost.shape == (100, 3) and np.isfinite(ghost).all()
         page.get_by_text("vision chunk from frame").first.wait_for(timeout=20_000)
-    finally:
-        page.close()
-        running.stop()
 
 
 def test_compare_shows_a_series_while_it_is_computed(
@@ -496,10 +478,7 @@ def test_compare_shows_a_series_while_it_is_computed(
 ) -> None:
     """A slow policy (each forward pass held back 0.15 s, as a big vision model on CPU) shows
     its first frames' chunks and '(computing: i/n frames)' long before the series ends."""
-    import shutil
-
     import core.policy.run as policy_run
-    from app.server.inspector import start_inspector
 
     real = policy_run.predict_chunks
 
@@ -509,14 +488,7 @@ def test_compare_shows_a_series_while_it_is_computed(
 
     monkeypatch.setattr(policy_run, "predict_chunks", slow)
     dataset = tmp_path / "ds"
-    shutil.copytree(compare_template, dataset)
-    running = start_inspector(dataset, port=_free_port(), api_port=0)
-    page = browser.new_page(viewport=VIEW)
-    try:
-        page.goto(running.viser_url)
-        (session,) = running.inspector.wait_for_sessions(1, timeout=60)
-        _wait(lambda: session.demo_id is not None, 60, "the first demo to open")
-        page.get_by_text("Click on crossing").wait_for(timeout=30_000)
+    with _serve_tab(browser, compare_template, dataset) as (running, page, session):
         _tab(page, "Compare")
         _pick(page, "Vision run", "tiny-vision")
         page.get_by_text("(computing:").first.wait_for(timeout=30_000)
@@ -526,9 +498,6 @@ def test_compare_shows_a_series_while_it_is_computed(
         _wait(lambda: session.series["vision"].complete, 120, "the whole series")
         page.locator("td", has_text="tiny-vision").first.wait_for(timeout=20_000)
         _wait(lambda: page.get_by_text("(computing:").count() == 0, 20, "the final table")
-    finally:
-        page.close()
-        running.stop()
 
 
 def test_train_sample_policies_from_the_compare_tab(
@@ -536,21 +505,11 @@ def test_train_sample_policies_from_the_compare_tab(
 ) -> None:
     """A dataset without runs (the README's sample) offers "Train sample policies"; the button
     trains both (steps cut to a few here), lists them, and the new run can be compared."""
-    import shutil
-
     from app.server import compare
-    from app.server.inspector import start_inspector
 
     monkeypatch.setattr(compare, "SAMPLE_STEPS", {"particles": 4, "vision": 2})
     dataset = tmp_path / "ds"
-    shutil.copytree(compare_template, dataset, ignore=shutil.ignore_patterns("runs"))
-    running = start_inspector(dataset, port=_free_port(), api_port=0)
-    page = browser.new_page(viewport=VIEW)
-    try:
-        page.goto(running.viser_url)
-        (session,) = running.inspector.wait_for_sessions(1, timeout=60)
-        _wait(lambda: session.demo_id is not None, 60, "the first demo to open")
-        page.get_by_text("Click on crossing").wait_for(timeout=30_000)
+    with _serve_tab(browser, compare_template, dataset, no_runs=True) as (running, page, session):
         _tab(page, "Compare")
         page.get_by_role("button", name="Train sample policies").click()
         page.get_by_text("Sample policies trained").first.wait_for(timeout=180_000)
@@ -559,6 +518,3 @@ def test_train_sample_policies_from_the_compare_tab(
         _pick(page, "Vision run", "sample-vision")
         _wait(lambda: session.series["vision"] is not None, 60, "the sample run's series")
         _wait(lambda: session.series["vision"].complete, 120, "the whole series")
-    finally:
-        page.close()
-        running.stop()
