@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from core.data.export import export_dataset
 from core.data.snapshot import CameraInfo, read_snapshot
 from core.data.store import Dataset
+from core.export.exporter import export_dataset
 
 FPS = 30
 

@@ -33,7 +33,7 @@ def sym_mean_dist(a: np.ndarray, b: np.ndarray, n: int = 500) -> float:
     """Symmetric mean distance between two polylines, both densely resampled (metres)."""
     from scipy.spatial import cKDTree
 
-    from core.perception.skeleton import resample
+    from core.data.polyline import resample_polyline as resample
 
     A, B = resample(a, n), resample(b, n)
     da, _ = cKDTree(B).query(A)
@@ -43,7 +43,8 @@ def sym_mean_dist(a: np.ndarray, b: np.ndarray, n: int = 500) -> float:
 
 def true_fractions(particles: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """Arc-length fraction along the true centerline of each particle's nearest point."""
-    from core.perception.skeleton import point_fraction, resample
+    from core.data.polyline import resample_polyline as resample
+    from core.perception.skeleton import point_fraction
 
     dense = resample(truth, 2000)
     return np.array([point_fraction(dense, p) for p in particles])
@@ -81,7 +82,7 @@ def match_crossings(found, true, reversed_: bool, tol: float = 0.05):
 
 def own_snapshots(n: int, out: Path) -> list[dict]:
     """Render n snapshots of random knot layouts of the test rope (rope_d) with core.synth."""
-    from core.sim.params import ROPE_PRESETS
+    from core.data.rope_params import ROPE_PRESETS
     from core.synth.knots import KNOT_TYPES, make_layout
     from core.synth.render import default_wrist_cameras, render_snapshot
 

@@ -1,18 +1,30 @@
 """The per-demo processing stage: snapshot perception, then simulated playback of the teleop.
 
-`process_demo` is what both `ropetwin process` and the inspector's "Apply" rely on: it writes
-`derived/perception.json` and `derived/playback.npz` (with provenance) and skips work whose
-inputs have not changed. Raw inputs are never touched.
+`process_demo` is what `ropetwin process` runs over a dataset; `rebuild_playback` is the one
+route of a rebuild (the inspector's "Apply" ends in it): perceive when the demo has no result
+yet, play the teleop back from the current rope, write derived/playback.npz with provenance and
+return what it wrote. `playback_is_current` says whether that file matches the latest revision.
+Raw inputs are never touched.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
+from types import EllipsisType
 from typing import Any
 
+import numpy as np
+
+from core.data.driver import run_over_demos
 from core.data.store import Dataset, Demo
+from core.perception.derived import initial_particles, perception_path
+from core.perception.pipeline import perceive_demo
+from core.sim.derived import playback_path, write_playback
+from core.sim.playback import PlaybackResult, playback
 
 
 @dataclass
@@ -30,27 +42,52 @@ class ProcessSummary:
         return asdict(self)
 
 
-def perceive_demo(demo: Demo, n_particles: int = 100, segmenter: str = "auto") -> list[str]:
-    """Run perception on the demo's snapshot into derived/perception.json; return its warnings."""
-    from core.perception import perceive
-
-    result = perceive(demo.snapshot_dir, n_particles=n_particles, segmenter=segmenter)
-    result.to_json(demo.derived_dir / "perception.json")
-    demo.write_perception_summary(result)  # the demo list reads this, not the 0.5 MB result
-    demo.record_provenance(
-        "perception", params={"n_particles": n_particles, "segmenter": segmenter}
-    )
-    return list(result.diagnostics.warnings)
+def start_state(demo: Demo) -> tuple[np.ndarray, int | None]:
+    """(particles0 (N, 3), revision): the latest revision's particles and number, else the
+    derived perception's particles and None."""
+    latest = demo.revisions().latest()
+    if latest is not None:
+        return latest.particles, latest.number
+    return initial_particles(demo), None
 
 
-def playback_demo(
-    demo: Demo, device: str = "cpu", settle_seconds: float = 0.5, progress=None
-) -> int | None:
-    """Replay the demo's teleop on its current initial state (latest revision, else perception)."""
-    from core.sim.playback import playback
+def playback_is_current(demo: Demo, latest: int | None | EllipsisType = ...) -> bool:
+    """Whether derived/playback.npz exists and was made from the latest revision's particles.
 
-    revision = demo.revisions().latest_number()
-    particles0 = demo.current_particles0()
+    `latest` is the latest revision number when the caller has just read it (so the answer is
+    about that revision); by default it is read here. A playback whose provenance does not name
+    its revision is not current (it is rebuilt).
+    """
+    if not playback_path(demo).exists():
+        return False
+    stage = demo.provenance().get("playback")
+    if not isinstance(stage, dict):
+        return False
+    if latest is ...:
+        latest = demo.revisions().latest_number()
+    return stage.get("revision") == latest
+
+
+def rebuild_playback(
+    demo: Demo,
+    particles0: np.ndarray | None = None,
+    revision: int | None = None,
+    device: str = "cpu",
+    settle_seconds: float = 0.5,
+    n_particles: int = 100,
+    segmenter: str = "auto",
+    progress: Callable[[int, int], None] | None = None,
+) -> PlaybackResult:
+    """Play the demo's teleop back and write derived/playback.npz + provenance; return it.
+
+    `particles0` is the start (N, 3) and `revision` the revision it belongs to (recorded in the
+    provenance); by default both are the demo's current state (`start_state`). A demo without a
+    perception result is perceived first (`n_particles`, `segmenter`).
+    """
+    if not perception_path(demo).exists():
+        perceive_demo(demo, n_particles=n_particles, segmenter=segmenter)
+    if particles0 is None:
+        particles0, revision = start_state(demo)
     result = playback(
         particles0,
         demo.poses(),
@@ -59,24 +96,14 @@ def playback_demo(
         settle_seconds=settle_seconds,
         progress=progress,
     )
-    result.save(demo.derived_dir / "playback.npz")
+    write_playback(demo, result)
     demo.record_provenance(
         "playback",
         params={"device": device, "settle_seconds": settle_seconds},
         revision=revision,
         n_frames=len(result),
     )
-    return revision
-
-
-def playback_is_current(demo: Demo) -> bool:
-    """Whether derived/playback.npz was made from the demo's latest revision."""
-    if not (demo.derived_dir / "playback.npz").exists():
-        return False
-    stage = demo.provenance().get("playback")
-    if not isinstance(stage, dict):
-        return False
-    return stage.get("revision") == demo.revisions().latest_number()
+    return result
 
 
 def process_demo(
@@ -85,18 +112,19 @@ def process_demo(
     device: str = "cpu",
     n_particles: int = 100,
     segmenter: str = "auto",
-    progress=None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> ProcessSummary:
     """Perceive (when no result exists or `force`) and play back (when stale or `force`)."""
     warnings: list[str] = []
     perceived = False
-    if force or not (demo.derived_dir / "perception.json").exists():
-        warnings = perceive_demo(demo, n_particles=n_particles, segmenter=segmenter)
+    if force or not perception_path(demo).exists():
+        warnings = perceive_demo(demo, n_particles=n_particles, segmenter=segmenter)["warnings"]
         perceived = True
     played = False
     revision = demo.revisions().latest_number()
-    if force or perceived or not playback_is_current(demo):
-        revision = playback_demo(demo, device=device, progress=progress)
+    if force or perceived or not playback_is_current(demo, revision):
+        particles0, revision = start_state(demo)
+        rebuild_playback(demo, particles0, revision, device=device, progress=progress)
         played = True
     return ProcessSummary(
         demo_id=demo.id,
@@ -122,10 +150,6 @@ def process_dataset(
     progress: bool = True,
 ):
     """Process every (or the named) demo through core.data.driver; returns {id: DemoOutcome}."""
-    from functools import partial
-
-    from core.data.driver import run_over_demos
-
     ds = path if isinstance(path, Dataset) else Dataset.open(Path(path))
     return run_over_demos(
         ds,

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from core.data.export import export_dataset
 from core.data.snapshot import CameraInfo
 from core.data.store import Dataset
+from core.export.exporter import export_dataset
 
 
 def build(root: Path, n_demos: int = 4, T: int = 30, n: int = 100) -> Dataset:

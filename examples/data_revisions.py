@@ -13,6 +13,7 @@ import numpy as np
 
 from core.data.revisions import StaleRevisionError
 from core.data.store import Dataset
+from core.perception.derived import initial_particles
 
 
 def main() -> None:
@@ -46,7 +47,7 @@ def main() -> None:
     r3 = store.restore(1, author="ana")
     print(f"ana restored revision 1 as revision {r3.number}")
     print("history:", [(r.number, r.author, r.edits[0]["op"]) for r in store.list()])
-    print("current initial z of particle 40:", demo.current_particles0()[40, 2])
+    print("current initial z of particle 40:", initial_particles(demo)[40, 2])
     demo.set_review("reviewed", by="ana")
     print("review:", demo.review())
 

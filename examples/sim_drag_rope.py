@@ -5,7 +5,7 @@
 
 from __future__ import annotations
 
-from core.sim.params import ROPE_PRESETS
+from core.data.rope_params import ROPE_PRESETS
 from core.sim.playback import playback
 from core.sim.rope import RopeSim
 from core.sim.scenes import drag_end_trajectory, hairpin_layout

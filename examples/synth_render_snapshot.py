@@ -29,8 +29,8 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from core.data.rope_params import ROPE_PRESETS
     from core.data.snapshot import read_snapshot
-    from core.sim.params import ROPE_PRESETS
     from core.synth.knots import find_crossings, make_layout
     from core.synth.render import default_wrist_cameras, render_snapshot
     from core.synth.world import make_settled_layout, world_params

@@ -15,6 +15,7 @@ import pytest
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 CASES = {
+    "annotate_apply_correction.py": (["--out", "{tmp}/annotate"], "saved revision 1: over strand"),
     "data_export.py": (["--out", "{tmp}/export"], "warnings"),
     "data_import_teleop.py": (["--out", "{tmp}/import"], "frames at 30 Hz"),
     "data_revisions.py": (["--out", "{tmp}/revisions"], "restored revision 1 as revision 3"),

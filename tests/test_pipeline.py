@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from core.data.store import Dataset
+from core.perception.derived import read_perception
 from core.pipeline import playback_is_current, process_dataset, process_demo
+from core.sim.derived import read_playback
 
 
 @pytest.fixture(scope="module")
@@ -32,8 +34,8 @@ def test_process_writes_perception_and_playback(tiny_dataset: Dataset) -> None:
     (outcome,) = outcomes.values()
     assert outcome.ok, outcome.traceback
     demo = tiny_dataset.demo(outcome.demo_id)
-    perception = demo.perception()
-    playback = demo.playback()
+    perception = read_perception(demo)
+    playback = read_playback(demo)
     assert perception is not None and playback is not None
     assert perception.particles.shape == (100, 3)
     assert playback.particles.shape == (demo.poses().shape[0], 100, 3)
@@ -52,9 +54,9 @@ def test_process_writes_perception_and_playback(tiny_dataset: Dataset) -> None:
 
 def test_new_revision_makes_playback_stale(tiny_dataset: Dataset) -> None:
     demo = tiny_dataset.demo(tiny_dataset.demo_ids()[0])
-    if demo.playback() is None:
+    if read_playback(demo) is None:
         process_demo(demo)
-    perception = demo.perception()
+    perception = read_perception(demo)
     moved = perception.particles + np.array([0.03, 0.0, 0.0])
     rev = demo.revisions().append(
         base=demo.revisions().latest_number(),
@@ -67,5 +69,5 @@ def test_new_revision_makes_playback_stale(tiny_dataset: Dataset) -> None:
     assert not playback_is_current(demo)
     summary = process_demo(demo)
     assert summary.played_back and not summary.perceived and summary.revision == rev.number
-    shift = demo.playback().particles[0].mean(axis=0) - perception.particles.mean(axis=0)
+    shift = read_playback(demo).particles[0].mean(axis=0) - perception.particles.mean(axis=0)
     assert shift[0] == pytest.approx(0.03, abs=0.01)

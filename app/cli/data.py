@@ -23,7 +23,7 @@ def _open_or_create(dataset: Path, rope: str | None):
 
 def _preset(rope: str):
     try:
-        from core.sim.params import ROPE_PRESETS
+        from core.data.rope_params import ROPE_PRESETS
     except ImportError as exc:
         raise typer.BadParameter(f"rope presets unavailable ({exc})") from None
     if rope not in ROPE_PRESETS:
@@ -68,8 +68,8 @@ def register(app: typer.Typer) -> None:
         Accepted columns: a time column (t, time, timestamp [s]; t_ms; t_ns) and per arm
         left_/right_ + x, y, z, qx, qy, qz, qw, openness (quaternions xyzw, openness 0..1).
         """
+        from core.data.conventions import validate_demo_id
         from core.data.errors import DemoFormatError
-        from core.data.store import validate_demo_id
         from core.data.teleop import import_teleop
 
         try:
@@ -106,9 +106,9 @@ def register(app: typer.Typer) -> None:
         ),
     ) -> None:
         """Validate an RGB-D snapshot and copy it into a demo (nothing is written on error)."""
+        from core.data.conventions import validate_demo_id
         from core.data.errors import DemoFormatError
         from core.data.snapshot import read_snapshot
-        from core.data.store import validate_demo_id
 
         try:
             validate_demo_id(demo)
@@ -161,7 +161,7 @@ def register(app: typer.Typer) -> None:
         overwrite: bool = typer.Option(False, "--overwrite", help="Replace OUT if it exists."),
     ) -> None:
         """Export the latest revision of each demo (LeRobot v3.0, ACT HDF5 or NPZ)."""
-        from core.data.export import ExportError, export_dataset
+        from core.export.exporter import ExportError, export_dataset
 
         try:
             res = export_dataset(

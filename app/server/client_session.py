@@ -17,8 +17,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from app.server.service import RAW, Event, NotFoundError
-from app.server.skeleton_edit import EditableSkeleton, EditError
 from app.ui.layers import SceneLayers
+from core.annotate.edit import EditableSkeleton, EditError
+from core.perception.derived import initial_particles, read_perception
 
 if TYPE_CHECKING:
     from app.server.inspector import Inspector
@@ -126,7 +127,7 @@ class ClientSession:
             params = demo.rope_params()
             self.poses = demo.poses()
             self.n_frames = len(self.poses)
-            res = demo.perception()
+            res = read_perception(demo)
             with self.client.atomic():
                 if res is not None and len(res.cloud.points):
                     self.layers.set_cloud(res.cloud.points, res.cloud.colours)
@@ -419,7 +420,7 @@ class ClientSession:
         if skel is not None and self.playback_key is not None:
             parts = self.service.skeleton(self.demo_id, self.playback_key).particles
         else:
-            parts = self.service.demo(self.demo_id).current_particles0()
+            parts = initial_particles(self.service.demo(self.demo_id))
         g = self.poses[t]
         return parts, np.stack([g[0:7], g[8:15]]), np.array([g[7], g[15]])
 

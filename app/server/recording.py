@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 
 from app.ui import style
+from core.perception.derived import read_perception
+from core.sim.derived import read_playback
 
 CHUNK = 20
 
@@ -33,7 +35,7 @@ def record_demo(
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     params = demo.rope_params()
     rope_rgb = [int(255 * c) for c in params.colour]
-    res = demo.perception()
+    res = read_perception(demo)
     if res is not None:
         cols = np.asarray(res.cloud.colours, dtype=np.float64)
         rec.log(
@@ -51,7 +53,7 @@ def record_demo(
         rec.log("world/skeleton", rr.LineStrips3D([np.asarray(nodes, np.float32)]), static=True)
         rec.log("world/skeleton/nodes", rr.Points3D(np.asarray(nodes), radii=0.003), static=True)
     poses = demo.poses()
-    pb = demo.playback()
+    pb = read_playback(demo)
     n = len(poses) if pb is None else min(len(poses), len(pb.particles))
     for t in range(n):
         rec.set_time("frame", sequence=t)

@@ -213,8 +213,8 @@ def create_api(
     import errno
 
     from core.data.errors import DemoFormatError
-    from core.data.export import ExportError
     from core.data.revisions import StaleRevisionError
+    from core.export.exporter import ExportError
 
     api = FastAPI(
         title="ropetwin inspector",

@@ -18,7 +18,10 @@ from typing import Any
 import numpy as np
 
 from app.server.jobs import Job, JobRunner, ProgressFn
-from app.server.skeleton_edit import EditableSkeleton, EditError, lift_over_strands
+from core.annotate.apply import particles_from_skeleton
+from core.annotate.edit import EditableSkeleton, EditError
+from core.perception.derived import perception_summary, read_perception
+from core.sim.derived import read_playback
 
 DEMO_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")
 REVIEW_STATES = ("unreviewed", "reviewed", "rejected")
@@ -63,7 +66,7 @@ class SkeletonView:
 
 def validate_demo_id(demo_id: str) -> str:
     """Reject ids that could leave the dataset folder (path traversal) or are not ids at all."""
-    from core.data.store import validate_demo_id as core_validate
+    from core.data.conventions import validate_demo_id as core_validate
 
     try:
         return core_validate(demo_id)
@@ -114,7 +117,7 @@ class InspectorService:
                 traceback.print_exc()
 
     def code_version(self) -> str:
-        from core.data.store import code_version
+        from core.data.provenance import code_version
 
         return code_version()
 
@@ -159,7 +162,7 @@ class InspectorService:
         min_conf = 1.0
         n_cross = 0
         try:
-            summary = demo.perception_summary()
+            summary = perception_summary(demo)
         except Exception as exc:  # a broken derived file is itself a warning
             summary = None
             warnings.append(f"perception unreadable: {exc}")
@@ -234,7 +237,7 @@ class InspectorService:
         if rev is not None:
             skel = EditableSkeleton.from_arclength(rev.skeleton, list(rev.crossings))
             return SkeletonView(demo_id, rev.number, skel, np.asarray(rev.particles))
-        res = demo.perception()
+        res = read_perception(demo)
         if res is None:
             raise NotFoundError(f"demo {demo_id!r} has no perception result and no revision")
         skel = EditableSkeleton.from_arclength(res.skeleton.nodes, res.crossings)
@@ -264,11 +267,7 @@ class InspectorService:
 
     def particles_for(self, demo_id: str, skel: EditableSkeleton) -> np.ndarray:
         """Apply's geometry: over strands on top, then arc-length resampling to N particles."""
-        from core.perception.skeleton import resample
-
-        params = self.demo(demo_id).rope_params()
-        lifted = lift_over_strands(skel.nodes, skel.to_arclength(), params.radius)
-        return resample(lifted, params.n_particles)
+        return particles_from_skeleton(skel, self.demo(demo_id).rope_params())
 
     def submit_corrections(
         self,
@@ -345,7 +344,7 @@ class InspectorService:
             if key in self._playbacks:
                 return self._playbacks[key]
         if rev == latest and self._derived_matches(demo_id, latest):
-            pb = self.demo(demo_id).playback()
+            pb = read_playback(self.demo(demo_id))
             if pb is not None:
                 with self._lock:
                     self._playbacks[key] = pb
@@ -383,7 +382,7 @@ class InspectorService:
 
             if rev == latest and process_demo is not None:
                 process_demo(demo, progress=cb)  # writes derived/playback.npz + provenance
-                pb = demo.playback()
+                pb = read_playback(demo)
             else:
                 from core.sim.playback import playback
 
@@ -455,7 +454,7 @@ class InspectorService:
         progress: ProgressFn | None = None,
     ) -> dict[str, Any]:
         """core.data's export of the latest revision of each selected demo."""
-        from core.data.export import export_dataset
+        from core.export.exporter import export_dataset
 
         if fmt not in ("lerobot", "act-hdf5", "npz"):
             raise BadRequestError(f"format must be lerobot, act-hdf5 or npz, got {fmt!r}")

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,7 +18,10 @@ import numpy as np
 
 from core.data.atomic import atomic_write_json
 from core.data.errors import DemoFormatError
+from core.data.jsonable import to_jsonable
 from core.data.locking import file_lock
+from core.data.provenance import code_version as current_code_version
+from core.data.provenance import now
 
 _REV_RE = re.compile(r"^(\d{6})\.json$")
 
@@ -178,9 +180,6 @@ class RevisionStore:
 
         Raises StaleRevisionError when `base` is not the latest revision number.
         """
-        from core.data.store import _jsonable
-        from core.data.store import code_version as _code_version
-
         particles = np.asarray(particles, dtype=np.float64)
         if particles.ndim != 2 or particles.shape[1] != 3 or not np.all(np.isfinite(particles)):
             raise ValueError(f"particles must be finite (N, 3), got {particles.shape}")
@@ -198,14 +197,14 @@ class RevisionStore:
             rev = Revision(
                 number=number,
                 base=base,
-                time=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                time=now(),
                 author=str(author),
-                edits=_jsonable(edits),
+                edits=to_jsonable(edits),
                 skeleton=skeleton,
-                crossings=_jsonable(list(crossings)),
+                crossings=to_jsonable(list(crossings)),
                 particles=particles,
-                code_version=code_version or _code_version(),
-                extra=_jsonable(extra),
+                code_version=code_version or current_code_version(),
+                extra=to_jsonable(extra),
             )
             atomic_write_json(self.path(number), rev.to_dict(), indent=None)
         return rev

@@ -7,29 +7,27 @@ folder and renamed into place, so a failed or killed write leaves nothing behind
 
 from __future__ import annotations
 
-import functools
 import io
 import json
 import os
-import re
 import shutil
-import subprocess
 import tempfile
-import time
 import uuid
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from core.data.atomic import atomic_write_bytes, atomic_write_json
+from core.data.conventions import FPS, actions_from_poses, is_valid_name, validate_demo_id
 from core.data.errors import NPZ_READ_ERRORS, DemoFormatError
+from core.data.jsonable import to_jsonable
 from core.data.locking import file_lock
+from core.data.provenance import code_version, now
+from core.data.revisions import RevisionStore
+from core.data.rope_params import RopeParams
 from core.data.snapshot import Snapshot, SnapshotError, read_snapshot, write_snapshot
-
-if TYPE_CHECKING:
-    from core.data.revisions import RevisionStore
 
 __all__ = [
     "Dataset",
@@ -38,56 +36,15 @@ __all__ = [
     "DemoFormatError",
     "DemoNotFoundError",
     "SnapshotError",
-    "validate_demo_id",
-    "code_version",
 ]
 
 FORMAT_NAME = "ropetwin-dataset"
 FORMAT_VERSION = 1
-DEFAULT_FPS = 30
-_ID_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}$")
 REVIEW_STATES = ("unreviewed", "reviewed", "rejected")
 
 
 class DemoNotFoundError(LookupError):
     """The dataset has no demo with that id."""
-
-
-def validate_demo_id(demo_id: str) -> str:
-    """Return `demo_id` if it is a safe folder name ([A-Za-z0-9_.-], no '..'), else ValueError."""
-    if not isinstance(demo_id, str) or not _ID_RE.match(demo_id) or ".." in demo_id:
-        raise ValueError(
-            f"invalid demo id {demo_id!r}: use 1-128 characters of [A-Za-z0-9_.-], "
-            "not starting with '.' or '-', no '..'"
-        )
-    return demo_id
-
-
-@functools.lru_cache(maxsize=1)
-def code_version() -> str:
-    """'ropetwin <version>' plus the short git commit when run from a checkout."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        ver = version("ropetwin")
-    except PackageNotFoundError:
-        ver = "unknown"
-    root = Path(__file__).resolve().parents[2]
-    try:
-        sha = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout.strip()
-        return f"ropetwin {ver}+g{sha}"
-    except (OSError, subprocess.SubprocessError):
-        return f"ropetwin {ver}"
-
-
-def _now() -> str:
-    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
 
 
 def _read_json(path: Path) -> Any:
@@ -99,18 +56,6 @@ def _read_json(path: Path) -> Any:
         raise DemoFormatError(path, f"invalid JSON: {exc}") from None
 
 
-SUMMARY_FILE = "perception_summary.json"
-
-
-@dataclass(frozen=True)
-class PerceptionSummary:
-    """What a demo list shows of a perception result: its warnings and crossing confidences."""
-
-    warnings: list[str]
-    n_crossings: int
-    min_confidence: float  # 1.0 when there is no crossing
-
-
 @dataclass(frozen=True)
 class DemoInfo:
     """A demo's meta.json: what listing a dataset returns (no images read)."""
@@ -118,7 +63,7 @@ class DemoInfo:
     id: str
     rope_id: str
     split: str
-    fps: float = DEFAULT_FPS
+    fps: float = FPS
     source: str = "real"  # "real" | "synthetic" | "teleop-import" | ...
     n_frames: int = 0
     created: str = ""
@@ -142,7 +87,7 @@ class DemoInfo:
                 id=d["id"],
                 rope_id=d["rope_id"],
                 split=d["split"],
-                fps=float(d.get("fps", DEFAULT_FPS)),
+                fps=float(d.get("fps", FPS)),
                 source=str(d.get("source", "real")),
                 n_frames=int(d.get("n_frames", 0)),
                 created=str(d.get("created", "")),
@@ -166,7 +111,7 @@ class Dataset:
         path: str | os.PathLike[str],
         name: str | None = None,
         ropes: dict[str, Any] | None = None,
-        fps: int = DEFAULT_FPS,
+        fps: int = FPS,
         exist_ok: bool = False,
     ) -> Dataset:
         """Create an empty dataset; `ropes` maps rope id -> RopeParams (or its to_dict())."""
@@ -185,7 +130,7 @@ class Dataset:
             "fps": fps,
             "ropes": {k: _rope_dict(v) for k, v in (ropes or {}).items()},
             "splits": {},
-            "created": _now(),
+            "created": now(),
         }
         (root / "demos").mkdir(parents=True, exist_ok=True)
         atomic_write_json(root / "dataset.json", doc)
@@ -220,7 +165,7 @@ class Dataset:
 
     @property
     def fps(self) -> int:
-        return int(self._doc.get("fps", DEFAULT_FPS))
+        return int(self._doc.get("fps", FPS))
 
     @property
     def ropes(self) -> dict[str, dict[str, Any]]:
@@ -240,10 +185,8 @@ class Dataset:
     def runs_dir(self) -> Path:
         return self.path / "runs"
 
-    def rope_params(self, rope_id: str):
-        """The rope's core.sim RopeParams."""
-        from core.sim.params import RopeParams
-
+    def rope_params(self, rope_id: str) -> RopeParams:
+        """The rope's RopeParams."""
         if rope_id not in self._doc["ropes"]:
             raise KeyError(f"{self.path / 'dataset.json'}: unknown rope id {rope_id!r}")
         return RopeParams.from_dict(self._doc["ropes"][rope_id])
@@ -259,9 +202,7 @@ class Dataset:
         if not self.demos_dir.is_dir():
             return []
         return sorted(
-            e.name
-            for e in os.scandir(self.demos_dir)
-            if e.is_dir() and _ID_RE.match(e.name) and ".." not in e.name
+            e.name for e in os.scandir(self.demos_dir) if e.is_dir() and is_valid_name(e.name)
         )
 
     def list_demos(self, split: str | None = None) -> list[DemoInfo]:
@@ -293,12 +234,7 @@ class Dataset:
         return Demo(self, path)
 
     def __contains__(self, demo_id: object) -> bool:
-        return (
-            isinstance(demo_id, str)
-            and bool(_ID_RE.match(demo_id))
-            and ".." not in demo_id
-            and (self.demos_dir / demo_id / "meta.json").exists()
-        )
+        return is_valid_name(demo_id) and (self.demos_dir / demo_id / "meta.json").exists()
 
     def __len__(self) -> int:
         return len(self.demo_ids())
@@ -339,7 +275,7 @@ class Dataset:
         validate_demo_id(demo_id)
         if rope_id not in self._doc["ropes"]:
             raise ValueError(f"{self.path / 'dataset.json'}: unknown rope id {rope_id!r}")
-        if not isinstance(split, str) or not _ID_RE.match(split):
+        if not is_valid_name(split):
             raise ValueError(f"invalid split name {split!r}")
         final = self.demos_dir / demo_id
         if final.exists() and not overwrite:
@@ -365,7 +301,7 @@ class Dataset:
                 from core.data.video import write_mp4
 
                 for cam, frames in wrist.items():
-                    if not isinstance(cam, str) or not _ID_RE.match(cam):
+                    if not is_valid_name(cam):
                         raise ValueError(f"invalid wrist camera name {cam!r}")
                     frames = np.asarray(frames)
                     if poses is not None and len(frames) != n_frames:
@@ -375,12 +311,12 @@ class Dataset:
                         )
                     write_mp4(tmp / "wrist" / f"{cam}.mp4", frames, fps=self.fps)
             for name, value in (ground_truth or {}).items():
-                if not isinstance(name, str) or not _ID_RE.match(name):
+                if not is_valid_name(name):
                     raise ValueError(f"invalid ground-truth name {name!r}")
                 if isinstance(value, np.ndarray):
                     atomic_write_bytes(tmp / "ground_truth" / f"{name}.npy", _npy_bytes(value))
                 else:
-                    atomic_write_json(tmp / "ground_truth" / f"{name}.json", _jsonable(value))
+                    atomic_write_json(tmp / "ground_truth" / f"{name}.json", to_jsonable(value))
             info = DemoInfo(
                 id=demo_id,
                 rope_id=rope_id,
@@ -388,10 +324,10 @@ class Dataset:
                 fps=float(self.fps),
                 source=source,
                 n_frames=int(n_frames),
-                created=_now(),
+                created=now(),
                 extra=dict(meta or {}),
             )
-            atomic_write_json(tmp / "meta.json", _jsonable(info.to_dict()))
+            atomic_write_json(tmp / "meta.json", to_jsonable(info.to_dict()))
             self._install(tmp, final, overwrite)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -471,8 +407,8 @@ class Demo:
             self._meta = DemoInfo.from_dict(_read_json(file), file)
         return self._meta
 
-    def rope_params(self):
-        """core.sim RopeParams of this demo's rope."""
+    def rope_params(self) -> RopeParams:
+        """RopeParams of this demo's rope."""
         return self.dataset.rope_params(self.meta.rope_id)
 
     # -- raw inputs --------------------------------------------------------------------
@@ -506,8 +442,7 @@ class Demo:
 
     def actions(self) -> np.ndarray:
         """(T, 16) ALOHA-style actions: poses[t+1], the last frame repeated."""
-        p = self.poses()
-        return np.concatenate([p[1:], p[-1:]], axis=0)
+        return actions_from_poses(self.poses())
 
     def set_teleop(
         self, t: np.ndarray, poses: np.ndarray, raw: str | os.PathLike[str] | None = None
@@ -547,7 +482,7 @@ class Demo:
     def _update_meta(self, **changes: Any) -> None:
         file = self.path / "meta.json"
         doc = _read_json(file)
-        doc.update(_jsonable(changes))
+        doc.update(to_jsonable(changes))
         atomic_write_json(file, doc)
         self._meta = None
 
@@ -561,7 +496,7 @@ class Demo:
         )
 
     def wrist_path(self, cam: str) -> Path:
-        if not _ID_RE.match(cam):
+        if not is_valid_name(cam):
             raise ValueError(f"invalid wrist camera name {cam!r}")
         return self.path / "wrist" / f"{cam}.mp4"
 
@@ -573,7 +508,7 @@ class Demo:
 
     def ground_truth(self, name: str) -> Any:
         """ground_truth/<name>.npy (ndarray) or <name>.json; None when absent."""
-        if not _ID_RE.match(name):
+        if not is_valid_name(name):
             raise ValueError(f"invalid ground-truth name {name!r}")
         npy = self.path / "ground_truth" / f"{name}.npy"
         if npy.exists():
@@ -585,86 +520,6 @@ class Demo:
     @property
     def derived_dir(self) -> Path:
         return self.path / "derived"
-
-    def perception(self):
-        """The derived PerceptionResult (derived/perception.json), or None before processing."""
-        file = self.derived_dir / "perception.json"
-        if not file.exists():
-            return None
-        from core.perception import PerceptionError, PerceptionResult
-
-        try:
-            return PerceptionResult.from_json(file)
-        except PerceptionError as exc:  # a broken derived file is bad data (REST 422)
-            raise DemoFormatError(file, exc.reason) from None
-
-    def perception_summary(self) -> PerceptionSummary | None:
-        """Warnings and crossing confidences of derived/perception.json, without its cloud.
-
-        Listing a dataset needs only these, and perception.json (~0.5 MB with the cloud) is
-        slow to parse by the hundred, so they are kept in derived/perception_summary.json,
-        tied to the perception file's size and mtime: a newer perception is read again.
-        """
-        key = self._perception_key()
-        if key is None:
-            return None
-        try:
-            doc = json.loads((self.derived_dir / SUMMARY_FILE).read_text())
-            if doc.get("key") == key:
-                return PerceptionSummary(
-                    warnings=[str(w) for w in doc["warnings"]],
-                    n_crossings=int(doc["n_crossings"]),
-                    min_confidence=float(doc["min_confidence"]),
-                )
-        except (OSError, ValueError, KeyError, TypeError, AttributeError):
-            pass  # missing, stale or unreadable: read the perception itself
-        res = self.perception()
-        return None if res is None else self._save_summary(res, key)
-
-    def write_perception_summary(self, result: Any) -> PerceptionSummary:
-        """Cache the summary of `result`, just written to derived/perception.json (so the
-        first demo list need not parse it back)."""
-        return self._save_summary(result, self._perception_key())
-
-    def _perception_key(self) -> list[int] | None:
-        try:
-            st = (self.derived_dir / "perception.json").stat()
-        except FileNotFoundError:
-            return None
-        return [st.st_size, st.st_mtime_ns]
-
-    def _save_summary(self, res: Any, key: list[int] | None) -> PerceptionSummary:
-        conf = [float(c.confidence) for c in res.crossings]
-        out = PerceptionSummary(
-            warnings=list(res.diagnostics.warnings),
-            n_crossings=len(conf),
-            min_confidence=min(conf, default=1.0),
-        )
-        if key is not None:
-            try:
-                atomic_write_json(self.derived_dir / SUMMARY_FILE, {"key": key, **asdict(out)})
-            except OSError:
-                pass  # read-only or full disk: the summary is a cache, the listing still works
-        return out
-
-    def playback(self):
-        """The derived PlaybackResult (derived/playback.npz), or None before processing."""
-        file = self.derived_dir / "playback.npz"
-        if not file.exists():
-            return None
-        from core.sim.playback import PlaybackResult
-
-        return PlaybackResult.load(file)
-
-    def playback_particles(self) -> np.ndarray | None:
-        """(T, N, 3) particles of derived/playback.npz without importing core.sim; or None."""
-        file = self.derived_dir / "playback.npz"
-        if not file.exists():
-            return None
-        with np.load(file) as z:
-            if "particles" not in z:
-                raise DemoFormatError(file, "missing array 'particles'")
-            return z["particles"]
 
     def provenance(self) -> dict[str, Any]:
         """derived/provenance.json: {stage: {"code_version", "time", "revision", "params", ...}}."""
@@ -681,10 +536,10 @@ class Demo:
         """Record which code, parameters and revision produced derived/<stage> output."""
         with file_lock(self.path / ".lock"):
             doc = self.provenance()
-            doc[stage] = _jsonable(
+            doc[stage] = to_jsonable(
                 {
                     "code_version": code_version(),
-                    "time": _now(),
+                    "time": now(),
                     "revision": revision,
                     "params": params or {},
                     **extra,
@@ -694,25 +549,7 @@ class Demo:
 
     def revisions(self) -> RevisionStore:
         """This demo's append-only corrections."""
-        from core.data.revisions import RevisionStore
-
         return RevisionStore(self.path)
-
-    def current_particles0(self) -> np.ndarray:
-        """(N,3) initial rope state: the latest revision's particles, else derived perception."""
-        latest = self.revisions().latest()
-        if latest is not None:
-            return latest.particles
-        file = self.derived_dir / "perception.json"
-        if not file.exists():
-            raise DemoFormatError(file, "no revision and no perception result yet (run processing)")
-        doc = _read_json(file)
-        if not isinstance(doc, dict) or "particles" not in doc:
-            raise DemoFormatError(file, "missing key 'particles'")
-        arr = np.asarray(doc["particles"], dtype=np.float64)
-        if arr.ndim != 2 or arr.shape[1] != 3:
-            raise DemoFormatError(file, f"particles must be (N, 3), got {arr.shape}")
-        return arr
 
     # -- review ----------------------------------------------------------------------------
     def review(self) -> dict[str, Any]:
@@ -726,7 +563,7 @@ class Demo:
         """Mark the demo reviewed / rejected / unreviewed (atomic)."""
         if state not in REVIEW_STATES:
             raise ValueError(f"review state must be one of {REVIEW_STATES}, got {state!r}")
-        doc = {"state": state, "by": str(by), "time": _now()}
+        doc = {"state": state, "by": str(by), "time": now()}
         atomic_write_json(self.path / "review.json", doc)
         return doc
 
@@ -737,24 +574,10 @@ class Demo:
 # -- helpers -------------------------------------------------------------------------------
 def _rope_dict(params: Any) -> dict[str, Any]:
     if hasattr(params, "to_dict"):
-        return _jsonable(params.to_dict())
+        return to_jsonable(params.to_dict())
     if isinstance(params, dict):
-        return _jsonable(params)
+        return to_jsonable(params)
     raise TypeError(f"rope parameters must be RopeParams or a dict, got {type(params).__name__}")
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if hasattr(obj, "to_dict"):
-        return _jsonable(obj.to_dict())
-    return obj
 
 
 def _npy_bytes(arr: np.ndarray) -> bytes:

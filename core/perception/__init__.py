@@ -14,7 +14,7 @@ _EXPORTS = {
     "perceive": ("core.perception.pipeline", "perceive"),
     "trace_mask": ("core.perception.trace", "trace_mask"),
     "PerceptionResult": ("core.perception.result", "PerceptionResult"),
-    "Crossing": ("core.perception.result", "Crossing"),
+    "Crossing": ("core.perception.skeleton", "Crossing"),
     "Skeleton": ("core.perception.skeleton", "Skeleton"),
     "PerceptionError": ("core.perception.errors", "PerceptionError"),
 }

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import os
 import time
-from pathlib import Path
 
 import numpy as np
 
+from core.data.polyline import cumulative_arc_length, resample_polyline
 from core.perception.errors import PerceptionError
-from core.perception.result import Crossing, Diagnostics, PerceptionResult, PointCloud
-from core.perception.skeleton import Skeleton, arc_length, resample
+from core.perception.result import Diagnostics, PerceptionResult, PointCloud
+from core.perception.skeleton import Crossing, Skeleton
 
 
 def load_snapshot(path: str | os.PathLike[str]):
@@ -292,7 +292,7 @@ def perceive(
 
     # rope diameter from the top heights away from crossings (resting on the table)
     xy = smooth_path(path.pts, sigma=2.0)
-    s_px = arc_length(xy)
+    s_px = cumulative_arc_length(np.asarray(xy, dtype=np.float64))
     near_cross = np.zeros(len(xy), bool)
     for p in path.passes:
         near_cross |= np.abs(s_px - s_px[min(p.index, len(xy) - 1)]) < 3 * width
@@ -352,7 +352,7 @@ def perceive(
     nodes, z = lift_path(raster, frame, xy, hidden, radius, resting=resting)
     timer.lap("lift")
 
-    s = arc_length(nodes)
+    s = cumulative_arc_length(np.asarray(nodes, dtype=np.float64))
     frac = s / s[-1] if s[-1] > 0 else s
     crossings: list[Crossing] = []
     for jn, i_over, i_under, ou in decisions:
@@ -385,7 +385,7 @@ def perceive(
             )
         if kind == "touch":
             warnings.append(f"rope end {k} (s = {k}) touches the rope: check that end")
-    particles = resample(nodes, n_particles)
+    particles = resample_polyline(np.asarray(nodes, dtype=np.float64), n_particles)
     timer.lap("resample")
     timer.total()
     info["rope_length_m"] = float(s[-1])
@@ -407,7 +407,8 @@ def perceive_demo(
     segmenter: str = "auto",
     sam2_checkpoint: str | None = None,
 ) -> dict:
-    """Perceive one dataset demo's snapshot and write derived/perception.json (atomically).
+    """Perceive one dataset demo's snapshot and write derived/perception.json (atomically),
+    with provenance.
 
     Returns a short summary (crossings, warnings, total ms) for the scale-out driver.
     """
@@ -417,8 +418,9 @@ def perceive_demo(
         segmenter=segmenter,
         sam2_checkpoint=sam2_checkpoint,
     )
-    out = Path(demo.derived_dir) / "perception.json"
-    res.to_json(out)
+    from core.perception.derived import write_perception
+
+    write_perception(demo, res)  # and its summary: the demo list reads that, not the 0.5 MB file
     params = {"n_particles": n_particles, "segmenter": segmenter}
     if hasattr(demo, "record_provenance"):
         demo.record_provenance("perception", params=params)

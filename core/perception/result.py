@@ -9,37 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from core.perception.skeleton import Skeleton
+from core.perception.skeleton import Crossing, Skeleton
 
 FORMAT = "ropetwin-perception"
 VERSION = 1
-
-
-@dataclass
-class Crossing:
-    """One crossing: arc-length fractions of the upper and lower strand, 3D position, confidence."""
-
-    s_over: float
-    s_under: float
-    position: np.ndarray
-    confidence: float
-
-    def to_dict(self) -> dict:
-        return {
-            "s_over": float(self.s_over),
-            "s_under": float(self.s_under),
-            "position": [float(v) for v in np.asarray(self.position).reshape(3)],
-            "confidence": float(self.confidence),
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict) -> Crossing:
-        return cls(
-            s_over=float(d["s_over"]),
-            s_under=float(d["s_under"]),
-            position=np.asarray(d["position"], dtype=np.float64).reshape(3),
-            confidence=float(d["confidence"]),
-        )
 
 
 @dataclass

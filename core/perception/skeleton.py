@@ -1,7 +1,7 @@
-"""Ordered rope skeletons: the `Skeleton` container and arc-length resampling to N particles.
+"""Ordered rope skeletons: the `Skeleton` and its `Crossing`s (arc-length fractions).
 
-`resample(nodes, n)` is what the app's "Apply" calls after a person edits skeleton nodes, so it
-lives here with no heavy imports.
+Arc length and resampling are core.data.polyline's; this module adds the skeleton types and
+`point_fraction`, with no heavy imports.
 """
 
 from __future__ import annotations
@@ -10,47 +10,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-
-def arc_length(nodes: np.ndarray) -> np.ndarray:
-    """Cumulative arc length (M,) along an ordered polyline (M, D), starting at 0."""
-    nodes = np.asarray(nodes, dtype=np.float64)
-    if len(nodes) == 0:
-        return np.zeros(0)
-    seg = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
-    return np.concatenate([[0.0], np.cumsum(seg)])
-
-
-def arc_fraction(nodes: np.ndarray) -> np.ndarray:
-    """Arc length of every node as a fraction of the total, in [0, 1]."""
-    s = arc_length(nodes)
-    total = s[-1] if len(s) else 0.0
-    return s / total if total > 0 else np.zeros_like(s)
-
-
-def resample(nodes: np.ndarray, n: int) -> np.ndarray:
-    """Resample an ordered polyline (M, D) to n points evenly spaced in arc length (ends kept).
-
-    Index i of the result is always the fraction i / (n - 1) of the rope's length.
-    """
-    nodes = np.asarray(nodes, dtype=np.float64)
-    if nodes.ndim != 2 or len(nodes) < 2:
-        raise ValueError(f"resample needs an (M, D) polyline with M >= 2, got shape {nodes.shape}")
-    if n < 2:
-        raise ValueError(f"resample needs n >= 2, got {n}")
-    s = arc_length(nodes)
-    if s[-1] <= 0:
-        raise ValueError("resample got a polyline of zero length")
-    keep = np.concatenate([[True], np.diff(s) > 0])
-    s, pts = s[keep], nodes[keep]
-    targets = np.linspace(0.0, s[-1], n)
-    return np.stack([np.interp(targets, s, pts[:, k]) for k in range(pts.shape[1])], axis=1)
+from core.data.polyline import cumulative_arc_length
 
 
 def point_fraction(nodes: np.ndarray, point: np.ndarray) -> float:
     """Arc-length fraction of the polyline point closest to `point`."""
     nodes = np.asarray(nodes, dtype=np.float64)
     point = np.asarray(point, dtype=np.float64)
-    s = arc_length(nodes)
+    s = cumulative_arc_length(nodes)
     best, best_s = np.inf, 0.0
     for i in range(len(nodes) - 1):
         a, b = nodes[i], nodes[i + 1]
@@ -64,11 +31,38 @@ def point_fraction(nodes: np.ndarray, point: np.ndarray) -> float:
 
 
 @dataclass
+class Crossing:
+    """One crossing: arc-length fractions of the upper and lower strand, 3D position, confidence."""
+
+    s_over: float
+    s_under: float
+    position: np.ndarray
+    confidence: float
+
+    def to_dict(self) -> dict:
+        return {
+            "s_over": float(self.s_over),
+            "s_under": float(self.s_under),
+            "position": [float(v) for v in np.asarray(self.position).reshape(3)],
+            "confidence": float(self.confidence),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Crossing:
+        return cls(
+            s_over=float(d["s_over"]),
+            s_under=float(d["s_under"]),
+            position=np.asarray(d["position"], dtype=np.float64).reshape(3),
+            confidence=float(d["confidence"]),
+        )
+
+
+@dataclass
 class Skeleton:
     """Ordered 3D skeleton nodes (M, 3) end to end, and crossings as arc-length fractions."""
 
     nodes: np.ndarray
-    crossings: list = field(default_factory=list)
+    crossings: list[Crossing] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return {
@@ -78,7 +72,5 @@ class Skeleton:
 
     @classmethod
     def from_dict(cls, d: dict) -> Skeleton:
-        from core.perception.result import Crossing
-
         nodes = np.asarray(d["nodes"], dtype=np.float64).reshape(-1, 3)
         return cls(nodes=nodes, crossings=[Crossing.from_dict(c) for c in d.get("crossings", [])])

@@ -19,6 +19,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from core.data.conventions import actions_from_poses
+from core.data.polyline import resample_polyline
+
 
 class PolicyDataError(ValueError):
     """A demo or an array file cannot be used for policy training (names the file/demo)."""
@@ -41,15 +44,11 @@ class DemoArrays:
         return int(self.poses.shape[0])
 
     def actions(self) -> np.ndarray:
-        return actions_from_poses(self.poses)
-
-
-def actions_from_poses(poses: np.ndarray) -> np.ndarray:
-    """Action at t = poses[t+1]; the last frame repeats."""
-    poses = np.asarray(poses)
-    if poses.ndim != 2 or poses.shape[0] < 1:
-        raise PolicyDataError(f"poses must be (T, D) with T >= 1, got {poses.shape}")
-    return np.concatenate((poses[1:], poses[-1:]), axis=0)
+        """(T, 16) ALOHA-style actions (core.data.conventions.actions_from_poses)."""
+        poses = np.asarray(self.poses)
+        if poses.ndim != 2 or poses.shape[0] < 1:
+            raise PolicyDataError(f"poses must be (T, D) with T >= 1, got {poses.shape}")
+        return actions_from_poses(poses)
 
 
 def chunk_indices(n_frames: int, t: int, chunk_size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -58,7 +57,8 @@ def chunk_indices(n_frames: int, t: int, chunk_size: int) -> tuple[np.ndarray, n
     return np.minimum(steps, n_frames - 1), steps >= n_frames
 
 
-def _resize_frames(frames: np.ndarray, height: int, width: int) -> np.ndarray:
+def resize_frames(frames: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(T, H, W, 3) frames resized to (height, width) with area interpolation (as is if equal)."""
     if frames.shape[1:3] == (height, width):
         return frames
     import cv2
@@ -68,14 +68,11 @@ def _resize_frames(frames: np.ndarray, height: int, width: int) -> np.ndarray:
     )
 
 
-def _resample_particles(particles: np.ndarray, n: int) -> np.ndarray:
+def resample_particles(particles: np.ndarray, n: int) -> np.ndarray:
     """Arc-length resample each frame's ordered chain to n points (index = rope fraction)."""
     out = np.empty((particles.shape[0], n, 3), dtype=np.float32)
     for t, chain in enumerate(particles):
-        seg = np.linalg.norm(np.diff(chain, axis=0), axis=1)
-        s = np.concatenate(([0.0], np.cumsum(seg)))
-        target = np.linspace(0.0, s[-1], n)
-        out[t] = np.stack([np.interp(target, s, chain[:, j]) for j in range(3)], axis=1)
+        out[t] = resample_polyline(chain, n)
     return out
 
 
@@ -139,7 +136,10 @@ def load_demo_arrays(
             if raw is None:
                 raise PolicyDataError(f"{demo.path}: no ground_truth/world_particles.npy")
         elif particles:
-            raw = demo.playback_particles()
+            from core.sim.derived import read_playback
+
+            pb = read_playback(demo)
+            raw = None if pb is None else pb.particles
             if raw is None and skip_missing:
                 if skipped is not None:
                     skipped.append(info.id)
@@ -155,7 +155,7 @@ def load_demo_arrays(
                 raise PolicyDataError(
                     f"{demo.path}: playback has {p.shape[0]} frames, teleop {poses.shape[0]}"
                 )
-            arr.particles = p if p.shape[1] == n_particles else _resample_particles(p, n_particles)
+            arr.particles = p if p.shape[1] == n_particles else resample_particles(p, n_particles)
         for cam in cameras:
             if video_bytes:
                 from core.data.video import video_info
@@ -174,7 +174,7 @@ def load_demo_arrays(
                     f"teleop {poses.shape[0]}"
                 )
             if image_size is not None:
-                frames = _resize_frames(frames, *image_size)
+                frames = resize_frames(frames, *image_size)
             arr.frames[cam] = frames
         out.append(arr)
     return out
@@ -304,7 +304,7 @@ def load_split(
             if missing:
                 raise PolicyDataError(f"{p}: has no frames for camera(s) {missing}")
             if image_size is not None:
-                d.frames = {c: _resize_frames(d.frames[c], *image_size) for c in cameras}
+                d.frames = {c: resize_frames(d.frames[c], *image_size) for c in cameras}
         return demos
     return load_demo_arrays(
         p,

@@ -83,9 +83,16 @@ def executable(actions: np.ndarray) -> np.ndarray:
 
 def _start_state(demo) -> tuple[np.ndarray, np.ndarray]:
     """(sim start particles, settled observation at frame 0)."""
-    start = np.asarray(demo.current_particles0(), dtype=np.float64)
-    pb = demo.playback_particles()
-    obs0 = np.asarray(pb[0], dtype=np.float32) if pb is not None else start.astype(np.float32)
+    from core.perception.derived import initial_particles
+    from core.sim.derived import read_playback
+
+    start = np.asarray(initial_particles(demo), dtype=np.float64)
+    pb = read_playback(demo)
+    obs0 = (
+        np.asarray(pb.particles[0], dtype=np.float32)
+        if pb is not None
+        else start.astype(np.float32)
+    )
     return start, obs0
 
 

@@ -63,22 +63,25 @@ def _demo_inputs(run: PolicyRun, demo) -> dict[str, np.ndarray]:
     key = str(demo.path)
     if key in run._cache:
         return run._cache[key]
-    from core.policy.dataset import _resample_particles, _resize_frames
+    from core.perception.derived import initial_particles
+    from core.policy.dataset import resample_particles, resize_frames
+    from core.sim.derived import read_playback
 
     cfg = run.config
     arrays: dict[str, Any] = {"poses": np.asarray(demo.poses(), dtype=np.float32)}
     if cfg.variant == "particles":
-        raw = demo.playback_particles()
+        pb = read_playback(demo)
+        raw = None if pb is None else pb.particles
         if raw is not None:
             parts = np.asarray(raw, dtype=np.float32)
         else:  # no playback yet: only the initial state is known
-            parts = np.asarray(demo.current_particles0(), dtype=np.float32)[None]
+            parts = np.asarray(initial_particles(demo), dtype=np.float32)[None]
         if parts.shape[1] != cfg.n_particles:
-            parts = _resample_particles(parts, cfg.n_particles)
+            parts = resample_particles(parts, cfg.n_particles)
         arrays["particles"] = parts
     else:
         arrays["frames"] = {
-            c: _resize_frames(
+            c: resize_frames(
                 np.asarray(demo.wrist_frames(c), np.uint8), cfg.image_height, cfg.image_width
             )
             for c in cfg.cameras

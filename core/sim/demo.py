@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.sim.params import ROPE_PRESETS, RopeParams
+from core.data.rope_params import ROPE_PRESETS, RopeParams
 from core.sim.rope import FPS, RopeSim, crossings
 from core.sim.scenes import crossing_layout, drag_end_trajectory
 

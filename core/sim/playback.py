@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.data.atomic import atomic_write_bytes
-from core.sim.params import RopeParams
+from core.data.rope_params import RopeParams
 from core.sim.rope import validate_particles, validate_poses
 
 

@@ -22,6 +22,7 @@ from functools import cache
 
 import numpy as np
 
+from core.data.rope_params import RopeParams
 from core.sim import quat as Q
 from core.sim.gripper import (
     DEFAULT_CAPTURE_RADIUS,
@@ -31,7 +32,6 @@ from core.sim.gripper import (
     is_closed,
     pick_segments,
 )
-from core.sim.params import RopeParams
 
 FPS = 30.0
 DEFAULT_SUBSTEPS = 20

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.sim.params import RopeParams
+from core.data.rope_params import RopeParams
 from core.sim.rope import prepare_initial
 
 TOP_DOWN = np.array([1.0, 0.0, 0.0, 0.0])  # xyzw: gripper +z pointing down at the table

@@ -124,10 +124,11 @@ def _generate_demo(
     import time
 
     _quiet_warp()
+    from core.data.polyline import resample_polyline
+    from core.data.rope_params import ROPE_PRESETS
     from core.data.store import Dataset
     from core.data.teleop import import_teleop
-    from core.sim.params import ROPE_PRESETS
-    from core.synth.knots import KnotLayout, find_crossings, resample_polyline, same_topology
+    from core.synth.knots import KnotLayout, find_crossings, same_topology
     from core.synth.operator import script_demo
     from core.synth.render import default_wrist_cameras, snapshot_views, table_mesh
     from core.synth.world import execute, grasp_events, make_settled_layout, world_params
@@ -281,8 +282,8 @@ def generate_dataset(
     """
     from tqdm import tqdm
 
+    from core.data.rope_params import ROPE_PRESETS
     from core.data.store import Dataset
-    from core.sim.params import ROPE_PRESETS
 
     p = get_preset(preset, **overrides)
     specs = plan_dataset(p, seed)

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from core.data.polyline import cumulative_arc_length, resample_polyline
+
 KNOT_TYPES = ("overhand", "loop", "figure_eight", "s_curve")
 # number of crossings each diagram has by construction
 KNOT_CROSSINGS = {"overhand": 3, "loop": 1, "figure_eight": 4, "s_curve": 0}
@@ -62,22 +64,6 @@ class KnotLayout:
     @property
     def length(self) -> float:
         return float(np.sum(np.linalg.norm(np.diff(self.centerline, axis=0), axis=1)))
-
-
-# ---------------------------------------------------------------- geometry helpers
-
-
-def arc_length(points: np.ndarray) -> np.ndarray:
-    """Cumulative arc length (M,) of a polyline, starting at 0."""
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    return np.concatenate([[0.0], np.cumsum(seg)])
-
-
-def resample_polyline(points: np.ndarray, n: int) -> np.ndarray:
-    """`n` points equally spaced in arc length along a polyline (ends kept)."""
-    s = arc_length(points)
-    t = np.linspace(0.0, s[-1], n)
-    return np.stack([np.interp(t, s, points[:, k]) for k in range(points.shape[1])], axis=1)
 
 
 def _trefoil(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -215,7 +201,7 @@ def find_crossings(centerline: np.ndarray, min_separation: float = 0.0) -> list[
     than `min_separation` (in arc-length fraction on both strands) are merged as one.
     """
     pts = np.asarray(centerline, dtype=np.float64)
-    s = arc_length(pts)
+    s = cumulative_arc_length(pts)
     total = s[-1]
     found = []
     for i, j, a, b in _segment_intersections(pts[:, :2]):
@@ -311,14 +297,14 @@ def make_layout(
     for _ in range(max_tries):
         xy, h = _base_curve(kind, rng)
         xy = xy - xy.mean(axis=0)
-        knot_len = arc_length(xy)[-1]
+        knot_len = cumulative_arc_length(xy)[-1]
         # knot part takes 40-60% of the rope (the rest are tails to grasp and pull)
         frac = {"overhand": (0.45, 0.6), "figure_eight": (0.55, 0.7), "loop": (0.3, 0.45)}.get(
             kind, (0.9, 1.0)
         )
         scale = rng.uniform(*frac) * length / knot_len
         xy = xy * scale
-        rest = length - arc_length(xy)[-1]
+        rest = length - cumulative_arc_length(xy)[-1]
         if kind == "s_curve":
             tails = (rest / 2, rest / 2)
         else:
@@ -338,9 +324,9 @@ def make_layout(
             continue
         flat = np.column_stack([xy, np.full(len(xy), radius)])
         # arc-length resample (the crossing-order height rides along, not part of the length)
-        s_old = arc_length(flat)
+        s_old = cumulative_arc_length(flat)
         flat = resample_polyline(flat, n_points)
-        h = np.interp(arc_length(flat), s_old, h)
+        h = np.interp(cumulative_arc_length(flat), s_old, h)
         layout = _lift_crossings(kind, flat, h, radius)
         if layout is None:
             continue
@@ -357,7 +343,7 @@ def make_layout(
 
 def _lift_crossings(kind: str, flat: np.ndarray, h: np.ndarray, radius: float) -> KnotLayout | None:
     """Raise the upper strand at each 2D crossing by 2 radii (smooth bump); None if invalid."""
-    s = arc_length(flat)
+    s = cumulative_arc_length(flat)
     raw = []
     for i, j, a, b in _segment_intersections(flat[:, :2]):
         hi = h[i] + a * (h[i + 1] - h[i])

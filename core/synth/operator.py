@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from core.synth.knots import KnotLayout, arc_length
+from core.data.polyline import cumulative_arc_length
+from core.synth.knots import KnotLayout
 
 RIG_RATE_HZ = 100.0
 HOME_HEIGHT = 0.22  # [m] TCP height of the resting pose above the table
@@ -90,7 +91,7 @@ def _smooth_noise(rng: np.random.Generator, n: int, dt: float, tau: float, sigma
 
 def _rope_point(centerline: np.ndarray, s_frac: float) -> tuple[np.ndarray, np.ndarray]:
     """Point and unit tangent (xy) of the centerline at arc-length fraction `s_frac`."""
-    s = arc_length(centerline)
+    s = cumulative_arc_length(centerline)
     s = s / s[-1]
     p = np.array([np.interp(s_frac, s, centerline[:, k]) for k in range(3)])
     ds = 0.01

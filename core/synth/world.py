@@ -14,13 +14,13 @@ from typing import Any
 
 import numpy as np
 
+from core.data.polyline import resample_polyline
 from core.synth.knots import (
     KNOT_TYPES,
     KnotLayout,
     TrueCrossing,
     find_crossings,
     make_layout,
-    resample_polyline,
     same_topology,
 )
 

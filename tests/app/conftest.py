@@ -72,10 +72,11 @@ def build_dataset(
 ) -> Path:
     """Write the two-demo dataset at `root` (n_frames per demo); `wrist_hw` adds two wrist
     streams ("left", "right") of that size to each demo."""
+    from core.data.polyline import resample_polyline as resample
+    from core.data.rope_params import ROPE_PRESETS
     from core.data.store import Dataset
     from core.perception.result import Crossing, Diagnostics, PerceptionResult, PointCloud
-    from core.perception.skeleton import Skeleton, resample
-    from core.sim.params import ROPE_PRESETS
+    from core.perception.skeleton import Skeleton
     from core.sim.playback import playback
 
     params = ROPE_PRESETS["rope_a"]

@@ -8,6 +8,7 @@ import numpy as np
 
 from core.data.snapshot import CameraInfo, write_snapshot
 from core.data.store import Dataset
+from core.sim.playback import PlaybackResult
 
 ROPE = {"length": 1.0, "radius": 0.005, "name": "rope_a"}
 H, W = 24, 32
@@ -96,7 +97,22 @@ def build_dataset(
 
 def write_playback(demo, T: int, n: int, offset: float = 0.0, revision: int | None = None):
     particles = (np.arange(T * n * 3, dtype=np.float32).reshape(T, n, 3) * 1e-3) + offset
-    demo.derived_dir.mkdir(parents=True, exist_ok=True)
-    np.savez(demo.derived_dir / "playback.npz", particles=particles)
+    PlaybackResult(
+        particles=particles,
+        gripper_poses=np.zeros((T, 2, 7), np.float32),
+        openness=np.ones((T, 2), np.float32),
+        grasped=np.zeros((T, 2), bool),
+    ).save(demo.derived_dir / "playback.npz")
     demo.record_provenance("playback", params={"settle_seconds": 0.5}, revision=revision)
     return particles
+
+
+def write_perception(demo, particles: np.ndarray) -> None:
+    """A derived perception result whose particles (and skeleton) are `particles`."""
+    from core.perception.derived import write_perception as write
+    from core.perception.result import Diagnostics, PerceptionResult, PointCloud
+    from core.perception.skeleton import Skeleton
+
+    particles = np.asarray(particles, dtype=np.float64)
+    empty = PointCloud(np.zeros((0, 3)), np.zeros((0, 3)))
+    write(demo, PerceptionResult(particles, [], Skeleton(particles), empty, Diagnostics()))

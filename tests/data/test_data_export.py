@@ -9,13 +9,14 @@ import h5py
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from data_helpers import build_dataset, write_playback
+from data_helpers import build_dataset, write_perception, write_playback
 from typer.testing import CliRunner
 
-from core.data import export as export_mod
-from core.data.export import ExportError, export_dataset
 from core.data.store import Dataset
 from core.data.video import read_mp4, video_info
+from core.export import exporter as export_mod
+from core.export.exporter import ExportError, export_dataset
+from core.sim.derived import read_playback
 
 T, N = 8, 10
 
@@ -84,7 +85,7 @@ def test_lerobot_v3(ds: Dataset, tmp_path: Path) -> None:
     poses1 = ds.demo("d1").poses()
     np.testing.assert_allclose(state[T : 2 * T], poses1, atol=1e-6)
     np.testing.assert_allclose(action[T : 2 * T - 1], poses1[1:], atol=1e-6)
-    np.testing.assert_allclose(parts[T : 2 * T], ds.demo("d1").playback_particles(), atol=1e-6)
+    np.testing.assert_allclose(parts[T : 2 * T], read_playback(ds.demo("d1")).particles, atol=1e-6)
 
     eps = pq.read_table(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet").to_pandas()
     assert list(eps["episode_index"]) == [0, 1, 2] and list(eps["length"]) == [T] * 3
@@ -149,7 +150,7 @@ def test_act_hdf5(ds: Dataset, tmp_path: Path) -> None:
         np.testing.assert_allclose(f["/observations/qpos"][()], poses, atol=1e-6)
         np.testing.assert_allclose(f["/action"][:-1], poses[1:], atol=1e-6)
         np.testing.assert_allclose(
-            f["/observations/particles"][()], ds.demo("d1").playback_particles()
+            f["/observations/particles"][()], read_playback(ds.demo("d1")).particles
         )
 
 
@@ -175,8 +176,7 @@ def test_filters_and_missing_playback(ds: Dataset, tmp_path: Path) -> None:
     assert [s["id"] for s in res.skipped] == ["d0"] and "playback" in res.skipped[0]["reason"]
     res = export_dataset(ds, tmp_path / "d", "npz", missing_playback="static", progress=False)
     assert "no initial particles" in res.skipped[0]["reason"]  # no revision, no perception
-    perception = {"particles": np.full((N, 3), 0.5).tolist()}
-    (ds.demo("d0").derived_dir / "perception.json").write_text(json.dumps(perception))
+    write_perception(ds.demo("d0"), np.full((N, 3), 0.5))
     res = export_dataset(ds, tmp_path / "d2", "npz", missing_playback="static", progress=False)
     e0 = next(e for e in res.episodes if e["id"] == "d0")
     assert e0["particles_source"] == "static-initial-state"

@@ -18,8 +18,10 @@ from data_helpers import (
     write_snapshot_dir,
 )
 
+from core.data.conventions import validate_demo_id
 from core.data.errors import DemoFormatError
-from core.data.store import Dataset, DemoNotFoundError, validate_demo_id
+from core.data.store import Dataset, DemoNotFoundError
+from core.sim.derived import read_playback
 
 
 def _hidden_or_tmp(ds: Dataset) -> list[str]:
@@ -174,14 +176,10 @@ def test_review_provenance_and_particles0(tiny_dataset: Dataset) -> None:
         d.set_review("maybe", by="ana")
     assert d.provenance()["playback"]["params"] == {"settle_seconds": 0.5}
     assert d.provenance()["playback"]["code_version"].startswith("ropetwin")
-    with pytest.raises(DemoFormatError, match="no revision and no perception"):
-        d.current_particles0()
-    (d.derived_dir / "perception.json").write_text(json.dumps({"particles": [[0, 0, 1]] * 4}))
-    np.testing.assert_array_equal(d.current_particles0(), np.tile([0, 0, 1.0], (4, 1)))
+    # the initial particles (revision, else perception) are tested in tests/perception/test_derived
     d.revisions().append(None, "ana", [{"op": "move"}], np.zeros((3, 3)), [], np.ones((4, 3)))
-    np.testing.assert_array_equal(d.current_particles0(), np.ones((4, 3)))
     pb = write_playback(d, 8, 10, revision=1)
-    np.testing.assert_array_equal(d.playback_particles(), pb)
+    np.testing.assert_array_equal(read_playback(d).particles, pb)
 
 
 def test_set_teleop_and_snapshot_on_existing_demo(tmp_path: Path) -> None:

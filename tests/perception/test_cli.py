@@ -28,8 +28,9 @@ def test_perceive_cli_bad_snapshot_exits_with_message(tmp_path):
 
 
 def test_perceive_all_over_a_dataset(snapshots, tmp_path):
+    from core.data.rope_params import ROPE_PRESETS
     from core.data.store import Dataset
-    from core.sim.params import ROPE_PRESETS
+    from core.perception.derived import read_perception
 
     ds = Dataset.create(tmp_path / "ds", name="t", ropes={"rope_a": ROPE_PRESETS["rope_a"]})
     poses = np.zeros((3, 16))
@@ -41,7 +42,7 @@ def test_perceive_all_over_a_dataset(snapshots, tmp_path):
     assert "2/2 demos ok" in res.output
     for k, n in (("loop", 1), ("s_curve", 0)):
         demo = Dataset.open(tmp_path / "ds").demo(k)
-        r = demo.perception()
+        r = read_perception(demo)
         assert r is not None and len(r.crossings) == n
         prov = json.loads((demo.derived_dir / "provenance.json").read_text())
         assert prov["perception"]["params"]["n_particles"] == 100

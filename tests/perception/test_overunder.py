@@ -12,7 +12,8 @@ from core.perception.ordering import refine_crossing
 
 def _swap_over_under(layout):
     """The same 2D loop, but with the other strand lifted over the crossing."""
-    from core.synth.knots import KnotLayout, arc_length, find_crossings
+    from core.data.polyline import cumulative_arc_length as arc_length
+    from core.synth.knots import KnotLayout, find_crossings
 
     cl = layout.centerline.copy()
     (c,) = layout.crossings

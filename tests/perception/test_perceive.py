@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
+from core.data.polyline import resample_polyline as resample
 from core.perception import Crossing, PerceptionError, PerceptionResult, load_snapshot, perceive
-from core.perception.skeleton import resample
 
 
 def sym_dist(a: np.ndarray, b: np.ndarray) -> float:

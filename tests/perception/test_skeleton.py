@@ -1,7 +1,9 @@
 import numpy as np
 import pytest
 
-from core.perception.skeleton import arc_fraction, point_fraction, resample
+from core.data.polyline import arc_fraction
+from core.data.polyline import resample_polyline as resample
+from core.perception.skeleton import point_fraction
 
 
 def test_resample_even_spacing_and_ends():

@@ -10,12 +10,12 @@ from typer.testing import CliRunner
 
 from app.cli import app
 from core.data.revisions import RevisionStore
+from core.data.rope_params import ROPE_PRESETS
 from core.data.store import Dataset
 from core.policy.configuration_act import ACTConfig
 from core.policy.rollout import count_crossings, rollout
 from core.policy.run import load_run
 from core.policy.train import TrainOptions, train
-from core.sim.params import ROPE_PRESETS
 
 
 def _alpha_curve(n: int = 100) -> np.ndarray:

@@ -118,6 +118,7 @@ def teleop_file(seeds: Seeds, suffix: str, data: bytes) -> None:
 def dataset_file(seeds: Seeds, name: str, data: bytes) -> None:
     """Open the dataset like the server does, with meta/perception/revision replaced."""
     from core.data.store import Dataset
+    from core.perception.derived import initial_particles, read_perception
 
     work = _work(seeds)
     try:
@@ -135,8 +136,8 @@ def dataset_file(seeds: Seeds, name: str, data: bytes) -> None:
         for info in ds.list_demos():
             demo = ds.demo(info.id)
             demo.revisions().list()
-            demo.perception()
-            demo.current_particles0()
+            read_perception(demo)
+            initial_particles(demo)
     finally:
         shutil.rmtree(work, ignore_errors=True)
 

@@ -69,10 +69,11 @@ def build_dataset(
     the simulator here; the server still re-simulates in the background after each
     correction, which is part of the load a crash has to survive.
     """
+    from core.data.polyline import resample_polyline as resample
+    from core.data.rope_params import ROPE_PRESETS
     from core.data.store import Dataset
     from core.perception.result import Crossing, Diagnostics, PerceptionResult, PointCloud
-    from core.perception.skeleton import Skeleton, resample
-    from core.sim.params import ROPE_PRESETS
+    from core.perception.skeleton import Skeleton
 
     params = ROPE_PRESETS["rope_a"]
     ds = Dataset.create(root, name="reliability", ropes={"rope_a": params})
@@ -244,6 +245,7 @@ def check_dataset(root: Path) -> dict[str, Any]:
     in the numbering, a JSON file that does not parse, a leftover temp file (counted apart).
     """
     from core.data.store import Dataset
+    from core.sim.derived import read_playback
 
     problems: list[str] = []
     temp_files: list[str] = []
@@ -272,7 +274,7 @@ def check_dataset(root: Path) -> dict[str, Any]:
         demo.provenance()
         if (demo.derived_dir / "playback.npz").exists():
             try:
-                demo.playback_particles()
+                read_playback(demo)
             except Exception as exc:
                 problems.append(f"{info.id}: derived/playback.npz unreadable: {exc}")
     for p in root.rglob("*"):
@@ -292,11 +294,12 @@ def check_dataset(root: Path) -> dict[str, Any]:
 
 def replay_revisions(root: Path, demo_id: str) -> tuple[np.ndarray, np.ndarray]:
     """Replay a demo's revision log from the perception skeleton: (replayed, stored) nodes."""
-    from app.server.skeleton_edit import EditableSkeleton
+    from core.annotate.edit import EditableSkeleton
     from core.data.store import Dataset
+    from core.perception.derived import read_perception
 
     demo = Dataset.open(root).demo(demo_id)
-    res = demo.perception()
+    res = read_perception(demo)
     skel = EditableSkeleton.from_arclength(res.skeleton.nodes, res.crossings)
     last = None
     for rev in demo.revisions().list():

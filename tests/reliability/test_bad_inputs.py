@@ -49,13 +49,14 @@ def _load(kind: str, d: Path, exp: dict):
         return import_teleop(d / exp["input"])
     if kind == "dataset":
         from core.data.store import Dataset
+        from core.perception.derived import initial_particles, read_perception
 
         ds = Dataset.open(d / exp["input"])
         for info in ds.list_demos():
             demo = ds.demo(info.id)
             demo.revisions().list()
-            demo.perception()
-            demo.current_particles0()
+            read_perception(demo)
+            initial_particles(demo)
         return ds
     if kind == "checkpoint":
         from core.policy.run import load_policy

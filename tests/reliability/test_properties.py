@@ -120,7 +120,7 @@ def test_random_edits_raise_only_edit_errors(edits: list[dict]) -> None:
     """What POST /corrections applies: EditError (REST 422) or a finite skeleton."""
     from reliability_helpers import rope_nodes
 
-    from app.server.skeleton_edit import EditableSkeleton, EditError
+    from core.annotate.edit import EditableSkeleton, EditError
 
     nodes, crossings = rope_nodes(1.0, 0.005, n=12)
     skel = EditableSkeleton.from_arclength(nodes, crossings)

@@ -15,7 +15,7 @@ def warm_sim():
 
     wp.config.quiet = True
     wp.config.log_level = wp.LOG_WARNING
-    from core.sim.params import ROPE_PRESETS
+    from core.data.rope_params import ROPE_PRESETS
     from core.sim.rope import RopeSim
     from core.sim.scenes import straight_layout
 
@@ -29,7 +29,7 @@ def warm_sim():
 
 @pytest.fixture(scope="session")
 def rope_a():
-    from core.sim.params import ROPE_PRESETS
+    from core.data.rope_params import ROPE_PRESETS
 
     return ROPE_PRESETS["rope_a"].with_(n_particles=40)
 

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from core.sim.params import ROPE_PRESETS, RopeParams
+from core.data.rope_params import ROPE_PRESETS, RopeParams
 
 
 def test_round_trip_through_json():

@@ -92,7 +92,7 @@ def _catenary_sag(length: float, span: float) -> float:
 
 def test_hanging_rope_matches_catenary(warm_sim):
     """Hung between two grasped ends at span D = 0.6 L: sag within 10 % of the catenary."""
-    from core.sim.params import ROPE_PRESETS
+    from core.data.rope_params import ROPE_PRESETS
 
     params = ROPE_PRESETS["rope_a"].with_(n_particles=40)  # the softest preset
     pts = straight_layout(params, 40)

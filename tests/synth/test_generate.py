@@ -70,10 +70,10 @@ def tiny_dataset(tmp_path_factory):
 
 
 def test_tiny_generation_opens_and_validates(tiny_dataset):
+    from core.data.rope_params import RopeParams
     from core.data.snapshot import read_snapshot
     from core.data.store import Dataset
     from core.data.teleop import read_teleop
-    from core.sim.params import RopeParams
 
     ds = Dataset.open(tiny_dataset.path)
     infos = ds.list_demos()

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from core.data.polyline import cumulative_arc_length as arc_length
 from core.synth.knots import (
     KNOT_CROSSINGS,
     KNOT_TYPES,
     TrueCrossing,
-    arc_length,
     find_crossings,
     gauss_code,
     is_alternating,

@@ -11,7 +11,7 @@ from core.synth.world import execute, grasp_events, make_settled_layout, world_p
 
 @pytest.fixture(scope="module")
 def stiff_world():
-    from core.sim.params import ROPE_PRESETS
+    from core.data.rope_params import ROPE_PRESETS
 
     return world_params(ROPE_PRESETS["rope_d"], n_particles=120)
 

@@ -1,4 +1,4 @@
-"""Editable rope skeleton: the correction operations a person makes in the inspector.
+"""The edit vocabulary revisions store: the correction operations a person makes on a skeleton.
 
 A skeleton is an ordered chain of 3D nodes plus crossings. Internally a crossing is kept as
 two (segment index, fraction along the segment) locations so that node edits carry it along;
@@ -20,6 +20,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from core.annotate.colours import arclength_colours
+from core.data.polyline import cumulative_arc_length
 
 EDIT_OPS = ("flip", "move", "insert", "delete", "repair")
 
@@ -87,8 +90,7 @@ class EditableSkeleton:
     # ----------------------------------------------------------------- geometry
     def cumulative(self) -> np.ndarray:
         """Arc length at each node, starting at 0."""
-        seg = np.linalg.norm(np.diff(self.nodes, axis=0), axis=1)
-        return np.concatenate([[0.0], np.cumsum(seg)])
+        return cumulative_arc_length(self.nodes)
 
     def length(self) -> float:
         return float(self.cumulative()[-1])
@@ -266,43 +268,3 @@ def _position(edit: dict[str, Any]) -> np.ndarray:
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise EditError(f"'position' must be 3 finite numbers, got {p!r}")
     return arr
-
-
-_RAMP = np.array(
-    [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], dtype=np.float64
-)
-
-
-def arclength_colours(s: np.ndarray) -> np.ndarray:
-    """Map arc-length fractions in [0, 1] to uint8 RGB on a viridis-like ramp."""
-    s = np.clip(np.asarray(s, dtype=np.float64), 0.0, 1.0) * (len(_RAMP) - 1)
-    i = np.minimum(s.astype(int), len(_RAMP) - 2)
-    f = (s - i)[:, None]
-    return ((1 - f) * _RAMP[i] + f * _RAMP[i + 1]).astype(np.uint8)
-
-
-def lift_over_strands(
-    nodes: np.ndarray, crossings: list[dict[str, Any]], radius: float, window: float = 0.03
-) -> np.ndarray:
-    """Make every crossing's over strand lie on top of its under strand before settling.
-
-    After a flip the stored heights still say the other strand is higher; the sim keeps
-    whatever topology it starts with, so the over strand is raised (smooth bump, `window`
-    metres of arc length either side) to one diameter above the under strand.
-    """
-    out = np.asarray(nodes, dtype=np.float64).copy()
-    if not crossings or len(out) < 2:
-        return out
-    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(out, axis=0), axis=1))])
-    total = max(cum[-1], 1e-12)
-    for c in crossings:
-        z_over = np.interp(c["s_over"] * total, cum, out[:, 2])
-        z_under = np.interp(c["s_under"] * total, cum, out[:, 2])
-        want = z_under + 2.0 * radius
-        if z_over >= want - 1e-4:
-            continue
-        d = np.abs(cum - c["s_over"] * total)
-        bump = np.clip(1.0 - d / window, 0.0, 1.0)
-        bump = bump * bump * (3 - 2 * bump)  # smoothstep
-        out[:, 2] += (want - z_over) * bump
-    return out

@@ -25,7 +25,11 @@ from typing import Any
 import numpy as np
 
 from core.data.atomic import atomic_write_json, exchange_paths
-from core.data.store import Dataset, Demo, code_version
+from core.data.conventions import actions_from_poses
+from core.data.provenance import code_version
+from core.data.store import Dataset, Demo
+from core.perception.derived import initial_particles
+from core.sim.derived import read_playback
 
 FORMATS = ("lerobot", "act-hdf5", "npz")
 MANIFEST = "ropetwin_manifest.json"
@@ -110,7 +114,8 @@ def load_episode(demo: Demo, missing_playback: str = "skip") -> EpisodeData | st
         "review": demo.review().get("state", "unreviewed"),
         "warnings": [],
     }
-    particles = demo.playback_particles()
+    pb = read_playback(demo)
+    particles = None if pb is None else pb.particles
     if particles is not None:
         record["particles_source"] = "playback"
         record["playback_revision"] = pb_rev
@@ -125,14 +130,14 @@ def load_episode(demo: Demo, missing_playback: str = "skip") -> EpisodeData | st
         if missing_playback != "static":
             return "no derived/playback.npz (run `ropetwin process` first)"
         try:
-            p0 = demo.current_particles0()
+            p0 = initial_particles(demo)
         except Exception as exc:
             return f"no playback and no initial particles ({exc})"
         particles = np.repeat(p0[None], len(poses), axis=0)
         record["particles_source"] = "static-initial-state"
         record["playback_revision"] = None
         record["warnings"].append("no playback: particles are the initial state repeated")
-    actions = np.concatenate([poses[1:], poses[-1:]], axis=0)
+    actions = actions_from_poses(poses)
     wrist = {cam: demo.wrist_path(cam) for cam in demo.wrist_cameras()}
     return EpisodeData(
         demo_id=meta.id,

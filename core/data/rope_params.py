@@ -3,6 +3,9 @@
 Units: metres, kilograms, seconds. `bend_stiffness` and `twist_stiffness` are the continuum
 rigidities EI and GJ [N m^2]; the simulator divides them by the segment length to get the
 per-joint angular spring constants [N m / rad].
+
+It is part of the dataset format (dataset.json stores `ropes: {id: RopeParams.to_dict()}`), so it
+lives in core.data; core.sim builds its model from it.
 """
 
 from __future__ import annotations

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.server.skeleton_edit import EditableSkeleton, EditError, lift_over_strands
+from core.annotate.edit import EditableSkeleton, EditError
+from core.annotate.lift import lift_over_strands
 
 
 def _line(n: int = 11) -> np.ndarray:
@@ -109,7 +110,7 @@ def test_lift_puts_the_over_strand_on_top() -> None:
     nodes, c = _loop()
     skel = EditableSkeleton.from_arclength(nodes, [c]).apply({"op": "flip", "crossing": 0})
     dense = EditableSkeleton.from_arclength(nodes, [])
-    from core.perception.skeleton import resample
+    from core.data.polyline import resample_polyline as resample
 
     fine = resample(dense.nodes, 400)
     crossings = EditableSkeleton.from_arclength(fine, skel.to_arclength()).to_arclength()

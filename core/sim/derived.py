@@ -1,0 +1,44 @@
+"""A demo's simulated playback: derived/playback.npz, in PlaybackResult's format.
+
+core.sim owns that format (`PlaybackResult.save/load`), so a demo's playback is read and written
+here, not by the store. Nothing here imports warp or newton: exports and policies read
+playbacks through this module cheaply.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from core.data.errors import NPZ_READ_ERRORS, DemoFormatError
+from core.data.store import Demo
+from core.sim.playback import PlaybackResult
+
+PLAYBACK_FILE = "playback.npz"
+
+
+def playback_path(demo: Demo) -> Path:
+    """derived/playback.npz of `demo` (it may not exist yet)."""
+    return demo.derived_dir / PLAYBACK_FILE
+
+
+def read_playback(demo: Demo) -> PlaybackResult | None:
+    """The demo's derived PlaybackResult, or None before processing.
+
+    An unreadable or inconsistent file is DemoFormatError naming it.
+    """
+    file = playback_path(demo)
+    if not file.exists():
+        return None
+    try:
+        return PlaybackResult.load(file)
+    except DemoFormatError:
+        raise
+    except NPZ_READ_ERRORS as exc:
+        raise DemoFormatError(file, f"not a readable playback: {exc}") from None
+
+
+def write_playback(demo: Demo, result: PlaybackResult) -> Path:
+    """Write derived/playback.npz atomically; provenance is the caller's (core.pipeline)."""
+    file = playback_path(demo)
+    result.save(file)
+    return file
