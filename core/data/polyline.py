@@ -12,10 +12,9 @@ import numpy as np
 
 
 def cumulative_arc_length(points: np.ndarray) -> np.ndarray:
-    """Arc length (M,) at each point of an ordered polyline (M, D), starting at 0."""
+    """Arc length (M,) at each point of an ordered polyline (M, D), starting at 0 ([0.0] when
+    the polyline is empty)."""
     pts = np.asarray(points)
-    if len(pts) == 0:
-        return np.zeros(0)
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     return np.concatenate([[0.0], np.cumsum(seg)])
 
@@ -23,7 +22,7 @@ def cumulative_arc_length(points: np.ndarray) -> np.ndarray:
 def arc_fraction(points: np.ndarray) -> np.ndarray:
     """Arc length of every point as a fraction of the total, in [0, 1] (zeros if no length)."""
     s = cumulative_arc_length(points)
-    total = s[-1] if len(s) else 0.0
+    total = s[-1]
     return s / total if total > 0 else np.zeros_like(s)
 
 

@@ -29,7 +29,7 @@ from core.data.conventions import actions_from_poses
 from core.data.provenance import code_version
 from core.data.store import Dataset, Demo
 from core.perception.derived import initial_particles
-from core.sim.derived import read_playback
+from core.sim.derived import read_playback_particles
 
 FORMATS = ("lerobot", "act-hdf5", "npz")
 MANIFEST = "ropetwin_manifest.json"
@@ -114,8 +114,7 @@ def load_episode(demo: Demo, missing_playback: str = "skip") -> EpisodeData | st
         "review": demo.review().get("state", "unreviewed"),
         "warnings": [],
     }
-    pb = read_playback(demo)
-    particles = None if pb is None else pb.particles
+    particles = read_playback_particles(demo)
     if particles is not None:
         record["particles_source"] = "playback"
         record["playback_revision"] = pb_rev

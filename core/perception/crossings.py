@@ -15,6 +15,7 @@ from itertools import combinations
 import numpy as np
 from scipy import ndimage
 
+from core.data.polyline import cumulative_arc_length, points_at
 from core.perception.graph import Graph
 
 
@@ -241,14 +242,12 @@ def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None
 
 def branch_direction(pts: np.ndarray, width: float) -> np.ndarray:
     """Unit direction of a branch leaving its junction, read between 0.5 and 2.5 rope widths."""
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = cumulative_arc_length(pts)
     L = s[-1]
     if L <= 0:
         return np.zeros(2)
     t0, t1 = min(0.5 * width, 0.3 * L), min(2.5 * width, L)
-    p0 = np.array([np.interp(t0, s, pts[:, k]) for k in range(2)])
-    p1 = np.array([np.interp(t1, s, pts[:, k]) for k in range(2)])
+    p0, p1 = points_at(pts[:, :2], t0, s), points_at(pts[:, :2], t1, s)
     v = p1 - p0
     n = np.linalg.norm(v)
     return v / n if n > 0 else np.zeros(2)

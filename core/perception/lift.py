@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from core.data.polyline import cumulative_arc_length
 from core.perception.centerline import PlaneFrame, Raster
 
 
@@ -39,7 +40,7 @@ def lift_path(
     top = raster.height_at(xy, radius=1)
     z = top - radius
     bad = hidden | ~np.isfinite(z)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+    s = cumulative_arc_length(xy)
     if np.all(bad):
         z = np.full(len(xy), radius)
     elif np.any(bad):

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.data.polyline import cumulative_arc_length, points_at
 from core.perception.crossings import Junction
 from core.perception.graph import Graph
 
@@ -51,8 +52,7 @@ class TracedPath:
 
 
 def _trim(pts: np.ndarray, t_start: float, t_end: float) -> np.ndarray:
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = cumulative_arc_length(pts)
     L = s[-1]
     if t_start + t_end >= 0.8 * L:  # too short to trim both ends: keep the middle point
         scale = 0.8 * L / max(t_start + t_end, 1e-9)
@@ -60,19 +60,17 @@ def _trim(pts: np.ndarray, t_start: float, t_end: float) -> np.ndarray:
     keep = (s >= t_start) & (s <= L - t_end)
     out = pts[keep]
     if len(out) == 0:
-        mid = np.array([np.interp(0.5 * L, s, pts[:, k]) for k in range(pts.shape[1])])
+        mid = points_at(pts, 0.5 * L, s)
         out = mid[None]
     return out
 
 
 def _tangent(pts: np.ndarray, at_end: bool, span: float) -> np.ndarray:
     p = pts[::-1] if at_end else pts
-    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = cumulative_arc_length(p)
     if len(p) < 2 or s[-1] == 0:
         return np.zeros(2)
-    t = min(span, s[-1])
-    q = np.array([np.interp(t, s, p[:, k]) for k in range(2)])
+    q = points_at(p[:, :2], min(span, s[-1]), s)
     v = p[0] - q if at_end else q - p[0]
     n = np.linalg.norm(v)
     return v / n if n > 0 else np.zeros(2)

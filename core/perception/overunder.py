@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.data.polyline import cumulative_arc_length
 from core.perception.centerline import Raster
 
 
@@ -26,7 +27,7 @@ class OverUnder:
 
 
 def _arc(pts: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    return cumulative_arc_length(pts)
 
 
 def _window(pts: np.ndarray, s: np.ndarray, idx: int, reach: float) -> np.ndarray:

@@ -21,6 +21,7 @@ import torch
 
 from core.data.conventions import actions_from_poses
 from core.data.polyline import resample_polyline
+from core.sim.derived import read_playback_particles
 
 
 class PolicyDataError(ValueError):
@@ -136,10 +137,7 @@ def load_demo_arrays(
             if raw is None:
                 raise PolicyDataError(f"{demo.path}: no ground_truth/world_particles.npy")
         elif particles:
-            from core.sim.derived import read_playback
-
-            pb = read_playback(demo)
-            raw = None if pb is None else pb.particles
+            raw = read_playback_particles(demo)
             if raw is None and skip_missing:
                 if skipped is not None:
                     skipped.append(info.id)

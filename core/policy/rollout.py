@@ -84,15 +84,11 @@ def executable(actions: np.ndarray) -> np.ndarray:
 def _start_state(demo) -> tuple[np.ndarray, np.ndarray]:
     """(sim start particles, settled observation at frame 0)."""
     from core.perception.derived import initial_particles
-    from core.sim.derived import read_playback
+    from core.sim.derived import read_playback_particles
 
     start = np.asarray(initial_particles(demo), dtype=np.float64)
-    pb = read_playback(demo)
-    obs0 = (
-        np.asarray(pb.particles[0], dtype=np.float32)
-        if pb is not None
-        else start.astype(np.float32)
-    )
+    pb = read_playback_particles(demo)
+    obs0 = np.asarray(pb[0], dtype=np.float32) if pb is not None else start.astype(np.float32)
     return start, obs0
 
 

@@ -65,13 +65,12 @@ def _demo_inputs(run: PolicyRun, demo) -> dict[str, np.ndarray]:
         return run._cache[key]
     from core.perception.derived import initial_particles
     from core.policy.dataset import resample_particles, resize_frames
-    from core.sim.derived import read_playback
+    from core.sim.derived import read_playback_particles
 
     cfg = run.config
     arrays: dict[str, Any] = {"poses": np.asarray(demo.poses(), dtype=np.float32)}
     if cfg.variant == "particles":
-        pb = read_playback(demo)
-        raw = None if pb is None else pb.particles
+        raw = read_playback_particles(demo)
         if raw is not None:
             parts = np.asarray(raw, dtype=np.float32)
         else:  # no playback yet: only the initial state is known

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from core.data.errors import NPZ_READ_ERRORS, DemoFormatError
 from core.data.store import Demo
 from core.sim.playback import PlaybackResult
@@ -35,6 +37,26 @@ def read_playback(demo: Demo) -> PlaybackResult | None:
         raise
     except NPZ_READ_ERRORS as exc:
         raise DemoFormatError(file, f"not a readable playback: {exc}") from None
+
+
+def read_playback_particles(demo: Demo) -> np.ndarray | None:
+    """(T, N, 3) `particles` of derived/playback.npz, or None before processing.
+
+    Exports and policies need only the rope, and this reads only that array: any .npz with a
+    `particles` array is enough (the format's other arrays are the grippers').
+    """
+    file = playback_path(demo)
+    if not file.exists():
+        return None
+    try:
+        with np.load(file) as z:
+            if "particles" not in z:
+                raise DemoFormatError(file, "missing array 'particles'")
+            return z["particles"]
+    except NPZ_READ_ERRORS as exc:
+        if isinstance(exc, DemoFormatError):
+            raise
+        raise DemoFormatError(file, f"not a readable NPZ file: {exc}") from None
 
 
 def write_playback(demo: Demo, result: PlaybackResult) -> Path:

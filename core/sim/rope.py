@@ -22,6 +22,7 @@ from functools import cache
 
 import numpy as np
 
+from core.data.polyline import cumulative_arc_length
 from core.data.rope_params import RopeParams
 from core.sim import quat as Q
 from core.sim.gripper import (
@@ -105,7 +106,7 @@ def resample_to_rest(points: np.ndarray, n: int, length: float) -> np.ndarray:
     if len(pts) < 2:
         raise ValueError("particles collapse to a single point")
     seglen = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seglen)])
+    s = cumulative_arc_length(pts)
     total = s[-1]
     targets = (total - length) / 2.0 + np.arange(n) * (length / (n - 1))
     out = np.empty((n, 3))

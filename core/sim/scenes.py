@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.data.polyline import cumulative_arc_length
 from core.data.rope_params import RopeParams
 from core.sim.rope import prepare_initial
 
@@ -66,7 +67,7 @@ def crossing_layout(params: RopeParams, n: int | None = None, loop: float = 0.35
     dist = np.where(far, dist, np.inf)
     i, j = np.unravel_index(np.argmin(dist), dist.shape)
     top = max(i, j)
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    arc = cumulative_arc_length(pts)
     width = 6.0 * params.radius
     pts[:, 2] += 2.2 * params.radius * np.exp(-0.5 * ((arc - arc[top]) / width) ** 2)
     return prepare_initial(pts, params, n)

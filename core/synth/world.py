@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from core.data.polyline import resample_polyline
+from core.data.polyline import cumulative_arc_length, resample_polyline
 from core.synth.knots import (
     KNOT_TYPES,
     KnotLayout,
@@ -142,7 +142,7 @@ def grasp_events(grasped: np.ndarray, t: np.ndarray, particles: np.ndarray, pose
                 tcp = poses30[f, 8 * k : 8 * k + 3]
                 p = particles[f]
                 seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-                s = np.concatenate([[0.0], np.cumsum(seg)]) / max(seg.sum(), 1e-12)
+                s = cumulative_arc_length(p) / max(seg.sum(), 1e-12)
                 i = int(np.argmin(np.linalg.norm(p - tcp, axis=1)))
                 events.append(
                     {

@@ -8,7 +8,6 @@ import numpy as np
 
 from core.data.snapshot import CameraInfo, write_snapshot
 from core.data.store import Dataset
-from core.sim.playback import PlaybackResult
 
 ROPE = {"length": 1.0, "radius": 0.005, "name": "rope_a"}
 H, W = 24, 32
@@ -97,12 +96,8 @@ def build_dataset(
 
 def write_playback(demo, T: int, n: int, offset: float = 0.0, revision: int | None = None):
     particles = (np.arange(T * n * 3, dtype=np.float32).reshape(T, n, 3) * 1e-3) + offset
-    PlaybackResult(
-        particles=particles,
-        gripper_poses=np.zeros((T, 2, 7), np.float32),
-        openness=np.ones((T, 2), np.float32),
-        grasped=np.zeros((T, 2), bool),
-    ).save(demo.derived_dir / "playback.npz")
+    demo.derived_dir.mkdir(parents=True, exist_ok=True)
+    np.savez(demo.derived_dir / "playback.npz", particles=particles)
     demo.record_provenance("playback", params={"settle_seconds": 0.5}, revision=revision)
     return particles
 

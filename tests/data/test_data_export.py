@@ -16,7 +16,7 @@ from core.data.store import Dataset
 from core.data.video import read_mp4, video_info
 from core.export import exporter as export_mod
 from core.export.exporter import ExportError, export_dataset
-from core.sim.derived import read_playback
+from core.sim.derived import read_playback_particles
 
 T, N = 8, 10
 
@@ -85,7 +85,7 @@ def test_lerobot_v3(ds: Dataset, tmp_path: Path) -> None:
     poses1 = ds.demo("d1").poses()
     np.testing.assert_allclose(state[T : 2 * T], poses1, atol=1e-6)
     np.testing.assert_allclose(action[T : 2 * T - 1], poses1[1:], atol=1e-6)
-    np.testing.assert_allclose(parts[T : 2 * T], read_playback(ds.demo("d1")).particles, atol=1e-6)
+    np.testing.assert_allclose(parts[T : 2 * T], read_playback_particles(ds.demo("d1")), atol=1e-6)
 
     eps = pq.read_table(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet").to_pandas()
     assert list(eps["episode_index"]) == [0, 1, 2] and list(eps["length"]) == [T] * 3
@@ -150,7 +150,7 @@ def test_act_hdf5(ds: Dataset, tmp_path: Path) -> None:
         np.testing.assert_allclose(f["/observations/qpos"][()], poses, atol=1e-6)
         np.testing.assert_allclose(f["/action"][:-1], poses[1:], atol=1e-6)
         np.testing.assert_allclose(
-            f["/observations/particles"][()], read_playback(ds.demo("d1")).particles
+            f["/observations/particles"][()], read_playback_particles(ds.demo("d1"))
         )
 
 

@@ -21,7 +21,7 @@ from data_helpers import (
 from core.data.conventions import validate_demo_id
 from core.data.errors import DemoFormatError
 from core.data.store import Dataset, DemoNotFoundError
-from core.sim.derived import read_playback
+from core.sim.derived import read_playback_particles
 
 
 def _hidden_or_tmp(ds: Dataset) -> list[str]:
@@ -179,7 +179,7 @@ def test_review_provenance_and_particles0(tiny_dataset: Dataset) -> None:
     # the initial particles (revision, else perception) are tested in tests/perception/test_derived
     d.revisions().append(None, "ana", [{"op": "move"}], np.zeros((3, 3)), [], np.ones((4, 3)))
     pb = write_playback(d, 8, 10, revision=1)
-    np.testing.assert_array_equal(read_playback(d).particles, pb)
+    np.testing.assert_array_equal(read_playback_particles(d), pb)
 
 
 def test_set_teleop_and_snapshot_on_existing_demo(tmp_path: Path) -> None:

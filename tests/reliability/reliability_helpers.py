@@ -245,7 +245,7 @@ def check_dataset(root: Path) -> dict[str, Any]:
     in the numbering, a JSON file that does not parse, a leftover temp file (counted apart).
     """
     from core.data.store import Dataset
-    from core.sim.derived import read_playback
+    from core.sim.derived import read_playback_particles
 
     problems: list[str] = []
     temp_files: list[str] = []
@@ -274,7 +274,7 @@ def check_dataset(root: Path) -> dict[str, Any]:
         demo.provenance()
         if (demo.derived_dir / "playback.npz").exists():
             try:
-                read_playback(demo)
+                read_playback_particles(demo)
             except Exception as exc:
                 problems.append(f"{info.id}: derived/playback.npz unreadable: {exc}")
     for p in root.rglob("*"):
