@@ -7,6 +7,13 @@ from pathlib import Path
 
 import typer
 
+from core.policy.configuration_act import VARIANTS, ACTConfig
+from core.policy.configuration_train import AMP_MODES, TrainOptions
+
+# the defaults' one source: the config dataclasses (python -m core.policy.train reads them too)
+_TRAIN = TrainOptions()
+_ACT = ACTConfig()
+
 
 def _fail(exc: Exception) -> None:
     typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
@@ -45,38 +52,49 @@ def register(app: typer.Typer) -> None:
         out: str = typer.Option(
             ..., "--out", help="Run folder; a bare name is placed under DATASET/runs/."
         ),
-        variant: str = typer.Option("particles", "--variant", help="particles | vision"),
-        steps: int = typer.Option(2000, "--steps", help="Optimiser steps (total, also on resume)."),
-        batch_size: int = typer.Option(8, "--batch-size", help="Samples per step (per process)."),
-        device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N"),
+        variant: str = typer.Option(_ACT.variant, "--variant", help=" | ".join(VARIANTS)),
+        steps: int = typer.Option(
+            _TRAIN.steps, "--steps", help="Optimiser steps (total, also on resume)."
+        ),
+        batch_size: int = typer.Option(
+            _TRAIN.batch_size, "--batch-size", help="Samples per step (per process)."
+        ),
+        device: str = typer.Option(_TRAIN.device, "--device", help="cpu | cuda | cuda:N"),
         backbone_weights: Path | None = typer.Option(
             None,
             "--backbone-weights",
             help="Local torchvision ResNet-18 ImageNet weights (.pth/.safetensors); vision only. "
             "Without it the backbone starts from random weights (nothing is downloaded).",
         ),
-        resume: bool = typer.Option(False, "--resume", help="Continue the run in --out."),
-        seed: int = typer.Option(0, "--seed", help="Random seed (weights and sampling)."),
+        resume: bool = typer.Option(_TRAIN.resume, "--resume", help="Continue the run in --out."),
+        seed: int = typer.Option(_TRAIN.seed, "--seed", help="Random seed (weights and sampling)."),
         tiny: bool = typer.Option(
             False, "--tiny", help="A very small model (d=32, one layer) for CPU smoke runs."
         ),
-        eval_every: int = typer.Option(200, "--eval-every", help="Validate/save every N steps."),
-        time_limit: float | None = typer.Option(
-            None, "--time-limit", help="Stop after this many seconds of training."
+        eval_every: int = typer.Option(
+            _TRAIN.eval_every, "--eval-every", help="Validate/save every N steps."
         ),
-        amp: str = typer.Option("none", "--amp", help="none | bf16 (CUDA autocast)."),
+        time_limit: float | None = typer.Option(
+            _TRAIN.time_limit_s, "--time-limit", help="Stop after this many seconds of training."
+        ),
+        amp: str = typer.Option(
+            _TRAIN.amp, "--amp", help=" | ".join(AMP_MODES) + " (bf16: CUDA autocast)."
+        ),
         image_size: str | None = typer.Option(
-            None, "--image-size", help="Vision input HxW, e.g. 240x320 (default 480x640)."
+            None,
+            "--image-size",
+            help="Vision input HxW, e.g. 240x320 "
+            f"(default {_ACT.image_height}x{_ACT.image_width}).",
         ),
         lr: float | None = typer.Option(
-            None, "--lr", help="Override the learning rate (default 1e-5, backbone too)."
+            None, "--lr", help=f"Override the learning rate (default {_ACT.lr:g}, backbone too)."
         ),
     ) -> None:
         """Train an ACT policy (particles or wrist-camera pixels) on the train split."""
-        from core.policy.train import TrainOptions, build_config, train_from_source
+        from core.policy.train import build_config, train_from_source
 
-        if variant not in ("particles", "vision"):
-            raise typer.BadParameter("--variant must be particles or vision")
+        if variant not in VARIANTS:
+            raise typer.BadParameter(f"--variant must be one of {', '.join(VARIANTS)}")
         try:
             config = build_config(
                 variant, tiny, image_size, str(backbone_weights) if backbone_weights else None, lr

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from core.data.conventions import DEFAULT_CHUNK_SIZE
+
 VARIANTS = ("particles", "vision")
 
 
@@ -27,7 +29,7 @@ class ACTConfig:
     # Arrays
     state_dim: int = 16  # proprio: bimanual [x, y, z, qx, qy, qz, qw, open] x 2
     action_dim: int = 16
-    chunk_size: int = 20  # k
+    chunk_size: int = DEFAULT_CHUNK_SIZE  # k
     n_particles: int = 100
     # Vision
     cameras: tuple[str, ...] = ("left", "right")

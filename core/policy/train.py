@@ -28,7 +28,8 @@ from core.policy.checkpoint import (
     save_optimizer,
     save_weights,
 )
-from core.policy.configuration_act import ACTConfig
+from core.policy.configuration_act import VARIANTS, ACTConfig
+from core.policy.configuration_train import AMP_MODES, TrainOptions
 from core.policy.dataset import ChunkDataset, DemoArrays, load_split, training_stats
 from core.policy.modeling_act import ACTPolicy
 
@@ -42,24 +43,6 @@ CURVE_FIELDS = (
     "val_kl",
     "elapsed_s",
 )
-
-
-@dataclass
-class TrainOptions:
-    """How long and where to train (not part of the model config)."""
-
-    steps: int = 2000
-    batch_size: int = 8
-    device: str = "cpu"
-    seed: int = 0
-    eval_every: int = 200
-    max_val_samples: int = 4096
-    val_batch_size: int = 256
-    time_limit_s: float | None = None
-    amp: str = "none"  # "none" | "bf16" (CUDA autocast)
-    backbone_weights: str | None = None
-    resume: bool = False
-    progress: bool = True
 
 
 @dataclass
@@ -401,26 +384,27 @@ def train_from_source(
     return train(config, train_demos, val_demos, out_dir, opts)
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m core.policy.train` (for torchrun and machines without the ropetwin CLI)."""
+def parse_args(argv: Sequence[str] | None = None) -> tuple[str, str, ACTConfig, TrainOptions]:
+    """(source, out, config, options) from `python -m core.policy.train`'s command line."""
     import argparse
 
+    d, c = TrainOptions(), ACTConfig()  # the defaults' one source
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("source", help="dataset folder or NPZ written by core.policy.dataset.save_npz")
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--variant", default="particles", choices=["particles", "vision"])
-    ap.add_argument("--steps", type=int, default=2000)
-    ap.add_argument("--batch-size", type=int, default=8)
-    ap.add_argument("--device", default="cpu")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--eval-every", type=int, default=200)
-    ap.add_argument("--time-limit", type=float, default=None)
-    ap.add_argument("--amp", default="none", choices=["none", "bf16"])
-    ap.add_argument("--backbone-weights", default=None)
-    ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--out", required=True, help="run folder to write (or resume)")
+    ap.add_argument("--variant", default=c.variant, choices=VARIANTS)
+    ap.add_argument("--steps", type=int, default=d.steps, help="optimiser steps in total")
+    ap.add_argument("--batch-size", type=int, default=d.batch_size, help="samples per step")
+    ap.add_argument("--device", default=d.device, help="cpu | cuda | cuda:N")
+    ap.add_argument("--seed", type=int, default=d.seed)
+    ap.add_argument("--eval-every", type=int, default=d.eval_every, help="validate every N steps")
+    ap.add_argument("--time-limit", type=float, default=d.time_limit_s, help="seconds")
+    ap.add_argument("--amp", default=d.amp, choices=AMP_MODES)
+    ap.add_argument("--backbone-weights", default=d.backbone_weights)
+    ap.add_argument("--resume", action="store_true", default=d.resume)
     ap.add_argument("--tiny", action="store_true")
     ap.add_argument("--image-size", default=None, help="HxW for the vision variant, e.g. 240x320")
-    ap.add_argument("--lr", type=float, default=None)
+    ap.add_argument("--lr", type=float, default=None, help=f"learning rate (default {c.lr:g})")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
     config = build_config(a.variant, a.tiny, a.image_size, a.backbone_weights, a.lr)
@@ -436,7 +420,13 @@ def main(argv: Sequence[str] | None = None) -> None:
         resume=a.resume,
         progress=not a.no_progress,
     )
-    res = train_from_source(a.source, config, a.out, opts)
+    return a.source, a.out, config, opts
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """`python -m core.policy.train` (for torchrun and machines without the ropetwin CLI)."""
+    source, out, config, opts = parse_args(argv)
+    res = train_from_source(source, config, out, opts)
     if int(os.environ.get("RANK", "0")) == 0:
         print(
             f"trained {res.steps} steps; best val loss {res.best_val_loss:.5f} at {res.best_step}"
