@@ -20,7 +20,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core.data.rope_params import ROPE_PRESETS  # noqa: E402
-from core.sim.rope import DEFAULT_CHAIN_SWEEPS, DEFAULT_ITERATIONS, DEFAULT_SUBSTEPS  # noqa: E402
+from core.sim.model import DEFAULT_CHAIN_SWEEPS, DEFAULT_ITERATIONS, DEFAULT_SUBSTEPS  # noqa: E402
 
 CHOSEN = {
     "substeps": DEFAULT_SUBSTEPS,

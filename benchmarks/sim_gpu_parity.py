@@ -21,8 +21,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core.data.rope_params import ROPE_PRESETS  # noqa: E402
+from core.sim.geometry import min_self_distance  # noqa: E402
 from core.sim.playback import batch_playback  # noqa: E402
-from core.sim.rope import min_self_distance  # noqa: E402
 from core.sim.scenes import crossing_layout, two_hand_trajectory  # noqa: E402
 
 

@@ -12,8 +12,8 @@ import time
 import numpy as np
 
 from core.data.rope_params import ROPE_PRESETS
+from core.sim.geometry import min_self_distance
 from core.sim.playback import batch_playback
-from core.sim.rope import min_self_distance
 from core.sim.scenes import crossing_layout, two_hand_trajectory
 
 

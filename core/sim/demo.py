@@ -11,8 +11,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.data.conventions import FPS
 from core.data.rope_params import ROPE_PRESETS, RopeParams
-from core.sim.rope import FPS, RopeSim, crossings
+from core.sim.geometry import crossings
+from core.sim.rope import RopeSim
 from core.sim.scenes import crossing_layout, drag_end_trajectory
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from core.data.atomic import atomic_write_bytes
 from core.data.rope_params import RopeParams
-from core.sim.rope import validate_particles, validate_poses
+from core.sim.validation import validate_particles, validate_poses
 
 
 @dataclass

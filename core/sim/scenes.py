@@ -6,7 +6,7 @@ import numpy as np
 
 from core.data.polyline import cumulative_arc_length
 from core.data.rope_params import RopeParams
-from core.sim.rope import prepare_initial
+from core.sim.geometry import prepare_initial
 
 TOP_DOWN = np.array([1.0, 0.0, 0.0, 0.0])  # xyzw: gripper +z pointing down at the table
 PARK_LEFT = np.array([-0.6, -0.3, 0.4])

@@ -130,7 +130,7 @@ def test_hanging_rope_matches_catenary(warm_sim):
 
 def test_settle_keeps_the_crossing(warm_sim, rope_a):
     """A perceived state with one crossing settles onto the table with the same strand on top."""
-    from core.sim.rope import crossings
+    from core.sim.geometry import crossings
     from core.sim.scenes import crossing_layout
 
     pts = crossing_layout(rope_a, 40, loop=0.5)

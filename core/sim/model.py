@@ -1,0 +1,192 @@
+"""How the rope twin is built in Newton: capsule links and D6 joints per world, the grippers and
+their (disabled) grasp joints, the collision pipeline, the warp arrays the kernels use, and the
+graph capture of one frame. A part of RopeSim (a mixin: it sets up the sim's model state).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from core.data.rope_params import RopeParams
+from core.sim.geometry import segment_frames
+
+DEFAULT_SUBSTEPS = 20
+DEFAULT_ITERATIONS = 2
+DEFAULT_COLLIDE_EVERY = 2
+CONTACT_SKIN = 0.05  # contact skin per capsule, fraction of the radius (absorbs solver slop)
+DEFAULT_CHAIN_SWEEPS = 2
+GRASP_JOINTS_PER_GRIPPER = 2
+PARKED_POSES = np.array(
+    [[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0]]
+)
+
+
+def default_segments(n_points: int, params: RopeParams) -> int:
+    """Capsule count: about three radii per capsule (at most one per particle interval)."""
+    return int(min(n_points - 1, max(8, round(params.length / (3.0 * params.radius)))))
+
+
+class ModelBuilding:
+    """RopeSim's Newton model: `_build` (all worlds) from `_world_builder` (one rope)."""
+
+    def _world_builder(self, pts: np.ndarray, p: RopeParams):
+        import newton
+        import warp as wp
+
+        b = newton.ModelBuilder()
+        seg = p.length / self.n_seg
+        half = 0.5 * seg
+        gap = self._contact_gap if self._contact_gap is not None else max(0.002, 0.5 * p.radius)
+        b.rigid_gap = gap
+        volume = np.pi * p.radius**2 * seg + 4.0 / 3.0 * np.pi * p.radius**3
+        cfg = newton.ModelBuilder.ShapeConfig(
+            density=p.mass_per_m * seg / volume,
+            mu=p.friction,
+            gap=gap,
+            margin=CONTACT_SKIN * p.radius,
+        )
+        centres, quats = segment_frames(pts)
+        bodies, shapes, joints = [], [], []
+        kb = p.bend_stiffness / seg
+        kt = p.twist_stiffness / seg
+        for i in range(self.n_seg):
+            body = b.add_link(
+                xform=wp.transform(wp.vec3(*centres[i]), wp.quat(*quats[i])), label=f"seg{i}"
+            )
+            shapes.append(b.add_shape_capsule(body, radius=p.radius, half_height=half, cfg=cfg))
+            if i == 0:
+                joints.append(b.add_joint_free(child=body))
+            else:
+                ax = newton.ModelBuilder.JointDofConfig
+                joints.append(
+                    b.add_joint_d6(
+                        bodies[-1],
+                        body,
+                        linear_axes=[],
+                        angular_axes=[
+                            ax(axis=(1, 0, 0), target_ke=kb, target_kd=kb * p.damping),
+                            ax(axis=(0, 1, 0), target_ke=kb, target_kd=kb * p.damping),
+                            ax(axis=(0, 0, 1), target_ke=kt, target_kd=kt * p.damping),
+                        ],
+                        parent_xform=wp.transform(wp.vec3(0.0, 0.0, half), wp.quat_identity()),
+                        child_xform=wp.transform(wp.vec3(0.0, 0.0, -half), wp.quat_identity()),
+                        collision_filter_parent=True,
+                    )
+                )
+            bodies.append(body)
+        b.add_articulation(joints)
+        # capsules closer along the rope than their diameter touch by construction: filter them
+        reach = max(2, int(np.ceil(2.0 * p.radius / seg + 1.0 + 1e-9)))
+        for i in range(self.n_seg):
+            for k in range(2, reach + 1):
+                if i + k < self.n_seg:
+                    b.add_shape_collision_filter_pair(shapes[i], shapes[i + k])
+        grippers = []
+        for g in range(2):
+            grippers.append(
+                b.add_body(
+                    xform=wp.transform(
+                        wp.vec3(*PARKED_POSES[g, :3]), wp.quat(*PARKED_POSES[g, 3:7])
+                    ),
+                    mass=0.0,
+                    is_kinematic=True,
+                    label=f"gripper{g}",
+                )
+            )
+        grasp = []
+        with warnings.catch_warnings():  # the disabled grasp joints all start on segment 0
+            warnings.simplefilter("ignore")
+            for g in range(2):
+                for _ in range(GRASP_JOINTS_PER_GRIPPER):
+                    grasp.append(b.add_joint_fixed(grippers[g], bodies[0], enabled=False))
+        return b, bodies, grippers, grasp, half
+
+    def _build(self) -> None:
+        import newton
+        import warp as wp
+
+        main = newton.ModelBuilder()
+        self._half = []
+        same = all(p == self.params[0] for p in self.params) and np.all(
+            self.start_points == self.start_points[0]
+        )
+        if same:  # identical ropes: one batched replicate instead of a Python loop
+            wb, _, grippers, grasp, half = self._world_builder(self.start_points[0], self.params[0])
+            self.bodies_per_world = wb.body_count
+            self.joints_per_world = wb.joint_count
+            self._local_grippers = grippers
+            self._local_grasp = grasp
+            main.replicate(wb, self.n_worlds)
+            self._half = [half] * self.n_worlds
+        else:
+            for w in range(self.n_worlds):
+                wb, _, grippers, grasp, half = self._world_builder(
+                    self.start_points[w], self.params[w]
+                )
+                body_off = main.body_count
+                joint_off = main.joint_count
+                main.begin_world()
+                main.add_builder(wb)
+                main.end_world()
+                if w == 0:
+                    self.bodies_per_world = main.body_count
+                    self.joints_per_world = main.joint_count
+                    self._local_grippers = grippers
+                    self._local_grasp = grasp
+                if body_off != w * self.bodies_per_world or joint_off != w * self.joints_per_world:
+                    raise ValueError("every rope of a batch needs the same segment count")
+                self._half.append(half)
+        ground = newton.ModelBuilder.ShapeConfig(
+            mu=float(np.mean([p.friction for p in self.params]))
+        )
+        main.add_ground_plane(cfg=ground)
+        self.model = main.finalize(device=self.device)
+        self.solver = newton.solvers.SolverXPBD(
+            self.model, iterations=self.iterations, **self._solver_options
+        )
+        self.state_0 = self.model.state()
+        self.state_1 = self.model.state()
+        self.control = self.model.control()
+        per_world = self.n_seg * 6 + 16
+        self.pipeline = newton.CollisionPipeline(
+            self.model, rigid_contact_max=per_world * self.n_worlds, broad_phase=self._broad_phase
+        )
+        self.contacts = self.pipeline.contacts()
+        gid = np.array(
+            [
+                [w * self.bodies_per_world + g for g in self._local_grippers]
+                for w in range(self.n_worlds)
+            ],
+            dtype=np.int32,
+        )
+        self._gripper_body = gid
+        self._gripper_ids = wp.array(gid.reshape(-1), dtype=int, device=self.device)
+        self._pose_a = wp.zeros(2 * self.n_worlds, dtype=wp.transform, device=self.device)
+        self._pose_b = wp.zeros(2 * self.n_worlds, dtype=wp.transform, device=self.device)
+        self._seg_wp = wp.array(2.0 * np.array(self._half, dtype=np.float32), device=self.device)
+        self._pinned = np.zeros(self.model.body_count, dtype=np.int32)
+        self._pinned_wp = wp.array(self._pinned, dtype=int, device=self.device)
+        self._points = wp.zeros(self.n_worlds * self.n_points, dtype=wp.vec3, device=self.device)
+        self._joint_child = self.model.joint_child.numpy().copy()
+        self._joint_X_p = self.model.joint_X_p.numpy().copy()
+        self._joint_X_c = self.model.joint_X_c.numpy().copy()
+        self._joint_enabled = self.model.joint_enabled.numpy().copy()
+        grasp_local = self._local_grasp
+        gj = np.array(
+            [w * self.joints_per_world + j for w in range(self.n_worlds) for j in grasp_local],
+            dtype=np.int32,
+        )
+        self._grasp_jids = gj
+        self._grasp_joint_ids = wp.array(gj, dtype=int, device=self.device)
+        self._xp_a = wp.array(self._joint_X_p[gj], dtype=wp.transform, device=self.device)
+        self._xp_b = wp.array(self._joint_X_p[gj], dtype=wp.transform, device=self.device)
+
+    def _capture(self) -> None:
+        import warp as wp
+
+        self._simulate_frame()  # warm up (kernel compile, allocations) before capture
+        with wp.ScopedCapture(device=self.device) as cap:
+            self._simulate_frame()
+        self.graph = cap.graph
