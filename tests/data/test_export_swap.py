@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from core.data.atomic import exchange_paths
-from core.export.exporter import MANIFEST, recover_interrupted_export
+from core.export.swap import MANIFEST, recover_interrupted_export
 
 
 def _folder(path: Path, tag: str) -> Path:
@@ -59,7 +59,7 @@ def test_recover_ignores_a_set_aside_folder_that_is_no_export(tmp_path: Path) ->
 
 
 def _tmp_export(parent: Path, pid: int, host: str | None = None, out: str = "export") -> Path:
-    from core.export.exporter import HOST_TAG
+    from core.export.swap import HOST_TAG
 
     tmp = parent / f".{out}.tmp-{host or HOST_TAG}-{pid}-0123abcd"
     tmp.mkdir()
@@ -91,7 +91,7 @@ def test_recover_drops_an_unowned_temp_folder_only_when_old(tmp_path: Path) -> N
     import os
     import time
 
-    from core.export.exporter import ORPHAN_AGE_S
+    from core.export.swap import ORPHAN_AGE_S
 
     young, old = tmp_path / ".export.tmp-young", tmp_path / ".export.tmp-old"
     young.mkdir()
