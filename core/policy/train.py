@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from core.data.atomic import atomic_write_json
 from core.policy.checkpoint import (
     CheckpointMismatchError,
     load_optimizer,
@@ -205,160 +206,189 @@ def train(
     opts: TrainOptions,
 ) -> TrainResult:
     """Train an ACT policy on in-memory demos; see the module docstring for the files written."""
-    from core.data.atomic import atomic_write_json
+    trainer = _Trainer(config, Path(out_dir), opts)
+    trainer.setup(train_demos, val_demos)
+    trainer.run()
+    return trainer.finish(len(train_demos), len(val_demos))
 
-    out = Path(out_dir)
-    dist_ctx = _Dist(opts.device)
-    device = dist_ctx.device(opts.device)
-    if device.type == "cuda":
-        torch.cuda.set_device(device)
-        torch.backends.cuda.matmul.allow_tf32 = True
-        torch.backends.cudnn.allow_tf32 = True
-    torch.manual_seed(opts.seed)
-    np.random.seed(opts.seed)
 
-    resuming = opts.resume and (out / "last.safetensors").is_file()
-    if resuming:
-        saved = ACTConfig.load(out / "config.json")
-        diff = config.diff(saved)
-        if diff:
-            raise CheckpointMismatchError(
-                f"{out / 'config.json'}: cannot resume, config differs {diff}"
+class _Trainer:
+    """One training run: set up (or resume) the model, optimise, validate and checkpoint."""
+
+    def __init__(self, config: ACTConfig, out: Path, opts: TrainOptions) -> None:
+        self.config, self.out, self.opts = config, out, opts
+        self.dist = _Dist(opts.device)
+        self.device = self.dist.device(opts.device)
+        self.step, self.best_val, self.best_step, self.elapsed0 = 0, math.inf, -1, 0.0
+        self.history: list[dict[str, float]] = []
+        self.elapsed = 0.0
+
+    def setup(self, train_demos: Sequence[DemoArrays], val_demos: Sequence[DemoArrays]) -> None:
+        """Seeds, the model (normalised on the train demos), optimiser, data on the device."""
+        device, opts, out = self.device, self.opts, self.out
+        if device.type == "cuda":
+            torch.cuda.set_device(device)
+            torch.backends.cuda.matmul.allow_tf32 = True
+            torch.backends.cudnn.allow_tf32 = True
+        torch.manual_seed(opts.seed)
+        np.random.seed(opts.seed)
+        resuming = opts.resume and (out / "last.safetensors").is_file()
+        if resuming:
+            saved = ACTConfig.load(out / "config.json")
+            diff = self.config.diff(saved)
+            if diff:
+                raise CheckpointMismatchError(
+                    f"{out / 'config.json'}: cannot resume, config differs {diff}"
+                )
+            self.config = saved
+        config = self.config
+        self.model = model = ACTPolicy(config)
+        stats = training_stats(train_demos, config.min_std, config.variant == "particles")
+        model.normalizer.set_stats(stats)
+        if opts.backbone_weights and config.variant == "vision" and not resuming:
+            model.obs_encoder.load_backbone_weights(opts.backbone_weights)
+        model.to(device)
+        self.optimizer = make_optimizer(model, config)
+        # sample indices on the device: no host<->device traffic or sync in the step loop
+        self.gen = torch.Generator(device=device).manual_seed(opts.seed * 1000 + self.dist.rank)
+        if resuming:
+            self._resume()
+        elif self.dist.main:
+            out.mkdir(parents=True, exist_ok=True)
+            config.save(out / "config.json")
+            atomic_write_json(out / "stats.json", model.normalizer.stats_dict())
+        k, variant, cams = config.chunk_size, config.variant, config.cameras
+        self.train_data = ChunkDataset(train_demos, k, variant, cams, device)
+        self.val_data = ChunkDataset(val_demos, k, variant, cams, device)
+        self.net: torch.nn.Module = model
+        if self.dist.active:
+            from torch.nn.parallel import DistributedDataParallel
+
+            self.net = DistributedDataParallel(
+                model, device_ids=[device.index] if device.type == "cuda" else None
             )
-        config = saved
-    model = ACTPolicy(config)
-    stats = training_stats(train_demos, config.min_std, config.variant == "particles")
-    model.normalizer.set_stats(stats)
-    if opts.backbone_weights and config.variant == "vision" and not resuming:
-        model.obs_encoder.load_backbone_weights(opts.backbone_weights)
-    model.to(device)
-    optimizer = make_optimizer(model, config)
+        model.train()
 
-    start_step, best_val, best_step, elapsed0 = 0, math.inf, -1, 0.0
-    history: list[dict[str, float]] = []
-    # sample indices on the device: no host<->device traffic or sync in the step loop
-    gen = torch.Generator(device=device).manual_seed(opts.seed * 1000 + dist_ctx.rank)
-    if resuming:
-        load_weights(out / "last.safetensors", model, config)
-        extra, extra_t = load_optimizer(out / "optimizer.safetensors", optimizer)
-        start_step = int(extra["step"])
-        best_val, best_step = float(extra["best_val"]), int(extra["best_step"])
-        elapsed0 = float(extra.get("elapsed_s", 0.0))
-        history = [r for r in _read_curves(out / "curves.csv") if r["step"] <= start_step]
-        if f"rng_{dist_ctx.rank}" in extra_t:
-            gen.set_state(extra_t[f"rng_{dist_ctx.rank}"].to(torch.uint8))
-    elif dist_ctx.main:
-        out.mkdir(parents=True, exist_ok=True)
-        config.save(out / "config.json")
-        atomic_write_json(out / "stats.json", model.normalizer.stats_dict())
+    def _resume(self) -> None:
+        out = self.out
+        load_weights(out / "last.safetensors", self.model, self.config)
+        extra, extra_t = load_optimizer(out / "optimizer.safetensors", self.optimizer)
+        self.step = int(extra["step"])
+        self.best_val, self.best_step = float(extra["best_val"]), int(extra["best_step"])
+        self.elapsed0 = float(extra.get("elapsed_s", 0.0))
+        self.history = [r for r in _read_curves(out / "curves.csv") if r["step"] <= self.step]
+        if f"rng_{self.dist.rank}" in extra_t:
+            self.gen.set_state(extra_t[f"rng_{self.dist.rank}"].to(torch.uint8))
 
-    train_data = ChunkDataset(
-        train_demos, config.chunk_size, config.variant, config.cameras, device
-    )
-    val_data = ChunkDataset(val_demos, config.chunk_size, config.variant, config.cameras, device)
+    def run(self) -> None:
+        """Optimise until `opts.steps` (or the time limit), validating every `eval_every`."""
+        opts, device, model = self.opts, self.device, self.model
+        pbar = None
+        if opts.progress and self.dist.main:
+            from tqdm import tqdm
 
-    net: torch.nn.Module = model
-    if dist_ctx.active:
-        from torch.nn.parallel import DistributedDataParallel
-
-        net = DistributedDataParallel(
-            model, device_ids=[device.index] if device.type == "cuda" else None
-        )
-    model.train()
-
-    def checkpoint(step: int, t_elapsed: float) -> None:
-        save_weights(out / "last.safetensors", model, config)
-        rng = {f"rng_{dist_ctx.rank}": gen.get_state()}
-        save_optimizer(
-            out / "optimizer.safetensors",
-            optimizer,
-            {
-                "json": {
-                    "step": step,
-                    "best_val": best_val,
-                    "best_step": best_step,
-                    "elapsed_s": t_elapsed,
-                },
-                "tensors": rng,
-            },
-        )
-        _write_curves(out, history)
-
-    pbar = None
-    if opts.progress and dist_ctx.main:
-        from tqdm import tqdm
-
-        pbar = tqdm(total=opts.steps, initial=start_step, desc=f"train {config.variant}")
-    t0 = time.perf_counter()
-    zero = torch.zeros((), device=device)
-    running = {"loss": zero.clone(), "l1": zero.clone(), "kl": zero.clone()}
-    n_running = 0
-    step = start_step
-    while step < opts.steps:
-        idx = torch.randint(0, len(train_data), (opts.batch_size,), generator=gen, device=device)
-        batch = train_data.gather(idx)
-        with _autocast(opts.amp, device):
-            losses = net(batch)
-        optimizer.zero_grad(set_to_none=True)
-        losses["loss"].backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip_norm)
-        optimizer.step()
-        step += 1
-        for k in running:
-            running[k] += losses[k].detach().float()  # summed on the device: no sync per step
-        n_running += 1
-        elapsed = elapsed0 + time.perf_counter() - t0
-        out_of_time = opts.time_limit_s is not None and elapsed >= opts.time_limit_s
-        out_of_time = dist_ctx.any_true(out_of_time, device)
-        if pbar is not None:
-            pbar.update(1)
-        if step % opts.eval_every == 0 or step >= opts.steps or out_of_time:
-            val = validation_loss(
-                model, val_data, opts.max_val_samples, opts.val_batch_size, opts.amp
+            pbar = tqdm(total=opts.steps, initial=self.step, desc=f"train {self.config.variant}")
+        t0 = time.perf_counter()
+        zero = torch.zeros((), device=device)
+        running = {"loss": zero.clone(), "l1": zero.clone(), "kl": zero.clone()}
+        n_running = 0
+        while self.step < opts.steps:
+            idx = torch.randint(
+                0, len(self.train_data), (opts.batch_size,), generator=self.gen, device=device
             )
-            row = {"step": float(step), "elapsed_s": elapsed}
-            row.update({f"train_{k}": float(v) / max(n_running, 1) for k, v in running.items()})
-            row.update({f"val_{k}": v for k, v in val.items()})
-            history.append(row)
+            batch = self.train_data.gather(idx)
+            with _autocast(opts.amp, device):
+                losses = self.net(batch)
+            self.optimizer.zero_grad(set_to_none=True)
+            losses["loss"].backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), self.config.grad_clip_norm)
+            self.optimizer.step()
+            self.step += 1
+            for k in running:
+                running[k] += losses[k].detach().float()  # summed on the device: no sync per step
+            n_running += 1
+            elapsed = self.elapsed0 + time.perf_counter() - t0
+            out_of_time = opts.time_limit_s is not None and elapsed >= opts.time_limit_s
+            out_of_time = self.dist.any_true(out_of_time, device)
             if pbar is not None:
-                pbar.set_postfix(train=f"{row['train_loss']:.4f}", val=f"{val['loss']:.4f}")
-            running = {k: zero.clone() for k in running}
-            n_running = 0
-            if val["loss"] < best_val:
-                best_val, best_step = val["loss"], step
-                if dist_ctx.main:
-                    save_weights(out / "model.safetensors", model, config)
-            if dist_ctx.main:
-                checkpoint(step, elapsed)
-            dist_ctx.barrier()
-        if out_of_time:
-            break
-    if pbar is not None:
-        pbar.close()
-    elapsed = elapsed0 + time.perf_counter() - t0
-    ranks_in_sync = dist_ctx.in_sync(model, device)
-    if dist_ctx.main:
-        summary = {
-            "ranks_in_sync": ranks_in_sync,
-            "variant": config.variant,
-            "steps": step,
-            "best_step": best_step,
-            "best_val_loss": best_val,
+                pbar.update(1)
+            if self.step % opts.eval_every == 0 or self.step >= opts.steps or out_of_time:
+                self._validate(elapsed, running, n_running, pbar)
+                running = {k: zero.clone() for k in running}
+                n_running = 0
+            if out_of_time:
+                break
+        if pbar is not None:
+            pbar.close()
+        self.elapsed = self.elapsed0 + time.perf_counter() - t0
+
+    def _validate(
+        self, elapsed: float, running: dict[str, torch.Tensor], n_running: int, pbar: Any
+    ) -> None:
+        """Validation loss now: a curves row, the best weights, a checkpoint to resume from."""
+        opts = self.opts
+        val = validation_loss(
+            self.model, self.val_data, opts.max_val_samples, opts.val_batch_size, opts.amp
+        )
+        row = {"step": float(self.step), "elapsed_s": elapsed}
+        row.update({f"train_{k}": float(v) / max(n_running, 1) for k, v in running.items()})
+        row.update({f"val_{k}": v for k, v in val.items()})
+        self.history.append(row)
+        if pbar is not None:
+            pbar.set_postfix(train=f"{row['train_loss']:.4f}", val=f"{val['loss']:.4f}")
+        if val["loss"] < self.best_val:
+            self.best_val, self.best_step = val["loss"], self.step
+            if self.dist.main:
+                save_weights(self.out / "model.safetensors", self.model, self.config)
+        if self.dist.main:
+            self._checkpoint(elapsed)
+        self.dist.barrier()
+
+    def _checkpoint(self, elapsed: float) -> None:
+        out = self.out
+        save_weights(out / "last.safetensors", self.model, self.config)
+        rng = {f"rng_{self.dist.rank}": self.gen.get_state()}
+        state = {
+            "step": self.step,
+            "best_val": self.best_val,
+            "best_step": self.best_step,
             "elapsed_s": elapsed,
-            "device": str(device),
-            "device_name": torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu",
-            "world_size": dist_ctx.world,
-            "n_train_samples": len(train_data),
-            "n_val_samples": len(val_data),
-            "n_train_demos": len(train_demos),
-            "n_val_demos": len(val_demos),
-            "n_parameters": sum(p.numel() for p in model.parameters()),
-            "options": asdict(opts),
         }
-        atomic_write_json(out / "train.json", summary)
-    dist_ctx.barrier()
-    dist_ctx.close()
-    return TrainResult(out, step, best_step, best_val, elapsed, history)
+        save_optimizer(
+            out / "optimizer.safetensors", self.optimizer, {"json": state, "tensors": rng}
+        )
+        _write_curves(out, self.history)
+
+    def finish(self, n_train_demos: int, n_val_demos: int) -> TrainResult:
+        """train.json (rank 0), then the process group is closed."""
+        device, model = self.device, self.model
+        ranks_in_sync = self.dist.in_sync(model, device)
+        if self.dist.main:
+            summary = {
+                "ranks_in_sync": ranks_in_sync,
+                "variant": self.config.variant,
+                "steps": self.step,
+                "best_step": self.best_step,
+                "best_val_loss": self.best_val,
+                "elapsed_s": self.elapsed,
+                "device": str(device),
+                "device_name": torch.cuda.get_device_name(device)
+                if device.type == "cuda"
+                else "cpu",
+                "world_size": self.dist.world,
+                "n_train_samples": len(self.train_data),
+                "n_val_samples": len(self.val_data),
+                "n_train_demos": n_train_demos,
+                "n_val_demos": n_val_demos,
+                "n_parameters": sum(p.numel() for p in model.parameters()),
+                "options": asdict(self.opts),
+            }
+            atomic_write_json(self.out / "train.json", summary)
+        self.dist.barrier()
+        self.dist.close()
+        return TrainResult(
+            self.out, self.step, self.best_step, self.best_val, self.elapsed, self.history
+        )
 
 
 def train_from_source(
