@@ -21,7 +21,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from core.data.store import SUMMARY_FILE
+from core.perception.derived import SUMMARY_FILE
 
 TIMED = """
 import sys, time

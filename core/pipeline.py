@@ -19,8 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from core.data.demo import Demo
 from core.data.driver import run_over_demos
-from core.data.store import Dataset, Demo
+from core.data.store import Dataset
 from core.perception.derived import initial_particles, perception_path
 from core.perception.pipeline import perceive_demo
 from core.sim.derived import playback_path, write_playback

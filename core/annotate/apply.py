@@ -13,10 +13,10 @@ import numpy as np
 
 from core.annotate.edit import EditableSkeleton
 from core.annotate.lift import lift_over_strands
+from core.data.demo import Demo
 from core.data.polyline import resample_polyline
 from core.data.revisions import Revision, StaleRevisionError
 from core.data.rope_params import RopeParams
-from core.data.store import Demo
 
 
 def particles_from_skeleton(skel: EditableSkeleton, params: RopeParams) -> np.ndarray:

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from core.data.store import Dataset, Demo
+from core.data.demo import Demo
+from core.data.store import Dataset
 
 
 @dataclass

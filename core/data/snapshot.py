@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -362,3 +363,31 @@ def write_snapshot(
         atomic_write_bytes(file, data)
     atomic_write_json(root / CAMERAS_FILE, doc)
     return read_snapshot(root)
+
+
+def store_snapshot(snapshot: Any, dest: Path) -> None:
+    """Write a snapshot given as arrays (a dict, see `Dataset.add_demo`), a Snapshot or a
+    snapshot folder into `dest` (validated first when it is read from a folder)."""
+    if isinstance(snapshot, dict):
+        write_snapshot(
+            dest,
+            snapshot["cameras"],
+            snapshot["rgb"],
+            snapshot["depth_m"],
+            snapshot.get("mask"),
+        )
+        return
+    snap = snapshot if isinstance(snapshot, Snapshot) else read_snapshot(snapshot)
+    copy_snapshot(snap, dest)
+
+
+def copy_snapshot(snap: Snapshot, dest: Path) -> None:
+    """Copy a validated snapshot's files (cameras.json and each camera's PNGs) to `dest`."""
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(snap.path / "cameras.json", dest / "cameras.json")
+    for cam in snap.cameras:
+        (dest / cam.name).mkdir(exist_ok=True)
+        for kind in ("rgb", "depth", "mask"):
+            src = snap.path / cam.name / f"{kind}.png"
+            if src.exists():
+                shutil.copyfile(src, dest / cam.name / f"{kind}.png")

@@ -7,27 +7,25 @@ folder and renamed into place, so a failed or killed write leaves nothing behind
 
 from __future__ import annotations
 
-import io
-import json
 import os
 import shutil
 import tempfile
 import uuid
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from core.data.atomic import atomic_write_bytes, atomic_write_json
-from core.data.conventions import FPS, actions_from_poses, is_valid_name, validate_demo_id
-from core.data.errors import NPZ_READ_ERRORS, DemoFormatError
+from core.data.conventions import FPS, is_valid_name, validate_demo_id
+from core.data.demo import Demo, DemoInfo
+from core.data.errors import DemoFormatError
+from core.data.files import npy_bytes, read_json, write_npz
 from core.data.jsonable import to_jsonable
 from core.data.locking import file_lock
-from core.data.provenance import code_version, now
-from core.data.revisions import RevisionStore
+from core.data.provenance import now
 from core.data.rope_params import RopeParams
-from core.data.snapshot import Snapshot, SnapshotError, read_snapshot, write_snapshot
+from core.data.snapshot import Snapshot, SnapshotError, store_snapshot
 
 __all__ = [
     "Dataset",
@@ -40,61 +38,10 @@ __all__ = [
 
 FORMAT_NAME = "ropetwin-dataset"
 FORMAT_VERSION = 1
-REVIEW_STATES = ("unreviewed", "reviewed", "rejected")
 
 
 class DemoNotFoundError(LookupError):
     """The dataset has no demo with that id."""
-
-
-def _read_json(path: Path) -> Any:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise DemoFormatError(path, "missing file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DemoFormatError(path, f"invalid JSON: {exc}") from None
-
-
-@dataclass(frozen=True)
-class DemoInfo:
-    """A demo's meta.json: what listing a dataset returns (no images read)."""
-
-    id: str
-    rope_id: str
-    split: str
-    fps: float = FPS
-    source: str = "real"  # "real" | "synthetic" | "teleop-import" | ...
-    n_frames: int = 0
-    created: str = ""
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        extra = d.pop("extra")
-        return {**extra, **d}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any], file: str | os.PathLike[str] = "meta.json") -> DemoInfo:
-        if not isinstance(d, dict):
-            raise DemoFormatError(file, "meta.json must be a JSON object")
-        for key in ("id", "rope_id", "split"):
-            if not isinstance(d.get(key), str):
-                raise DemoFormatError(file, f"missing or non-string key {key!r}")
-        known = {"id", "rope_id", "split", "fps", "source", "n_frames", "created"}
-        try:
-            return cls(
-                id=d["id"],
-                rope_id=d["rope_id"],
-                split=d["split"],
-                fps=float(d.get("fps", FPS)),
-                source=str(d.get("source", "real")),
-                n_frames=int(d.get("n_frames", 0)),
-                created=str(d.get("created", "")),
-                extra={k: v for k, v in d.items() if k not in known},
-            )
-        except (TypeError, ValueError, OverflowError) as exc:  # e.g. "n_frames": [1] or inf
-            raise DemoFormatError(file, f"bad fps/n_frames value: {exc}") from None
 
 
 class Dataset:
@@ -141,7 +88,7 @@ class Dataset:
         """Open an existing dataset (reads dataset.json only)."""
         root = Path(path)
         file = root / "dataset.json"
-        doc = _read_json(file)
+        doc = read_json(file)
         if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
             raise DemoFormatError(file, f"not a ropetwin dataset (format != {FORMAT_NAME!r})")
         if doc.get("version") != FORMAT_VERSION:
@@ -212,7 +159,7 @@ class Dataset:
             file = self.demos_dir / demo_id / "meta.json"
             if not file.exists():
                 continue
-            info = DemoInfo.from_dict(_read_json(file), file)
+            info = DemoInfo.from_dict(read_json(file), file)
             if info.id != demo_id:  # the folder is the id every lookup uses
                 raise DemoFormatError(file, f"id {info.id!r} does not match its folder {demo_id!r}")
             if split is None or info.split == split:
@@ -291,12 +238,12 @@ class Dataset:
         tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{demo_id}-", dir=self.demos_dir))
         try:
             if poses is not None:
-                _write_npz(tmp / "teleop.npz", t=t, poses=poses)
+                write_npz(tmp / "teleop.npz", t=t, poses=poses)
             if teleop_raw is not None:
                 raw = Path(teleop_raw)
                 shutil.copyfile(raw, tmp / f"teleop_raw{raw.suffix.lower()}")
             if snapshot is not None:
-                _store_snapshot(snapshot, tmp / "snapshot")
+                store_snapshot(snapshot, tmp / "snapshot")
             if wrist:
                 from core.data.video import write_mp4
 
@@ -314,7 +261,7 @@ class Dataset:
                 if not is_valid_name(name):
                     raise ValueError(f"invalid ground-truth name {name!r}")
                 if isinstance(value, np.ndarray):
-                    atomic_write_bytes(tmp / "ground_truth" / f"{name}.npy", _npy_bytes(value))
+                    atomic_write_bytes(tmp / "ground_truth" / f"{name}.npy", npy_bytes(value))
                 else:
                     atomic_write_json(tmp / "ground_truth" / f"{name}.json", to_jsonable(value))
             info = DemoInfo(
@@ -388,189 +335,6 @@ class Dataset:
         return f"Dataset({str(self.path)!r}, name={self.name!r})"
 
 
-class Demo:
-    """One demo folder; every accessor reads lazily from disk."""
-
-    def __init__(self, dataset: Dataset, path: Path) -> None:
-        self.dataset = dataset
-        self.path = path
-        self._meta: DemoInfo | None = None
-
-    @property
-    def id(self) -> str:
-        return self.path.name
-
-    @property
-    def meta(self) -> DemoInfo:
-        if self._meta is None:
-            file = self.path / "meta.json"
-            self._meta = DemoInfo.from_dict(_read_json(file), file)
-        return self._meta
-
-    def rope_params(self) -> RopeParams:
-        """RopeParams of this demo's rope."""
-        return self.dataset.rope_params(self.meta.rope_id)
-
-    # -- raw inputs --------------------------------------------------------------------
-    @property
-    def snapshot_dir(self) -> Path:
-        return self.path / "snapshot"
-
-    def snapshot(self) -> Snapshot:
-        """The validated snapshot (images decode lazily)."""
-        return read_snapshot(self.snapshot_dir)
-
-    def _teleop(self) -> dict[str, np.ndarray]:
-        file = self.path / "teleop.npz"
-        try:
-            with np.load(file) as z:
-                return {"t": z["t"], "poses": z["poses"]}
-        except FileNotFoundError:
-            raise DemoFormatError(file, "missing file") from None
-        except KeyError as exc:
-            raise DemoFormatError(file, f"missing array {exc}") from None
-        except NPZ_READ_ERRORS as exc:
-            raise DemoFormatError(file, f"not a readable NPZ file: {exc}") from None
-
-    def poses(self) -> np.ndarray:
-        """(T, 16) float64 gripper poses at the demo fps."""
-        return self._teleop()["poses"]
-
-    def times(self) -> np.ndarray:
-        """(T,) seconds of each frame."""
-        return self._teleop()["t"]
-
-    def actions(self) -> np.ndarray:
-        """(T, 16) ALOHA-style actions: poses[t+1], the last frame repeated."""
-        return actions_from_poses(self.poses())
-
-    def set_teleop(
-        self, t: np.ndarray, poses: np.ndarray, raw: str | os.PathLike[str] | None = None
-    ) -> None:
-        """Store a (validated) trajectory at the demo fps; keep the raw file as teleop_raw.<ext>."""
-        from core.data.teleop import check_trajectory
-
-        t, poses = check_trajectory(t, poses, self.path / "teleop.npz")
-        with file_lock(self.path / ".lock"):
-            if raw is not None:
-                raw = Path(raw)
-                atomic_write_bytes(self.path / f"teleop_raw{raw.suffix.lower()}", raw.read_bytes())
-            _write_npz(self.path / "teleop.npz", t=t, poses=poses)
-            self._update_meta(n_frames=int(len(poses)))
-
-    def set_snapshot(
-        self, source: str | os.PathLike[str] | Snapshot, replace: bool = False
-    ) -> None:
-        """Validate a snapshot folder and copy it in as snapshot/ (all-or-nothing)."""
-        snap = source if isinstance(source, Snapshot) else read_snapshot(source)
-        if self.snapshot_dir.exists() and not replace:
-            raise FileExistsError(f"{self.snapshot_dir}: demo already has a snapshot")
-        tmp = Path(tempfile.mkdtemp(prefix=".tmp-snapshot-", dir=self.path))
-        try:
-            copy_snapshot(snap, tmp)
-            read_snapshot(tmp)  # the copy must validate too
-            with file_lock(self.path / ".lock"):
-                if self.snapshot_dir.exists():
-                    trash = self.path / f".trash-snapshot-{uuid.uuid4().hex[:8]}"
-                    os.rename(self.snapshot_dir, trash)
-                    shutil.rmtree(trash, ignore_errors=True)
-                os.rename(tmp, self.snapshot_dir)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-
-    def _update_meta(self, **changes: Any) -> None:
-        file = self.path / "meta.json"
-        doc = _read_json(file)
-        doc.update(to_jsonable(changes))
-        atomic_write_json(file, doc)
-        self._meta = None
-
-    def wrist_cameras(self) -> list[str]:
-        """Names of the stored wrist streams (wrist/<cam>.mp4), sorted."""
-        d = self.path / "wrist"
-        return (
-            sorted(p.stem for p in d.glob("*.mp4") if not p.name.startswith("."))
-            if d.is_dir()
-            else []
-        )
-
-    def wrist_path(self, cam: str) -> Path:
-        if not is_valid_name(cam):
-            raise ValueError(f"invalid wrist camera name {cam!r}")
-        return self.path / "wrist" / f"{cam}.mp4"
-
-    def wrist_frames(self, cam: str) -> np.ndarray:
-        """(T, H, W, 3) uint8 RGB frames of wrist camera `cam` (decoded now)."""
-        from core.data.video import read_mp4
-
-        return read_mp4(self.wrist_path(cam))
-
-    def ground_truth(self, name: str) -> Any:
-        """ground_truth/<name>.npy (ndarray) or <name>.json; None when absent."""
-        if not is_valid_name(name):
-            raise ValueError(f"invalid ground-truth name {name!r}")
-        npy = self.path / "ground_truth" / f"{name}.npy"
-        if npy.exists():
-            return np.load(npy, allow_pickle=False)
-        js = self.path / "ground_truth" / f"{name}.json"
-        return _read_json(js) if js.exists() else None
-
-    # -- derived -------------------------------------------------------------------------
-    @property
-    def derived_dir(self) -> Path:
-        return self.path / "derived"
-
-    def provenance(self) -> dict[str, Any]:
-        """derived/provenance.json: {stage: {"code_version", "time", "revision", "params", ...}}."""
-        file = self.derived_dir / "provenance.json"
-        return _read_json(file) if file.exists() else {}
-
-    def record_provenance(
-        self,
-        stage: str,
-        params: dict[str, Any] | None = None,
-        revision: int | None = None,
-        **extra: Any,
-    ) -> None:
-        """Record which code, parameters and revision produced derived/<stage> output."""
-        with file_lock(self.path / ".lock"):
-            doc = self.provenance()
-            doc[stage] = to_jsonable(
-                {
-                    "code_version": code_version(),
-                    "time": now(),
-                    "revision": revision,
-                    "params": params or {},
-                    **extra,
-                }
-            )
-            atomic_write_json(self.derived_dir / "provenance.json", doc)
-
-    def revisions(self) -> RevisionStore:
-        """This demo's append-only corrections."""
-        return RevisionStore(self.path)
-
-    # -- review ----------------------------------------------------------------------------
-    def review(self) -> dict[str, Any]:
-        """review.json: {"state": unreviewed|reviewed|rejected, "by", "time"}."""
-        file = self.path / "review.json"
-        if not file.exists():
-            return {"state": "unreviewed", "by": None, "time": None}
-        return _read_json(file)
-
-    def set_review(self, state: str, by: str) -> dict[str, Any]:
-        """Mark the demo reviewed / rejected / unreviewed (atomic)."""
-        if state not in REVIEW_STATES:
-            raise ValueError(f"review state must be one of {REVIEW_STATES}, got {state!r}")
-        doc = {"state": state, "by": str(by), "time": now()}
-        atomic_write_json(self.path / "review.json", doc)
-        return doc
-
-    def __repr__(self) -> str:
-        return f"Demo({self.id!r})"
-
-
 # -- helpers -------------------------------------------------------------------------------
 def _rope_dict(params: Any) -> dict[str, Any]:
     if hasattr(params, "to_dict"):
@@ -578,41 +342,3 @@ def _rope_dict(params: Any) -> dict[str, Any]:
     if isinstance(params, dict):
         return to_jsonable(params)
     raise TypeError(f"rope parameters must be RopeParams or a dict, got {type(params).__name__}")
-
-
-def _npy_bytes(arr: np.ndarray) -> bytes:
-    buf = io.BytesIO()
-    np.save(buf, arr, allow_pickle=False)
-    return buf.getvalue()
-
-
-def _write_npz(path: Path, **arrays: np.ndarray) -> None:
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
-
-
-def _store_snapshot(snapshot: Any, dest: Path) -> None:
-    if isinstance(snapshot, dict):
-        write_snapshot(
-            dest,
-            snapshot["cameras"],
-            snapshot["rgb"],
-            snapshot["depth_m"],
-            snapshot.get("mask"),
-        )
-        return
-    snap = snapshot if isinstance(snapshot, Snapshot) else read_snapshot(snapshot)
-    copy_snapshot(snap, dest)
-
-
-def copy_snapshot(snap: Snapshot, dest: Path) -> None:
-    """Copy a validated snapshot's files (cameras.json and each camera's PNGs) to `dest`."""
-    dest.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(snap.path / "cameras.json", dest / "cameras.json")
-    for cam in snap.cameras:
-        (dest / cam.name).mkdir(exist_ok=True)
-        for kind in ("rgb", "depth", "mask"):
-            src = snap.path / cam.name / f"{kind}.png"
-            if src.exists():
-                shutil.copyfile(src, dest / cam.name / f"{kind}.png")

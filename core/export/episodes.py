@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 
 from core.data.conventions import actions_from_poses
-from core.data.store import Dataset, Demo
+from core.data.demo import Demo
+from core.data.store import Dataset
 from core.perception.derived import initial_particles
 from core.sim.derived import read_playback_particles
 

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from core.data.atomic import atomic_write_json
+from core.data.demo import Demo
 from core.data.errors import DemoFormatError
-from core.data.store import Demo
 from core.perception.errors import PerceptionError
 from core.perception.result import PerceptionResult
 

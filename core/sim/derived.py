@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from core.data.demo import Demo
 from core.data.errors import NPZ_READ_ERRORS, DemoFormatError
-from core.data.store import Demo
 from core.sim.playback import PlaybackResult
 
 PLAYBACK_FILE = "playback.npz"
