@@ -76,7 +76,7 @@ class CorrectionsBody(BaseModel):
     base: int | None = Field(description="revision the edits were made on; 409 if not latest")
     author: str = Field(default="anonymous", max_length=200)
     edits: list[Edit] = Field(
-        min_length=1, max_length=1000, description="edit objects, see app.server.skeleton_edit"
+        min_length=1, max_length=1000, description="edit objects, see core.annotate.edit"
     )
 
 
