@@ -6,6 +6,8 @@ from pathlib import Path
 
 import typer
 
+from core.data.conventions import FPS
+
 
 def _open_or_create(dataset: Path, rope: str | None):
     """Open DATASET, or create it when missing with the named rope preset."""
@@ -53,11 +55,11 @@ def register(app: typer.Typer) -> None:
         rope: str | None = typer.Option(
             None,
             "--rope",
-            help="Rope id of a new demo (a core.sim preset when new to the dataset).",
+            help="Rope id of a new demo (a preset of core.data.rope_params when new to the dataset).",
         ),
         split: str = typer.Option("train", "--split", help="Split of a new demo (train/val/test)."),
         fps: float = typer.Option(
-            30.0, "--fps", help="Rate to resample to (the demo rate is 30 Hz)."
+            float(FPS), "--fps", help=f"Rate to resample to (the demo rate is {FPS} Hz)."
         ),
         replace: bool = typer.Option(
             False, "--replace", help="Replace the demo's existing trajectory."

@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 
+from core.data.conventions import FPS
 from core.data.errors import NPZ_READ_ERRORS, DemoFormatError
 
 POSE_DIM = 16  # per arm [x, y, z, qx, qy, qz, qw, openness], left then right
@@ -233,7 +234,7 @@ def read_teleop(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
     return check_trajectory(t, poses, path)
 
 
-def resample(t: np.ndarray, poses: np.ndarray, fps: float = 30.0) -> tuple[np.ndarray, np.ndarray]:
+def resample(t: np.ndarray, poses: np.ndarray, fps: float = FPS) -> tuple[np.ndarray, np.ndarray]:
     """Resample a validated trajectory onto a uniform `fps` grid starting at t[0].
 
     Positions and openness are interpolated linearly, rotations by slerp (per arm); the
@@ -262,7 +263,7 @@ def resample(t: np.ndarray, poses: np.ndarray, fps: float = 30.0) -> tuple[np.nd
     return grid - t[0], out
 
 
-def import_teleop(path: str | os.PathLike[str], fps: float = 30.0) -> tuple[np.ndarray, np.ndarray]:
+def import_teleop(path: str | os.PathLike[str], fps: float = FPS) -> tuple[np.ndarray, np.ndarray]:
     """Read a CSV/NPZ teleop recording at any rate and resample it to `fps`."""
     t, poses = read_teleop(path)
     if len(t) < 2:

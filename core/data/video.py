@@ -8,12 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
+from core.data.conventions import FPS
 from core.data.errors import DemoFormatError
 
 FOURCC = "mp4v"  # MPEG-4 Part 2: what opencv-python's bundled FFmpeg can encode everywhere
 
 
-def write_mp4(path: str | os.PathLike[str], frames: np.ndarray, fps: float = 30.0) -> Path:
+def write_mp4(path: str | os.PathLike[str], frames: np.ndarray, fps: float = FPS) -> Path:
     """Encode RGB frames (T, H, W, 3) uint8 to `path` atomically (temp file + rename)."""
     import cv2
 
