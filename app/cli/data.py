@@ -55,7 +55,7 @@ def register(app: typer.Typer) -> None:
         rope: str | None = typer.Option(
             None,
             "--rope",
-            help="Rope id of a new demo (a preset of core.data.rope_params when new to the dataset).",
+            help="Rope id of a new demo (a rope_params preset when new to the dataset).",
         ),
         split: str = typer.Option("train", "--split", help="Split of a new demo (train/val/test)."),
         fps: float = typer.Option(
