@@ -253,14 +253,15 @@ def branch_direction(pts: np.ndarray, width: float) -> np.ndarray:
     return v / n if n > 0 else np.zeros(2)
 
 
-def _matchings(items: list[int]) -> list[list[tuple[int, int]]]:
+def matchings(items: list[int]) -> list[list[tuple[int, int]]]:
+    """Every way of pairing up `items` (perfect matchings; an odd one out stays unpaired)."""
     if len(items) < 2:
         return [[]]
     first, rest = items[0], items[1:]
     out = []
     for k, other in enumerate(rest):
         remaining = rest[:k] + rest[k + 1 :]
-        for m in _matchings(remaining):
+        for m in matchings(remaining):
             out.append([(first, other), *m])
     return out
 
@@ -291,7 +292,7 @@ def pair_junction(
         return j
     if B % 2 == 0 and B <= 6:
         scored = sorted(
-            ((sum(straight[a, b] for a, b in m), m) for m in _matchings(list(range(B)))),
+            ((sum(straight[a, b] for a, b in m), m) for m in matchings(list(range(B)))),
             key=lambda t: -t[0],
         )
         j.pairs = list(scored[0][1])

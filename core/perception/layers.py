@@ -69,7 +69,7 @@ def pair_by_bending(
     take the one with the least total bending (sum of squared turning angles of the smoothed
     path). Sets those junctions' `pairs`; returns the one-path walk, or None (pairings left as
     they were) when no combination gives one open path or there are too many to try."""
-    from core.perception.crossings import _matchings
+    from core.perception.crossings import matchings
     from core.perception.lift import smooth_path
     from core.perception.ordering import order_paths
 
@@ -82,7 +82,7 @@ def pair_by_bending(
     if not nodes or 3 ** len(nodes) > max_combos:
         return None
     saved = {n: list(junctions[n].pairs) for n in nodes}
-    per = [_matchings(list(range(4))) for _ in nodes]
+    per = [matchings(list(range(4))) for _ in nodes]
     best = None
     for c in product(*[range(len(p)) for p in per]):
         for n, lst, i in zip(nodes, per, c, strict=True):

@@ -65,7 +65,8 @@ def _trim(pts: np.ndarray, t_start: float, t_end: float) -> np.ndarray:
     return out
 
 
-def _tangent(pts: np.ndarray, at_end: bool, span: float) -> np.ndarray:
+def end_tangent(pts: np.ndarray, at_end: bool, span: float) -> np.ndarray:
+    """Unit xy direction leaving the path at its start (or end), read over `span` of arc length."""
     p = pts[::-1] if at_end else pts
     s = cumulative_arc_length(p)
     if len(p) < 2 or s[-1] == 0:
@@ -135,8 +136,8 @@ def order_paths(g: Graph, junctions: dict[int, Junction], width: float) -> list[
             if chunks:
                 prev = chunks[-1]
                 if is_junction(n0):
-                    t0 = _tangent(prev, True, width)
-                    t1 = _tangent(seg, False, width)
+                    t0 = end_tangent(prev, True, width)
+                    t1 = end_tangent(seg, False, width)
                     bridge = hermite(prev[-1], t0, seg[0], t1, 1.0 if width > 2 else 0.5)
                     idx = sum(len(c) for c in chunks) + len(bridge) // 2
                     passes.append(Pass(n0, idx, through[(eid, side)][1]))
@@ -154,8 +155,8 @@ def order_paths(g: Graph, junctions: dict[int, Junction], width: float) -> list[
                 closed = eid2 == first_eid
                 if closed and is_junction(n1):
                     last, first = chunks[-1], chunks[0]
-                    t0 = _tangent(last, True, width)
-                    t1 = _tangent(first, False, width)
+                    t0 = end_tangent(last, True, width)
+                    t1 = end_tangent(first, False, width)
                     bridge = hermite(last[-1], t0, first[0], t1, 1.0 if width > 2 else 0.5)
                     idx = sum(len(c) for c in chunks) + len(bridge) // 2
                     passes.append(Pass(n1, idx, nxt[1]))
@@ -215,8 +216,8 @@ def chain_paths(
                         dist = float(np.linalg.norm(gap))
                         if dist > max_gap:
                             continue
-                        ta = _tangent(pa.pts, True, 2 * width)
-                        tb = _tangent(pb.pts, False, 2 * width)
+                        ta = end_tangent(pa.pts, True, 2 * width)
+                        tb = end_tangent(pb.pts, False, 2 * width)
                         u = gap / dist if dist > 0 else ta
                         bend = (1 - ta @ u) + (1 - u @ tb)
                         cost = dist + 2.0 * width * bend
@@ -232,8 +233,8 @@ def chain_paths(
             pieces = [keep]
             break
         _, i, j, pa, pb, dist = best
-        ta = _tangent(pa.pts, True, 2 * width)
-        tb = _tangent(pb.pts, False, 2 * width)
+        ta = end_tangent(pa.pts, True, 2 * width)
+        tb = end_tangent(pb.pts, False, 2 * width)
         bridge = hermite(pa.pts[-1], ta, pb.pts[0], tb, 1.0)
         off = len(pa.pts) + len(bridge)
         joined = TracedPath(

@@ -58,11 +58,11 @@ def _extend_end(
     The medial axis stops about a radius short of a rope tip (more where pruning took a
     forked tip), while the rope itself ends where its footprint ends.
     """
-    from core.perception.ordering import _tangent
+    from core.perception.ordering import end_tangent
 
     if len(xy) < 3:
         return xy
-    t = _tangent(xy, at_end, span)
+    t = end_tangent(xy, at_end, span)
     p0 = xy[-1] if at_end else xy[0]
     direction = t if at_end else -t
     H, W = mask.shape

@@ -30,7 +30,7 @@ def _in_order(pts: np.ndarray, truth: np.ndarray, cross, width: float) -> bool:
 
 def test_pair_by_bending_recovers_the_figure_eight_from_wrong_pairings():
     from core.perception.centerline import clean_mask, mask_graph
-    from core.perception.crossings import _matchings, find_junctions
+    from core.perception.crossings import matchings, find_junctions
     from core.perception.layers import UpperBlob, pair_by_bending
     from core.perception.ordering import order_paths
 
@@ -44,7 +44,7 @@ def test_pair_by_bending_recovers_the_figure_eight_from_wrong_pairings():
     # with the most bending), as straightest continuation does in a settled tight knot
     for j in cross:
         j.pairs = max(
-            _matchings(list(range(4))),
+            matchings(list(range(4))),
             key=lambda m: sum(float(j.directions[a] @ j.directions[b]) for a, b in m),
         )
     bad = order_paths(g, junctions, width)
