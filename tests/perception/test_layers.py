@@ -30,7 +30,7 @@ def _in_order(pts: np.ndarray, truth: np.ndarray, cross, width: float) -> bool:
 
 def test_pair_by_bending_recovers_the_figure_eight_from_wrong_pairings():
     from core.perception.centerline import clean_mask, mask_graph
-    from core.perception.crossings import matchings, find_junctions
+    from core.perception.crossings import find_junctions, matchings
     from core.perception.layers import UpperBlob, pair_by_bending
     from core.perception.ordering import order_paths
 
