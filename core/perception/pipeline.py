@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -102,6 +104,29 @@ def _wide_stretches(mask: np.ndarray, g, width: float) -> list[np.ndarray]:
     return out
 
 
+@dataclass
+class _Run:
+    """What the stages of one `perceive` call add to: timings, warnings, the numbers behind
+    decisions; `src` names the snapshot in errors."""
+
+    src: str
+    timer: _Timer = field(default_factory=_Timer)
+    warnings: list[str] = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+
+
+@dataclass
+class _Footprint:
+    """The rope's footprint on the table plane: raster, cleaned mask, its skeleton graph."""
+
+    frame: Any  # PlaneFrame
+    raster: Any  # Raster
+    clean: np.ndarray  # (H, W) bool
+    width: float  # rope width in cells
+    graph: Any  # Graph of the mask's medial axis
+    contact: list[np.ndarray]  # centres of stretches where strands lie side by side
+
+
 def perceive(
     snap,
     n_particles: int = 100,
@@ -118,59 +143,86 @@ def perceive(
     Raises PerceptionError when no trustworthy answer exists; otherwise problems the
     diagnostics know about are listed in `result.diagnostics.warnings`.
     """
-    from core.perception.centerline import PlaneFrame, clean_mask, mask_graph, rasterise
-    from core.perception.crossings import find_junctions
-    from core.perception.fusion import fit_table_plane, fuse_points, load_views
-    from core.perception.lift import lift_path, smooth_path
-    from core.perception.ordering import chain_paths, order_one_rope, refine_crossing
-    from core.perception.overunder import OverUnder, decide, hidden_indices
-    from core.perception.segmentation import make_segmenter
+    from core.perception.lift import smooth_path
 
     if isinstance(snap, (str, os.PathLike)):
         snap = load_snapshot(snap)
     if n_particles < 2:
         raise PerceptionError("resample", f"n_particles must be >= 2, got {n_particles}")
-    src = str(getattr(snap, "path", ""))
-    timer = _Timer()
-    warnings: list[str] = []
-    info: dict = {}
+    run = _Run(str(getattr(snap, "path", "")))
+    views = _load(snap, run)
+    plane = _table_plane(snap, views, run)
+    masks = _segment(snap, views, plane, segmenter, sam2_checkpoint, run)
+    P, C, F = _fuse(views, masks, plane, cell, run)
+    fp = _footprint(P, F, plane, cell, run)
+    junctions, blobs = _junctions(fp, cell, run)
+    path = _order(fp, junctions, blobs, cell, max_gap, run)
+    xy = smooth_path(path.pts, sigma=2.0)
+    diameter = _diameter(xy, path, fp, cell, run)
+    decisions, hidden, resting = _over_under(xy, path, junctions, fp, diameter, run)
+    nodes, shift = _lift(xy, path, hidden, resting, fp, diameter, run)
+    return _result(nodes, shift, decisions, path, junctions, views, (P, C), n_particles, run)
+
+
+def _load(snap, run: _Run) -> list:
+    """The snapshot's views (warnings about unusable ones)."""
+    from core.perception.fusion import load_views
 
     views, w = load_views(snap)
-    warnings += w
+    run.warnings += w
     if len(views) == 1:
-        warnings.append(
+        run.warnings.append(
             "single view: the rope's far side and strands under others are not seen; "
             "over/under and hidden parts are less reliable"
         )
-    timer.lap("load")
+    run.timer.lap("load")
+    return views
+
+
+def _table_plane(snap, views: list, run: _Run):
+    """The table plane fitted to every view's points."""
+    from core.perception.fusion import fit_table_plane
+
     try:
         plane = fit_table_plane(views, up=getattr(snap, "up", None))
     except PerceptionError as exc:
-        raise PerceptionError(exc.stage, exc.reason, src) from None
-    info["plane"] = {
+        raise PerceptionError(exc.stage, exc.reason, run.src) from None
+    run.info["plane"] = {
         "normal": plane.normal.tolist(),
         "d": plane.d,
         "inlier_fraction": plane.inlier_fraction,
         "noise_m": plane.noise,
     }
-    timer.lap("plane")
+    run.timer.lap("plane")
+    return plane
+
+
+def _segment(snap, views: list, plane, segmenter: str, sam2_checkpoint, run: _Run) -> dict:
+    """Rope masks per view; PerceptionError when no view shows any rope."""
+    from core.perception.segmentation import make_segmenter
 
     seg = make_segmenter(segmenter, snap, sam2_checkpoint)
     masks = seg.segment(snap, views, plane)
-    warnings += seg.warnings
-    info["segmenter"] = seg.name
+    run.warnings += seg.warnings
+    run.info["segmenter"] = seg.name
     n_px = {v.name: int(masks[v.name].sum()) for v in views}
-    info["rope_pixels"] = n_px
+    run.info["rope_pixels"] = n_px
     if sum(n_px.values()) == 0:
         raise PerceptionError(
             "segmentation",
             f"no rope found: no pixel of any view was segmented as rope ({seg.name})",
-            src,
+            run.src,
         )
     for name, k in n_px.items():
         if k == 0:
-            warnings.append(f"camera {name}: no rope pixel segmented")
-    timer.lap("segmentation")
+            run.warnings.append(f"camera {name}: no rope pixel segmented")
+    run.timer.lap("segmentation")
+    return masks
+
+
+def _fuse(views: list, masks: dict, plane, cell: float, run: _Run):
+    """The rope points of every view fused into one cloud: (points, colours, footprints)."""
+    from core.perception.fusion import fuse_points
 
     sel = [np.flatnonzero(masks[v.name] & v.valid) for v in views]
     pts = [v.points(i) for v, i in zip(views, sel, strict=True)]
@@ -179,9 +231,15 @@ def perceive(
     P, C, F = fuse_points(pts, cols, fps, voxel=cell * 1.5)
     if len(P) < 50:
         raise PerceptionError(
-            "fusion", f"only {len(P)} rope points after fusion: too few for a rope", src
+            "fusion", f"only {len(P)} rope points after fusion: too few for a rope", run.src
         )
-    timer.lap("fusion")
+    run.timer.lap("fusion")
+    return P, C, F
+
+
+def _footprint(P: np.ndarray, F: np.ndarray, plane, cell: float, run: _Run) -> _Footprint:
+    """The cloud rasterised on the table plane, cleaned, and its medial-axis graph."""
+    from core.perception.centerline import PlaneFrame, clean_mask, mask_graph, rasterise
 
     frame = PlaneFrame.from_plane(plane.normal, plane.d)
     uvh = frame.to_plane(P)
@@ -189,7 +247,9 @@ def perceive(
     clean, width = clean_mask(raster.occupancy)
     if not clean.any():
         raise PerceptionError(
-            "centerline", "no rope found: only specks stand off the table (nothing rope-sized)", src
+            "centerline",
+            "no rope found: only specks stand off the table (nothing rope-sized)",
+            run.src,
         )
     g = mask_graph(clean, width)
     longest = max((e.length for e in g.edges.values()), default=0.0) * cell
@@ -197,19 +257,28 @@ def perceive(
         raise PerceptionError(
             "centerline",
             f"no rope found: the longest piece standing off the table is {1000 * longest:.0f} mm",
-            src,
+            run.src,
         )
     contact = _wide_stretches(clean, g, width)
     for xy_c in contact:
         uv = raster.to_uv(xy_c[None])[0]
-        warnings.append(
+        run.warnings.append(
             f"strands lying in contact near (u, v) = ({uv[0]:.3f}, {uv[1]:.3f}) m: the footprint "
             "is wider than one rope there, so the centerline and crossings nearby are unreliable"
         )
-    info["contact_regions"] = len(contact)
-    timer.lap("centerline")
-    # strands keep their height through a crossing (the upper one stays up): pair branches
-    # by height as well as by straightness
+    run.info["contact_regions"] = len(contact)
+    run.timer.lap("centerline")
+    return _Footprint(frame, raster, clean, width, g, contact)
+
+
+def _junctions(fp: _Footprint, cell: float, run: _Run) -> tuple[dict, list]:
+    """Junctions of the graph (crossings, touches, ends) and the upper blobs (strands lying on
+    strands). Strands keep their height through a crossing (the upper one stays up): branches
+    are paired by height as well as by straightness."""
+    from core.perception.crossings import find_junctions
+    from core.perception.layers import stacked_fraction, upper_blobs
+
+    g, raster, width = fp.graph, fp.raster, fp.width
     edge_pts = np.concatenate([e.pts for e in g.edges.values()])
     h_all = raster.height_at(edge_pts)
     d0 = float(np.nanmedian(h_all)) if np.isfinite(h_all).any() else width * cell
@@ -224,9 +293,7 @@ def perceive(
         h = raster.height_at(pts[int(0.3 * width) : int(1.2 * width) + 1])
         return float(np.nanmax(h)) if np.isfinite(h).any() else float("nan")
 
-    from core.perception.layers import stacked_fraction, upper_blobs
-
-    blobs, blob_labels = upper_blobs(clean, raster.height_max(1), d0, width)
+    blobs, blob_labels = upper_blobs(fp.clean, raster.height_max(1), d0, width)
     junctions = find_junctions(
         g,
         width,
@@ -236,7 +303,16 @@ def perceive(
         stacked_cover=lambda pts: stacked_fraction(blob_labels, pts),
         arm_value=arm_top,
     )
-    timer.lap("crossings")
+    run.timer.lap("crossings")
+    return junctions, blobs
+
+
+def _order(fp: _Footprint, junctions: dict, blobs: list, cell: float, max_gap: float, run: _Run):
+    """One path from end to end through the junctions (re-paired jointly where strands are
+    pressed together); warnings where the order is unreliable."""
+    from core.perception.ordering import chain_paths, order_one_rope
+
+    g, width, raster, warnings = fp.graph, fp.width, fp.raster, run.warnings
     paths, repaired = order_one_rope(g, junctions, width)
     if repaired:
         warnings.append(
@@ -251,8 +327,8 @@ def perceive(
             warnings.append(
                 f"ambiguous strand pairing at a crossing near (u, v) = ({uv[0]:.3f}, {uv[1]:.3f}) m"
             )
-    info["touches"] = sum(1 for j in junctions.values() if j.kind == "touch")
-    inner_touch = info["touches"] - sum(k == "touch" for k in (path.start_kind, path.end_kind))
+    run.info["touches"] = sum(1 for j in junctions.values() if j.kind == "touch")
+    inner_touch = run.info["touches"] - sum(k == "touch" for k in (path.start_kind, path.end_kind))
     if inner_touch > 0:
         warnings.append(
             f"{inner_touch} place(s) where a strand seems to end against another strand inside "
@@ -262,11 +338,11 @@ def perceive(
     # height shows strands lying on strands, choose the pairings at those junctions jointly
     n_cross = sum(1 for j in junctions.values() if j.kind == "crossing")
     ambiguous = any(j.kind == "crossing" and j.margin < 0.3 for j in junctions.values())
-    trouble = bool(contact) or inner_touch > 0 or bool(repaired) or ambiguous
+    trouble = bool(fp.contact) or inner_touch > 0 or bool(repaired) or ambiguous
     trouble = trouble or any("gap" in x for x in w)
     if trouble or n_cross > 0:
         n_blobs = len(blobs)
-        info["upper_blobs"] = n_blobs
+        run.info["upper_blobs"] = n_blobs
         # each crossing junction should sit on an upper blob (a strand lying on a strand)
         off_blob = (
             any(
@@ -283,27 +359,38 @@ def perceive(
             found = pair_by_bending(g, junctions, blobs, width)
             if found is not None:
                 path, w = chain_paths(found, width, max_gap / cell)
-                info["bending_paired"] = True
+                run.info["bending_paired"] = True
                 warnings.append(
                     f"strands in contact at {n_blobs} crossing(s) (height blobs): strands paired "
                     "there jointly for one smooth open rope (straightest pairing is unreliable)"
                 )
-    timer.lap("ordering")
+    run.timer.lap("ordering")
+    return path
 
-    # rope diameter from the top heights away from crossings (resting on the table)
-    xy = smooth_path(path.pts, sigma=2.0)
+
+def _diameter(xy: np.ndarray, path, fp: _Footprint, cell: float, run: _Run) -> float:
+    """Rope diameter from the top heights away from crossings (resting on the table)."""
+    width = fp.width
     s_px = cumulative_arc_length(np.asarray(xy, dtype=np.float64))
     near_cross = np.zeros(len(xy), bool)
     for p in path.passes:
         near_cross |= np.abs(s_px - s_px[min(p.index, len(xy) - 1)]) < 3 * width
-    top = raster.height_at(xy, radius=1)
+    top = fp.raster.height_at(xy, radius=1)
     ok = np.isfinite(top) & ~near_cross
     diameter = float(np.median(top[ok])) if ok.sum() > 10 else width * cell
     diameter = max(diameter, 2 * cell)
-    info["rope_diameter_m"] = diameter
-    info["rope_width_m"] = width * cell
-    radius = 0.5 * diameter
+    run.info["rope_diameter_m"] = diameter
+    run.info["rope_width_m"] = width * cell
+    return diameter
 
+
+def _over_under(xy: np.ndarray, path, junctions: dict, fp: _Footprint, diameter: float, run):
+    """Which strand is over at each crossing the path passes twice: (decisions, hidden,
+    resting), the latter marking path points under another strand (and lying on the table)."""
+    from core.perception.ordering import refine_crossing
+    from core.perception.overunder import OverUnder, decide, hidden_indices
+
+    width = fp.width
     by_junction: dict[int, list] = {}
     for p in path.passes:
         if junctions.get(p.junction) is not None and junctions[p.junction].kind == "crossing":
@@ -325,7 +412,7 @@ def perceive(
                     conf = float(np.tanh(jj.upper_margin / max(0.25 * diameter, 1e-4)))
                     ou = OverUnder(pa.pair == jj.upper, conf, float("nan"), float("nan"))
                 else:
-                    ou = decide(raster, xy, ia, ib, width, diameter)
+                    ou = decide(fp.raster, xy, ia, ib, width, diameter)
                 i_over, i_under = (ia, ib) if ou.a_over else (ib, ia)
                 over_pts = xy[max(i_over - win, 0) : i_over + win + 1]
                 under = hidden_indices(xy, i_under, over_pts, width)
@@ -334,9 +421,17 @@ def perceive(
                     resting[under] = True
                 decisions.append((jn, i_over, i_under, ou))
     if sum(len(v) for v in by_junction.values()) and not decisions:
-        warnings.append("crossing junctions found but the rope passes them only once")
-    timer.lap("over_under")
+        run.warnings.append("crossing junctions found but the rope passes them only once")
+    run.timer.lap("over_under")
+    return decisions, hidden, resting
 
+
+def _lift(xy, path, hidden, resting, fp: _Footprint, diameter: float, run: _Run):
+    """The path's free ends extended to the footprint's tips, then lifted into 3D (hidden
+    stretches under their upper strand): (nodes (M, 3), points added at the start)."""
+    from core.perception.lift import lift_path
+
+    width, clean = fp.width, fp.clean
     # ends: the medial axis stops short of each tip; the footprint does not
     n0 = len(xy)
     if path.start_kind == "free":
@@ -349,9 +444,14 @@ def perceive(
         xy = _extend_end(xy, clean, True, 2 * width, 2 * width)
     hidden = np.concatenate([hidden, np.zeros(len(xy) - n1, bool)])
     resting = np.concatenate([resting, np.zeros(len(xy) - n1, bool)])
-    nodes, z = lift_path(raster, frame, xy, hidden, radius, resting=resting)
-    timer.lap("lift")
+    nodes, _ = lift_path(fp.raster, fp.frame, xy, hidden, 0.5 * diameter, resting=resting)
+    run.timer.lap("lift")
+    return nodes, shift
 
+
+def _result(nodes, shift, decisions, path, junctions, views, cloud, n_particles, run: _Run):
+    """Crossings as arc-length fractions, the canonical direction, end warnings, particles."""
+    warnings = run.warnings
     s = cumulative_arc_length(np.asarray(nodes, dtype=np.float64))
     frac = s / s[-1] if s[-1] > 0 else s
     crossings: list[Crossing] = []
@@ -386,18 +486,18 @@ def perceive(
         if kind == "touch":
             warnings.append(f"rope end {k} (s = {k}) touches the rope: check that end")
     particles = resample_polyline(np.asarray(nodes, dtype=np.float64), n_particles)
-    timer.lap("resample")
-    timer.total()
-    info["rope_length_m"] = float(s[-1])
-    info["n_views"] = len(views)
-    info["needs_review"] = bool(warnings)
-    cloud = PointCloud(points=P, colours=C)
+    run.timer.lap("resample")
+    run.timer.total()
+    run.info["rope_length_m"] = float(s[-1])
+    run.info["n_views"] = len(views)
+    run.info["needs_review"] = bool(warnings)
+    points, colours = cloud
     return PerceptionResult(
         particles=particles,
         crossings=crossings,
         skeleton=Skeleton(nodes=nodes, crossings=list(crossings)),
-        cloud=cloud,
-        diagnostics=Diagnostics(timings_ms=timer.ms, warnings=warnings, info=info),
+        cloud=PointCloud(points=points, colours=colours),
+        diagnostics=Diagnostics(timings_ms=run.timer.ms, warnings=warnings, info=run.info),
     )
 
 
