@@ -77,7 +77,9 @@ def time_batch1(policy, height: int, width: int, n_cams: int, warmup: int, iters
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--act-root", type=Path, required=True, help="folder with ACT's detr/ and policy.py")
+    ap.add_argument(
+        "--act-root", type=Path, required=True, help="folder with ACT's detr/ and policy.py"
+    )
     ap.add_argument("--chunk", type=int, default=DEFAULT_CHUNK_SIZE, help="action chunk length k")
     ap.add_argument("--sizes", default="224x224,480x640", help="image sizes HxW, comma separated")
     ap.add_argument("--warmup", type=int, default=20, help="untimed steps first")
