@@ -36,8 +36,10 @@ class SynthPreset:
     wrist_size: tuple[int, int] = (224, 224)
     duration_scale: float = 1.0  # < 1 makes the operator faster (shorter demos)
     max_duration: float | None = None  # [s] cut the recording
-    world_particles: int = 150
+    world_particles: int | None = None  # world rope nodes (default: 4x the twin's segments + 1)
     settle_seconds: float = 1.0
+    world_model: str = "vbd"  # "vbd": Newton's cable; "twin": core.sim's own model (checks)
+    world_params: str = "drawn"  # "drawn": hidden per-rope parameters; "nominal": catalogue
 
     @property
     def n_demos(self) -> int:
@@ -62,6 +64,7 @@ class DemoSpec:
     kind: str
     seed: int
     index: int
+    dataset_seed: int = 0  # the rope's hidden world parameters come from it (`rope_rng`)
 
 
 def get_preset(name: str | SynthPreset, **overrides: Any) -> SynthPreset:
@@ -92,8 +95,14 @@ def plan_dataset(preset: SynthPreset, seed: int = 0) -> list[DemoSpec]:
         j = per_rope.get(rope, 0)
         per_rope[rope] = j + 1
         kind = KINDS[(j + ROPE_IDS.index(rope)) % len(KINDS)]
-        specs.append(DemoSpec(f"synth_{i:04d}", rope, split, kind, int(ss.generate_state(1)[0]), i))
+        demo_seed = int(ss.generate_state(1)[0])
+        specs.append(DemoSpec(f"synth_{i:04d}", rope, split, kind, demo_seed, i, seed))
     return specs
+
+
+def rope_rng(dataset_seed: int, rope_id: str) -> np.random.Generator:
+    """The generator of one rope's hidden world parameters: every demo of a rope shares them."""
+    return np.random.default_rng([int(dataset_seed), 7919, ROPE_IDS.index(rope_id)])
 
 
 def _quiet_warp() -> None:
@@ -139,7 +148,12 @@ def _generate_demo(
         return {"demo_id": spec.demo_id, "skipped": True, "seconds": 0.0}
     rng = np.random.default_rng(spec.seed)
     twin = ROPE_PRESETS[spec.rope_id]
-    pw = world_params(twin, preset.world_particles)
+    pw = world_params(
+        twin,
+        preset.world_particles,
+        rng=rope_rng(spec.dataset_seed, spec.rope_id) if preset.world_params == "drawn" else None,
+        model=preset.world_model,
+    )
     timings: dict[str, float] = {}
     tick = time.perf_counter()
 
@@ -223,7 +237,8 @@ def _generate_demo(
             "knot": spec.kind,
             "n_crossings": len(crossings),
             "seed": spec.seed,
-            "world_particles": pw.n_particles,
+            "world_particles": int(res.particles.shape[1]),
+            "world_model": pw.model,
             "generator": "core.synth",
         },
         overwrite=overwrite,

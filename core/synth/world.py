@@ -1,15 +1,17 @@
-"""The generator's "world" rope: the rope's own parameters at a finer discretisation.
+"""The generator's "world": layouts settled and teleoperation executed on the world rope.
 
-Layouts are settled physically in core.sim so their over/under is what a real rope would
-hold; the topology is checked after settling (a layout whose crossings changed is discarded).
-The scripted teleoperation is then executed on the same world rope, giving the ground-truth
-rope trajectory and the grasp events. The twin (100 particles) never sees this rope directly,
-so there is a real model gap between twin and world.
+The world rope (core.synth.world_rope) is Newton's VBD cable at 4x the twin's segments with
+hidden parameters drawn around the catalogue values, so the twin (core.sim's XPBD chain with
+the catalogue parameters) differs from it in model, resolution and physics. Layouts are
+settled in the world model and their topology checked after settling (a layout whose
+crossings changed is discarded); the scripted teleoperation is then executed on it, giving
+the ground-truth rope trajectory and the grasp events. `WorldRopeParams.model == "twin"` runs
+core.sim itself instead (a world equal to the twin, to check the measures against).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -23,14 +25,52 @@ from core.synth.knots import (
     resample_polyline,
     same_topology,
 )
+from core.synth.world_rope import (
+    WorldRope,
+    WorldRopeParams,
+    draw_world_params,
+    twin_segments,
+    world_params_equal,
+    world_playback,
+)
 
-WORLD_PARTICLES = 150
 SETTLE_SECONDS = 1.0
+WORLD_MODELS = ("vbd", "twin")
 
 
-def world_params(params: Any, n_particles: int = WORLD_PARTICLES) -> Any:
-    """The world rope: same physical parameters as `params`, `n_particles` particles."""
-    return params.with_(n_particles=int(n_particles))
+def world_params(
+    params: Any,
+    n_particles: int | None = None,
+    rng: np.random.Generator | None = None,
+    model: str = "vbd",
+) -> WorldRopeParams:
+    """The world rope of catalogue rope `params`: hidden parameters drawn with `rng` (None:
+    the catalogue values), Newton's VBD cable (`model` "vbd") at 4x the twin's segments or
+    core.sim's model ("twin"); `n_particles` overrides the node count (small test worlds)."""
+    if model not in WORLD_MODELS:
+        raise ValueError(f"unknown world model {model!r}; expected one of {WORLD_MODELS}")
+    wp = world_params_equal(params, model) if rng is None else draw_world_params(params, rng)
+    if model == "twin":
+        wp = replace(wp, model="twin", segments=twin_segments(params))
+    if n_particles is not None:
+        wp = replace(wp, segments=int(n_particles) - 1)
+    return wp
+
+
+def world_node_count(params_world: WorldRopeParams) -> int:
+    """How many points the world rope's state has (its nodes; the twin model: particles)."""
+    return (
+        params_world.segments + 1 if params_world.model == "vbd" else _twin_particles(params_world)
+    )
+
+
+def _twin_particles(params_world: WorldRopeParams) -> int:
+    return max(100, params_world.segments + 1)
+
+
+def _twin_rope(params_world: WorldRopeParams) -> Any:
+    """core.sim RopeParams of a "twin"-model world (its true physics, core.sim's capsules)."""
+    return params_world.as_rope_params(_twin_particles(params_world))
 
 
 @dataclass
@@ -69,19 +109,25 @@ def check_settled(
 
 
 def settle_layout(
-    layout: KnotLayout, params_world: Any, seconds: float = SETTLE_SECONDS, device: str = "cpu"
+    layout: KnotLayout,
+    params_world: WorldRopeParams,
+    seconds: float = SETTLE_SECONDS,
+    device: str = "cpu",
 ) -> np.ndarray:
-    """Drop the layout's centerline (resampled to the world rope) in core.sim and let it rest."""
-    from core.sim.rope import RopeSim
+    """Drop the layout's centerline (resampled to the world rope) in the world and let it rest."""
+    x0 = resample_polyline(layout.centerline, world_node_count(params_world))
+    if params_world.model == "twin":
+        from core.sim.rope import RopeSim
 
-    x0 = resample_polyline(layout.centerline, params_world.n_particles)
-    sim = RopeSim(x0, params_world, device=device)
+        sim = RopeSim(x0, _twin_rope(params_world), device=device, segments=params_world.segments)
+    else:
+        sim = WorldRope(x0, params_world, device=device)
     return np.asarray(sim.settle(seconds), dtype=np.float64)
 
 
 def make_settled_layout(
     kind: str,
-    params_world: Any,
+    params_world: WorldRopeParams,
     rng: np.random.Generator,
     max_tries: int = 6,
     seconds: float = SETTLE_SECONDS,
@@ -110,20 +156,25 @@ def make_settled_layout(
 def execute(
     particles0: np.ndarray,
     poses30: np.ndarray,
-    params_world: Any,
+    params_world: WorldRopeParams,
     settle_seconds: float = 0.2,
     device: str = "cpu",
 ):
     """Play the 30 Hz teleoperation on the world rope; returns core.sim's PlaybackResult."""
-    from core.sim.playback import playback
+    x0 = np.asarray(particles0, dtype=np.float64)
+    poses = np.asarray(poses30, dtype=np.float64)
+    if params_world.model == "twin":
+        from core.sim.playback import playback
 
-    return playback(
-        np.asarray(particles0, dtype=np.float64),
-        np.asarray(poses30, dtype=np.float64),
-        params_world,
-        device=device,
-        settle_seconds=settle_seconds,
-    )
+        return playback(
+            x0,
+            poses,
+            _twin_rope(params_world),
+            device=device,
+            settle_seconds=settle_seconds,
+            segments=params_world.segments,
+        )
+    return world_playback(x0, poses, params_world, settle_seconds=settle_seconds, device=device)
 
 
 def grasp_events(grasped: np.ndarray, t: np.ndarray, particles: np.ndarray, poses30: np.ndarray):

@@ -1,0 +1,504 @@
+"""The generator's world rope: Newton's VBD cable, finer than the twin, with hidden parameters.
+
+The twin (core.sim) is an XPBD chain of about L / 3r capsules with the dataset's catalogue
+parameters. The world is a different model: `ModelBuilder.add_rod` capsules joined by rod
+joints (stretch, shear, bend, twist) solved by `SolverVBD`, at `SEGMENT_FACTOR` x the twin's
+segment count, with its own parameters drawn around the catalogue values (`draw_world_params`)
+and kept only in the demo's ground truth. Grippers are kinematic bodies; a closing gripper
+holds the rope segments between its finger pads with fixed joints built disabled and enabled
+at the grasp (the relative pose of that moment), and lets go when it opens.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from core.sim.gripper import DEFAULT_CAPTURE_RADIUS, is_closed, segment_point_distance
+from core.sim.params import RopeParams
+
+FPS = 30.0
+SEGMENT_FACTOR = 4  # world segments per twin segment (at least 4, as the fidelity work asks)
+SUBSTEPS = 10
+ITERATIONS = 5
+CONTACT_KE = 1.0e5  # [N/m] rope-table and rope-rope contact stiffness
+STRETCH_RIGIDITY = 1.0e4  # [N] EA of the cable
+PAD_HALF_WIDTH = 0.0135  # [m] half the finger pad width along the gripper's y axis
+MAX_HELD = 8  # segments one gripper can hold at most (the pad width at ~0.75 r segments)
+PARKED = np.array([[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0]])
+# how far the hidden parameters are drawn from the catalogue ones (factor ranges)
+STIFFNESS_RANGE = (0.3, 3.0)  # log-uniform
+DAMPING_RANGE = (0.5, 2.0)  # log-uniform
+FRICTION_RANGE = (0.5, 1.5)
+MASS_RANGE = (0.8, 1.2)
+
+
+@dataclass(frozen=True)
+class WorldRopeParams:
+    """The world rope's true physics: catalogue geometry, its own stiffness, damping, friction
+    and mass, and the segment count. Stored only in ground_truth/world_rope.json."""
+
+    length: float
+    radius: float
+    colour: tuple[float, float, float]
+    mass_per_m: float
+    bend_stiffness: float  # EI [N m^2]
+    twist_stiffness: float  # GJ [N m^2]
+    damping: float  # [s]: joint damping = damping x joint stiffness, as in RopeParams
+    friction: float
+    segments: int
+    model: str = "vbd"  # "vbd" (Newton's cable) | "twin" (core.sim's own model, for checks)
+    factors: dict[str, float] | None = None  # true / catalogue value per drawn parameter
+    seed: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["colour"] = list(self.colour)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> WorldRopeParams:
+        kw = dict(d)
+        kw["colour"] = tuple(kw["colour"])
+        return cls(**kw)
+
+    def as_rope_params(self, n_particles: int = 100) -> RopeParams:
+        """The same physics as core.sim RopeParams (what a perfect catalogue would say)."""
+        return RopeParams(
+            length=self.length,
+            radius=self.radius,
+            mass_per_m=self.mass_per_m,
+            bend_stiffness=self.bend_stiffness,
+            twist_stiffness=self.twist_stiffness,
+            damping=self.damping,
+            friction=self.friction,
+            n_particles=int(n_particles),
+            colour=self.colour,
+        )
+
+
+def twin_segments(nominal: RopeParams) -> int:
+    """The twin's capsule count for this rope (core.sim's default: about 3 radii each)."""
+    from core.sim.rope import default_segments
+
+    return default_segments(nominal.n_particles, nominal)
+
+
+def world_params_equal(nominal: RopeParams, model: str = "vbd") -> WorldRopeParams:
+    """A world with exactly the catalogue parameters (`model` "twin": also the twin's model)."""
+    segs = twin_segments(nominal) * (1 if model == "twin" else SEGMENT_FACTOR)
+    factors = dict.fromkeys(("bend", "twist", "damping", "friction", "mass"), 1.0)
+    return WorldRopeParams(
+        nominal.length,
+        nominal.radius,
+        tuple(nominal.colour),
+        nominal.mass_per_m,
+        nominal.bend_stiffness,
+        nominal.twist_stiffness,
+        nominal.damping,
+        nominal.friction,
+        segs,
+        model,
+        factors,
+    )
+
+
+def draw_world_params(nominal: RopeParams, rng: np.random.Generator) -> WorldRopeParams:
+    """Hidden true parameters around the catalogue: stiffness x0.3-3, friction +-50 %, mass
+    +-20 %, damping x0.5-2 (bend and twist drawn apart); radius and length are the rope's."""
+
+    def loguniform(lo: float, hi: float) -> float:
+        return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+
+    f = {
+        "bend": loguniform(*STIFFNESS_RANGE),
+        "twist": loguniform(*STIFFNESS_RANGE),
+        "damping": loguniform(*DAMPING_RANGE),
+        "friction": float(rng.uniform(*FRICTION_RANGE)),
+        "mass": float(rng.uniform(*MASS_RANGE)),
+    }
+    base = world_params_equal(nominal)
+    return WorldRopeParams(
+        base.length,
+        base.radius,
+        base.colour,
+        nominal.mass_per_m * f["mass"],
+        nominal.bend_stiffness * f["bend"],
+        nominal.twist_stiffness * f["twist"],
+        nominal.damping * f["damping"],
+        nominal.friction * f["friction"],
+        base.segments,
+        "vbd",
+        {k: round(v, 6) for k, v in f.items()},
+    )
+
+
+# ----------------------------------------------------------------------------- geometry
+
+
+def rest_nodes(points: np.ndarray, n_seg: int, length: float, radius: float) -> np.ndarray:
+    """`n_seg + 1` nodes at rest spacing along a polyline (centred), lifted off the table."""
+    from core.sim.rope import resample_to_rest, separate_crossings
+
+    pts = resample_to_rest(np.asarray(points, dtype=np.float64), n_seg + 1, length)
+    pts[:, 2] = np.maximum(pts[:, 2], radius + 2e-4)
+    return separate_crossings(pts, radius)
+
+
+def nodes_from_bodies(body_q: np.ndarray, half: float) -> np.ndarray:
+    """Cable nodes (S+1, 3) from capsule poses (S, 7): segment ends, averaged at the joints."""
+    from core.sim import quat as Q
+
+    q = np.asarray(body_q, dtype=np.float64)
+    axis = Q.rotate(q[:, 3:7], np.array([0.0, 0.0, 1.0]))
+    a = q[:, :3] - half * axis
+    b = q[:, :3] + half * axis
+    return np.concatenate([a[:1], 0.5 * (b[:-1] + a[1:]), b[-1:]])
+
+
+# ------------------------------------------------------------------------------- kernels
+
+
+@functools.cache
+def _pose_kernel():
+    import warp as wp
+
+    @wp.kernel
+    def set_poses(
+        pose_a: wp.array(dtype=wp.transform),
+        pose_b: wp.array(dtype=wp.transform),
+        alpha: float,
+        inv_frame_dt: float,
+        body_ids: wp.array(dtype=int),
+        body_q: wp.array(dtype=wp.transform),
+        body_qd: wp.array(dtype=wp.spatial_vector),
+    ):
+        # kinematic grippers move from pose_a to pose_b over the frame (linear + slerp)
+        tid = wp.tid()
+        pa = wp.transform_get_translation(pose_a[tid])
+        pb = wp.transform_get_translation(pose_b[tid])
+        qa = wp.transform_get_rotation(pose_a[tid])
+        qb = wp.transform_get_rotation(pose_b[tid])
+        body = body_ids[tid]
+        body_q[body] = wp.transform(pa + (pb - pa) * alpha, wp.quat_slerp(qa, qb, alpha))
+        body_qd[body] = wp.spatial_vector((pb - pa) * inv_frame_dt, wp.vec3(0.0))
+
+    return set_poses
+
+
+# ------------------------------------------------------------------------------ the sim
+
+
+class WorldRope:
+    """One VBD cable on the table with two kinematic grippers (the synthetic world).
+
+    Mirrors core.sim.RopeSim's stepping: `set_grippers` places both grippers, `step` moves them
+    from the last command to the next over one 30 Hz frame; an opening gripper lets go before
+    the motion, a closing one grasps after it.
+    """
+
+    def __init__(
+        self,
+        points: np.ndarray,
+        params: WorldRopeParams,
+        device: str = "cpu",
+        substeps: int = SUBSTEPS,
+        iterations: int = ITERATIONS,
+        use_graph: bool = True,
+    ) -> None:
+        import warp as wp
+
+        if params.model != "vbd":
+            raise ValueError(f"WorldRope simulates the 'vbd' model, not {params.model!r}")
+        self.params = params
+        self.n_seg = int(params.segments)
+        self.seg = params.length / self.n_seg
+        self.substeps = int(substeps)
+        self.iterations = int(iterations)
+        self.device = wp.get_device(device)
+        self.start = rest_nodes(points, self.n_seg, params.length, params.radius)
+        self._build()
+        self._cmd = np.concatenate([PARKED, np.ones((2, 1))], axis=1)  # (2, 8)
+        self._closed = np.zeros(2, dtype=bool)
+        self._held: list[list[int]] = [[], []]
+        self._targets(self._cmd, self._cmd)
+        self._teleport(self._cmd)
+        self.graph = None
+        if use_graph:
+            self._frame()  # warm-up (compile, allocations) before capture
+            with wp.ScopedCapture(device=self.device) as cap:
+                self._frame()
+            self.graph = cap.graph
+
+    def _build(self) -> None:
+        import newton
+        import warp as wp
+
+        p = self.params
+        b = newton.ModelBuilder()
+        gap = max(0.002, 0.5 * p.radius)
+        b.rigid_gap = gap
+        volume = math.pi * p.radius**2 * self.seg + 4.0 / 3.0 * math.pi * p.radius**3
+        cfg = newton.ModelBuilder.ShapeConfig(
+            density=p.mass_per_m * self.seg / volume, mu=p.friction, gap=gap, ke=CONTACT_KE, kd=0.0
+        )
+        rest = np.zeros((self.n_seg + 1, 3))
+        rest[:, 0] = np.arange(self.n_seg + 1) * self.seg
+        rod = newton.Rod(
+            self.start.astype(np.float32),
+            rest_points=rest.astype(np.float32),
+            radius=p.radius,
+            stretch_rigidity=STRETCH_RIGIDITY,
+            shear_rigidity=STRETCH_RIGIDITY,
+            bend_rigidity=p.bend_stiffness,
+            twist_rigidity=p.twist_stiffness,
+        )
+        bodies, _ = b.add_rod(
+            rod=rod,
+            cfg=cfg,
+            bend_damping=p.damping * p.bend_stiffness / self.seg,
+            twist_damping=p.damping * p.twist_stiffness / self.seg,
+            label="world_rope",
+        )
+        self.rope_bodies = list(bodies)
+        shapes = [b.body_shapes[i][0] for i in bodies]
+        reach = max(2, int(math.ceil(2.0 * p.radius / self.seg + 1.0)))
+        for i in range(self.n_seg):  # capsules closer along the rope than a diameter overlap
+            for k in range(2, reach + 1):
+                if i + k < self.n_seg:
+                    b.add_shape_collision_filter_pair(shapes[i], shapes[i + k])
+        self.grippers = [
+            b.add_body(
+                xform=wp.transform(wp.vec3(*PARKED[g, :3]), wp.quat(*PARKED[g, 3:7])),
+                mass=0.0,
+                is_kinematic=True,
+                label=f"gripper{g}",
+            )
+            for g in range(2)
+        ]
+        # one disabled fixed joint per (gripper, segment): a grasp enables the held ones
+        self.grip_joints = np.array(
+            [[b.add_joint_fixed(g, s, enabled=False) for s in bodies] for g in self.grippers]
+        )
+        b.add_ground_plane(cfg=newton.ModelBuilder.ShapeConfig(mu=p.friction, ke=CONTACT_KE))
+        b.color()
+        self.model = b.finalize(device=self.device)
+        self.pipeline = newton.CollisionPipeline(
+            self.model, contact_matching="sticky", rigid_contact_max=12 * self.n_seg + 64
+        )
+        self.contacts = self.pipeline.contacts()
+        self.solver = newton.solvers.SolverVBD(
+            self.model, iterations=self.iterations, rigid_contact_history=True
+        )
+        self.state_0, self.state_1 = self.model.state(), self.model.state()
+        self.control = self.model.control()
+        self._enabled = self.model.joint_enabled.numpy().copy()
+        self._X_p = self.model.joint_X_p.numpy().copy()
+        self._X_c = self.model.joint_X_c.numpy().copy()
+        self._ids = wp.array(np.array(self.grippers, dtype=np.int32), dtype=int, device=self.device)
+        self._pose_a = wp.zeros(2, dtype=wp.transform, device=self.device)
+        self._pose_b = wp.zeros(2, dtype=wp.transform, device=self.device)
+
+    # -- stepping ---------------------------------------------------------------------------
+
+    def _frame(self) -> None:
+        import warp as wp
+
+        kernel = _pose_kernel()
+        dt = 1.0 / FPS / self.substeps
+        for k in range(self.substeps):
+            wp.launch(
+                kernel,
+                dim=2,
+                inputs=[
+                    self._pose_a,
+                    self._pose_b,
+                    (k + 1) / self.substeps,
+                    FPS,
+                    self._ids,
+                    self.state_0.body_q,
+                    self.state_0.body_qd,
+                ],
+                device=self.device,
+            )
+            self.state_0.clear_forces()
+            self.pipeline.collide(self.state_0, self.contacts)
+            self.solver.step(self.state_0, self.state_1, self.control, self.contacts, dt)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+
+    def _run(self) -> None:
+        import warp as wp
+
+        if self.graph is not None:
+            wp.capture_launch(self.graph)
+        else:
+            self._frame()
+
+    def _targets(self, start: np.ndarray, end: np.ndarray) -> None:
+        self._pose_a.assign(start[:, :7].astype(np.float32))
+        self._pose_b.assign(end[:, :7].astype(np.float32))
+
+    def _teleport(self, cmd: np.ndarray) -> None:
+        for state in (self.state_0, self.state_1):
+            q = state.body_q.numpy()
+            q[self.grippers] = cmd[:, :7]
+            state.body_q.assign(q)
+
+    def set_grippers(self, poses16: np.ndarray) -> None:
+        """Put both grippers at `poses16` (16,) at once, then apply its grasp commands."""
+        cmd = np.asarray(poses16, dtype=np.float64).reshape(2, 8).copy()
+        self._releases(cmd[:, 7])
+        self._cmd = cmd
+        self._targets(cmd, cmd)
+        self._teleport(cmd)
+        self._grasps(cmd[:, 7])
+
+    def step(self, poses16: np.ndarray) -> None:
+        """Advance one 30 Hz frame with the grippers moving to `poses16` (16,)."""
+        cmd = np.asarray(poses16, dtype=np.float64).reshape(2, 8).copy()
+        self._releases(cmd[:, 7])
+        self._targets(self._cmd, cmd)
+        self._run()
+        self._cmd = cmd
+        self._grasps(cmd[:, 7])
+
+    def settle(self, seconds: float) -> np.ndarray:
+        """Let the rope rest with the grippers held still; returns the nodes."""
+        self._targets(self._cmd, self._cmd)
+        for _ in range(int(round(seconds * FPS))):
+            self._run()
+        return self.nodes()
+
+    # -- grasping ---------------------------------------------------------------------------
+
+    def _releases(self, openness: np.ndarray) -> None:
+        opening = self._closed & ~is_closed(openness, self._closed)
+        for g in np.flatnonzero(opening):
+            self._closed[g] = False
+            self._enabled[self.grip_joints[g]] = False
+            self._held[g] = []
+        if opening.any():
+            self._push()
+
+    def _grasps(self, openness: np.ndarray) -> None:
+        closing = ~self._closed & is_closed(openness, self._closed)
+        if not closing.any():
+            return
+        q = self.state_0.body_q.numpy().astype(np.float64)
+        for g in np.flatnonzero(closing):
+            self._closed[g] = True
+            self._held[g] = self._pick(g, q)
+            self._hold(g, self._held[g], q)
+        self._push()
+
+    def _pick(self, g: int, q: np.ndarray) -> list[int]:
+        """Segments between the finger pads: a contiguous run around the nearest segment, each
+        within the capture radius of the TCP and the pad width along the gripper's y axis."""
+        from core.sim import quat as Q
+
+        caps = q[self.rope_bodies]
+        axis = Q.rotate(caps[:, 3:7], np.array([0.0, 0.0, 1.0]))
+        h = 0.5 * self.seg
+        tcp = self._cmd[g, :3]
+        dist = segment_point_distance(caps[:, :3] - h * axis, caps[:, :3] + h * axis, tcp)
+        other = set(self._held[1 - g])
+        dist[list(other)] = np.inf
+        i0 = int(np.argmin(dist))
+        if dist[i0] > DEFAULT_CAPTURE_RADIUS:
+            return []
+        y_axis = Q.rotate(self._cmd[g, 3:7], np.array([0.0, 1.0, 0.0]))
+        lateral = np.abs((caps[:, :3] - tcp) @ y_axis)
+        ok = (dist <= DEFAULT_CAPTURE_RADIUS) & (lateral <= PAD_HALF_WIDTH)
+        ok[i0] = True
+        held = [i0]
+        for step in (-1, 1):
+            i = i0 + step
+            while 0 <= i < self.n_seg and ok[i] and len(held) < MAX_HELD:
+                held.append(i)
+                i += step
+        return sorted(held)
+
+    def _hold(self, g: int, segments: list[int], q: np.ndarray) -> None:
+        from core.sim import quat as Q
+
+        grip = self._cmd[g, :7]
+        inv = Q.conjugate(grip[3:7])
+        for s in segments:
+            j = self.grip_joints[g, s]
+            cap = q[self.rope_bodies[s]]
+            self._X_p[j, :3] = Q.rotate(inv, cap[:3] - grip[:3])
+            self._X_p[j, 3:7] = Q.multiply(inv, cap[3:7])
+            self._X_c[j] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+            self._enabled[j] = True
+
+    def _push(self) -> None:
+        import newton
+
+        self.model.joint_X_p.assign(self._X_p.astype(np.float32))
+        self.model.joint_X_c.assign(self._X_c.astype(np.float32))
+        self.model.joint_enabled.assign(self._enabled)
+        self.solver.notify_model_changed(newton.ModelFlags.JOINT_PROPERTIES)
+
+    # -- read-out ---------------------------------------------------------------------------
+
+    def nodes(self) -> np.ndarray:
+        """(S+1, 3) cable nodes, ordered end to end."""
+        q = self.state_0.body_q.numpy()[self.rope_bodies]
+        return nodes_from_bodies(q, 0.5 * self.seg)
+
+    def grasped(self) -> np.ndarray:
+        """(2,) whether each gripper holds rope."""
+        return np.array([bool(h) for h in self._held])
+
+    def commands(self) -> np.ndarray:
+        """(2, 8) the last gripper command."""
+        return self._cmd.copy()
+
+
+def world_playback(
+    nodes0: np.ndarray,
+    poses30: np.ndarray,
+    params: WorldRopeParams,
+    settle_seconds: float = 0.2,
+    device: str = "cpu",
+    substeps: int = SUBSTEPS,
+    iterations: int = ITERATIONS,
+):
+    """Play the 30 Hz teleoperation (T, 16) on the world rope; a core.sim PlaybackResult.
+
+    The same sequence as core.sim's playback: grippers at frame 0 but open, the rope settles,
+    frame 0's grasp commands apply, then one step per frame.
+    """
+    from core.sim.playback import PlaybackResult
+    from core.sim.rope import validate_poses
+
+    poses = validate_poses(np.asarray(poses30, dtype=np.float64), "poses30")
+    sim = WorldRope(nodes0, params, device=device, substeps=substeps, iterations=iterations)
+    T = len(poses)
+    out_p = np.empty((T, params.segments + 1, 3), dtype=np.float32)
+    out_g = np.empty((T, 2, 7), dtype=np.float32)
+    out_o = np.empty((T, 2), dtype=np.float32)
+    out_k = np.empty((T, 2), dtype=bool)
+
+    def record(t: int) -> None:
+        out_p[t] = sim.nodes()
+        if not np.isfinite(out_p[t]).all():
+            raise RuntimeError(f"world rope diverged at frame {t}")
+        cmd = sim.commands()
+        out_g[t], out_o[t], out_k[t] = cmd[:, :7], cmd[:, 7], sim.grasped()
+
+    first_open = poses[0].copy()
+    first_open[[7, 15]] = 1.0
+    sim.set_grippers(first_open)
+    if settle_seconds > 0:
+        sim.settle(settle_seconds)
+    sim.set_grippers(poses[0])
+    record(0)
+    for t in range(1, T):
+        sim.step(poses[t])
+        record(t)
+    return PlaybackResult(particles=out_p, gripper_poses=out_g, openness=out_o, grasped=out_k)
