@@ -322,6 +322,8 @@ class Dataset:
         teleop_raw: str | os.PathLike[str] | None = None,
         meta: dict[str, Any] | None = None,
         overwrite: bool = False,
+        wrist_cameras: list[Any] | None = None,
+        later_snapshots: dict[int, Any] | None = None,
     ) -> Demo:
         """Write one demo atomically (all-or-nothing) and record it in the split list.
 
@@ -333,6 +335,8 @@ class Dataset:
         ground_truth: {name: ndarray -> ground_truth/<name>.npy, other -> <name>.json}.
         teleop_raw: the original teleop file, kept as teleop_raw.<ext>.
         meta: extra keys stored in meta.json.
+        wrist_cameras: core.data.wrist_cameras.WristCamera calibration -> wrist/cameras.json.
+        later_snapshots: {frame: snapshot (as `snapshot`)} -> snapshots/<frame>/.
         """
         from core.data.teleop import check_trajectory
 
@@ -374,6 +378,15 @@ class Dataset:
                             f"{len(frames)} frames but the trajectory has {n_frames}",
                         )
                     write_mp4(tmp / "wrist" / f"{cam}.mp4", frames, fps=self.fps)
+            if wrist_cameras:
+                from core.data.wrist_cameras import write_wrist_cameras
+
+                write_wrist_cameras(tmp / "wrist" / "cameras.json", wrist_cameras)
+            for frame, snap in (later_snapshots or {}).items():
+                from core.data.later_snapshots import check_frame, later_snapshot_dir
+
+                check_frame(frame, n_frames, final / "snapshots" / str(frame))
+                _store_snapshot(snap, later_snapshot_dir(tmp, frame))
             for name, value in (ground_truth or {}).items():
                 if not isinstance(name, str) or not _ID_RE.match(name):
                     raise ValueError(f"invalid ground-truth name {name!r}")

@@ -93,20 +93,32 @@ def finger_offsets(openness: float) -> float:
     return 0.5 * GRIPPER_MAX_OPENING * float(np.clip(openness, 0.0, 1.0))
 
 
+def gripper_boxes(openness: float = 1.0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The gripper's boxes (palm, two fingers) in its own frame: (centre, extents) each [m]."""
+    half = finger_offsets(openness)
+    boxes = [
+        (np.array([0.0, 0.0, -_FINGER_LENGTH - _PALM[2] / 2 + _PAD_LENGTH / 2]), np.array(_PALM))
+    ]
+    for sign in (-1.0, 1.0):
+        x = sign * (half + _FINGER_THICK / 2)
+        boxes.append(
+            (
+                np.array([x, 0.0, -_FINGER_LENGTH / 2 + _PAD_LENGTH / 2]),
+                np.array([_FINGER_THICK, _FINGER_WIDTH, _FINGER_LENGTH]),
+            )
+        )
+    return boxes
+
+
 def gripper_mesh(openness: float = 1.0):
     """Trimesh of the gripper in its own frame (TCP at the origin, +z approach) for drawing."""
     import trimesh
 
-    half = finger_offsets(openness)
     parts = []
-    palm = trimesh.creation.box(extents=_PALM)
-    palm.apply_translation((0.0, 0.0, -_FINGER_LENGTH - _PALM[2] / 2 + _PAD_LENGTH / 2))
-    parts.append(palm)
-    for sign in (-1.0, 1.0):
-        finger = trimesh.creation.box(extents=(_FINGER_THICK, _FINGER_WIDTH, _FINGER_LENGTH))
-        x = sign * (half + _FINGER_THICK / 2)
-        finger.apply_translation((x, 0.0, -_FINGER_LENGTH / 2 + _PAD_LENGTH / 2))
-        parts.append(finger)
+    for centre, extents in gripper_boxes(openness):
+        box = trimesh.creation.box(extents=extents)
+        box.apply_translation(centre)
+        parts.append(box)
     mesh = trimesh.util.concatenate(parts)
     mesh.visual.face_colors = (60, 60, 70, 255)
     return mesh

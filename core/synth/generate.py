@@ -139,8 +139,14 @@ def _generate_demo(
     from core.synth.knots import KnotLayout, find_crossings, resample_polyline, same_topology
     from core.synth.operator import script_demo
     from core.synth.render import default_wrist_cameras, snapshot_views, table_mesh
-    from core.synth.world import execute, grasp_events, make_settled_layout, world_params
-    from core.synth.wrist import gripper_meshes, render_wrist_streams
+    from core.synth.world import (
+        execute,
+        grasp_events,
+        later_snapshot_frames,
+        make_settled_layout,
+        world_params,
+    )
+    from core.synth.wrist import gripper_meshes, render_wrist_streams, wrist_calibration
 
     start = time.perf_counter()
     ds = Dataset.open(dataset_path)
@@ -199,6 +205,14 @@ def _generate_demo(
     )
     lap("wrist_render")
     events = grasp_events(res.grasped, t30, res.particles, poses30)
+    later = {}  # snapshots rendered from the world after each macro action (each release)
+    for f in later_snapshot_frames(events, len(poses30)):
+        rope_f = np.asarray(res.particles[f], dtype=np.float64)
+        centre_f = np.r_[rope_f[:, :2].mean(axis=0), 0.0]
+        cams_f = default_wrist_cameras(preset.n_views, w, h, center=centre_f, rng=rng, jitter=0.01)
+        grippers_f = gripper_meshes(res.gripper_poses[f], res.openness[f])
+        later[f] = snapshot_views(rope_f, pw.radius, pw.colour, cams_f, rng, grippers_f, table)
+    lap("later_snapshots")
     ground_truth = {
         "centerline": truth0.astype(np.float32),
         "particles100": resample_polyline(truth0, twin.n_particles).astype(np.float32),
@@ -233,12 +247,15 @@ def _generate_demo(
         wrist=wrist,
         ground_truth=ground_truth,
         teleop_raw=raw,
+        wrist_cameras=wrist_calibration(ww, wh),
+        later_snapshots=later,
         meta={
             "knot": spec.kind,
             "n_crossings": len(crossings),
             "seed": spec.seed,
             "world_particles": int(res.particles.shape[1]),
             "world_model": pw.model,
+            "later_snapshots": sorted(later),
             "generator": "core.synth",
         },
         overwrite=overwrite,

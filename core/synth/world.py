@@ -207,3 +207,23 @@ def grasp_events(grasped: np.ndarray, t: np.ndarray, particles: np.ndarray, pose
                 )
                 prev = bool(g[f, k])
     return sorted(events, key=lambda e: (e["frame"], e["arm"]))
+
+
+SNAPSHOT_DELAY_FRAMES = 10  # a later snapshot is taken 1/3 s after a release (grippers away)
+
+
+def later_snapshot_frames(
+    events: list[dict[str, Any]], n_frames: int, delay: int = SNAPSHOT_DELAY_FRAMES
+) -> list[int]:
+    """Frames of the snapshots taken at the end of each macro action: `delay` frames after
+    each release (releases closer together than `delay` share one), within the demo."""
+    frames: list[int] = []
+    for e in sorted(events, key=lambda e: e["frame"]):
+        if e["type"] != "release":
+            continue
+        f = min(int(e["frame"]) + delay, n_frames - 1)
+        if frames and f - frames[-1] < delay:
+            frames[-1] = f
+        else:
+            frames.append(f)
+    return frames

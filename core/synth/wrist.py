@@ -56,6 +56,18 @@ def wrist_cameras(
     ]
 
 
+def wrist_calibration(width: int = 224, height: int = 224, hfov_deg: float = 80.0):
+    """The two wrist cameras' calibration (core.data WristCamera: K and T_gripper_cam), what
+    `wrist_cameras` places at each gripper pose; stored as wrist/cameras.json."""
+    from core.data.wrist_cameras import WristCamera
+
+    K = intrinsics(width, height, hfov_deg)
+    return [
+        WristCamera(name, name, width, height, K.copy(), mount_transform(MOUNT_SIDE[name]))
+        for name in WRIST_CAMS
+    ]
+
+
 @cache
 def _gripper_geometry(openness_step: int) -> tuple[np.ndarray, np.ndarray]:
     """Gripper mesh (vertices, faces) in its own frame at openness step/20 (cached)."""
