@@ -1,8 +1,9 @@
-"""The per-demo processing stage: snapshot perception, then simulated playback of the teleop.
+"""The per-demo processing stage: snapshot perception, simulated playback, drift.
 
 `process_demo` is what both `ropetwin process` and the inspector's "Apply" rely on: it writes
-`derived/perception.json` and `derived/playback.npz` (with provenance) and skips work whose
-inputs have not changed. Raw inputs are never touched.
+`derived/perception.json`, `derived/playback.npz` (with provenance) and `derived/drift.json`
+(the twin vs the demo's observations) and skips work whose inputs have not changed. Raw inputs
+are never touched.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ class ProcessSummary:
     revision: int | None  # revision whose particles the playback started from
     n_frames: int
     warnings: list[str]
+    drift: dict[str, Any] | None = None  # summary of derived/drift.json, when measured now
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -86,8 +88,10 @@ def process_demo(
     n_particles: int = 100,
     segmenter: str = "auto",
     progress=None,
+    with_drift: bool = True,
 ) -> ProcessSummary:
-    """Perceive (when no result exists or `force`) and play back (when stale or `force`)."""
+    """Perceive (when no result exists or `force`) and play back (when stale or `force`), then
+    measure the twin's drift against the demo's observations (when stale, `with_drift`)."""
     warnings: list[str] = []
     perceived = False
     if force or not (demo.derived_dir / "perception.json").exists():
@@ -98,6 +102,12 @@ def process_demo(
     if force or perceived or not playback_is_current(demo):
         revision = playback_demo(demo, device=device, progress=progress)
         played = True
+    drift = None
+    if with_drift:
+        try:
+            drift = measure_demo_drift(demo, force=force or played)
+        except (ValueError, OSError) as exc:  # bad observations must not lose the playback
+            warnings.append(f"drift not measured: {exc}")
     return ProcessSummary(
         demo_id=demo.id,
         perceived=perceived,
@@ -105,7 +115,18 @@ def process_demo(
         revision=revision,
         n_frames=int(demo.poses().shape[0]),
         warnings=warnings,
+        drift=drift,
     )
+
+
+def measure_demo_drift(demo: Demo, force: bool = False) -> dict[str, Any] | None:
+    """derived/drift.json (core.fidelity) when stale or `force`; its summary, or None when the
+    demo has nothing to measure the twin against."""
+    from core.fidelity.drift import drift_demo, drift_is_current, has_observations
+
+    if not has_observations(demo) or (not force and drift_is_current(demo)):
+        return None
+    return drift_demo(demo)["summary"]
 
 
 def _process_for_driver(demo: Demo, force: bool, device: str) -> dict[str, Any]:

@@ -102,19 +102,33 @@ def register(app: typer.Typer) -> None:
         rope: str | None = typer.Option(None, "--rope", help="Rope id of a new demo."),
         split: str = typer.Option("train", "--split", help="Split of a new demo."),
         replace: bool = typer.Option(
-            False, "--replace", help="Replace the demo's existing snapshot."
+            False, "--replace", help="Replace the demo's existing snapshot (at that frame)."
+        ),
+        frame: int | None = typer.Option(
+            None,
+            "--frame",
+            min=0,
+            help="A later snapshot taken at this demo frame (snapshots/<frame>/, e.g. after a "
+            "release), compared with the twin by `ropetwin drift`; the demo must exist.",
         ),
     ) -> None:
         """Validate an RGB-D snapshot and copy it into a demo (nothing is written on error)."""
         from core.data.errors import DemoFormatError
+        from core.data.later_snapshots import add_later_snapshot
         from core.data.snapshot import read_snapshot
-        from core.data.store import validate_demo_id
+        from core.data.store import DemoNotFoundError, validate_demo_id
 
         try:
             validate_demo_id(demo)
             snap = read_snapshot(directory)
             for cam in snap.cameras:  # decode once: headers can lie about the pixels
                 snap.rgb(cam.name), snap.depth(cam.name), snap.mask(cam.name)
+            if frame is not None:
+                from core.data.store import Dataset
+
+                where = add_later_snapshot(Dataset.open(dataset).demo(demo), snap, frame, replace)
+                typer.echo(f"{where}: {len(snap.cameras)} cameras at frame {frame}")
+                return
             ds = _open_or_create(dataset, rope)
             if demo in ds:
                 ds.demo(demo).set_snapshot(snap, replace=replace)
@@ -123,9 +137,33 @@ def register(app: typer.Typer) -> None:
                 if rope_id is None:
                     raise typer.BadParameter("the dataset has no ropes: pass --rope")
                 ds.add_demo(demo, rope_id, split, "snapshot-import", None, snapshot=snap)
-        except (DemoFormatError, ValueError, FileExistsError) as exc:
+        except (DemoFormatError, DemoNotFoundError, ValueError, FileExistsError) as exc:
             _fail(exc)
         typer.echo(f"{Path(dataset) / 'demos' / demo / 'snapshot'}: {len(snap.cameras)} cameras")
+
+    @app.command("import-wrist")
+    def import_wrist_cmd(
+        directory: Path = typer.Argument(
+            ..., help="Folder with cameras.json (wrist calibration) and one <camera>.mp4 each."
+        ),
+        dataset: Path = typer.Option(..., "--dataset", "-d", help="Dataset folder."),
+        demo: str = typer.Option(..., "--demo", help="Demo id (must exist, with its teleop)."),
+        replace: bool = typer.Option(
+            False, "--replace", help="Replace the demo's existing wrist streams."
+        ),
+    ) -> None:
+        """Import calibrated wrist-camera streams: cameras.json gives each camera's arm, size,
+        intrinsics K and pose in the gripper frame (T_gripper_cam); every stream must have the
+        demo's frame count. Nothing is written on error."""
+        from core.data.errors import DemoFormatError
+        from core.data.store import Dataset, DemoNotFoundError
+        from core.data.wrist_cameras import import_wrist
+
+        try:
+            where = import_wrist(Dataset.open(dataset).demo(demo), directory, replace=replace)
+        except (DemoFormatError, DemoNotFoundError, ValueError, FileExistsError) as exc:
+            _fail(exc)
+        typer.echo(f"{where}: wrist streams and calibration imported")
 
     @app.command("demos")
     def demos_cmd(
