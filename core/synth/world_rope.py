@@ -23,8 +23,9 @@ from core.sim.params import RopeParams
 
 FPS = 30.0
 SEGMENT_FACTOR = 4  # world segments per twin segment (at least 4, as the fidelity work asks)
-SUBSTEPS = 10
+SUBSTEPS = 20
 ITERATIONS = 5
+COLLIDE_EVERY = 2
 CONTACT_KE = 1.0e5  # [N/m] rope-table and rope-rope contact stiffness
 STRETCH_RIGIDITY = 1.0e4  # [N] EA of the cable
 PAD_HALF_WIDTH = 0.0135  # [m] half the finger pad width along the gripper's y axis
@@ -209,6 +210,7 @@ class WorldRope:
         substeps: int = SUBSTEPS,
         iterations: int = ITERATIONS,
         use_graph: bool = True,
+        collide_every: int = COLLIDE_EVERY,
     ) -> None:
         import warp as wp
 
@@ -219,6 +221,7 @@ class WorldRope:
         self.seg = params.length / self.n_seg
         self.substeps = int(substeps)
         self.iterations = int(iterations)
+        self.collide_every = max(1, int(collide_every))
         self.device = wp.get_device(device)
         self.start = rest_nodes(points, self.n_seg, params.length, params.radius)
         self._build()
@@ -326,7 +329,8 @@ class WorldRope:
                 device=self.device,
             )
             self.state_0.clear_forces()
-            self.pipeline.collide(self.state_0, self.contacts)
+            if k % self.collide_every == 0:
+                self.pipeline.collide(self.state_0, self.contacts)
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
 
@@ -467,6 +471,7 @@ def world_playback(
     device: str = "cpu",
     substeps: int = SUBSTEPS,
     iterations: int = ITERATIONS,
+    collide_every: int = COLLIDE_EVERY,
 ):
     """Play the 30 Hz teleoperation (T, 16) on the world rope; a core.sim PlaybackResult.
 
@@ -477,7 +482,7 @@ def world_playback(
     from core.sim.rope import validate_poses
 
     poses = validate_poses(np.asarray(poses30, dtype=np.float64), "poses30")
-    sim = WorldRope(nodes0, params, device=device, substeps=substeps, iterations=iterations)
+    sim = WorldRope(nodes0, params, device, substeps, iterations, collide_every=collide_every)
     T = len(poses)
     out_p = np.empty((T, params.segments + 1, 3), dtype=np.float32)
     out_g = np.empty((T, 2, 7), dtype=np.float32)
