@@ -140,6 +140,7 @@ def _generate_demo(
     from core.synth.operator import script_demo
     from core.synth.render import default_wrist_cameras, snapshot_views, table_mesh
     from core.synth.world import (
+        DemoWorld,
         execute,
         grasp_events,
         later_snapshot_frames,
@@ -169,9 +170,12 @@ def _generate_demo(
         timings[name] = round(timings.get(name, 0.0) + now - tick, 3)
         tick = now
 
+    world = DemoWorld(pw)  # built once per demo, reset for each layout and the playback
     redrawn = 0
     while True:  # a layout whose topology changes before frame 0 is redrawn (twice at most)
-        settled = make_settled_layout(spec.kind, pw, rng, seconds=preset.settle_seconds)
+        settled = make_settled_layout(
+            spec.kind, pw, rng, seconds=preset.settle_seconds, world=world
+        )
         lap("settle")
         seen = KnotLayout(spec.kind, settled.particles, settled.crossings, pw.radius)
         op = script_demo(
@@ -182,7 +186,7 @@ def _generate_demo(
         np.savez(raw, t=op.t, poses=op.poses)
         t30, poses30 = import_teleop(raw, fps=ds.fps)
         lap("operator")
-        res = execute(settled.particles, poses30, pw)
+        res = execute(settled.particles, poses30, pw, world=world)
         lap("world_playback")
         truth0 = np.asarray(res.particles[0], dtype=np.float64)
         crossings = find_crossings(truth0)

@@ -108,11 +108,30 @@ def check_settled(
     return None
 
 
+class DemoWorld:
+    """One demo's world rope: built once (a VBD cable takes seconds to build) and reset for
+    every layout tried and for the playback, so a demo never depends on the demos before it."""
+
+    def __init__(self, params_world: WorldRopeParams, device: str = "cpu") -> None:
+        self.params = params_world
+        self.device = device
+        self._rope: WorldRope | None = None
+
+    def rope(self, points: np.ndarray) -> WorldRope:
+        """The VBD rope posed along `points`, at rest, grippers parked."""
+        if self._rope is None:
+            self._rope = WorldRope(points, self.params, device=self.device)
+        else:
+            self._rope.reset(points)
+        return self._rope
+
+
 def settle_layout(
     layout: KnotLayout,
     params_world: WorldRopeParams,
     seconds: float = SETTLE_SECONDS,
     device: str = "cpu",
+    world: DemoWorld | None = None,
 ) -> np.ndarray:
     """Drop the layout's centerline (resampled to the world rope) in the world and let it rest."""
     x0 = resample_polyline(layout.centerline, world_node_count(params_world))
@@ -121,7 +140,7 @@ def settle_layout(
 
         sim = RopeSim(x0, _twin_rope(params_world), device=device, segments=params_world.segments)
     else:
-        sim = WorldRope(x0, params_world, device=device)
+        sim = (world or DemoWorld(params_world, device)).rope(x0)
     return np.asarray(sim.settle(seconds), dtype=np.float64)
 
 
@@ -133,6 +152,7 @@ def make_settled_layout(
     seconds: float = SETTLE_SECONDS,
     table_half: tuple[float, float] = (0.55, 0.4),
     device: str = "cpu",
+    world: DemoWorld | None = None,
 ) -> SettledLayout:
     """A layout of `kind` that kept its over/under structure through physical settling.
 
@@ -143,7 +163,7 @@ def make_settled_layout(
     rejected = []
     for attempt in range(1, max_tries + 1):
         layout = make_layout(kind, params_world.length, params_world.radius, rng)
-        particles = settle_layout(layout, params_world, seconds=seconds, device=device)
+        particles = settle_layout(layout, params_world, seconds, device, world)
         why = check_settled(layout, particles, params_world.radius, table_half)
         if why is None:
             return SettledLayout(layout, particles, find_crossings(particles), attempt, rejected)
@@ -159,6 +179,7 @@ def execute(
     params_world: WorldRopeParams,
     settle_seconds: float = 0.2,
     device: str = "cpu",
+    world: DemoWorld | None = None,
 ):
     """Play the 30 Hz teleoperation on the world rope; returns core.sim's PlaybackResult."""
     x0 = np.asarray(particles0, dtype=np.float64)
@@ -174,7 +195,8 @@ def execute(
             settle_seconds=settle_seconds,
             segments=params_world.segments,
         )
-    return world_playback(x0, poses, params_world, settle_seconds=settle_seconds, device=device)
+    sim = (world or DemoWorld(params_world, device)).rope(x0)
+    return world_playback(x0, poses, params_world, settle_seconds=settle_seconds, sim=sim)
 
 
 def grasp_events(grasped: np.ndarray, t: np.ndarray, particles: np.ndarray, poses30: np.ndarray):

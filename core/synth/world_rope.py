@@ -30,6 +30,10 @@ CONTACT_KE = 1.0e5  # [N/m] rope-table and rope-rope contact stiffness
 STRETCH_RIGIDITY = 1.0e4  # [N] EA of the cable
 PAD_HALF_WIDTH = 0.0135  # [m] half the finger pad width along the gripper's y axis
 MAX_HELD = 8  # segments one gripper can hold at most (the pad width at ~0.75 r segments)
+# A grip is friction-limited: where the rope between the two grips is stretched by more than
+# this, each grip lets its innermost segment slide out and takes the next one outward instead.
+SLIP_STRETCH = 0.02
+MAX_SLIP = 4  # segments a grip slides per frame at most
 PARKED = np.array([[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0]])
 # how far the hidden parameters are drawn from the catalogue ones (factor ranges)
 STIFFNESS_RANGE = (0.3, 3.0)  # log-uniform
@@ -236,6 +240,7 @@ class WorldRope:
             with wp.ScopedCapture(device=self.device) as cap:
                 self._frame()
             self.graph = cap.graph
+        self.reset(self.start)  # undo the warm-up frames: a fresh rope equals a reset one
 
     def _build(self) -> None:
         import newton
@@ -306,6 +311,27 @@ class WorldRope:
         self._pose_a = wp.zeros(2, dtype=wp.transform, device=self.device)
         self._pose_b = wp.zeros(2, dtype=wp.transform, device=self.device)
 
+    def reset(self, points: np.ndarray) -> None:
+        """Start again from a new rope layout without rebuilding (building costs seconds): the
+        capsules are posed along `points`, at rest, grippers parked and open, history cleared."""
+        from core.sim.rope import segment_frames
+
+        self.start = rest_nodes(points, self.n_seg, self.params.length, self.params.radius)
+        centres, quats = segment_frames(self.start)
+        for state in (self.state_0, self.state_1):
+            q = state.body_q.numpy()
+            q[self.rope_bodies, :3], q[self.rope_bodies, 3:7] = centres, quats
+            state.body_q.assign(q)
+            state.body_qd.zero_()
+        self._enabled[self.grip_joints.ravel()] = False
+        self._closed[:] = False
+        self._held = [[], []]
+        self._push()
+        self._cmd = np.concatenate([PARKED, np.ones((2, 1))], axis=1)
+        self._targets(self._cmd, self._cmd)
+        self._teleport(self._cmd)
+        self.solver.reset(self.state_0, flags=0)
+
     # -- stepping ---------------------------------------------------------------------------
 
     def _frame(self) -> None:
@@ -365,6 +391,7 @@ class WorldRope:
         """Advance one 30 Hz frame with the grippers moving to `poses16` (16,)."""
         cmd = np.asarray(poses16, dtype=np.float64).reshape(2, 8).copy()
         self._releases(cmd[:, 7])
+        self._slip()
         self._targets(self._cmd, cmd)
         self._run()
         self._cmd = cmd
@@ -439,6 +466,33 @@ class WorldRope:
             self._X_c[j] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
             self._enabled[j] = True
 
+    def _slip(self) -> None:
+        """Both grips holding a rope stretched between them: each slides outward along the rope
+        by half the excess (lets its innermost segments go, holds as many past its outer end)."""
+        if not all(self._held):
+            return
+        lo = 0 if min(self._held[0]) < min(self._held[1]) else 1
+        a, b = max(self._held[lo]), min(self._held[1 - lo])  # inner held segments
+        if b - a < 2:
+            return
+        nodes = self.nodes()
+        span = np.linalg.norm(np.diff(nodes[a + 1 : b + 1], axis=0), axis=1).sum()
+        excess = span - (b - a - 1) * self.seg * (1.0 + SLIP_STRETCH)
+        if excess <= 0.0:
+            return
+        steps = min(MAX_SLIP, int(np.ceil(0.5 * excess / self.seg)))
+        q = self.state_0.body_q.numpy().astype(np.float64)
+        for g, inward in ((lo, 1), (1 - lo, -1)):
+            held = sorted(self._held[g], reverse=inward > 0)  # innermost first
+            let_go, keep = held[:steps], held[steps:]
+            edge = (min(held) if inward > 0 else max(held)) - inward
+            new = [edge - inward * k for k in range(steps)]
+            new = [s for s in new if 0 <= s < self.n_seg]
+            self._enabled[self.grip_joints[g, let_go]] = False
+            self._hold(g, new, q)
+            self._held[g] = sorted(keep + new)
+        self._push()
+
     def _push(self) -> None:
         import newton
 
@@ -472,17 +526,22 @@ def world_playback(
     substeps: int = SUBSTEPS,
     iterations: int = ITERATIONS,
     collide_every: int = COLLIDE_EVERY,
+    sim: WorldRope | None = None,
 ):
     """Play the 30 Hz teleoperation (T, 16) on the world rope; a core.sim PlaybackResult.
 
     The same sequence as core.sim's playback: grippers at frame 0 but open, the rope settles,
-    frame 0's grasp commands apply, then one step per frame.
+    frame 0's grasp commands apply, then one step per frame. `sim`: an existing rope of
+    these parameters to reset and reuse (building one takes seconds).
     """
     from core.sim.playback import PlaybackResult
     from core.sim.rope import validate_poses
 
     poses = validate_poses(np.asarray(poses30, dtype=np.float64), "poses30")
-    sim = WorldRope(nodes0, params, device, substeps, iterations, collide_every=collide_every)
+    if sim is None:
+        sim = WorldRope(nodes0, params, device, substeps, iterations, collide_every=collide_every)
+    else:
+        sim.reset(nodes0)
     T = len(poses)
     out_p = np.empty((T, params.segments + 1, 3), dtype=np.float32)
     out_g = np.empty((T, 2, 7), dtype=np.float32)

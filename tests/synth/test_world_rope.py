@@ -1,0 +1,106 @@
+"""The world is not the twin: Newton's VBD cable with hidden parameters, finer than the twin.
+
+The twin replayed from the world's true start drifts clearly from a world whose parameters
+differ, and stays within discretisation of a world configured equal to the twin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from core.sim.params import ROPE_PRESETS
+from core.synth.world import execute, make_settled_layout, world_params
+from core.synth.world_rope import (
+    SEGMENT_FACTOR,
+    WorldRope,
+    draw_world_params,
+    twin_segments,
+)
+
+
+def test_world_params_are_drawn_around_the_catalogue_and_seeded():
+    from core.synth.generate import rope_rng
+
+    nominal = ROPE_PRESETS["rope_b"]
+    draws = [draw_world_params(nominal, np.random.default_rng(s)) for s in range(200)]
+    bend = np.array([d.bend_stiffness / nominal.bend_stiffness for d in draws])
+    assert 0.3 <= bend.min() < 0.45 and 2.3 < bend.max() <= 3.0
+    fric = np.array([d.friction / nominal.friction for d in draws])
+    assert 0.5 <= fric.min() and fric.max() <= 1.5
+    mass = np.array([d.mass_per_m / nominal.mass_per_m for d in draws])
+    assert 0.8 <= mass.min() and mass.max() <= 1.2
+    assert all(d.radius == nominal.radius and d.length == nominal.length for d in draws)
+    assert draws[0].segments == SEGMENT_FACTOR * twin_segments(nominal) >= 4 * 50
+    # one rope, one set of true parameters for all its demos; another rope or seed differs
+    a = draw_world_params(nominal, rope_rng(0, "rope_b"))
+    assert a == draw_world_params(nominal, rope_rng(0, "rope_b"))
+    assert a != draw_world_params(nominal, rope_rng(1, "rope_b"))
+    assert a.factors != draw_world_params(nominal, rope_rng(0, "rope_c")).factors
+
+
+def test_vbd_world_settles_grasps_and_releases():
+    from core.sim.scenes import crossing_layout, drag_end_trajectory
+
+    nominal = ROPE_PRESETS["rope_a"]
+    wp = world_params(nominal)
+    assert wp.model == "vbd" and wp.segments == 4 * twin_segments(nominal)
+    sim = WorldRope(crossing_layout(nominal, 100, loop=0.5), wp)
+    rest = sim.settle(0.3)
+    assert rest.shape == (wp.segments + 1, 3)
+    length = np.linalg.norm(np.diff(rest, axis=0), axis=1).sum()
+    assert length == pytest.approx(nominal.length, rel=0.01)
+    assert rest[:, 2].min() > 0.6 * nominal.radius
+    traj = drag_end_trajectory(rest, (0.0, rest[:, 1].max() + 0.1), frames=30, lift=0.03)
+    sim.set_grippers(traj[0])
+    follow = 0.0
+    for t in range(1, len(traj)):
+        held = sim.grasped()[0]
+        sim.step(traj[t])
+        if held and sim.grasped()[0]:
+            follow = max(follow, float(np.linalg.norm(sim.nodes()[0] - traj[t, :3])))
+    assert not sim.grasped()[0]  # the trajectory opens at the end: released
+    assert 0.0 < follow < 0.01  # the held end went where the gripper went
+    final = sim.settle(0.3)
+    assert final[0, 1] > rest[:, 1].max()  # the end was carried across the rope
+    assert final[:, 2].max() < 4 * nominal.radius  # back on the table after the release
+
+
+def _truth_drift_from_true_start(world, start, poses30):
+    from core.fidelity.drift import truth_drift
+    from core.fidelity.rope_distance import resample
+    from core.sim.playback import playback
+
+    res = execute(start, poses30, world, settle_seconds=0.2)
+    nominal = ROPE_PRESETS["rope_a"]
+    twin = playback(resample(res.particles[0], 100), poses30, nominal, settle_seconds=0.5)
+    return np.asarray(truth_drift(res.particles, twin.particles)["mean_m"])
+
+
+def test_twin_drifts_from_a_different_world_and_not_from_an_equal_one():
+    from core.data.teleop import resample
+    from core.synth.knots import KnotLayout
+    from core.synth.operator import script_demo
+
+    nominal = ROPE_PRESETS["rope_a"]
+    equal = world_params(nominal, model="twin")  # the twin's model at the catalogue values
+    rng = np.random.default_rng(3)
+    settled = make_settled_layout("loop", equal, rng, seconds=0.5)
+    seen = KnotLayout("loop", settled.particles, settled.crossings, nominal.radius)
+    op = script_demo(seen, rng, duration_scale=0.45)
+    _, poses30 = resample(op.t, op.poses, fps=30)
+    same = _truth_drift_from_true_start(equal, settled.particles, poses30)
+    differ = replace(
+        world_params(nominal),  # Newton's cable, 4x the segments, other physics
+        bend_stiffness=3.0 * nominal.bend_stiffness,
+        twist_stiffness=3.0 * nominal.twist_stiffness,
+        friction=0.5 * nominal.friction,
+        mass_per_m=1.2 * nominal.mass_per_m,
+        damping=2.0 * nominal.damping,
+    )
+    other = _truth_drift_from_true_start(differ, settled.particles, poses30)
+    print(f"equal world: max {1000 * same.max():.1f} mm; differing: {1000 * other[-1]:.1f} mm")
+    assert same.max() < 0.003  # discretisation: resampling the start, settling it again
+    assert other[-1] > 0.01 and other[-1] > 4 * same[-1]  # a clear drift by the end
