@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -308,12 +308,14 @@ def generate_dataset(
     progress: bool = True,
     n_demos: int | None = None,
     on_demo: Callable[[dict[str, Any]], None] | None = None,
+    only: Collection[str] | None = None,
     **overrides: Any,
 ):
     """Generate a synthetic dataset into `out` (created if missing); returns the Dataset.
 
     Demos already present are kept unless `overwrite`. `n_demos` makes only the first n of
-    the preset's plan; `overrides` change preset fields (e.g. `wrist_size=(64, 64)`).
+    the preset's plan, `only` the demos of the plan with these ids; `overrides` change preset
+    fields (e.g. `wrist_size=(64, 64)`).
     """
     from tqdm import tqdm
 
@@ -326,6 +328,8 @@ def generate_dataset(
         if n_demos < 1:
             raise ValueError(f"n_demos must be >= 1, got {n_demos}")
         specs = specs[:n_demos]
+    if only is not None:
+        specs = [s for s in specs if s.demo_id in set(only)]
     ds = Dataset.create(
         out,
         name=Path(out).name,
