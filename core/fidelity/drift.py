@@ -248,27 +248,48 @@ def has_observations(demo: Any) -> bool:
     )
 
 
-def wrist_projection(
-    demo: Any, camera: str, frame: int, obs: Observations | None = None
-) -> dict[str, np.ndarray]:
-    """What the Drift view draws for one wrist camera at one frame: the recorded image, the
-    twin's rope and grippers projected into it, and the rope pixels segmented there."""
-    from core.data.wrist_cameras import demo_wrist_cameras
-    from core.fidelity.observations import snapshot_colour_model
-    from core.fidelity.wrist import segment_rope
+class WristProjector:
+    """What a Drift view draws for a wrist camera at a frame: the recorded image, the twin's
+    rope and grippers projected into it, and the rope pixels segmented there.
 
-    pb = demo.playback()
-    cams = {c.name: c for c in demo_wrist_cameras(demo.path) or []}
-    if pb is None or camera not in cams:
-        raise KeyError(f"{demo.path}: no playback or no calibrated wrist camera {camera!r}")
-    rgb = demo.wrist_frames(camera)[frame]
-    radius = float(demo.rope_params().radius)
-    if obs is not None and obs.colour_model is not None:
-        model = obs.colour_model
-    else:
-        model = snapshot_colour_model(demo.snapshot(), demo.current_particles0(), radius)
-    cam = WristObservation(cams[camera], np.zeros((0,), bool))
-    rope, grip = wrist_frame_masks(
-        cam, frame, pb.particles, pb.gripper_poses, pb.openness, radius, gripper_mask=True
-    )
-    return {"rgb": rgb, "twin_rope": rope, "twin_gripper": grip, "seen": segment_rope(rgb, model)}
+    Reads the calibration, the playback (or takes `playback`, e.g. of an unsaved revision) and
+    the rope's colour model once; each stream is decoded on first use.
+    """
+
+    def __init__(self, demo: Any, playback: Any = None) -> None:
+        from core.data.wrist_cameras import demo_wrist_cameras
+        from core.fidelity.observations import snapshot_colour_model
+
+        self.demo = demo
+        self.playback = playback if playback is not None else demo.playback()
+        if self.playback is None:
+            raise ValueError(f"{demo.path}: no playback yet (run process)")
+        self._cams = {c.name: c for c in demo_wrist_cameras(demo.path) or []}
+        self.radius = float(demo.rope_params().radius)
+        self.model = (
+            snapshot_colour_model(demo.snapshot(), demo.current_particles0(), self.radius)
+            if self._cams
+            else None
+        )
+        self._frames: dict[str, np.ndarray] = {}
+
+    @property
+    def cameras(self) -> list[str]:
+        return list(self._cams)
+
+    def frame(self, camera: str, frame: int) -> dict[str, np.ndarray]:
+        """{"rgb" (H,W,3) uint8, "twin_rope", "twin_gripper", "seen" (H,W) bool} at `frame`."""
+        from core.fidelity.wrist import segment_rope
+
+        if camera not in self._cams:
+            raise KeyError(f"{self.demo.path}: no calibrated wrist camera {camera!r}")
+        if camera not in self._frames:
+            self._frames[camera] = self.demo.wrist_frames(camera)
+        rgb = self._frames[camera][frame]
+        pb = self.playback
+        cam = WristObservation(self._cams[camera], np.zeros((0,), bool))
+        rope, grip = wrist_frame_masks(
+            cam, frame, pb.particles, pb.gripper_poses, pb.openness, self.radius, True
+        )
+        seen = segment_rope(rgb, self.model)
+        return {"rgb": rgb, "twin_rope": rope, "twin_gripper": grip, "seen": seen}

@@ -117,3 +117,23 @@ def test_import_snapshot_at_frame_validates_and_shows_in_drift(processed, tmp_pa
 
     row = next(r for r in read_drift(demo)["snapshots"] if r["frame"] == frame)
     assert row["perceived_vs_truth_mean_m"] < 0.02  # a clean rope early in the demo
+
+
+def test_wrist_projector_gives_the_drift_view_images(processed: Dataset) -> None:
+    from core.fidelity.drift import WristProjector, read_drift
+    from core.fidelity.wrist import mask_iou
+
+    demo = processed.demo(processed.demo_ids()[0])
+    view = WristProjector(demo)
+    assert view.cameras == ["left", "right"]
+    doc = read_drift(demo)
+    for cam in view.cameras:
+        ious = doc["wrist"]["cameras"][cam]["iou"]
+        f = next(i for i, v in enumerate(ious) if v is not None)
+        got = view.frame(cam, f)
+        assert got["rgb"].shape == (64, 64, 3) and got["twin_rope"].shape == (64, 64)
+        assert not (got["twin_rope"] & got["twin_gripper"]).any()
+        # the same masks as drift.json measured at that frame
+        assert mask_iou(got["twin_rope"], got["seen"]) == pytest.approx(ious[f], abs=1e-9)
+    with pytest.raises(KeyError):
+        view.frame("top", 0)
