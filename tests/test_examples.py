@@ -40,6 +40,7 @@ def test_every_example_is_listed_or_needs_setup() -> None:
         "app_rest_correction.py",
         "app_serve.py",
         "data_run_over_demos.py",
+        "fidelity_drift.py",
         "policy_predict_chunk.py",
         "policy_rollout.py",
         "policy_train_eval.py",
