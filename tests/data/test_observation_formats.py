@@ -117,3 +117,23 @@ def test_later_snapshot_added_at_frame_and_validated(tmp_path: Path) -> None:
     assert err.value.file.endswith("cam1/depth.png")
     assert later_snapshot_frames(demo.path) == [5]  # nothing half-written
     assert not list((demo.path / "snapshots").glob(".tmp-*"))
+
+
+def test_import_wrist_cli(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from app.cli import app
+
+    ds = build_dataset(tmp_path / "ds", wrist=False, playback=False, T=8)
+    bad = _wrist_folder(tmp_path / "bad", frames=8)
+    doc = json.loads((bad / "cameras.json").read_text())
+    doc["cameras"][1]["arm"] = "third"
+    (bad / "cameras.json").write_text(json.dumps(doc))
+    args = ["--dataset", str(ds.path), "--demo", "d2"]
+    res = CliRunner().invoke(app, ["import-wrist", str(bad), *args])
+    assert res.exit_code == 1 and "cameras.json" in res.output and "arm must be" in res.output
+    assert not (ds.demo("d2").path / "wrist").exists()
+    good = _wrist_folder(tmp_path / "good", frames=8)
+    res = CliRunner().invoke(app, ["import-wrist", str(good), *args])
+    assert res.exit_code == 0, res.output
+    assert len(demo_wrist_cameras(ds.demo("d2").path)) == 2
