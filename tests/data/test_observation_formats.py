@@ -137,3 +137,21 @@ def test_import_wrist_cli(tmp_path: Path) -> None:
     res = CliRunner().invoke(app, ["import-wrist", str(good), *args])
     assert res.exit_code == 0, res.output
     assert len(demo_wrist_cameras(ds.demo("d2").path)) == 2
+
+
+def test_later_snapshot_copy_failing_midway_leaves_nothing(tmp_path: Path, monkeypatch) -> None:
+    import core.data.store as store
+
+    ds = build_dataset(tmp_path / "ds", wrist=False, playback=False, T=8)
+    demo = ds.demo("d0")
+    real_copy = store.copy_snapshot
+
+    def copy_then_fail(snap, dest):  # the disk fills up half-way through the copy
+        real_copy(snap, dest)
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(store, "copy_snapshot", copy_then_fail)
+    with pytest.raises(OSError, match="No space"):
+        add_later_snapshot(demo, write_snapshot_dir(tmp_path / "snap"), 3)
+    assert later_snapshot_frames(demo.path) == []
+    assert not [p for p in (demo.path / "snapshots").iterdir()]
