@@ -9,38 +9,57 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from scipy import ndimage
 
 from core.perception.errors import PerceptionError
 from core.perception.graph import Graph, skeleton_graph
 
+_K3 = np.ones((3, 3), np.uint8)
 
-def rope_width_px(mask: np.ndarray) -> float:
+
+def distance_px(mask: np.ndarray) -> np.ndarray:
+    """Distance (px, float32) of every mask pixel to the nearest background pixel or the image
+    border (OpenCV's 5x5 chamfer approximation of the Euclidean distance: within ~2 %)."""
+    m = np.pad(np.asarray(mask, np.uint8), 1)
+    return cv2.distanceTransform(m, cv2.DIST_L2, 5)[1:-1, 1:-1]
+
+
+def local_width(dt: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Footprint width (px) at points (x, y): twice their distance to the background."""
+    xy = np.rint(np.asarray(pts)).astype(int)
+    h, w = dt.shape
+    return 2.0 * dt[np.clip(xy[:, 1], 0, h - 1), np.clip(xy[:, 0], 0, w - 1)]
+
+
+def rope_width_px(mask: np.ndarray, dt: np.ndarray | None = None) -> float:
     """Typical rope width in pixels: twice the median distance to the background along the
     medial ridge (local maxima of the distance transform)."""
     m = np.asarray(mask, bool)
     if not m.any():
         return 0.0
-    dt = ndimage.distance_transform_edt(m)
-    ridge = m & (dt >= ndimage.maximum_filter(dt, size=3)) & (dt >= 1.0)
+    dt = distance_px(m) if dt is None else dt
+    ridge = m & (dt >= cv2.dilate(dt, _K3)) & (dt >= 1.0)
     vals = dt[ridge]
     if vals.size == 0:
         return float(2 * dt.max())
     return float(max(2.0 * np.median(vals) - 1.0, 1.0))
 
 
-def _holes_smaller_than(m: np.ndarray, area: float) -> np.ndarray:
-    """Background components not touching the border (holes) with fewer than `area` pixels.
+def _component_sizes(m: np.ndarray, connectivity: int) -> tuple[np.ndarray, np.ndarray]:
+    """Labels (0 = not in m) and pixel counts per label of the connected components of m."""
+    n, lab = cv2.connectedComponents(m.astype(np.uint8), connectivity=connectivity)
+    return lab, np.bincount(lab.ravel(), minlength=n)
 
-    Labelling is O(pixels); scipy's binary_fill_holes iterates dilations and is much slower."""
-    lab, n = ndimage.label(~m)
-    if n == 0:
+
+def _holes_smaller_than(m: np.ndarray, area: float) -> np.ndarray:
+    """Background components not touching the border (holes) with fewer than `area` pixels."""
+    lab, sizes = _component_sizes(~m, 4)
+    if len(sizes) <= 1:
         return np.zeros_like(m)
-    border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
-    sizes = np.bincount(lab.ravel(), minlength=n + 1)
     small = sizes < area
-    small[border] = False
+    small[np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])] = False
     small[0] = False
     return small[lab]
 
@@ -54,19 +73,20 @@ def clean_mask(mask: np.ndarray, width: float | None = None) -> tuple[np.ndarray
     m = np.asarray(mask) != 0
     # pinholes and single-pixel specks first, so they do not shrink the width estimate
     m = m | _holes_smaller_than(m, 3)
-    m = ndimage.binary_opening(m, structure=np.ones((2, 2))) | (
-        m & ndimage.binary_erosion(m, np.ones((3, 3)), iterations=1)
+    u = m.astype(np.uint8)
+    opened = cv2.dilate(
+        cv2.erode(u, np.ones((2, 2), np.uint8)), np.ones((2, 2), np.uint8), anchor=(0, 0)
     )
+    m = (opened > 0) | (m & (cv2.erode(u, _K3, borderValue=0) > 0))
     if width is None:
         width = rope_width_px(m)
     m = m | _holes_smaller_than(m, max(4.0, 0.5 * width * width))
-    lab, n = ndimage.label(m, structure=np.ones((3, 3)))
-    if n:
-        sizes = ndimage.sum(m, lab, np.arange(1, n + 1))
-        keep = np.concatenate([[False], sizes >= max(4.0, 1.5 * width * width)])
-        m = keep[lab]
+    lab, sizes = _component_sizes(m, 8)
+    keep = sizes >= max(4.0, 1.5 * width * width)
+    keep[0] = False
+    m = keep[lab]
     if width >= 4:  # smooth ragged edges a little without bridging a gap between ropes
-        m = ndimage.binary_opening(m, structure=np.ones((3, 3)))
+        m = cv2.morphologyEx(m.astype(np.uint8), cv2.MORPH_OPEN, _K3) > 0
     return m, float(width)
 
 

@@ -32,9 +32,13 @@ class Junction:
     options: list = field(default_factory=list)  # (straightness, pairs), best first
     upper: int | None = None  # index into pairs of the strand on top, when the layers tell
     upper_margin: float = 0.0  # how clearly (height units), with `upper`
+    contact: bool = False  # two strands side by side through a merged stretch: no crossing
+    fixed: bool = False  # pairing decided from the footprint's shape: not to be re-paired
 
     @property
     def kind(self) -> str:
+        if self.contact:
+            return "contact"
         if len(self.pairs) >= 2:
             return "crossing"
         if len(self.pairs) == 1 and self.terminating:
@@ -196,6 +200,113 @@ def contract_stacked_edges(
             return out
 
 
+@dataclass
+class MergedStretch:
+    """Two strands through one stretch of double-width footprint, contracted into `node`.
+
+    `strands`: the two (edge, side) incidence pairs that belong together; `crossing`: whether
+    the strands swap sides inside the stretch (they cross) or stay side by side (contact)."""
+
+    node: int
+    strands: tuple[tuple[tuple[int, int], tuple[int, int]], ...]
+    crossing: bool
+    narrowest: float  # footprint width at the narrowest point inside, in rope widths
+
+
+def _strand_offsets(
+    stem: np.ndarray, wid: np.ndarray, width: float, k: int, swap: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where the left and the right strand run inside a double-width stretch: each half a
+    surplus width (footprint width - rope width) off the stem, to its own side; with `swap`
+    they change sides at index k (where they cross). Returns (left-at-start, right-at-start)."""
+    left = _left_normals(stem)
+    off = np.clip(0.5 * (ndimage.gaussian_filter1d(wid, 1.5, mode="nearest") - width), 0, None)
+    side = np.ones(len(stem))
+    if swap:
+        side[k + 1 :] = -1.0
+    a = stem + (side * off)[:, None] * left
+    b = stem - (side * off)[:, None] * left
+    return a, b
+
+
+def merge_double_stretches(
+    g: Graph,
+    width: float,
+    local_width: Callable[[np.ndarray], np.ndarray],
+    min_len: float = 2.0,
+    double: float = 1.45,
+    cross_below: float = 1.35,
+) -> dict[int, MergedStretch]:
+    """Contract stretches that carry two strands (edges of `min_len`+ rope widths between two
+    3-way forks whose footprint is double width, >= `double` widths, next to both forks).
+
+    Two strands meeting at a shallow angle, or lying side by side, merge into one blob whose
+    skeleton is one edge between two forks. The footprint tells which: crossing strands
+    coincide where they cross (the blob narrows to about one rope width, < `cross_below`),
+    so each strand leaves on the other side (left arm at one fork continues as the right arm
+    at the other); strands in contact keep their sides. Each strand is routed through the
+    stretch half the surplus width off its centre, and the stretch becomes one 4-way node.
+    """
+    out: dict[int, MergedStretch] = {}
+    done: set[int] = set()
+    while True:
+        deg = g.degree()
+        inc = g.incidences()
+        found = None
+        for eid, e in g.edges.items():
+            if eid in done or e.a == e.b or deg[e.a] != 3 or deg[e.b] != 3:
+                continue
+            if e.length < min_len * width:
+                continue
+            s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(e.pts, axis=0), axis=1))])
+            wid = local_width(e.pts)
+            L = s[-1]
+            lo, hi = 0.4 * width, min(1.6 * width, 0.45 * L)
+            near_a = (s >= lo) & (s <= hi)
+            near_b = (L - s >= lo) & (L - s <= hi)
+            if not (near_a.any() and near_b.any()):
+                continue
+            if min(wid[near_a].mean(), wid[near_b].mean()) < double * width:
+                continue
+            arms_u = [(f, sd) for f, sd in inc[e.a] if f != eid]
+            arms_v = [(f, sd) for f, sd in inc[e.b] if f != eid]
+            if any({g.edges[f].a, g.edges[f].b} == {e.a, e.b} for f, _ in arms_u + arms_v):
+                continue  # an arm joins the two forks itself (a hole): not a plain stretch
+            found = (eid, s, wid, arms_u, arms_v)
+            break
+        if found is None:
+            return out
+        eid, s, wid, arms_u, arms_v = found
+        e = g.edges[eid]
+        stem = e.pts
+        inner = (s >= min(0.75 * width, 0.3 * s[-1])) & (
+            s <= s[-1] - min(0.75 * width, 0.3 * s[-1])
+        )
+        smooth = ndimage.gaussian_filter1d(wid, 1.5, mode="nearest")
+        k = int(np.argmin(np.where(inner, smooth, np.inf)))
+        narrow = float(smooth[k] / width)
+        crossing = narrow < cross_below
+        if not crossing:
+            k = len(stem) // 2
+        lu = _left_arm(g, arms_u, branch_direction(stem, 0.6 * width), width)
+        lv = _left_arm(g, arms_v, -branch_direction(stem[::-1], 0.6 * width), width)
+        left_u, right_u = arms_u[lu], arms_u[1 - lu]
+        left_v, right_v = arms_v[lv], arms_v[1 - lv]
+        a, b = _strand_offsets(stem, wid, width, k, crossing)
+        # `a` starts on the left at the first fork (and ends on the right when they cross)
+        _extend_arm(g, *left_u, a[: k + 1])
+        _extend_arm(g, *right_u, b[: k + 1])
+        end_a, end_b = (right_v, left_v) if crossing else (left_v, right_v)
+        _extend_arm(g, *end_a, a[k:][::-1])
+        _extend_arm(g, *end_b, b[k:][::-1])
+        u = e.a
+        _contract(g, eid, e.length + 1e-6)
+        g.nodes[u] = stem[k].copy()
+        strands = ((left_u, end_a), (right_u, end_b))
+        out[u] = MergedStretch(node=u, strands=strands, crossing=crossing, narrowest=narrow)
+        done.add(eid)
+
+
 def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None) -> int:
     """Contract short edges between junctions (crossings thinned into two Ys).
 
@@ -329,6 +440,7 @@ def find_junctions(
     expected_ends: int | None = None,
     stacked_cover: Callable[[np.ndarray], float] | None = None,
     arm_value: Callable[[np.ndarray], float] | None = None,
+    local_width: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[int, Junction]:
     """Merge Y-Y pairs, then pair the branches of every node of degree >= 2.
 
@@ -337,6 +449,10 @@ def find_junctions(
     contracted first, whatever their length, and their pairing and upper strand come from the
     arm heights (`contract_stacked_edges`).
 
+    With `local_width` (footprint width in px at skeleton points), stretches carrying two
+    strands (a shallow crossing's blob, strands in contact) are contracted next, their pairing
+    read from the footprint's shape (`merge_double_stretches`).
+
     With `expected_ends` (2 for one rope), while the graph implies more rope ends than that,
     the closest two "touch" junctions joined by an edge (up to 8 rope widths) are taken to be
     one crossing thinned apart (tight knots press strands together after they cross).
@@ -344,6 +460,9 @@ def find_junctions(
     stacked: dict[int, StackedCrossing] = {}
     if stacked_cover is not None and arm_value is not None:
         stacked = contract_stacked_edges(g, width, stacked_cover, arm_value)
+    merged: dict[int, MergedStretch] = {}
+    if local_width is not None:
+        merged = merge_double_stretches(g, width, local_width)
     merge_close_junctions(g, 2.5 * width if merge_len is None else merge_len, width)
 
     def pair_all() -> dict[int, Junction]:
@@ -356,6 +475,12 @@ def find_junctions(
                     at = {b: k for k, b in enumerate(j.branches)}
                     j.pairs = [(at[a], at[b]) for a, b in (sc.upper, sc.lower)]
                     j.upper, j.upper_margin, j.margin, j.options = 0, sc.margin, 1.0, []
+                    j.fixed = True
+                ms = merged.get(node)
+                if ms is not None and set(inc) == {b for st in ms.strands for b in st}:
+                    at = {b: k for k, b in enumerate(j.branches)}
+                    j.pairs = [(at[a], at[b]) for a, b in ms.strands]
+                    j.margin, j.options, j.fixed, j.contact = 1.0, [], True, not ms.crossing
                 out[node] = j
         return out
 

@@ -10,9 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import ndimage
 
-_OFFSETS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
+_NB = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)])
 
 
 @dataclass
@@ -97,95 +96,75 @@ class Graph:
 
 
 def _trace_pixels(skel: np.ndarray) -> Graph:
-    skel = skel.astype(bool)
-    h, w = skel.shape
-    count = ndimage.convolve(skel.astype(np.uint8), np.ones((3, 3), np.uint8), mode="constant")
-    count = np.where(skel, count.astype(np.int32) - 1, 0)
-    node_px = skel & (count != 2)
-    labels, n_lab = ndimage.label(node_px, structure=np.ones((3, 3)))
+    """Skeleton pixels -> graph, vectorised: node pixels (not exactly two 8-neighbours) grouped
+    into clusters (one node each, at their centroid); the chains of two-neighbour pixels between
+    them become edges, ordered by a depth-first walk; chains with no node are closed rings."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components, depth_first_order
+
+    pad = np.pad(np.asarray(skel, bool), 1)
+    ys, xs = np.nonzero(pad)
+    n = len(ys)
     g = Graph()
-    lab2node: dict[int, int] = {}
-    if n_lab:
-        idx = np.arange(1, n_lab + 1)
-        cy = ndimage.mean(np.indices(skel.shape)[0], labels, idx)
-        cx = ndimage.mean(np.indices(skel.shape)[1], labels, idx)
-        for k, lab in enumerate(idx):
-            lab2node[int(lab)] = g.add_node(np.array([cx[k], cy[k]]))
+    if n == 0:
+        return g
+    idx = np.full(pad.shape, -1, np.int64)
+    idx[ys, xs] = np.arange(n)
+    nb = idx[ys[:, None] + _NB[:, 0], xs[:, None] + _NB[:, 1]]  # (n, 8), -1 = none
+    is_node = (nb >= 0).sum(axis=1) != 2
+    r = np.repeat(np.arange(n), 8)
+    c = nb.ravel()
+    ok = c >= 0
+    r, c = r[ok], c[ok]
+    xy = np.column_stack([xs - 1, ys - 1]).astype(np.float64)
 
-    visited = np.zeros_like(skel)
+    def components(sel: np.ndarray) -> np.ndarray:
+        adj = coo_matrix((np.ones(int(sel.sum())), (r[sel], c[sel])), shape=(n, n)).tocsr()
+        return connected_components(adj, directed=False)[1]
 
-    def nbrs(r: int, c: int) -> list[tuple[int, int]]:
-        out = []
-        for dr, dc in _OFFSETS:
-            rr, cc = r + dr, c + dc
-            if 0 <= rr < h and 0 <= cc < w and skel[rr, cc]:
-                out.append((rr, cc))
-        return out
-
-    direct: set[tuple[int, int]] = set()
-    rows, cols = np.nonzero(node_px)
-    for r, c in zip(rows.tolist(), cols.tolist(), strict=True):
-        la = int(labels[r, c])
-        for q in nbrs(r, c):
-            if node_px[q]:
-                lb = int(labels[q])
-                key = (min(la, lb), max(la, lb))
-                if lb != la and key not in direct:
-                    direct.add(key)
-                    g.add_edge(lab2node[la], lab2node[lb], np.array([[c, r], [q[1], q[0]]], float))
+    # node clusters: one graph node each, at the cluster's centroid
+    lab_n = components(is_node[r] & is_node[c])
+    _, inv = np.unique(lab_n[is_node], return_inverse=True)
+    cnt = np.bincount(inv)
+    cx = np.bincount(inv, weights=xy[is_node, 0]) / cnt
+    cy = np.bincount(inv, weights=xy[is_node, 1]) / cnt
+    node_of = np.full(n, -1, np.int64)
+    first = g._next_node
+    for x, y in zip(cx, cy, strict=True):
+        g.add_node(np.array([x, y]))
+    node_of[is_node] = inv + first
+    # chains of two-neighbour pixels: one edge each
+    chain = ~is_node[r] & ~is_node[c]
+    adj = coo_matrix((np.ones(int(chain.sum())), (r[chain], c[chain])), shape=(n, n)).tocsr()
+    lab_c = connected_components(adj, directed=False)[1]
+    chain_deg = np.diff(adj.indptr)
+    free = np.nonzero(~is_node)[0]
+    order = np.argsort(lab_c[free], kind="stable")
+    free = free[order]
+    starts = np.r_[0, np.nonzero(np.diff(lab_c[free]))[0] + 1, len(free)]
+    for k in range(len(starts) - 1):
+        comp = free[starts[k] : starts[k + 1]]
+        ends = comp[chain_deg[comp] < 2]
+        ring = len(ends) == 0
+        seq = depth_first_order(adj, int(comp[0] if ring else ends[0]), directed=False,
+                                return_predecessors=False)
+        if ring:
+            if len(seq) < 3:
                 continue
-            if visited[q]:
-                continue
-            path = [(r, c), q]
-            visited[q] = True
-            prev, cur = (r, c), q
-            end_lab = None
-            while True:
-                nxt = [p for p in nbrs(*cur) if p != prev]
-                nxt_nodes = [p for p in nxt if node_px[p]]
-                if nxt_nodes:
-                    # reached a node pixel: the edge ends in that node's cluster
-                    p = nxt_nodes[0]
-                    path.append(p)
-                    end_lab = int(labels[p])
-                    break
-                nxt = [p for p in nxt if not visited[p]]
-                if not nxt:
-                    break
-                prev, cur = cur, nxt[0]
-                visited[cur] = True
-                path.append(cur)
-            if end_lab is None:
-                continue
-            pts = np.array([[p[1], p[0]] for p in path], float)
-            g.add_edge(lab2node[la], lab2node[end_lab], pts)
-
-    # pure cycles: skeleton components where every pixel has exactly two neighbours
-    rest = skel & ~node_px & ~visited
-    if rest.any():
-        lab2, n2 = ndimage.label(rest, structure=np.ones((3, 3)))
-        for lab in range(1, n2 + 1):
-            rr, cc = np.nonzero(lab2 == lab)
-            start = (int(rr[0]), int(cc[0]))
-            path = [start]
-            visited[start] = True
-            prev, cur = None, start
-            while True:
-                nxt = [p for p in nbrs(*cur) if p != prev and (not visited[p] or p == start)]
-                nxt = [p for p in nxt if not (p == start and len(path) < 3)]
-                if not nxt:
-                    break
-                if start in nxt and len(path) > 2:
-                    path.append(start)
-                    break
-                prev, cur = cur, nxt[0]
-                visited[cur] = True
-                path.append(cur)
-            if len(path) < 4:
-                continue
-            pts = np.array([[p[1], p[0]] for p in path], float)
+            pts = xy[np.r_[seq, seq[:1]]]
             nid = g.add_node(pts[0])
             g.add_edge(nid, nid, pts)
+            continue
+        head = [q for q in nb[seq[0]] if q >= 0 and is_node[q]]
+        tail = [q for q in nb[seq[-1]] if q >= 0 and is_node[q]]
+        if len(seq) == 1:
+            if len(head) < 2:
+                continue
+            head, tail = head[:1], head[1:2]
+        if not head or not tail:
+            continue
+        pts = np.concatenate([xy[head[:1]], xy[seq], xy[tail[:1]]])
+        g.add_edge(int(node_of[head[0]]), int(node_of[tail[0]]), pts)
     return g
 
 

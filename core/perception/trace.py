@@ -6,56 +6,127 @@ one per rope (or per rope piece when a rope leaves the image and comes back).
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
-from core.perception.centerline import clean_mask, mask_graph
+from core.perception.centerline import clean_mask, distance_px, local_width, mask_graph
 from core.perception.crossings import find_junctions
 from core.perception.errors import PerceptionError
 from core.perception.ordering import TracedPath, order_paths
 
 
+def _pool_factor(width: float) -> int:
+    """Thin at a coarser grid where the rope is wide: about 8 px across is plenty for the
+    skeleton's topology, and thinning costs grow with width and pixel count."""
+    return int(np.clip(width // 8, 1, 6))
+
+
+def _min_pool(m: np.ndarray, s: int) -> np.ndarray:
+    """Block minimum (a block is rope only if all its pixels are): gaps between ropes stay."""
+    h, w = m.shape
+    H, W = -(-h // s) * s, -(-w // s) * s
+    p = np.zeros((H, W), bool)
+    p[:h, :w] = m
+    return p.reshape(H // s, s, W // s, s).all(axis=(1, 3))
+
+
+def _to_image(g, junctions: dict, scale: int, offset: np.ndarray) -> None:
+    """Move a graph and its junctions from the pooled, cropped grid to image pixels."""
+    k = (scale - 1) / 2.0
+    for n, pos in g.nodes.items():
+        g.nodes[n] = pos * scale + k + offset
+    for e in g.edges.values():
+        e.pts = e.pts * scale + k + offset
+    for j in junctions.values():
+        j.pos = j.pos * scale + k + offset
+
+
 def trace_mask_detailed(
     mask: np.ndarray, depth: np.ndarray | None = None
 ) -> tuple[list[TracedPath], dict]:
-    """Like `trace_mask`, but returns the TracedPath objects and the junctions/width found."""
+    """Like `trace_mask`, but returns the TracedPath objects and the junctions/width found,
+    plus the CPU time per stage (ms). Graph, junctions and width are in image pixels."""
+    clock = _StageClock()
     m = np.asarray(mask)
     if m.ndim == 3:
         m = m[..., 0]
     if m.ndim != 2:
         raise PerceptionError("trace_mask", f"mask must be (H, W), got shape {np.shape(mask)}")
-    if not np.any(m):
+    ys, xs = np.nonzero(m)
+    if len(ys) == 0:
         raise PerceptionError("trace_mask", "mask is empty: no rope pixel is set")
-    clean, width = clean_mask(m)
+    h, w = m.shape
+    # work on the rope's bounding box (2 px of background kept round it where there is room)
+    y0, y1 = max(int(ys.min()) - 2, 0), min(int(ys.max()) + 3, h)
+    x0, x1 = max(int(xs.min()) - 2, 0), min(int(xs.max()) + 3, w)
+    offset = np.array([x0, y0], float)
+    crop = m[y0:y1, x0:x1] != 0
+    clean, width = clean_mask(crop)
     if not clean.any():
         raise PerceptionError(
             "trace_mask", f"mask holds only specks (rope width ~{width:.1f} px): nothing to trace"
         )
-    g = mask_graph(clean, width)
+    clock.lap("clean")
+    scale = _pool_factor(width)
+    grid = _min_pool(clean, scale) if scale > 1 else clean
+    gw = width / scale
+    g = mask_graph(grid, gw)
+    clock.lap("skeleton")
+    dt = distance_px(grid)
     branch_value = None
-    scale = 1.0
+    vscale = 1.0
     if depth is not None:
         d = np.asarray(depth, dtype=np.float64)
         if d.shape != m.shape:
             raise PerceptionError("trace_mask", f"depth shape {d.shape} != mask shape {m.shape}")
-        valid = d[clean & (d > 0)]
+        d = d[y0:y1, x0:x1]
+        if scale > 1:
+            d = d[scale // 2 :: scale, scale // 2 :: scale][: grid.shape[0], : grid.shape[1]]
+        valid = d[grid & (d > 0)]
         if valid.size:
-            scale = max(float(np.median(np.abs(valid - np.median(valid)))) * 3.0, 1e-6)
+            vscale = max(float(np.median(np.abs(valid - np.median(valid)))) * 3.0, 1e-6)
 
             def branch_value(pts: np.ndarray) -> float:
-                seg = pts[: max(int(2.5 * width), 2)]
+                seg = pts[: max(int(2.5 * gw), 2)]
                 xy = np.rint(seg).astype(int)
                 vals = d[np.clip(xy[:, 1], 0, d.shape[0] - 1), np.clip(xy[:, 0], 0, d.shape[1] - 1)]
                 vals = vals[vals > 0]
                 return float(np.median(vals)) if vals.size else float("nan")
 
-    junctions = find_junctions(g, width, branch_value=branch_value, value_scale=scale)
-    paths = order_paths(g, junctions, width)
+    junctions = find_junctions(
+        g,
+        gw,
+        branch_value=branch_value,
+        value_scale=vscale,
+        local_width=lambda pts: local_width(dt, pts),
+    )
+    clock.lap("crossings")
+    paths = order_paths(g, junctions, gw)
     # smoothing near the border can push an end a pixel past the image: keep paths on it
-    h, w = m.shape
+    k = (scale - 1) / 2.0
     for p in paths:
-        p.pts = np.column_stack((np.clip(p.pts[:, 0], 0, w - 1), np.clip(p.pts[:, 1], 0, h - 1)))
+        q = p.pts * scale + k + offset
+        p.pts = np.column_stack((np.clip(q[:, 0], 0, w - 1), np.clip(q[:, 1], 0, h - 1)))
     paths.sort(key=lambda p: -p.length)
-    return paths, {"width": width, "junctions": junctions, "graph": g}
+    _to_image(g, junctions, scale, offset)
+    clock.lap("ordering")
+    info = {"width": width, "junctions": junctions, "graph": g, "scale": scale}
+    info["timings_ms"] = clock.ms
+    return paths, info
+
+
+class _StageClock:
+    """Process CPU time per stage, ms (what one core spends, whatever else runs)."""
+
+    def __init__(self) -> None:
+        self.ms: dict[str, float] = {}
+        self._t = time.process_time()
+
+    def lap(self, name: str) -> None:
+        now = time.process_time()
+        self.ms[name] = round(1000.0 * (now - self._t), 3)
+        self._t = now
 
 
 def trace_mask(mask: np.ndarray, depth: np.ndarray | None = None) -> list[np.ndarray]:
