@@ -229,12 +229,36 @@ def _strand_offsets(
     return a, b
 
 
+def _double_end(
+    g: Graph,
+    wid: np.ndarray,
+    dist: np.ndarray,
+    arms: list[tuple[int, int]],
+    into: np.ndarray,
+    width: float,
+    double: float,
+) -> bool:
+    """Whether a stretch carries two strands at one of its ends: its footprint is double width
+    (>= `double` rope widths) just inside, or at least 1.25 widths with both other arms leaving
+    backwards (within 75 degrees of straight back: a fork, not a T where a rope end touches)."""
+    near = (dist >= 0.25 * width) & (dist <= 1.6 * width)
+    if not near.any():
+        return False
+    top = float(wid[near].max()) / width
+    if top >= double:
+        return True
+    if top < 1.25:
+        return False
+    back = [branch_direction(g.branch_points(f, sd), 0.6 * width) @ -into for f, sd in arms]
+    return min(back) >= np.cos(np.radians(75.0))
+
+
 def merge_double_stretches(
     g: Graph,
     width: float,
     local_width: Callable[[np.ndarray], np.ndarray],
     min_len: float = 2.0,
-    double: float = 1.45,
+    double: float = 1.5,
     cross_below: float = 1.35,
 ) -> dict[int, MergedStretch]:
     """Contract stretches that carry two strands (edges of `min_len`+ rope widths between two
@@ -260,18 +284,17 @@ def merge_double_stretches(
                 continue
             s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(e.pts, axis=0), axis=1))])
             wid = local_width(e.pts)
-            L = s[-1]
-            lo, hi = 0.4 * width, min(1.6 * width, 0.45 * L)
-            near_a = (s >= lo) & (s <= hi)
-            near_b = (L - s >= lo) & (L - s <= hi)
-            if not (near_a.any() and near_b.any()):
-                continue
-            if min(wid[near_a].mean(), wid[near_b].mean()) < double * width:
-                continue
             arms_u = [(f, sd) for f, sd in inc[e.a] if f != eid]
             arms_v = [(f, sd) for f, sd in inc[e.b] if f != eid]
             if any({g.edges[f].a, g.edges[f].b} == {e.a, e.b} for f, _ in arms_u + arms_v):
                 continue  # an arm joins the two forks itself (a hole): not a plain stretch
+            sm = ndimage.gaussian_filter1d(wid, 1.5, mode="nearest")
+            ends = (
+                (s, arms_u, branch_direction(e.pts, 0.6 * width)),
+                (s[-1] - s, arms_v, branch_direction(e.pts[::-1], 0.6 * width)),
+            )
+            if not all(_double_end(g, sm, d, arms, t, width, double) for d, arms, t in ends):
+                continue
             found = (eid, s, wid, arms_u, arms_v)
             break
         if found is None:

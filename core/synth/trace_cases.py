@@ -289,7 +289,8 @@ def crossing_case(rng, angle: float, w: float, name: str, shape=SHAPE) -> TraceC
     for _ in range(200):
         c = np.zeros(2)
         span = min(shape) * rng.uniform(0.35, 0.5)
-        lens = [max(span, 0.5 * blob + 3 * w) * rng.uniform(0.8, 1.1) for _ in range(4)]
+        # each strand runs on 4+ widths past the point where the two footprints part
+        lens = [max(span * rng.uniform(0.8, 1.1), 0.5 * blob + 4 * w) for _ in range(4)]
         a = _strand_through(rng, c, 0.0, lens[0], lens[1], w)
         b = _strand_through(rng, c, th, lens[2], lens[3], w)
         ropes = _place([a, b], shape, rng, 1.5 * w)
@@ -324,13 +325,14 @@ def loop_case(rng, angle: float, w: float, name: str, shape=SHAPE) -> TraceCase:
     """One rope with a loop whose two passes cross at `angle` degrees (a teardrop)."""
     th = np.radians(angle)
     for _ in range(300):
-        R = rng.uniform(1.2, 3.0) * w
+        # the tails run on 2.5+ widths past the point where the two footprints part; the loop
+        # shrinks (down to a bend radius of 0.75 widths) until the whole rope fits the image
+        tail_min = 0.5 * w / np.sin(0.5 * th) + 2.5 * w
+        tail = max(min(shape) * rng.uniform(0.25, 0.45), tail_min)
+        room = 0.95 * max(shape) - tail_min - 3 * w
+        R = min(rng.uniform(1.2, 3.0) * w, max(room / (1 + 1 / np.sin(0.5 * th)), 0.75 * w))
         D = R / np.sin(0.5 * th)
-        if D + R > 0.8 * max(shape):
-            R = max(0.8 * max(shape) / (1 + 1 / np.sin(0.5 * th)), 0.9 * w)
-            D = R / np.sin(0.5 * th)
         loop = _teardrop(th, D, R, w)
-        tail = min(shape) * rng.uniform(0.25, 0.45)
         kmax = 1.0 / (10.0 * w)
         # tails continue the loop's legs straight through the crossing, then bend gently
         h = 0.5 * th
