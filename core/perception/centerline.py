@@ -35,7 +35,8 @@ def local_width(dt: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 def rope_width_px(mask: np.ndarray, dt: np.ndarray | None = None) -> float:
     """Typical rope width in pixels: twice the median distance to the background along the
-    medial ridge (local maxima of the distance transform)."""
+    medial ridge (local maxima of the distance transform), leaving out the ridge where strands
+    merge (more than 1.3x the lower quartile)."""
     m = np.asarray(mask, bool)
     if not m.any():
         return 0.0
@@ -44,6 +45,8 @@ def rope_width_px(mask: np.ndarray, dt: np.ndarray | None = None) -> float:
     vals = dt[ridge]
     if vals.size == 0:
         return float(2 * dt.max())
+    # ridges inside merged strands (crossings, contact) run wider: keep the single-rope mode
+    vals = vals[vals <= 1.3 * np.percentile(vals, 25)]
     return float(max(2.0 * np.median(vals) - 1.0, 1.0))
 
 

@@ -260,6 +260,7 @@ def merge_double_stretches(
     min_len: float = 2.0,
     double: float = 1.5,
     cross_below: float = 1.35,
+    only: set[int] | None = None,
 ) -> dict[int, MergedStretch]:
     """Contract stretches that carry two strands (edges of `min_len`+ rope widths between two
     3-way forks whose footprint is double width, >= `double` widths, next to both forks).
@@ -270,6 +271,7 @@ def merge_double_stretches(
     so each strand leaves on the other side (left arm at one fork continues as the right arm
     at the other); strands in contact keep their sides. Each strand is routed through the
     stretch half the surplus width off its centre, and the stretch becomes one 4-way node.
+    `only` limits the search to those edges.
     """
     out: dict[int, MergedStretch] = {}
     done: set[int] = set()
@@ -279,6 +281,8 @@ def merge_double_stretches(
         found = None
         for eid, e in g.edges.items():
             if eid in done or e.a == e.b or deg[e.a] != 3 or deg[e.b] != 3:
+                continue
+            if only is not None and eid not in only:
                 continue
             if e.length < min_len * width:
                 continue
@@ -508,6 +512,16 @@ def find_junctions(
         return out
 
     out = pair_all()
+    if local_width is not None:
+        # a stretch between two "touches" is more likely one crossing than two rope ends
+        # touching side by side: look again with a lower bar for the double footprint
+        touch = {n for n, j in out.items() if j.kind == "touch"}
+        pairs = {k for k, e in g.edges.items() if e.a in touch and e.b in touch and e.a != e.b}
+        if pairs:
+            more = merge_double_stretches(g, width, local_width, double=1.4, only=pairs)
+            if more:
+                merged.update(more)
+                out = pair_all()
     if expected_ends is None:
         return out
     for _ in range(12):

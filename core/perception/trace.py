@@ -13,6 +13,7 @@ import numpy as np
 from core.perception.centerline import clean_mask, distance_px, local_width, mask_graph
 from core.perception.crossings import find_junctions
 from core.perception.errors import PerceptionError
+from core.perception.lift import smooth_path
 from core.perception.ordering import TracedPath, order_paths
 
 
@@ -106,7 +107,8 @@ def trace_mask_detailed(
     # smoothing near the border can push an end a pixel past the image: keep paths on it
     k = (scale - 1) / 2.0
     for p in paths:
-        q = p.pts * scale + k + offset
+        # a pooled skeleton steps in whole coarse pixels: smooth the staircase away
+        q = (smooth_path(p.pts, 1.0) if scale > 1 else p.pts) * scale + k + offset
         p.pts = np.column_stack((np.clip(q[:, 0], 0, w - 1), np.clip(q[:, 1], 0, h - 1)))
     paths.sort(key=lambda p: -p.length)
     _to_image(g, junctions, scale, offset)

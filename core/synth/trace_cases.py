@@ -258,14 +258,22 @@ def crossings_of(ropes: list[np.ndarray]) -> list[dict[str, Any]]:
 
 def _clear(ropes: list[np.ndarray], w: float, allowed: list, reach: float) -> bool:
     """Strands are more than 1.3 widths apart except within `reach` px of the allowed points
-    (designed crossings and contacts) and along the same rope (within 3 widths of arc)."""
+    (designed crossings and contacts) and along the same rope (within 3 widths of arc); rope
+    ends are 1.5 widths clear of every other strand."""
     from scipy.spatial import cKDTree
 
     dense = [_densify(r[:, :2], 2.0) for r in ropes]
     owner = np.concatenate([np.full(len(d), k) for k, d in enumerate(dense)])
     arc = np.concatenate([_arc(d) for d in dense])
     allp = np.concatenate(dense)
-    pairs = cKDTree(allp).query_pairs(1.3 * w, output_type="ndarray")
+    tree = cKDTree(allp)
+    # every rope end lies apart from all other strands (both footprints part before the ends)
+    for k, d in enumerate(dense):
+        for end, s_end in ((d[0], 0.0), (d[-1], _arc(d)[-1])):
+            near = np.asarray(tree.query_ball_point(end, 1.5 * w), int)
+            if np.any((owner[near] != k) | (np.abs(arc[near] - s_end) > 3.0 * w)):
+                return False
+    pairs = tree.query_pairs(1.3 * w, output_type="ndarray")
     if len(pairs) == 0:
         return True
     i, j = pairs[:, 0], pairs[:, 1]
