@@ -50,21 +50,35 @@ def rope_width_px(mask: np.ndarray, dt: np.ndarray | None = None) -> float:
     return float(max(2.0 * np.median(vals) - 1.0, 1.0))
 
 
-def _component_sizes(m: np.ndarray, connectivity: int) -> tuple[np.ndarray, np.ndarray]:
-    """Labels (0 = not in m) and pixel counts per label of the connected components of m."""
-    n, lab = cv2.connectedComponents(m.astype(np.uint8), connectivity=connectivity)
-    return lab, np.bincount(lab.ravel(), minlength=n)
+def _blobs(m: np.ndarray) -> tuple[tuple, np.ndarray]:
+    """Outer contours of the 8-connected components of m and their pixel counts (contour
+    area plus half the perimeter: exact for pixel blobs up to the corners)."""
+    cs, _ = cv2.findContours(m.view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    px = np.array([cv2.contourArea(c) + 0.5 * len(c) + 1.0 for c in cs], float)
+    return cs, px
+
+
+def _holes(m: np.ndarray) -> tuple[tuple, np.ndarray]:
+    """The holes of m (background not connected to the image border) as contours + sizes."""
+    inv = np.pad((~m).view(np.uint8), 1, constant_values=1)
+    cv2.floodFill(inv, None, (0, 0), 2, flags=4)  # the outer background, border-connected
+    return _blobs(inv[1:-1, 1:-1] == 1)
+
+
+def _fill(m: np.ndarray, contours: tuple, sel: np.ndarray, value: int) -> np.ndarray:
+    """m with the selected contours' insides set to value (returns a new array)."""
+    pick = [c for c, k in zip(contours, sel, strict=True) if k]
+    if not pick:
+        return m
+    out = m.astype(np.uint8)
+    cv2.drawContours(out, pick, -1, value, thickness=cv2.FILLED)
+    return out > 0
 
 
 def _holes_smaller_than(m: np.ndarray, area: float) -> np.ndarray:
     """Background components not touching the border (holes) with fewer than `area` pixels."""
-    lab, sizes = _component_sizes(~m, 4)
-    if len(sizes) <= 1:
-        return np.zeros_like(m)
-    small = sizes < area
-    small[np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])] = False
-    small[0] = False
-    return small[lab]
+    cs, px = _holes(m)
+    return _fill(np.zeros_like(m), cs, px < area, 1) & ~m
 
 
 def clean_mask(mask: np.ndarray, width: float | None = None) -> tuple[np.ndarray, float]:
@@ -72,24 +86,24 @@ def clean_mask(mask: np.ndarray, width: float | None = None) -> tuple[np.ndarray
 
     Holes smaller than about half a rope width squared are segmentation noise; larger holes are
     real loops of the rope and stay open. Gaps between ropes lying side by side are not closed.
+    Works on contours (OpenCV) rather than labelled images: cost follows the outlines.
     """
     m = np.asarray(mask) != 0
     # pinholes and single-pixel specks first, so they do not shrink the width estimate
-    m = m | _holes_smaller_than(m, 3)
-    u = m.astype(np.uint8)
-    opened = cv2.dilate(
-        cv2.erode(u, np.ones((2, 2), np.uint8)), np.ones((2, 2), np.uint8), anchor=(0, 0)
-    )
+    holes, hole_px = _holes(m)
+    m = _fill(m, holes, hole_px < 3, 1)
+    u = m.view(np.uint8)
+    k2 = np.ones((2, 2), np.uint8)
+    opened = cv2.dilate(cv2.erode(u, k2), k2, anchor=(0, 0))
     m = (opened > 0) | (m & (cv2.erode(u, _K3, borderValue=0) > 0))
     if width is None:
         width = rope_width_px(m)
-    m = m | _holes_smaller_than(m, max(4.0, 0.5 * width * width))
-    lab, sizes = _component_sizes(m, 8)
-    keep = sizes >= max(4.0, 1.5 * width * width)
-    keep[0] = False
-    m = keep[lab]
+    # the holes of the input (the speck opening above only makes them larger)
+    m = _fill(m, holes, hole_px < max(4.0, 0.5 * width * width), 1)
+    blobs, blob_px = _blobs(m)
+    m = _fill(m, blobs, blob_px < max(4.0, 1.5 * width * width), 0)
     if width >= 4:  # smooth ragged edges a little without bridging a gap between ropes
-        m = cv2.morphologyEx(m.astype(np.uint8), cv2.MORPH_OPEN, _K3) > 0
+        m = cv2.morphologyEx(m.view(np.uint8), cv2.MORPH_OPEN, _K3) > 0
     return m, float(width)
 
 

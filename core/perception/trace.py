@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 
+import cv2
 import numpy as np
 
 from core.perception.centerline import clean_mask, distance_px, local_width, mask_graph
@@ -54,15 +55,16 @@ def trace_mask_detailed(
         m = m[..., 0]
     if m.ndim != 2:
         raise PerceptionError("trace_mask", f"mask must be (H, W), got shape {np.shape(mask)}")
-    ys, xs = np.nonzero(m)
-    if len(ys) == 0:
+    m = m != 0
+    bx, by, bw, bh = cv2.boundingRect(m.view(np.uint8))
+    if bw == 0:
         raise PerceptionError("trace_mask", "mask is empty: no rope pixel is set")
     h, w = m.shape
     # work on the rope's bounding box (2 px of background kept round it where there is room)
-    y0, y1 = max(int(ys.min()) - 2, 0), min(int(ys.max()) + 3, h)
-    x0, x1 = max(int(xs.min()) - 2, 0), min(int(xs.max()) + 3, w)
+    y0, y1 = max(by - 2, 0), min(by + bh + 2, h)
+    x0, x1 = max(bx - 2, 0), min(bx + bw + 2, w)
     offset = np.array([x0, y0], float)
-    crop = m[y0:y1, x0:x1] != 0
+    crop = m[y0:y1, x0:x1]
     clean, width = clean_mask(crop)
     if not clean.any():
         raise PerceptionError(
