@@ -11,7 +11,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 from core.perception.errors import PerceptionError
 from core.perception.graph import Graph, skeleton_graph
@@ -183,8 +182,9 @@ class Raster:
         key = ("_hm", radius)
         cache = self.__dict__.setdefault("_cache", {})
         if key not in cache:
-            filled = np.where(np.isnan(self.height), -np.inf, self.height)
-            hm = ndimage.maximum_filter(filled, size=2 * radius + 1)
+            filled = np.where(np.isnan(self.height), -np.inf, self.height).astype(np.float32)
+            k = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+            hm = cv2.dilate(filled, k, borderType=cv2.BORDER_REPLICATE).astype(np.float64)
             cache[key] = np.where(np.isfinite(hm), hm, np.nan)
         return cache[key]
 
@@ -219,7 +219,8 @@ def rasterise(
     height = np.where(occ, total / np.maximum(count, 1), np.nan)
     if footprint is not None:
         # splat only where the samples are sparse: dense areas keep the gaps between strands
-        sparse = ndimage.uniform_filter(occ.astype(np.float32), size=5)[y, x] < 0.45
+        box = cv2.blur(occ.astype(np.float32), (5, 5), borderType=cv2.BORDER_REFLECT)
+        sparse = box[y, x] < 0.45
         k = np.clip(np.rint(0.5 * np.asarray(footprint) / cell - 0.5), 0, 3).astype(int)
         for r in range(1, 4):
             sel = (k == r) & sparse
@@ -228,7 +229,9 @@ def rasterise(
             layer = np.zeros((h, w), bool)
             layer[y[sel], x[sel]] = True
             yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
-            occ |= ndimage.binary_dilation(layer, structure=(xx * xx + yy * yy) <= r * r)
+            disc = ((xx * xx + yy * yy) <= r * r).astype(np.uint8)
+            occ |= cv2.dilate(layer.view(np.uint8), disc, borderValue=0) > 0
     # close the gaps between sparse samples (about one voxel) without merging separate strands
-    occ = ndimage.binary_closing(np.pad(occ, 2), structure=np.ones((3, 3)))[2:-2, 2:-2]
+    padded = np.pad(occ, 2).view(np.uint8)
+    occ = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, _K3, borderValue=0)[2:-2, 2:-2] > 0
     return Raster(occupancy=occ, height=height, u0=u0, v0=v0, cell=cell)

@@ -62,8 +62,11 @@ class View:
     def heights(self, normal: np.ndarray, d: float) -> np.ndarray:
         """Signed height above the plane n.x + d = 0 of every pixel (NaN where no depth)."""
         R, t = self.T_world_cam[:3, :3], self.T_world_cam[:3, 3]
-        n_cam = R.T @ normal
-        h = self.depth * (self.rays @ n_cam.astype(np.float32)) + np.float32(normal @ t + d)
+        n_cam = (R.T @ normal).astype(np.float32)
+        # rays are (x(col), y(row), 1): their dot with n_cam is a sum of a row and a column term
+        col = self.rays[0, :, 0] * n_cam[0]
+        row = self.rays[:, 0, 1] * n_cam[1] + n_cam[2]
+        h = self.depth * (row[:, None] + col[None, :]) + np.float32(normal @ t + d)
         return np.where(self.valid, h, np.float32(np.nan))
 
     def project(self, pts_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -182,15 +185,22 @@ def voxel_downsample(
     keys -= keys.min(axis=0)
     dims = keys.max(axis=0) + 1
     flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
-    uniq, inv, counts = np.unique(flat, return_inverse=True, return_counts=True)
-    n = len(uniq)
-    Pm = np.zeros((n, 3))
-    Cm = np.zeros((n, 3))
-    np.add.at(Pm, inv, P)
-    np.add.at(Cm, inv, C)
-    Fm = np.full(n, np.inf)
-    np.minimum.at(Fm, inv, F)
-    return Pm / counts[:, None], Cm / counts[:, None], Fm
+    order = np.argsort(flat, kind="stable")
+    fs = flat[order]
+    start = np.r_[0, np.nonzero(np.diff(fs))[0] + 1]
+    inv = np.empty(len(flat), np.int64)
+    inv[order] = np.repeat(np.arange(len(start)), np.diff(np.r_[start, len(fs)]))
+    n = len(start)
+    counts = np.bincount(inv, minlength=n).astype(np.float64)
+
+    def mean(X: np.ndarray) -> np.ndarray:
+        return (
+            np.stack([np.bincount(inv, X[:, k], minlength=n) for k in range(3)], 1)
+            / counts[:, None]
+        )
+
+    Fm = np.minimum.reduceat(F[order], start)
+    return mean(P), mean(C), Fm
 
 
 def fuse_points(

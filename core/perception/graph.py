@@ -146,8 +146,9 @@ def _trace_pixels(skel: np.ndarray) -> Graph:
         comp = free[starts[k] : starts[k + 1]]
         ends = comp[chain_deg[comp] < 2]
         ring = len(ends) == 0
-        seq = depth_first_order(adj, int(comp[0] if ring else ends[0]), directed=False,
-                                return_predecessors=False)
+        seq = depth_first_order(
+            adj, int(comp[0] if ring else ends[0]), directed=False, return_predecessors=False
+        )
         if ring:
             if len(seq) < 3:
                 continue

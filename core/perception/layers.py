@@ -33,8 +33,11 @@ def upper_blobs(
     `height_max`: top height per cell (m, NaN where unseen); `diameter_m`: the resting rope's
     top height (about one diameter). Blobs smaller than a quarter rope width squared are noise."""
     h = np.nan_to_num(height_max, nan=0.0)
-    top = ndimage.binary_opening(mask & (h > thr * diameter_m), structure=np.ones((3, 3)))
-    lab, _ = ndimage.label(top, structure=np.ones((3, 3)))
+    import cv2
+
+    raw = (mask & (h > thr * diameter_m)).view(np.uint8)
+    top = cv2.morphologyEx(raw, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8), borderValue=0)
+    lab = cv2.connectedComponents(top, connectivity=8)[1]
     out: list[UpperBlob] = []
     keep = np.zeros_like(lab)
     for k, sl in enumerate(ndimage.find_objects(lab), start=1):

@@ -87,7 +87,9 @@ def _wide_stretches(mask: np.ndarray, g, width: float) -> list[np.ndarray]:
     wider than one rope: strands lying side by side in contact, merged into one blob."""
     from scipy import ndimage
 
-    dt = ndimage.distance_transform_edt(np.pad(mask, 1))[1:-1, 1:-1]
+    from core.perception.centerline import distance_px
+
+    dt = distance_px(mask)
     out = []
     for e in g.edges.values():
         xy = np.rint(e.pts).astype(int)
