@@ -106,12 +106,33 @@ def clean_mask(mask: np.ndarray, width: float | None = None) -> tuple[np.ndarray
     return m, float(width)
 
 
-def mask_graph(mask: np.ndarray, width: float) -> Graph:
-    """Medial-axis skeleton of a cleaned mask, traced into a graph with spurs pruned."""
+def mask_graph(mask: np.ndarray, width: float, dt: np.ndarray | None = None) -> Graph:
+    """Medial-axis skeleton of a cleaned mask, traced into a graph with spurs pruned.
+
+    With `dt` (the mask's `distance_px`), short edges between junctions that run through a
+    neck narrower than half a rope (two strands touching at a point) are dropped too."""
     from skimage.morphology import skeletonize
 
+    from core.perception.graph import prune_spurs
+
     sk = skeletonize(np.pad(np.asarray(mask, bool), 1))[1:-1, 1:-1]
-    return skeleton_graph(sk, spur_len=1.2 * width + 2.0, min_component=2.0 * width)
+    spur, tiny = 1.2 * width + 2.0, 2.0 * width
+    g = skeleton_graph(sk, spur_len=spur, min_component=tiny)
+    if dt is not None:
+        deg = g.degree()
+        necks = [
+            k
+            for k, e in g.edges.items()
+            if e.a != e.b
+            and min(deg[e.a], deg[e.b]) >= 3
+            and e.length < 1.5 * width
+            and np.median(local_width(dt, e.pts)) < 0.5 * width
+        ]
+        if necks:
+            for k in necks:
+                g.remove_edge(k)
+            prune_spurs(g, spur, tiny)
+    return g
 
 
 @dataclass

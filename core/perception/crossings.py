@@ -271,6 +271,7 @@ def merge_double_stretches(
     so each strand leaves on the other side (left arm at one fork continues as the right arm
     at the other); strands in contact keep their sides. Each strand is routed through the
     stretch half the surplus width off its centre, and the stretch becomes one 4-way node.
+    Stretches of 1 to `min_len` widths count only when double width all along (contact).
     `only` limits the search to those edges.
     """
     out: dict[int, MergedStretch] = {}
@@ -284,7 +285,7 @@ def merge_double_stretches(
                 continue
             if only is not None and eid not in only:
                 continue
-            if e.length < min_len * width:
+            if e.length < min(min_len, 1.0) * width:
                 continue
             s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(e.pts, axis=0), axis=1))])
             wid = local_width(e.pts)
@@ -297,7 +298,12 @@ def merge_double_stretches(
                 (s, arms_u, branch_direction(e.pts, 0.6 * width)),
                 (s[-1] - s, arms_v, branch_direction(e.pts[::-1], 0.6 * width)),
             )
-            if not all(_double_end(g, sm, d, arms, t, width, double) for d, arms, t in ends):
+            if e.length < min_len * width:
+                # short: only strands side by side all along (an X crossing thinned into two
+                # Ys is never wider than 1.42 rope widths between them)
+                if sm.min() < 1.6 * width:
+                    continue
+            elif not all(_double_end(g, sm, d, arms, t, width, double) for d, arms, t in ends):
                 continue
             found = (eid, s, wid, arms_u, arms_v)
             break
@@ -312,7 +318,7 @@ def merge_double_stretches(
         smooth = ndimage.gaussian_filter1d(wid, 1.5, mode="nearest")
         k = int(np.argmin(np.where(inner, smooth, np.inf)))
         narrow = float(smooth[k] / width)
-        crossing = narrow < cross_below
+        crossing = narrow < cross_below and s[-1] >= min_len * width
         if not crossing:
             k = len(stem) // 2
         lu = _left_arm(g, arms_u, branch_direction(stem, 0.6 * width), width)

@@ -74,9 +74,9 @@ def trace_mask_detailed(
     scale = _pool_factor(width)
     grid = _min_pool(clean, scale) if scale > 1 else clean
     gw = width / scale
-    g = mask_graph(grid, gw)
-    clock.lap("skeleton")
     dt = distance_px(grid)
+    g = mask_graph(grid, gw, dt)
+    clock.lap("skeleton")
     branch_value = None
     vscale = 1.0
     if depth is not None:

@@ -14,6 +14,7 @@ the lower centre (draped, smoothed), so over/under and depth are real. Everythin
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -490,3 +491,69 @@ def case_set(seed: int = 0, shape: tuple[int, int] = SHAPE) -> list[TraceCase]:
         for w in WIDTHS:
             cases.append(multi_case(rng(), n, w, f"multi_{n}ropes_w{w}", shape))
     return cases
+
+
+# ---------------------------------------------------------------- fixtures on disk
+
+FIXTURES = (
+    "crossing_10deg_w16",
+    "crossing_15deg_w40",
+    "crossing_20deg_w8",
+    "crossing_90deg_w24",
+    "loop_10deg_w24",
+    "loop_15deg_w8",
+    "loop_30deg_w40",
+    "contact_pair_w16_0",
+    "contact_pair_w40_1",
+    "contact_racket_w24_0",
+    "multi_3ropes_w16",
+    "multi_4ropes_w24",
+)
+
+
+def save_case(case: TraceCase, folder: Path) -> Path:
+    """Write `<folder>/<name>.png` (the mask, 1 bit) and `<name>.json` (the truth, ropes every
+    2nd point to 0.1 px) atomically."""
+    import cv2
+
+    from core.data.atomic import atomic_write_bytes, atomic_write_json
+
+    folder.mkdir(parents=True, exist_ok=True)
+    ok, png = cv2.imencode(".png", case.mask(), [cv2.IMWRITE_PNG_BILEVEL, 1])
+    if not ok:
+        raise RuntimeError(f"could not encode the mask of {case.name}")
+    atomic_write_bytes(folder / f"{case.name}.png", png.tobytes())
+    d = case.to_dict()
+    d["ropes"] = [np.round(np.r_[r[::2], r[-1:]], 1).tolist() for r in case.ropes]
+    atomic_write_json(folder / f"{case.name}.json", d, indent=None)
+    return folder / f"{case.name}.png"
+
+
+def load_case(png: Path) -> tuple[TraceCase, np.ndarray]:
+    """A saved case and its mask (uint8 0/255) from `<name>.png` and `<name>.json`."""
+    import json
+
+    import cv2
+
+    mask = cv2.imread(str(png), cv2.IMREAD_GRAYSCALE)
+    if mask is None:
+        raise ValueError(f"{png}: not a readable PNG mask")
+    case = TraceCase.from_dict(json.loads(png.with_suffix(".json").read_text()))
+    return case, mask
+
+
+def main() -> None:
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Write trace cases (mask PNG + truth JSON).")
+    ap.add_argument("out", type=Path, help="folder to write into")
+    ap.add_argument("--seed", type=int, default=0, help="case_set seed")
+    ap.add_argument("--all", action="store_true", help="every case, not only the test fixtures")
+    args = ap.parse_args()
+    for case in case_set(args.seed):
+        if args.all or case.name in FIXTURES:
+            print(save_case(case, args.out))
+
+
+if __name__ == "__main__":
+    main()
