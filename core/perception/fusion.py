@@ -124,7 +124,7 @@ def load_views(snap) -> tuple[list[View], list[str]]:
 def fit_table_plane(
     views: list[View],
     up: np.ndarray | None = None,
-    stride: int = 8,
+    stride: int = 12,
     voxel: float = 0.004,
     threshold: float = 0.003,
     min_fraction: float = 0.2,

@@ -80,6 +80,8 @@ def pair_by_bending(
     for node, j in junctions.items():
         if j.kind != "crossing" or len(j.branches) != 4 or not blobs or j.upper is not None:
             continue
+        if j.fixed:  # paired from the footprint's shape (a merged stretch)
+            continue
         if min(float(np.linalg.norm(j.pos - b.centre)) for b in blobs) <= 1.5 * width:
             nodes.append(node)
     if not nodes or 3 ** len(nodes) > max_combos:

@@ -82,14 +82,12 @@ def _extend_end(
     return np.concatenate([xy, ext]) if at_end else np.concatenate([ext[::-1], xy])
 
 
-def _wide_stretches(mask: np.ndarray, g, width: float) -> list[np.ndarray]:
+def _wide_stretches(dt: np.ndarray, g, width: float) -> list[np.ndarray]:
     """Centres of skeleton stretches (longer than a rope width) where the footprint is much
-    wider than one rope: strands lying side by side in contact, merged into one blob."""
+    wider than one rope: strands lying side by side in contact, merged into one blob.
+    `dt`: the footprint's distance to the background (`distance_px`)."""
     from scipy import ndimage
 
-    from core.perception.centerline import distance_px
-
-    dt = distance_px(mask)
     out = []
     for e in g.edges.values():
         xy = np.rint(e.pts).astype(int)
@@ -193,7 +191,10 @@ def perceive(
         raise PerceptionError(
             "centerline", "no rope found: only specks stand off the table (nothing rope-sized)", src
         )
-    g = mask_graph(clean, width)
+    from core.perception.centerline import distance_px, local_width
+
+    dt = distance_px(clean)
+    g = mask_graph(clean, width, dt)
     longest = max((e.length for e in g.edges.values()), default=0.0) * cell
     if longest < 0.03:
         raise PerceptionError(
@@ -201,7 +202,7 @@ def perceive(
             f"no rope found: the longest piece standing off the table is {1000 * longest:.0f} mm",
             src,
         )
-    contact = _wide_stretches(clean, g, width)
+    contact = _wide_stretches(dt, g, width)
     for xy_c in contact:
         uv = raster.to_uv(xy_c[None])[0]
         warnings.append(
@@ -237,6 +238,7 @@ def perceive(
         value_scale=0.25 * d0,
         stacked_cover=lambda pts: stacked_fraction(blob_labels, pts),
         arm_value=arm_top,
+        local_width=lambda pts: local_width(dt, pts),
     )
     timer.lap("crossings")
     paths, repaired = order_one_rope(g, junctions, width)
