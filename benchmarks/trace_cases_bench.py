@@ -21,6 +21,7 @@ import statistics
 import sys
 import tempfile
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -63,9 +64,7 @@ def follows(path: np.ndarray, rope: np.ndarray, w: float) -> bool:
     p = _densify(path, 1.0) if len(path) > 1 else path
     d_rp, _ = cKDTree(p).query(r)
     d_pr, _ = cKDTree(r).query(p)
-    return bool(
-        0.5 * (d_rp.mean() + d_pr.mean()) < 0.25 * w and d_rp.max() < w and d_pr.max() < w
-    )
+    return bool(0.5 * (d_rp.mean() + d_pr.mean()) < 0.25 * w and d_rp.max() < w and d_pr.max() < w)
 
 
 def case_right(paths: list[np.ndarray], case) -> bool:
@@ -133,52 +132,52 @@ def summarise(rows: list[dict], key: str = "kind") -> dict:
     return out
 
 
-def run_snapshots(cases, out: Path) -> list[dict]:
-    """Single-rope cases as 4-view RGB-D snapshots (rope width 10 mm) through perceive."""
+def run_snapshots(cases, out: Path, renders: int) -> list[dict]:
+    """Single-rope cases as 4-view RGB-D snapshots (rope width 10 mm) through perceive, each
+    rendered `renders` times (camera poses and depth noise differ)."""
     from benchmarks.perception_bench import match_crossings, sym_mean_dist, true_fractions
     from core.perception import PerceptionError, load_snapshot, perceive
     from core.synth.knots import find_crossings
     from core.synth.render import default_wrist_cameras, render_snapshot
 
     rows = []
-    for case in cases:
-        if len(case.ropes) != 1:
-            continue
-        rng = np.random.default_rng(abs(hash(case.name)) % 2**32)
-        scale = 0.010 / case.width  # metres per pixel: the rope is 10 mm wide
-        c = case.ropes[0] * scale
+    for case in (c for c in cases if len(c.ropes) == 1):
+        c = case.ropes[0] * (0.010 / case.width)  # metres: the rope is 10 mm wide
         c[:, :2] -= c[:, :2].mean(0)
-        truth = [t.to_dict() for t in find_crossings(c)]
-        cams = default_wrist_cameras(4, 640, 480, rng=rng, jitter=0.01)
-        d = render_snapshot(out / case.name, c, 0.005, (0.8, 0.3, 0.2), cams, rng=rng)
-        row = {"name": case.name, "kind": case.kind, "true_crossings": len(truth), **case.params}
-        try:
-            snap = load_snapshot(d)
-            c0 = time.process_time()
-            res = perceive(snap, segmenter="plane")
-            row["cpu_ms"] = 1000.0 * (time.process_time() - c0)
-        except PerceptionError as exc:
-            row.update(error=str(exc), missed=len(truth))
+        truth = [t.to_dict() for t in find_crossings(c, min_separation=0.01)]
+        for k in range(renders):
+            rng = np.random.default_rng([zlib.crc32(case.name.encode()), k])
+            name = f"{case.name}_r{k}"
+            cams = default_wrist_cameras(4, 640, 480, rng=rng, jitter=0.01)
+            d = render_snapshot(out / name, c, 0.005, (0.8, 0.3, 0.2), cams, rng=rng)
+            row = {"name": name, "kind": case.kind, "true_crossings": len(truth), **case.params}
+            try:
+                snap = load_snapshot(d)
+                c0 = time.process_time()
+                res = perceive(snap, segmenter="plane")
+                row["cpu_ms"] = 1000.0 * (time.process_time() - c0)
+            except PerceptionError as exc:
+                row.update(error=str(exc), missed=len(truth))
+                rows.append(row)
+                print(f"{name}: ERROR {exc}", flush=True)
+                continue
+            s = true_fractions(res.particles, c)
+            right, wrong, missed, false = match_crossings(res.crossings, truth, bool(s[-1] < s[0]))
+            row.update(
+                err_mm=1000 * sym_mean_dist(res.particles, c),
+                monotonic=bool(np.all(np.diff(s) > -0.005) or np.all(np.diff(s) < 0.005)),
+                right=right,
+                wrong=wrong,
+                missed=missed,
+                false=false,
+                stage_ms=res.diagnostics.timings_ms,
+            )
             rows.append(row)
-            print(f"{case.name}: ERROR {exc}", flush=True)
-            continue
-        s = true_fractions(res.particles, c)
-        right, wrong, missed, false = match_crossings(res.crossings, truth, bool(s[-1] < s[0]))
-        row.update(
-            err_mm=1000 * sym_mean_dist(res.particles, c),
-            monotonic=bool(np.all(np.diff(s) > -0.005) or np.all(np.diff(s) < 0.005)),
-            right=right,
-            wrong=wrong,
-            missed=missed,
-            false=false,
-            stage_ms=res.diagnostics.timings_ms,
-        )
-        rows.append(row)
-        print(
-            f"{case.name:28s} err {row['err_mm']:5.2f} mm mono {row['monotonic']!s:5s} "
-            f"x {right}/{len(truth)} wrong {wrong} missed {missed} false {false}",
-            flush=True,
-        )
+            print(
+                f"{name:30s} err {row['err_mm']:5.2f} mm mono {row['monotonic']!s:5s} "
+                f"x {right}/{len(truth)} wrong {wrong} missed {missed} false {false}",
+                flush=True,
+            )
     return rows
 
 
@@ -187,7 +186,10 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="case_set seed")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs per mask (median kept)")
     ap.add_argument("--only", default="", help="comma list of case-name prefixes to run")
-    ap.add_argument("--snapshots", action="store_true", help="also run perceive on RGB-D")
+    ap.add_argument(
+        "--snapshots", action="store_true", help="also run the 1-rope cases (w16) through perceive"
+    )
+    ap.add_argument("--renders", type=int, default=3, help="RGB-D renders per snapshot case")
     ap.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "trace_cases.json"
     )
@@ -215,7 +217,9 @@ def main() -> None:
         "dice_mean": float(np.mean([r["dice"] for r in rows])),
         "cpu_ms_median": float(np.median([r["cpu_ms"] for r in ok])) if ok else None,
         "cpu_ms_p90": float(np.percentile([r["cpu_ms"] for r in ok], 90)) if ok else None,
-        "stage_ms_median": {k: float(np.median([r["stage_ms"][k] for r in ok])) for k in stage_keys},
+        "stage_ms_median": {
+            k: float(np.median([r["stage_ms"][k] for r in ok])) for k in stage_keys
+        },
         "per_class": summarise(rows),
         "per_width": summarise(rows, "width"),
         "per_angle": summarise([r for r in rows if "angle" in r], "angle"),
@@ -223,7 +227,7 @@ def main() -> None:
     }
     if args.snapshots:
         with tempfile.TemporaryDirectory(prefix="ropetwin-tracecases-") as tmp:
-            snaps = run_snapshots([c for c in cases if c.width == 16], Path(tmp))
+            snaps = run_snapshots([c for c in cases if c.width == 16], Path(tmp), args.renders)
         summary["snapshots"] = snaps
         per = {}
         for r in snaps:

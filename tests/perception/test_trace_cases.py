@@ -119,7 +119,7 @@ def test_shallow_loop_snapshot_through_perceive(tmp_path):
     case, _ = _case("loop_15deg_w8")
     c = case.ropes[0] * (0.010 / case.width)  # the rope is 10 mm wide
     c[:, :2] -= c[:, :2].mean(0)
-    truth = find_crossings(c)
+    truth = find_crossings(c, min_separation=0.01)
     assert len(truth) == 1
     rng = np.random.default_rng(0)
     cams = default_wrist_cameras(4, 640, 480, rng=rng, jitter=0.01)
