@@ -139,10 +139,18 @@ def main() -> None:
     ap.add_argument("--segmenter", default="plane")
     ap.add_argument("--only", default="", help="comma list of demo ids to run (default: all)")
     ap.add_argument("--repeats", type=int, default=3, help="warm timing runs per snapshot")
+    ap.add_argument(
+        "--cpu-stages", action="store_true", help="per-stage times in process CPU time, not wall"
+    )
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "perception.json")
     args = ap.parse_args()
 
     from core.perception import PerceptionError, load_snapshot, perceive
+
+    if args.cpu_stages:
+        import core.perception.pipeline as pipeline
+
+        pipeline.STAGE_CLOCK = time.process_time
 
     tmp = None
     if args.own or not (args.dataset / "dataset.json").exists():
@@ -231,6 +239,7 @@ def main() -> None:
         "latency_ms_p90": float(np.percentile(totals, 90)) if totals else None,
         "cpu_ms_median": float(np.median(cpus)) if cpus else None,
         "load_average": list(__import__("os").getloadavg()),
+        "stage_clock": "cpu" if args.cpu_stages else "wall",
         "stage_ms_median": {k: float(np.median(v)) for k, v in stage_ms.items()},
         "rows": rows,
     }

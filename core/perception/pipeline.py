@@ -25,19 +25,24 @@ def load_snapshot(path: str | os.PathLike[str]):
     return read_snapshot(path)
 
 
+# the clock of the per-stage timings: wall time (what a person waits); a benchmark may set
+# time.process_time to see the CPU each stage costs whatever else runs on the machine
+STAGE_CLOCK = time.perf_counter
+
+
 class _Timer:
     def __init__(self) -> None:
         self.ms: dict[str, float] = {}
-        self._t = time.perf_counter()
+        self._t = STAGE_CLOCK()
         self._t0 = self._t
 
     def lap(self, name: str) -> None:
-        now = time.perf_counter()
+        now = STAGE_CLOCK()
         self.ms[name] = round(1000.0 * (now - self._t), 2)
         self._t = now
 
     def total(self) -> None:
-        self.ms["total"] = round(1000.0 * (time.perf_counter() - self._t0), 2)
+        self.ms["total"] = round(1000.0 * (STAGE_CLOCK() - self._t0), 2)
 
 
 def _end_visible(views, end: np.ndarray, margin: float = 8.0) -> bool:
