@@ -139,6 +139,8 @@ def _trace_pixels(skel: np.ndarray) -> Graph:
     lab_c = connected_components(adj, directed=False)[1]
     chain_deg = np.diff(adj.indptr)
     free = np.nonzero(~is_node)[0]
+    if len(free) == 0:  # nothing but ends and junction pixels (a speck): no edges
+        return g
     order = np.argsort(lab_c[free], kind="stable")
     free = free[order]
     starts = np.r_[0, np.nonzero(np.diff(lab_c[free]))[0] + 1, len(free)]

@@ -212,3 +212,15 @@ def test_one_rope_prior_repairs_a_split_off_ring():
     paths, changed = order_one_rope(g, junctions, w)
     assert changed == 1 and len(paths) == 1 and not paths[0].closed
     assert sorted(j.pairs) == sorted(good) or _monotone(paths[0].pts, pts)
+
+
+def test_skeleton_of_junction_pixels_only():
+    """A skeleton with no two-neighbour pixel at all (a plus sign: one junction cluster) gives
+    one node and no edge (a fuzz finding: the vectorised tracer indexed an empty chain list)."""
+    from core.perception.graph import _trace_pixels
+
+    sk = np.zeros((5, 5), bool)
+    sk[2, 1:4] = True
+    sk[1:4, 2] = True
+    g = _trace_pixels(sk)
+    assert len(g.nodes) == 1 and not g.edges
