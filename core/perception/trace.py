@@ -1,7 +1,9 @@
 """`trace_mask`: the 2D part of perception on any binary rope mask from any camera.
 
 mask -> cleaned mask -> skeleton graph -> junction pairing -> ordered (M, 2) pixel paths (x, y),
-one per rope (or per rope piece when a rope leaves the image and comes back).
+one per rope (or per rope piece when a rope leaves the image and comes back). The work runs on
+the rope's bounding box, and ropes wider than 16 px are thinned on a grid pooled to ~8 px per
+rope width (the skeleton's topology needs no more; thinning cost grows with width and area).
 """
 
 from __future__ import annotations
