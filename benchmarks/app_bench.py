@@ -76,17 +76,17 @@ def main() -> None:
 
     from playwright.sync_api import sync_playwright
 
-    from app.server.inspector import start_inspector
+    from app.launch import launch
 
     dataset = args.dataset or _bench_dataset(args.frames)
-    running = start_inspector(dataset, port=_free_port(), api_port=0)
+    running = launch(dataset, port=_free_port(), api_port=0)
     results: dict = {"machine": f"{platform.node()} ({platform.processor() or platform.machine()})"}
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
             page = browser.new_page(viewport={"width": 1280, "height": 800})
             page.goto(running.viser_url)
-            (s,) = running.inspector.wait_for_sessions(1, 60)
+            (s,) = running.viewer.wait_for_tabs(1, 60)
             end = time.monotonic() + 120
             while (s.demo_id is None or s.playback is None) and time.monotonic() < end:
                 time.sleep(0.1)
@@ -103,9 +103,8 @@ def main() -> None:
                 time.sleep(0.2)
             for variant, off in (("particles", 0.02), ("vision", -0.02)):
                 if s.series[variant] is None:
-                    s.series[variant] = _stand_in_series(s, variant, off)
+                    s.show_series(variant, _stand_in_series(s, variant, off))
                     source = "stand-in"
-            s.panels.on_series(s)
             n = s.n_frames
             results.update(
                 {
@@ -127,7 +126,7 @@ def main() -> None:
                 "updates": len(ms),
             }
             # 30 fps playback of the cached playback.
-            s.panels.set_frame_slider(0)
+            s.panels.scrub.set_frame(0)
             s.frame_ms.clear()
             s.frame_ms = __import__("collections").deque(maxlen=100000)
             s.set_playing(True)
@@ -143,9 +142,8 @@ def main() -> None:
                 "ms_p95": _pct(list(s.frame_ms), 95),
             }
             # Live: the XPBD sim stepped in the server while playing.
-            s.live = True
-            s._live_sim = None
-            s.panels.set_frame_slider(0)  # builds + settles the sim (not timed)
+            s.set_live(True)
+            s.panels.scrub.set_frame(0)  # builds + settles the sim (not timed)
             s.frame_ms.clear()
             s.set_playing(True)
             time.sleep(args.live_seconds)

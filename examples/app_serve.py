@@ -9,11 +9,11 @@ from __future__ import annotations
 import sys
 import time
 
-from app.server.inspector import start_inspector
+from app.launch import launch
 
 if __name__ == "__main__":
     dataset = sys.argv[1] if len(sys.argv) > 1 else "sessions/sample"
-    running = start_inspector(dataset, host="127.0.0.1", port=8080, api_port=8081)
+    running = launch(dataset, host="127.0.0.1", port=8080, api_port=8081)
     print("inspector:", running.viser_url, " REST:", running.api_url + "/docs")
     try:
         while True:

@@ -57,7 +57,7 @@ def register(app: typer.Typer) -> None:
         import signal
         import threading
 
-        from app.server.inspector import start_inspector
+        from app.launch import launch, write_token
 
         path = dataset or DEFAULT_DATASET
         if dataset is None:
@@ -66,8 +66,6 @@ def register(app: typer.Typer) -> None:
             raise typer.BadParameter(
                 f"{path / 'dataset.json'}: no dataset here", param_hint="DATASET"
             )
-        from app.server.inspector import write_token
-
         try:
             token = write_token(host, token)
         except ValueError as exc:
@@ -83,7 +81,7 @@ def register(app: typer.Typer) -> None:
         # stops the servers cleanly; as an exception it could skip the stop and hang the exit.
         signal.signal(signal.SIGINT, on_signal)
         signal.signal(signal.SIGTERM, on_signal)
-        running = start_inspector(
+        running = launch(
             path, host=host, port=port, api_port=api_port, token=token, export_root=export_root
         )
         try:
@@ -112,7 +110,7 @@ def register(app: typer.Typer) -> None:
         dataset: Path = typer.Option(DEFAULT_DATASET, help="Dataset folder holding the demo."),
     ) -> None:
         """Write a Rerun recording of a demo: cloud, skeleton, rope, grippers, chunks at 30 Hz."""
-        from app.server.recording import record_demo
+        from app.ui.recording import record_demo
         from core.data.errors import DemoFormatError
         from core.data.store import Dataset
 

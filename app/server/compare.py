@@ -14,9 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from app.server.jobs import Job, ProgressFn
-
-CHUNK = 20
+from app.server.jobs import ProgressFn
 
 
 @dataclass
@@ -40,6 +38,11 @@ class ChunkSeries:
         return len(self.chunks) if self.n_done is None else self.n_done
 
     @property
+    def chunk_size(self) -> int:
+        """k: the run's own chunk length (its ACTConfig.chunk_size)."""
+        return int(self.chunks.shape[1])
+
+    @property
     def complete(self) -> bool:
         return self.done == len(self.chunks)
 
@@ -57,6 +60,13 @@ class ChunkSeries:
             "infer_ms_mean": float(np.mean(self.infer_ms[:d])),
             "infer_ms_std": float(np.std(self.infer_ms[:d])),
         }
+
+
+def human_chunk(poses: np.ndarray, t: int, k: int) -> np.ndarray:
+    """The human's (k, 16) chunk from frame t: actions[t : t+k] = poses[t+1 : t+k+1], padded
+    with the last pose past the end of the demo (ALOHA semantics)."""
+    idx = np.minimum(np.arange(t + 1, t + 1 + k), len(poses) - 1)
+    return poses[idx]
 
 
 def l1_end_of_chunk(chunk: np.ndarray, poses: np.ndarray, t: int) -> float:
@@ -123,29 +133,6 @@ def compute_series(
 def _variant(run_obj: Any) -> str:
     cfg = getattr(run_obj, "config", None)
     return str(getattr(cfg, "variant", getattr(run_obj, "variant", "?")))
-
-
-def series_job(service: Any, run: str, demo_id: str, revision: int | None) -> Job:
-    """Background job computing (or returning the service's cached) ChunkSeries of a run on
-    a demo; the cache is keyed on the run's weights too, so a retrained run is recomputed."""
-    key = (run, service.run_version(run), demo_id, revision)
-    cache = service.series_cache
-
-    def work(progress: ProgressFn) -> ChunkSeries:
-        if key in cache:
-            return cache[key]
-        progress(0.0, f"loading run {run}")
-        run_obj = service.load_run(run)
-        demo = service.demo(demo_id)
-
-        def partial(p: ChunkSeries) -> None:
-            progress(p.done / len(p.chunks), f"chunk {p.done}/{len(p.chunks)}", partial=p)
-
-        s = compute_series(run_obj, run, demo, progress, on_partial=partial)
-        cache[key] = s
-        return s
-
-    return service.jobs.submit("chunks", f"chunks:{run}:{demo_id}:{revision}", work)
 
 
 def rollout(

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from app.server.jobs import Job, JobRunner, ProgressFn
+from app.server.live import LiveSim
 from app.server.skeleton_edit import EditableSkeleton, EditError, lift_over_strands
 
 DEMO_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")
@@ -113,10 +114,31 @@ class InspectorService:
 
                 traceback.print_exc()
 
+    def splits(self) -> list[str]:
+        """The dataset's split names, sorted."""
+        return sorted(self.dataset.splits)
+
     def code_version(self) -> str:
         from core.data.store import code_version
 
         return code_version()
+
+    # ------------------------------------------------------------------ jobs
+    def start_job(
+        self, kind: str, key: str, work: Callable[[ProgressFn], Any], rerun: bool = False
+    ) -> Job:
+        """The one way background work starts (rebuilds, chunk series, rollouts, training,
+        exports, recordings): a job on the shared runner, so every tab sees its progress."""
+        return self.jobs.submit(kind, key, work, rerun=rerun)
+
+    def add_job_listener(self, fn: Callable[[Job], None]) -> None:
+        self.jobs.add_listener(fn)
+
+    def remove_job_listener(self, fn: Callable[[Job], None]) -> None:
+        self.jobs.remove_listener(fn)
+
+    def job(self, job_id: int) -> Job | None:
+        return self.jobs.get(job_id)
 
     # ------------------------------------------------------------------ demos
     def demo(self, demo_id: str) -> Any:
@@ -397,7 +419,7 @@ class InspectorService:
             return rev
 
         key = f"playback:{demo_id}:" + ("latest" if follow else str(revision))
-        return self.jobs.submit("playback", key, work, rerun=follow)
+        return self.start_job("playback", key, work, rerun=follow)
 
     # ------------------------------------------------------------------ runs (policies)
     def runs_dir(self) -> Path:
@@ -445,6 +467,59 @@ class InspectorService:
         except OSError:
             return 0
 
+    def chunk_series(self, run: str, demo_id: str, revision: int | None) -> Job:
+        """A run's chunk at every frame of a demo (its `partial` shows the frames so far);
+        cached per run weights, demo and revision, so a retrained run is recomputed."""
+        from app.server.compare import ChunkSeries, compute_series
+
+        key = (run, self.run_version(run), demo_id, revision)
+        cache = self.series_cache
+
+        def work(progress: ProgressFn) -> ChunkSeries:
+            if key in cache:
+                return cache[key]
+            progress(0.0, f"loading run {run}")
+            run_obj = self.load_run(run)
+            demo = self.demo(demo_id)
+
+            def partial(p: ChunkSeries) -> None:
+                progress(p.done / len(p.chunks), f"chunk {p.done}/{len(p.chunks)}", partial=p)
+
+            s = compute_series(run_obj, run, demo, progress, on_partial=partial)
+            cache[key] = s
+            return s
+
+        return self.start_job("chunks", f"chunks:{run}:{demo_id}:{revision}", work)
+
+    def rollout(
+        self, demo_id: str, particles: np.ndarray, pose_now: np.ndarray, chunk: np.ndarray, tag: str
+    ) -> Job:
+        """Execute a chunk open-loop in the sim from `particles`; the job's result is the rope
+        after the last action. One rollout at a time per `tag` (a tab)."""
+        from app.server.compare import rollout
+
+        params = self.demo(demo_id).rope_params()
+
+        def work(progress: ProgressFn) -> np.ndarray:
+            return rollout(particles, pose_now, chunk, params, progress)
+
+        return self.start_job("rollout", f"rollout:{tag}", work)
+
+    def train_sample_policies(self) -> Job:
+        """Train the small sample policies (both variants) into <dataset>/runs/sample-*."""
+        from app.server import compare
+
+        def work(progress: ProgressFn) -> list[str]:
+            return compare.train_sample_policies(self.path, progress=progress)
+
+        return self.start_job("train", "train-sample", work)
+
+    def live_sim(self, demo_id: str, revision: int | None) -> LiveSim:
+        """A twin to step frame by frame from a revision's particles (RAW: perception's)."""
+        demo = self.demo(demo_id)
+        particles = self.skeleton(demo_id, revision).particles
+        return LiveSim(particles, demo.poses(), demo.rope_params())
+
     # ------------------------------------------------------------------ export
     def export(
         self,
@@ -484,6 +559,16 @@ class InspectorService:
             "skipped": _jsonable(result.skipped),
             "seconds": round(float(result.seconds), 3),
         }
+
+    def export_job(
+        self, fmt: str, out: str | Path, splits: list[str] | None = None, reviewed_only=False
+    ) -> Job:
+        """`export` in the background (progress per demo on the job)."""
+
+        def work(progress: ProgressFn) -> dict[str, Any]:
+            return self.export(fmt, out, splits, reviewed_only, progress=progress)
+
+        return self.start_job("export", f"export:{out}", work)
 
 
 def _jsonable(obj: Any) -> Any:

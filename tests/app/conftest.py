@@ -7,7 +7,10 @@ constructed geometry so the tests do not depend on perception's accuracy.
 
 from __future__ import annotations
 
+import contextlib
 import shutil
+import socket
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -141,3 +144,34 @@ def compare_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
         cfg = build_config(variant, tiny=True, image_size=size, backbone_weights=None)
         train_from_source(ds, cfg, ds / "runs" / f"tiny-{variant}", opts)
     return ds
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def _launched(dataset: Path, **kw) -> Iterator:
+    """The inspector as `ropetwin serve` starts it (app.launch), on 127.0.0.1 free ports."""
+    from app.launch import launch
+
+    running = launch(dataset, host="127.0.0.1", port=free_port(), api_port=0, **kw)
+    try:
+        yield running
+    finally:
+        running.stop()
+
+
+@pytest.fixture(scope="session")
+def launched():
+    """`with launched(dataset, token=..., ...) as running:` starts and stops the inspector."""
+    return _launched
+
+
+@pytest.fixture
+def running(dataset: Path) -> Iterator:
+    """The inspector (viser + REST) on a fresh copy of the dataset."""
+    with _launched(dataset) as r:
+        yield r

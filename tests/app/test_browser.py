@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import shutil
-import socket
 import time
 from pathlib import Path
 
@@ -32,12 +31,6 @@ ARGS = [
 VIEW = {"width": 1280, "height": 800}
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _wait(cond, timeout: float, what: str) -> None:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -48,24 +41,23 @@ def _wait(cond, timeout: float, what: str) -> None:
 
 
 @contextlib.contextmanager
-def _serve_tab(browser, template: Path, dataset: Path, no_runs: bool = False, **inspector_kw):
+def _serve_tab(
+    launched, browser, template: Path, dataset: Path, no_runs: bool = False, **inspector_kw
+):
     """Copy `template` (without its runs if `no_runs`) to `dataset`, serve it and open one
     tab; yields (running, page, session) once the tab shows its first demo."""
-    from app.server.inspector import start_inspector
-
     ignore = shutil.ignore_patterns("runs") if no_runs else None
     shutil.copytree(template, dataset, ignore=ignore)
-    running = start_inspector(dataset, port=_free_port(), api_port=0, **inspector_kw)
-    page = browser.new_page(viewport=VIEW)
-    try:
-        page.goto(running.viser_url)
-        (session,) = running.inspector.wait_for_sessions(1, timeout=60)
-        _wait(lambda: session.demo_id is not None, 60, "the first demo to open")
-        page.get_by_text("Click on crossing").wait_for(timeout=30_000)
-        yield running, page, session
-    finally:
-        page.close()
-        running.stop()
+    with launched(dataset, **inspector_kw) as running:
+        page = browser.new_page(viewport=VIEW)
+        try:
+            page.goto(running.viser_url)
+            (session,) = running.viewer.wait_for_tabs(1, timeout=60)
+            _wait(lambda: session.demo_id is not None, 60, "the first demo to open")
+            page.get_by_text("Click on crossing").wait_for(timeout=30_000)
+            yield running, page, session
+        finally:
+            page.close()
 
 
 @pytest.fixture(scope="module")
@@ -81,10 +73,10 @@ def browser():
 
 
 @pytest.fixture(scope="module")
-def app(template_dataset: Path, browser, tmp_path_factory: pytest.TempPathFactory):
+def app(template_dataset: Path, launched, browser, tmp_path_factory: pytest.TempPathFactory):
     """One inspector + tab for the module (tests run in order and build on each other)."""
     dataset = tmp_path_factory.mktemp("browser") / "ds"
-    with _serve_tab(browser, template_dataset, dataset) as (running, page, session):
+    with _serve_tab(launched, browser, template_dataset, dataset) as (running, page, session):
         _wait(lambda: _camera_ready(session), 30, "the client's camera")
         time.sleep(2.0)  # first WebGL frames (software rasteriser)
         yield running, page, session, dataset
@@ -147,7 +139,7 @@ def test_page_renders_the_scene(app, tmp_path: Path) -> None:
 def test_scrubbing_moves_the_rope(app) -> None:
     running, page, session, _ = app
     _tab(page, "Scrub")
-    session.panels.set_frame_slider(0)
+    session.panels.scrub.set_frame(0)
     time.sleep(1.0)
     first = session.layers._rope.vertices.copy()
     png0 = page.screenshot()
@@ -216,9 +208,9 @@ def test_export_from_the_panel_loads_back(app, tmp_path: Path) -> None:
     box = page.locator(f"xpath={row}//input")
     box.fill(str(out))
     box.press("Enter")
-    _wait(lambda: session.panels.exp_out.value == str(out), 30, "the output path to sync")
+    _wait(lambda: session.panels.export.out.value == str(out), 30, "the output path to sync")
     page.get_by_role("button", name="Export", exact=True).click()
-    _wait(lambda: "wrote" in session.panels.exp_result.content, 60, "the export to finish")
+    _wait(lambda: "wrote" in session.panels.export.result.content, 60, "the export to finish")
     from core.data.store import Dataset
 
     files = sorted((out / "episodes").glob("*.npz"))
@@ -261,15 +253,19 @@ def test_select_and_drag_a_node_with_the_gizmo(app) -> None:
 def test_live_mode_steps_the_sim_in_the_server(app) -> None:
     running, page, session, _ = app
     _tab(page, "Scrub")
-    session.panels.set_frame_slider(0)
+    session.panels.scrub.set_frame(0)
     row = '//p[.//label[text()="Live sim"]]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
     page.locator(f"xpath={row}//input").first.check()
     _wait(lambda: session.live, 30, "the Live checkbox")
-    _wait(lambda: session._live_sim is not None, 120, "the live sim to be built")
+    _wait(
+        lambda: session.live_sim is not None and session.live_sim.sim is not None,
+        120,
+        "the live sim to be built",
+    )
     page.mouse.click(60, 760)
     for _ in range(3):
         page.keyboard.press("ArrowRight")
-    _wait(lambda: session.frame == 3 and session._live_frame == 3, 60, "three live steps")
+    _wait(lambda: session.frame == 3 and session.live_sim.frame == 3, 60, "three live steps")
     live = session.layers._rope.vertices.copy()
     assert np.all(np.isfinite(live))
     page.locator(f"xpath={row}//input").first.uncheck()
@@ -288,7 +284,7 @@ def test_revision_history_view_restore_undo(app) -> None:
     _wait(lambda: session.view_revision == n0 + 1, 40, "the insert revision")
     assert len(session.preview.nodes) == nodes_before + 1
     # View the previous revision from the Revision dropdown, then restore it.
-    label = next(k for k, v in session.panels._rev_ids.items() if v == n0)
+    label = next(k for k, v in session.panels.fix.revision_ids.items() if v == n0)
     _pick(page, "Revision", label)
     _wait(lambda: session.view_revision == n0 and not session.follow_latest, 40, "old revision")
     assert len(session.preview.nodes) == nodes_before
@@ -386,7 +382,7 @@ def test_two_tabs_are_independent_and_rest_edits_reach_open_tabs(app, browser) -
     page2 = browser.new_page(viewport=VIEW)
     try:
         page2.goto(running.viser_url)
-        sessions = running.inspector.wait_for_sessions(2, timeout=60)
+        sessions = running.viewer.wait_for_tabs(2, timeout=60)
         (s2,) = [s for s in sessions if s is not s1]
         _wait(lambda: s2.demo_id is not None, 60, "tab 2 to open its first demo")
         assert s1.demo_id == s2.demo_id == "demo_001"  # warnings first
@@ -395,7 +391,7 @@ def test_two_tabs_are_independent_and_rest_edits_reach_open_tabs(app, browser) -
         _wait(lambda: s2.demo_id == "demo_000", 30, "tab 2 to switch demo")
         assert s1.demo_id == "demo_001"
         f1 = s1.frame
-        s2.panels.set_frame_slider(20 if f1 != 20 else 21)
+        s2.panels.scrub.set_frame(20 if f1 != 20 else 21)
         assert s2.frame in (20, 21) and s2.frame != f1 and s1.frame == f1
         # A correction through REST shows up in the tab that has that demo open.
         before = s1.preview.to_arclength()[0]
@@ -419,9 +415,11 @@ def test_two_tabs_are_independent_and_rest_edits_reach_open_tabs(app, browser) -
         page2.close()
 
 
-def test_token_protected_server_locks_saving_in_the_tab(template_dataset, browser, tmp_path):
+def test_token_protected_server_locks_saving_in_the_tab(
+    template_dataset, launched, browser, tmp_path
+):
     dataset = tmp_path / "ds"
-    tab = _serve_tab(browser, template_dataset, dataset, token="tok-0123456789abcdef")
+    tab = _serve_tab(launched, browser, template_dataset, dataset, token="tok-0123456789abcdef")
     with tab as (running, page, s):
         revs = dataset / "demos" / s.demo_id / "revisions"
         page.get_by_role("button", name="Flip over/under").click()
@@ -434,7 +432,7 @@ def test_token_protected_server_locks_saving_in_the_tab(template_dataset, browse
         box = page.locator(f"xpath={row}//input")
         box.fill("wrong")
         box.press("Enter")
-        _wait(lambda: s.panels.token_text.value == "wrong", 30, "the token field")
+        _wait(lambda: s.panels.header.token_text.value == "wrong", 30, "the token field")
         assert not s.write_ok
         box.fill("tok-0123456789abcdef")
         box.press("Enter")
@@ -443,12 +441,14 @@ def test_token_protected_server_locks_saving_in_the_tab(template_dataset, browse
         _wait(lambda: (revs / "000001.json").exists(), 40, "the revision after unlocking")
 
 
-def test_compare_two_policies_side_by_side(compare_template: Path, browser, tmp_path) -> None:
+def test_compare_two_policies_side_by_side(
+    compare_template: Path, launched, browser, tmp_path
+) -> None:
     """The Compare tab: pick a particle run and a vision run, both chunk series are computed
     and shown (table, L1 plot, chunk lines), and a rollout puts the ghost rope beside the
     human's."""
     dataset = tmp_path / "ds"
-    with _serve_tab(browser, compare_template, dataset) as (running, page, session):
+    with _serve_tab(launched, browser, compare_template, dataset) as (running, page, session):
         _tab(page, "Compare")
         _pick(page, "Particle run", "tiny-particles")
         _pick(page, "Vision run", "tiny-vision")
@@ -474,7 +474,7 @@ def test_compare_two_policies_side_by_side(compare_template: Path, browser, tmp_
 
 
 def test_compare_shows_a_series_while_it_is_computed(
-    compare_template: Path, browser, tmp_path, monkeypatch
+    compare_template: Path, launched, browser, tmp_path, monkeypatch
 ) -> None:
     """A slow policy (each forward pass held back 0.15 s, as a big vision model on CPU) shows
     its first frames' chunks and '(computing: i/n frames)' long before the series ends."""
@@ -488,7 +488,7 @@ def test_compare_shows_a_series_while_it_is_computed(
 
     monkeypatch.setattr(policy_run, "predict_chunks", slow)
     dataset = tmp_path / "ds"
-    with _serve_tab(browser, compare_template, dataset) as (running, page, session):
+    with _serve_tab(launched, browser, compare_template, dataset) as (running, page, session):
         _tab(page, "Compare")
         _pick(page, "Vision run", "tiny-vision")
         page.get_by_text("(computing:").first.wait_for(timeout=30_000)
@@ -501,7 +501,7 @@ def test_compare_shows_a_series_while_it_is_computed(
 
 
 def test_train_sample_policies_from_the_compare_tab(
-    compare_template: Path, browser, tmp_path, monkeypatch
+    compare_template: Path, launched, browser, tmp_path, monkeypatch
 ) -> None:
     """A dataset without runs (the README's sample) offers "Train sample policies"; the button
     trains both (steps cut to a few here), lists them, and the new run can be compared."""
@@ -509,12 +509,16 @@ def test_train_sample_policies_from_the_compare_tab(
 
     monkeypatch.setattr(compare, "SAMPLE_STEPS", {"particles": 4, "vision": 2})
     dataset = tmp_path / "ds"
-    with _serve_tab(browser, compare_template, dataset, no_runs=True) as (running, page, session):
+    with _serve_tab(launched, browser, compare_template, dataset, no_runs=True) as (
+        running,
+        page,
+        session,
+    ):
         _tab(page, "Compare")
         page.get_by_role("button", name="Train sample policies").click()
         page.get_by_text("Sample policies trained").first.wait_for(timeout=180_000)
         assert (dataset / "runs" / "sample-vision" / "model.safetensors").is_file()
-        _wait(lambda: not session.panels.train_btn.visible, 20, "the button to go")
+        _wait(lambda: not session.panels.compare.train_btn.visible, 20, "the button to go")
         _pick(page, "Vision run", "sample-vision")
         _wait(lambda: session.series["vision"] is not None, 60, "the sample run's series")
         _wait(lambda: session.series["vision"].complete, 120, "the whole series")

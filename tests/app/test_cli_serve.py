@@ -76,7 +76,7 @@ def test_off_loopback_binds_need_a_write_token() -> None:
     # Decided before binding (tests bind 127.0.0.1 only); the REST side is test_rest's.
     import pytest
 
-    from app.server.inspector import write_token
+    from app.launch import write_token
 
     assert write_token("127.0.0.1", None) is None and write_token("localhost", None) is None
     for host in ("0.0.0.0", "192.168.1.5"):

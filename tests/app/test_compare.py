@@ -44,7 +44,7 @@ def test_series_and_rollout_on_a_real_run(with_run: Path) -> None:
         }
     ]
     demo = service.demo("demo_000")
-    job = compare.series_job(service, "tiny-particles", "demo_000", None)
+    job = service.chunk_series("tiny-particles", "demo_000", None)
     assert job.wait(120) and job.state == "done", job.error
     s = job.result
     poses = demo.poses()
@@ -108,20 +108,20 @@ def test_a_retrained_run_is_reloaded_and_its_series_recomputed(
     ds = tmp_path / "ds"
     shutil.copytree(with_run, ds)
     service = InspectorService(ds)
-    first = compare.series_job(service, "tiny-particles", "demo_000", None)
+    first = service.chunk_series("tiny-particles", "demo_000", None)
     assert first.wait(120) and first.state == "done", first.error
     run_before = service.load_run("tiny-particles")
-    again = compare.series_job(service, "tiny-particles", "demo_000", None)
+    again = service.chunk_series("tiny-particles", "demo_000", None)
     assert again.wait(60) and again.result is first.result  # cached
     weights = ds / "runs" / "tiny-particles" / "model.safetensors"
     st = weights.stat()
     os.utime(weights, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))  # retrained
     assert service.load_run("tiny-particles") is not run_before
-    fresh = compare.series_job(service, "tiny-particles", "demo_000", None)
+    fresh = service.chunk_series("tiny-particles", "demo_000", None)
     assert fresh.wait(120) and fresh.state == "done"
     assert fresh.result is not first.result
     other = InspectorService(ds)  # another service (a server per dataset) has its own cache
-    mine = compare.series_job(other, "tiny-particles", "demo_000", None)
+    mine = other.chunk_series("tiny-particles", "demo_000", None)
     assert mine.wait(120) and mine.state == "done" and mine.result is not fresh.result
 
 

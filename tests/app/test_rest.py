@@ -168,23 +168,6 @@ def test_export_uses_latest_revision_and_loads_back(client: TestClient, tmp_path
     assert 400 <= r.status_code < 600 and r.json()["message"]
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture
-def running(dataset: Path):
-    from app.server.inspector import start_inspector
-
-    r = start_inspector(dataset, host="127.0.0.1", port=_free_port(), api_port=0)
-    yield r
-    r.stop()
-
-
 def test_real_socket_conflict_and_concurrent_editors_lose_nothing(running) -> None:
     base_url = running.api_url
     assert base_url.startswith("http://127.0.0.1:")

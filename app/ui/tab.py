@@ -1,9 +1,10 @@
-"""One browser tab's state and actions: which demo/revision/frame it shows, its pending edits.
+"""One browser tab: which demo, revision and frame it shows, its pending edits, its actions.
 
 Every tab gets its own scene and panels (client.scene / client.gui), so two tabs can show two
 demos or two policies independently. Edits are kept pending (undo/redo) until "Apply" saves
-them as a new revision through the shared `InspectorService`; other tabs hear about it
-through the service's events.
+them as a new revision through the service; other tabs hear of it through the service's
+events. The panels call the tab's actions (`TabActions`) and redraw when it says a topic
+changed (`watch`): the tab never reaches into a panel, a panel never into the tab's state.
 """
 
 from __future__ import annotations
@@ -12,32 +13,51 @@ import threading
 import time
 import traceback
 from collections import deque
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from app.server.compare import human_chunk
 from app.server.service import RAW, Event, NotFoundError
 from app.server.skeleton_edit import EditableSkeleton, EditError
-from app.ui.layers import SceneLayers
-
-if TYPE_CHECKING:
-    from app.server.inspector import Inspector
+from app.ui.actions import InspectorActions
+from app.ui.jobwatch import JobWatch
+from app.ui.scene import SceneLayers
 
 CHUNK = 20
 FPS = 30
+TOPICS = (
+    "demos",  # the demo list changed (a review or a revision somewhere)
+    "demo",  # another demo was opened
+    "fix",  # skeleton, pending edits, revision or review of the open demo
+    "frame",  # (t): the scene shows frame t (inside the frame's atomic update)
+    "playback",  # the playback of the viewed revision arrived (the frame count may change)
+    "runs",  # the runs to pick from or the picked runs
+    "series",  # a chunk series arrived or grew
+    "rollout",  # (message): a rollout finished
+    "export",  # (out): an export started
+    "progress",  # (job, label, jobs left): a watched job moved or ended
+)
 
 
-class ClientSession:
+class Tab:
     """State machine behind one tab's panels; all public methods are safe from any thread."""
 
-    def __init__(self, inspector: Inspector, client: Any) -> None:
-        from app.ui import panels
+    def __init__(self, service: InspectorActions, client: Any, token: str | None = None) -> None:
+        from app.ui.panels import build_panels
 
-        self.inspector = inspector
-        self.service = inspector.service
+        self.service = service
         self.client = client
         self.lock = threading.RLock()
         self.layers = SceneLayers(client.scene)
+        self._watchers: dict[str, list[Callable[..., None]]] = {t: [] for t in TOPICS}
+        self._token = token  # when set, the tab may save only once it was given it
+        self.needs_token = token is not None
+        self.write_ok = token is None
+        self.author = "anonymous"
+        self.crossing_op = "flip"  # what a click on a crossing marker adds
         self.demo_id: str | None = None
         self.follow_latest = True
         self.view_revision: int | None = None  # revision the skeleton came from
@@ -48,7 +68,6 @@ class ClientSession:
         self.applied_undo: list[int | None] = []  # revisions to go back to
         self.applied_redo: list[int] = []
         self.selected_node: int | None = None
-        self.gizmo: Any = None
         self.poses: np.ndarray | None = None
         self.playback: Any = None
         self.playback_revision: int | None = None
@@ -57,19 +76,72 @@ class ClientSession:
         self.playing = False
         self.speed = 1.0
         self.live = False
-        self._live_sim: Any = None
-        self._live_frame = -1
+        self.live_sim: Any = None  # app.server.live.LiveSim while Live is on
         self._play_thread: threading.Thread | None = None
         self.frame_ms: deque[float] = deque(maxlen=120)
         self.runs: dict[str, str | None] = {"particles": None, "vision": None}
         self.series: dict[str, Any] = {"particles": None, "vision": None}
         self.ghost: np.ndarray | None = None
         self.closed = False
-        self.write_ok = inspector.token is None  # a token-protected server: locked until given
-        self.panels = panels.build_panels(client.gui, self)
-        demos = self.service.list_demos()
+        self.jobs = JobWatch(self._job_progress, lambda t, m: self.notify(t, m, error=True))
+        self.panels = build_panels(client.gui, self)
+        service.add_job_listener(self.jobs.on_job)
+        demos = service.list_demos()
         if demos:
             self.open_demo(demos[0]["id"])
+
+    # ------------------------------------------------------------------ panels hear
+    def watch(self, topic: str, fn: Callable[..., None]) -> None:
+        """Call `fn(*args)` whenever `topic` (one of TOPICS) changes."""
+        self._watchers[topic].append(fn)
+
+    def _emit(self, topic: str, *args: Any) -> None:
+        for fn in self._watchers[topic]:
+            fn(*args)
+
+    def _job_progress(self, job: Any, label: str, left: int) -> None:
+        self._emit("progress", job, label, left)
+
+    # ------------------------------------------------------------------ panels read
+    @property
+    def preview(self) -> EditableSkeleton | None:
+        """The skeleton as shown: the revision's plus the pending edits."""
+        if self.base_skel is None:
+            return None
+        return self.base_skel.apply_all(self.pending)
+
+    @property
+    def gizmo(self) -> Any:
+        return self.layers.gizmo
+
+    @property
+    def rope_colour(self) -> tuple[int, int, int]:
+        return getattr(self.layers, "rope_colour", (217, 51, 38))
+
+    @property
+    def chunk_size(self) -> int:
+        """k of the chunks shown: the picked run's own chunk length, else the default."""
+        for s in self.series.values():
+            if s is not None:
+                return s.chunk_size
+        return CHUNK
+
+    def demo_rows(self) -> list[dict[str, Any]]:
+        return self.service.list_demos()
+
+    def demo_detail(self) -> dict[str, Any] | None:
+        return None if self.demo_id is None else self.service.demo_detail(self.demo_id)
+
+    def revision_rows(self) -> list[dict[str, Any]]:
+        return [] if self.demo_id is None else self.service.revisions(self.demo_id)
+
+    def run_rows(self) -> list[dict[str, Any]]:
+        return self.service.list_runs()
+
+    def export_defaults(self) -> tuple[list[str], Path]:
+        """The dataset's splits and the default output folder (beside the dataset)."""
+        path = self.service.path
+        return self.service.splits() or ["train"], path.parent / "exports" / f"{path.name}-npz"
 
     # ------------------------------------------------------------------ helpers
     def notify(self, title: str, body: str = "", error: bool = False) -> None:
@@ -80,7 +152,7 @@ class ClientSession:
         except Exception:
             pass
 
-    def guarded(self, fn, *args, **kwargs) -> Any:
+    def guarded(self, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
         """Run a UI action; any error becomes a notification (the server keeps running)."""
         try:
             return fn(*args, **kwargs)
@@ -93,7 +165,7 @@ class ClientSession:
         """Accept the server's write token for this tab (compared in constant time)."""
         import secrets
 
-        expected = self.inspector.token
+        expected = self._token
         self.write_ok = expected is None or secrets.compare_digest(str(token), expected)
         return self.write_ok
 
@@ -102,12 +174,11 @@ class ClientSession:
         if not self.write_ok:
             raise PermissionError("this server needs its write token: enter it under 'Write token'")
 
-    @property
-    def preview(self) -> EditableSkeleton | None:
-        """The skeleton as shown: the revision's plus the pending edits."""
-        if self.base_skel is None:
-            return None
-        return self.base_skel.apply_all(self.pending)
+    def set_author(self, author: str) -> None:
+        self.author = (author or "").strip() or "anonymous"
+
+    def set_crossing_click(self, op: str) -> None:
+        self.crossing_op = op
 
     # ------------------------------------------------------------------ demo / revision
     def open_demo(self, demo_id: str, revision: int | None = None) -> None:
@@ -122,33 +193,37 @@ class ClientSession:
             self.selected_node = None
             self.ghost = None
             self.series = {"particles": None, "vision": None}
-            self._live_sim = None
+            self.live_sim = None
             params = demo.rope_params()
             self.poses = demo.poses()
             self.n_frames = len(self.poses)
-            res = demo.perception()
-            with self.client.atomic():
-                if res is not None and len(res.cloud.points):
-                    self.layers.set_cloud(res.cloud.points, res.cloud.colours)
-                    centre = np.median(res.cloud.points, axis=0)
-                else:
-                    self.layers.set_cloud(np.zeros((0, 3)), np.zeros((0, 3)))
-                    centre = self.poses[0, :3]
-                self.layers.set_table(centre, 1.2)
-                self.layers.set_rope_geometry(params.n_particles, params.radius, params.colour)
-                from core.sim.gripper import gripper_mesh
-
-                self.layers.set_gripper_meshes(gripper_mesh)
-                self.layers.set_ghost(None)
+            centre = self._draw_demo(demo.perception(), params)
             self._load_skeleton(revision)
             self._load_playback()
             self.frame = 0
-            self.panels.on_demo_opened(self)
+            self._emit("demo")
             self._look_at(centre)
             self.show_frame(0)
             for variant, run in self.runs.items():
                 if run:
                     self.select_run(variant, run)
+
+    def _draw_demo(self, res: Any, params: Any) -> np.ndarray:
+        """The demo's static scene (cloud, table, rope and gripper meshes); returns its centre."""
+        from core.sim.gripper import gripper_mesh
+
+        with self.client.atomic():
+            if res is not None and len(res.cloud.points):
+                self.layers.set_cloud(res.cloud.points, res.cloud.colours)
+                centre = np.median(res.cloud.points, axis=0)
+            else:
+                self.layers.set_cloud(np.zeros((0, 3)), np.zeros((0, 3)))
+                centre = self.poses[0, :3]
+            self.layers.set_table(centre, 1.2)
+            self.layers.set_rope_geometry(params.n_particles, params.radius, params.colour)
+            self.layers.set_gripper_meshes(gripper_mesh)
+            self.layers.set_ghost(None)
+        return centre
 
     def _look_at(self, centre: np.ndarray) -> None:
         try:
@@ -187,7 +262,7 @@ class ClientSession:
         if pb is None:
             latest = self.service.latest_revision_number(self.demo_id)
             job = self.service.rebuild_playback(self.demo_id, None if rev == latest else rev)
-            self.panels.watch_job(job, "playback")
+            self.jobs.watch(job, "playback")
         else:
             self.n_frames = min(len(pb.particles), len(self.poses))
 
@@ -201,7 +276,7 @@ class ClientSession:
             self.selected_node = None
             self._load_skeleton(choice)
             self._load_playback()
-            self.panels.refresh_fix(self)
+            self._emit("fix")
             self.show_frame(self.frame)
 
     # ------------------------------------------------------------------ skeleton editing
@@ -222,28 +297,15 @@ class ClientSession:
             self._place_gizmo(skel)
 
     def _place_gizmo(self, skel: EditableSkeleton) -> None:
-        if self.gizmo is not None:
-            self.gizmo.remove()
-            self.gizmo = None
-        if self.selected_node is None or self.selected_node >= len(skel.nodes):
-            return
-        p = skel.nodes[self.selected_node]
-        self.gizmo = self.client.scene.add_transform_controls(
-            "/skeleton_gizmo",
-            scale=0.06,
-            disable_rotations=True,
-            depth_test=False,
-            position=tuple(float(v) for v in p),
-        )
         node = self.selected_node
+        if node is None or node >= len(skel.nodes):
+            self.layers.set_gizmo(None, None)
+            return
 
-        @self.gizmo.on_update
-        def _(event: Any) -> None:
-            if getattr(event, "phase", "end") != "end":
-                return
-            pos = np.asarray(self.gizmo.position, dtype=float) if self.gizmo else None
-            if pos is not None:
-                self.guarded(self.add_edit, {"op": "move", "node": node, "position": pos.tolist()})
+        def moved(position: np.ndarray) -> None:
+            self.guarded(self.add_edit, {"op": "move", "node": node, "position": position.tolist()})
+
+        self.layers.set_gizmo(skel.nodes[node], moved)
 
     def _on_node_click(self, event: Any) -> None:
         idx = event.instance_index
@@ -255,13 +317,12 @@ class ClientSession:
         idx = event.instance_index
         if idx is None:
             return
-        op = self.panels.crossing_action()
-        self.guarded(self.add_edit, {"op": op, "crossing": int(idx)})
+        self.guarded(self.add_edit, {"op": self.crossing_op, "crossing": int(idx)})
 
     def select_node(self, idx: int | None) -> None:
         with self.lock:
             self.selected_node = idx
-            self.panels.refresh_fix(self)
+            self._emit("fix")
             self.redraw_skeleton()
 
     def add_edit(self, edit: dict[str, Any]) -> None:
@@ -279,15 +340,29 @@ class ClientSession:
                 self.selected_node = int(edit["segment"]) + 1
             if self.selected_node is not None and self.selected_node >= len(new.nodes):
                 self.selected_node = None
-            self.panels.refresh_fix(self)
+            self._emit("fix")
             self.redraw_skeleton()
+
+    def insert_after_selected(self) -> None:
+        """Insert a node on the segment after the selected node (the last segment at the end)."""
+        with self.lock:
+            node, skel = self.selected_node, self.preview
+            if node is None or skel is None:
+                raise ValueError("select a node first (click it or use 'Select node')")
+            self.add_edit({"op": "insert", "segment": min(node, len(skel.nodes) - 2)})
+
+    def delete_selected(self) -> None:
+        with self.lock:
+            if self.selected_node is None:
+                raise ValueError("select a node first (click it or use 'Select node')")
+            self.add_edit({"op": "delete", "node": int(self.selected_node)})
 
     def undo(self) -> None:
         with self.lock:
             if self.pending:
                 self.redo_stack.append(self.pending.pop())
                 self.selected_node = None
-                self.panels.refresh_fix(self)
+                self._emit("fix")
                 self.redraw_skeleton()
             elif self.applied_undo:
                 target = self.applied_undo.pop()
@@ -305,7 +380,7 @@ class ClientSession:
         with self.lock:
             if self.redo_stack:
                 self.pending.append(self.redo_stack.pop())
-                self.panels.refresh_fix(self)
+                self._emit("fix")
                 self.redraw_skeleton()
             elif self.applied_redo:
                 target = self.applied_redo.pop()
@@ -318,7 +393,7 @@ class ClientSession:
     def _restore(self, number: int) -> None:
         self.require_write()
         latest = self.service.latest_revision_number(self.demo_id)
-        self.service.restore_revision(self.demo_id, number, latest, self.panels.author())
+        self.service.restore_revision(self.demo_id, number, latest, self.author)
         self.follow_latest = True
 
     def restore_viewed(self) -> None:
@@ -342,9 +417,7 @@ class ClientSession:
             edits = list(self.pending)
             base = self.view_revision
             try:
-                out = self.service.submit_corrections(
-                    self.demo_id, base, self.panels.author(), edits
-                )
+                out = self.service.submit_corrections(self.demo_id, base, self.author, edits)
             except StaleRevisionError as exc:
                 self.notify(
                     "Someone saved first",
@@ -357,15 +430,15 @@ class ClientSession:
             self.applied_redo.clear()
             self.follow_latest = True
             self._load_skeleton(out["revision"])
-            self.panels.refresh_fix(self)
-            job = self.service.jobs.get(out["job"]) if out.get("job") else None
+            self._emit("fix")
+            job = self.service.job(out["job"]) if out.get("job") else None
             if job is not None:
-                self.panels.watch_job(job, "playback")
+                self.jobs.watch(job, "playback")
             self.notify("Saved", f"revision {out['revision']} of {self.demo_id}")
 
     def set_review(self, state: str) -> None:
         self.require_write()
-        self.service.set_review(self.demo_id, state, self.panels.author())
+        self.service.set_review(self.demo_id, state, self.author)
 
     # ------------------------------------------------------------------ service events
     def on_event(self, event: Event) -> None:
@@ -373,44 +446,48 @@ class ClientSession:
             return
         try:
             if event.kind in ("review", "revision"):
-                self.panels.refresh_demo_list(self)
+                self._emit("demos")
             if event.demo_id != self.demo_id:
                 return
             with self.lock:
                 if event.kind == "revision":
-                    if self.follow_latest and not self.pending:
-                        self._load_skeleton(None)
-                        self._load_playback()
-                        self.show_frame(self.frame)
-                    elif self.pending and event.data.get("revision") != self.view_revision:
-                        self.notify(
-                            "Demo changed",
-                            f"{event.data.get('author')} saved revision "
-                            f"{event.data.get('revision')}; applying yours will conflict",
-                        )
-                    self.panels.refresh_fix(self)
+                    self._on_revision(event)
                 elif event.kind == "playback":
                     if self.base_skel is None:  # processing just made the perception
                         self.open_demo(self.demo_id)
                     elif event.data.get("revision") == self.playback_key:
                         self._load_playback()
-                        self.panels.on_playback_ready(self)
+                        self._emit("playback")
                         self.show_frame(min(self.frame, self.n_frames - 1))
                 elif event.kind == "review":
-                    self.panels.refresh_fix(self)
+                    self._emit("fix")
         except Exception:
             traceback.print_exc()
 
+    def _on_revision(self, event: Event) -> None:
+        if self.follow_latest and not self.pending:
+            self._load_skeleton(None)
+            self._load_playback()
+            self.show_frame(self.frame)
+        elif self.pending and event.data.get("revision") != self.view_revision:
+            self.notify(
+                "Demo changed",
+                f"{event.data.get('author')} saved revision "
+                f"{event.data.get('revision')}; applying yours will conflict",
+            )
+        self._emit("fix")
+
     # ------------------------------------------------------------------ frames
     def human_chunk(self, t: int) -> np.ndarray:
-        """actions[t : t+k] = poses[t+1 : t+k+1], padded with the last pose."""
-        idx = np.minimum(np.arange(t + 1, t + 1 + CHUNK), self.n_frames - 1)
-        return self.poses[idx]
+        """The human's chunk from frame t (k = the shown runs' chunk length)."""
+        return human_chunk(self.poses[: self.n_frames], t, self.chunk_size)
 
     def frame_state(self, t: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """Rope particles, gripper poses (2,7) and openness (2,) at frame t."""
         if self.live:
-            return self._live_state(t)
+            if self.live_sim is None:
+                self.live_sim = self.service.live_sim(self.demo_id, self.playback_key)
+            return self.live_sim.state_at(t)
         pb = self.playback
         if pb is not None:
             t = min(t, len(pb.particles) - 1)
@@ -422,25 +499,6 @@ class ClientSession:
             parts = self.service.demo(self.demo_id).current_particles0()
         g = self.poses[t]
         return parts, np.stack([g[0:7], g[8:15]]), np.array([g[7], g[15]])
-
-    def _live_state(self, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Run the XPBD sim in the server frame by frame (restarts when scrubbed backwards)."""
-        if self._live_sim is None or t < self._live_frame or t > self._live_frame + 30:
-            from core.sim.rope import RopeSim
-
-            demo = self.service.demo(self.demo_id)
-            p0 = self.service.skeleton(self.demo_id, self.playback_key).particles
-            sim = RopeSim(p0, demo.rope_params())
-            sim.settle(0.5)
-            self._live_sim, self._live_frame = sim, -1
-            t_start = 0
-        else:
-            t_start = self._live_frame + 1
-        for k in range(t_start, t + 1):
-            self._live_sim.step(self.poses[k])
-        self._live_frame = max(self._live_frame, t)
-        gs = self._live_sim.gripper_state()
-        return self._live_sim.particles(), gs.poses, gs.openness
 
     def show_frame(self, t: int) -> float:
         """Update rope, grippers, chunks and plot cursor together; returns server ms."""
@@ -457,12 +515,27 @@ class ClientSession:
                 chunks[variant] = None if s is None else s.chunk_at(t)
             with self.client.atomic():
                 self.layers.update_frame(particles, gposes, openness, chunks)
-                self.panels.on_frame(self, t)
+                self._emit("frame", t)
         ms = (time.perf_counter() - t0) * 1000.0
         self.frame_ms.append(ms)
         return ms
 
+    def show_layer(self, layer: str, visible: bool) -> None:
+        self.layers.set_visible(layer, visible)
+        if layer == "particles" and visible:  # particles are moved only while shown
+            self.guarded(self.show_frame, self.frame)
+
+    def set_live(self, live: bool) -> None:
+        """Live: step the twin in the server frame by frame instead of the cached playback."""
+        with self.lock:
+            self.live = bool(live)
+            self.live_sim = None
+        self.guarded(self.show_frame, self.frame)
+
     # ------------------------------------------------------------------ play
+    def set_speed(self, speed: float) -> None:
+        self.speed = float(speed)
+
     def set_playing(self, playing: bool) -> None:
         with self.lock:
             if playing and not self.playing:
@@ -487,33 +560,29 @@ class ClientSession:
             t = self.frame + 1
             if t >= self.n_frames:
                 t = 0
-                self._live_sim = None if self.live else self._live_sim
-            self.panels.set_frame_slider(t)  # runs show_frame through the slider callback
+            self.guarded(self.show_frame, t)
             next_time += 1.0 / (FPS * max(self.speed, 0.05))
             delay = next_time - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
             else:
                 next_time = time.perf_counter()  # fell behind: do not try to catch up
-        self.panels.on_play_state(self)
 
     def step(self, delta: int) -> None:
         self.set_playing(False)
-        self.panels.set_frame_slider(int(np.clip(self.frame + delta, 0, self.n_frames - 1)))
+        self.show_frame(int(np.clip(self.frame + delta, 0, self.n_frames - 1)))
 
     # ------------------------------------------------------------------ compare
     def select_run(self, variant: str, run: str | None) -> None:
-        from app.server import compare
-
         with self.lock:
             self.runs[variant] = run
             self.series[variant] = None
-            self.panels.refresh_runs()
+            self._emit("runs")
             if not run or self.demo_id is None:
-                self.panels.on_series(self)
+                self._emit("series")
                 self.show_frame(self.frame)
                 return
-            job = compare.series_job(self.service, run, self.demo_id, self.view_revision)
+            job = self.service.chunk_series(run, self.demo_id, self.view_revision)
             demo_id = self.demo_id
 
             def show(series: Any) -> None:
@@ -523,22 +592,25 @@ class ClientSession:
                     current = self.series.get(variant)
                     if current is not None and current.done >= series.done:
                         return
-                    self.series[variant] = series
-                    self.panels.on_series(self)
-                    self.show_frame(self.frame)
+                    self.show_series(variant, series)
 
             def done(j: Any) -> None:
                 if j.state == "done":
                     show(j.result)
 
-            self.panels.watch_job(
+            self.jobs.watch(
                 job, f"{variant} chunks", on_done=done, on_partial=lambda j: show(j.partial)
             )
 
+    def show_series(self, variant: str, series: Any) -> None:
+        """Show a chunk series (app.server.compare.ChunkSeries) for a variant."""
+        with self.lock:
+            self.series[variant] = series
+            self._emit("series")
+            self.show_frame(self.frame)
+
     def rollout(self, variant: str) -> None:
         """Run the chosen policy's chunk at the current frame open-loop; show the ghost rope."""
-        from app.server import compare
-
         with self.lock:
             s = self.series.get(variant)
             if s is None:
@@ -548,22 +620,73 @@ class ClientSession:
             chunk = s.chunk_at(t)
             if chunk is None:
                 raise EditError(f"the {variant} chunk at frame {t} is not computed yet")
-            demo = self.service.demo(self.demo_id)
-
-        def work(progress: Any) -> Any:
-            return compare.rollout(particles, self.poses[t], chunk, demo.rope_params(), progress)
-
-        job = self.service.jobs.submit("rollout", f"rollout:{id(self)}", work)
+            job = self.service.rollout(self.demo_id, particles, self.poses[t], chunk, str(id(self)))
 
         def done(j: Any) -> None:
             if j.state == "done":
                 self.ghost = j.result
                 with self.client.atomic():
                     self.layers.set_ghost(self.ghost)
-                self.panels.on_rollout(self, variant, t, j.result)
+                self._rollout_done(variant, t, len(chunk), j.result)
 
-        self.panels.watch_job(job, "rollout", on_done=done)
+        self.jobs.watch(job, "rollout", on_done=done)
+
+    def _rollout_done(self, variant: str, t: int, k: int, ghost: np.ndarray) -> None:
+        msg = f"ghost rope: {variant} chunk from frame {t} executed open-loop"
+        pb = self.playback
+        if pb is not None:
+            human = pb.particles[min(t + k, len(pb.particles) - 1)]
+            d = float(np.mean(np.linalg.norm(np.asarray(human) - ghost, axis=1)))
+            msg += f"; mean distance to the human's rope at frame {t + k}: {d * 1000:.1f} mm"
+        self.notify("Rollout done", msg)
+        self._emit("rollout", msg)
+
+    def train_sample_policies(self) -> None:
+        self.require_write()
+        job = self.service.train_sample_policies()
+
+        def done(j: Any) -> None:
+            if j.state == "done":
+                self._emit("runs")
+                self.notify("Sample policies trained", ", ".join(j.result))
+
+        self.jobs.watch(job, "training sample policies", on_done=done)
+
+    # ------------------------------------------------------------------ export / record
+    def export(self, fmt: str, out: str, splits: list[str], reviewed_only: bool) -> None:
+        """Export the dataset in the background (the Export panel follows the job)."""
+        self.require_write()
+        self._emit("export", out)
+        self.jobs.watch(self.service.export_job(fmt, out, splits, reviewed_only), "export")
+
+    def record(self) -> None:
+        """Write the demo's Rerun recording in the background and download it in this tab."""
+        from app.ui.recording import record_demo
+
+        self.require_write()
+        demo_id = self.demo_id
+        out = self.service.path / "recordings" / f"{demo_id}.rrd"
+        series = {k: v for k, v in self.series.items() if v is not None}
+
+        def work(progress: Any) -> Any:
+            return record_demo(self.service.demo(demo_id), out, series=series, progress=progress)
+
+        job = self.service.start_job("record", f"record:{demo_id}", work)
+
+        def done(j: Any) -> None:
+            if j.state == "done":
+                self.notify("Recording written", str(out))
+                try:
+                    self.client.send_file_download(
+                        out.name, out.read_bytes(), save_immediately=True
+                    )
+                except Exception:
+                    pass
+
+        self.jobs.watch(job, "rerun recording", on_done=done)
 
     def close(self) -> None:
         self.closed = True
+        self.jobs.closed = True
         self.stop_playing()
+        self.service.remove_job_listener(self.jobs.on_job)

@@ -1,7 +1,8 @@
 """Rerun recordings of a demo (`ropetwin record`, the inspector's Record button).
 
 Logged on a 30 Hz `frame` timeline: the fused point cloud and skeleton (static), the simulated
-rope and both grippers, the human's next-20 chunk and any predicted chunks.
+rope and both grippers, the human's next-k chunk (k: the recorded runs' chunk length, else the
+default) and any predicted chunks, in the colours of the inspector's scene.
 """
 
 from __future__ import annotations
@@ -11,9 +12,11 @@ from typing import Any
 
 import numpy as np
 
+from app.server.compare import human_chunk
 from app.ui import style
 
 CHUNK = 20
+FPS = 30
 
 
 def record_demo(
@@ -51,11 +54,13 @@ def record_demo(
         rec.log("world/skeleton", rr.LineStrips3D([np.asarray(nodes, np.float32)]), static=True)
         rec.log("world/skeleton/nodes", rr.Points3D(np.asarray(nodes), radii=0.003), static=True)
     poses = demo.poses()
+    shown = [s for s in (series or {}).values() if s is not None]
+    k = shown[0].chunk_size if shown else CHUNK
     pb = demo.playback()
     n = len(poses) if pb is None else min(len(poses), len(pb.particles))
     for t in range(n):
         rec.set_time("frame", sequence=t)
-        rec.set_time("time", duration=t / 30.0)
+        rec.set_time("time", duration=t / FPS)
         if pb is not None:
             rec.log(
                 "world/rope",
@@ -68,8 +73,7 @@ def record_demo(
                     rr.Transform3D(translation=g[:3], quaternion=rr.Quaternion(xyzw=g[3:7])),
                 )
                 rec.log(f"world/gripper/{arm}/openness", rr.Scalars(float(pb.openness[t, i])))
-        idx = np.minimum(np.arange(t + 1, t + 1 + CHUNK), len(poses) - 1)
-        chunks = {"human": poses[idx]}
+        chunks = {"human": human_chunk(poses, t, k)}
         for variant, s in (series or {}).items():
             c = None if s is None else s.chunk_at(t)
             if c is not None:

@@ -55,6 +55,7 @@ class SceneLayers:
         self._nodes: Any = None
         self._crossing_nodes: Any = None
         self._skeleton_extra: list[Any] = []
+        self.gizmo: Any = None  # the selected node's drag handle
         self.radius = 0.005
 
     def set_visible(self, layer: str, visible: bool) -> None:
@@ -192,6 +193,31 @@ class SceneLayers:
                 font_screen_scale=0.7,
             )
             self._skeleton_extra.append(label)
+
+    def set_gizmo(
+        self, position: np.ndarray | None, on_moved: Callable[[np.ndarray], None] | None
+    ) -> None:
+        """A drag handle at `position` (None removes it); `on_moved(new position)` once a
+        drag ends."""
+        if self.gizmo is not None:
+            self.gizmo.remove()
+            self.gizmo = None
+        if position is None:
+            return
+        gizmo = self.scene.add_transform_controls(
+            "/skeleton_gizmo",
+            scale=0.06,
+            disable_rotations=True,
+            depth_test=False,
+            position=tuple(float(v) for v in position),
+        )
+        self.gizmo = gizmo
+
+        @gizmo.on_update
+        def _(event: Any) -> None:
+            if getattr(event, "phase", "end") != "end" or on_moved is None or self.gizmo is None:
+                return
+            on_moved(np.asarray(gizmo.position, dtype=float))
 
     # ------------------------------------------------------------------ per frame
     def set_rope_geometry(self, n_particles: int, radius: float, colour_rgb01: Any) -> None:

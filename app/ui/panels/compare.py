@@ -1,0 +1,126 @@
+"""The Compare tab: a particle run and a vision run side by side (their chunk series, the L1
+at the end of each chunk against the human's, inference time), open-loop rollouts, and
+training the sample policies when the dataset has none."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from app.ui import style
+from app.ui.actions import TabActions, TabView
+from app.ui.widgets import on_choice, set_dropdown
+
+VARIANTS = ("particles", "vision")
+
+
+class ComparePanel:
+    def __init__(self, gui: Any, act: TabActions, view: TabView) -> None:
+        self.gui, self.view = gui, view
+        self.run_dd = {
+            "particles": gui.add_dropdown("Particle run", ["(none)"]),
+            "vision": gui.add_dropdown("Vision run", ["(none)"]),
+        }
+        self.train_btn = gui.add_button("Train sample policies", visible=False)
+        rollout_dd = gui.add_dropdown("Rollout policy", list(VARIANTS))
+        rollout_btn = gui.add_button("Rollout")
+        self.numbers = gui.add_markdown("")
+        self.l1_plot: Any = None
+        self._last_plot_t = -1
+        self._plot_container = gui.add_folder("L1 at end of chunk")
+
+        for variant, dd in self.run_dd.items():
+
+            def changed(value: str, variant: str = variant) -> None:
+                act.guarded(act.select_run, variant, None if value == "(none)" else value)
+
+            on_choice(dd, changed)
+
+        self.train_btn.on_click(lambda _: act.guarded(act.train_sample_policies))
+        rollout_btn.on_click(lambda _: act.guarded(act.rollout, rollout_dd.value))
+        self.refresh_runs()
+        view.watch("demo", self._on_demo)
+        view.watch("runs", self.refresh_runs)
+        view.watch("series", self._on_series)
+        view.watch("frame", self._update_cursor)
+        view.watch("rollout", self._on_rollout)
+
+    def refresh_runs(self) -> None:
+        runs = self.view.run_rows()
+        for variant, dd in self.run_dd.items():
+            names = ["(none)"] + [r["name"] for r in runs if r["variant"] == variant]
+            cur = self.view.runs.get(variant) or "(none)"
+            set_dropdown(self.gui, dd, names, cur if cur in names else "(none)")
+        self.train_btn.visible = not any(r["variant"] in VARIANTS for r in runs)
+
+    def _on_demo(self) -> None:
+        self.refresh_runs()
+        self._make_l1_plot()
+        self.numbers.content = ""
+
+    def _make_l1_plot(self) -> None:
+        from viser import uplot
+
+        if self.l1_plot is not None:
+            self.l1_plot.remove()
+        x, data = self._plot_data(self.view.frame)
+        series = (
+            uplot.Series(label="frame"),
+            uplot.Series(
+                label="particles L1", stroke=style.hex_colour(style.PARTICLE_POLICY), width=2
+            ),
+            uplot.Series(label="vision L1", stroke=style.hex_colour(style.VISION_POLICY), width=2),
+            uplot.Series(label="cursor", stroke="#444444", width=1, fill="rgba(0,0,0,0.3)"),
+        )
+        with self._plot_container:
+            self.l1_plot = self.gui.add_uplot(
+                (x, *data),
+                series,
+                title="L1 at end of chunk (x1e-3) vs frame",
+                aspect=1.6,
+                scales={"x": {"time": False}},
+            )
+
+    def _plot_data(self, t: int) -> tuple[np.ndarray, list[np.ndarray]]:
+        n = max(self.view.n_frames, 1)
+        x = np.arange(n, dtype=np.float64)
+        ys = []
+        for variant in VARIANTS:
+            ser = self.view.series.get(variant)
+            ys.append(
+                np.zeros(n) if ser is None else np.resize(ser.l1_end * 1e3, n).astype(np.float64)
+            )
+        top = max(float(max(y.max() for y in ys)), 1e-3)
+        cursor = np.where(np.abs(x - t) < 0.5, top, 0.0)
+        return x, [*ys, cursor]
+
+    def _update_cursor(self, t: int) -> None:
+        if self.l1_plot is None or t == self._last_plot_t:
+            return
+        self._last_plot_t = t
+        x, data = self._plot_data(t)
+        self.l1_plot.data = (x, *data)
+
+    def _on_series(self) -> None:
+        self._last_plot_t = -1
+        self._update_cursor(self.view.frame)
+        shown = {v: s for v in VARIANTS if (s := self.view.series.get(v)) is not None}
+        ks = "/".join(sorted({str(s.chunk_size) for s in shown.values()})) or "k"
+        lines = [
+            f"| policy | run | L1 k={ks} @ t=0 (1e-3) | mean L1 (1e-3) | infer ms |",
+            "|---|---|---|---|---|",
+        ]
+        for variant, ser in shown.items():
+            n = ser.numbers()
+            run = ser.run
+            if not ser.complete:
+                run += f" (computing: {ser.done}/{len(ser.chunks)} frames)"
+            lines.append(
+                f"| {variant} | {run} | {n['l1_k_initial_e3']:.2f} | {n['l1_k_mean_e3']:.2f} "
+                f"| {n['infer_ms_mean']:.1f} ± {n['infer_ms_std']:.1f} |"
+            )
+        self.numbers.content = "\n".join(lines) if len(lines) > 2 else ""
+
+    def _on_rollout(self, message: str) -> None:
+        self.numbers.content = (self.numbers.content or "") + f"\n\n{message}"
