@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from app.server.jobs import ProgressFn
+from core.data.conventions import actions_from_poses
 
 
 @dataclass
@@ -63,20 +64,16 @@ class ChunkSeries:
 
 
 def human_chunk(poses: np.ndarray, t: int, k: int) -> np.ndarray:
-    """The human's (k, 16) chunk from frame t: actions[t : t+k] = poses[t+1 : t+k+1], padded
-    with the last pose past the end of the demo (ALOHA semantics)."""
-    idx = np.minimum(np.arange(t + 1, t + 1 + k), len(poses) - 1)
-    return poses[idx]
+    """The human's (k, 16) chunk from frame t: actions[t : t+k] (core.data.conventions'
+    action shift), padded with the last action past the end of the demo."""
+    actions = actions_from_poses(poses)
+    return actions[np.minimum(np.arange(t, t + k), len(actions) - 1)]
 
 
 def l1_end_of_chunk(chunk: np.ndarray, poses: np.ndarray, t: int) -> float:
-    """Mean absolute error over the 16 values between the chunk's last action and the human's.
-
-    ALOHA semantics: the chunk from t is actions[t : t+k] = poses[t+1 : t+k+1], padded with
-    the last pose past the end of the demo.
-    """
-    k = len(chunk)
-    target = poses[min(t + k, len(poses) - 1)]
+    """Mean absolute error over the 16 values between the chunk's last action and the human's
+    (the last action of the human's chunk from t of the same length)."""
+    target = human_chunk(poses, t, len(chunk))[-1]
     return float(np.mean(np.abs(np.asarray(chunk[-1], dtype=np.float64) - target)))
 
 

@@ -26,8 +26,8 @@ from app.server.service import (
     NotFoundError,
     validate_demo_id,
 )
+from core.data.conventions import DEMO_ID_PATTERN
 
-DEMO_ID_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}$"
 # Largest request body accepted: a correction of a few thousand skeleton nodes is ~1 MB.
 MAX_BODY_BYTES = 8 * 1024 * 1024
 Position = Annotated[list[float], Field(min_length=3, max_length=3)]
@@ -76,7 +76,7 @@ class CorrectionsBody(BaseModel):
     base: int | None = Field(description="revision the edits were made on; 409 if not latest")
     author: str = Field(default="anonymous", max_length=200)
     edits: list[Edit] = Field(
-        min_length=1, max_length=1000, description="edit objects, see app.server.skeleton_edit"
+        min_length=1, max_length=1000, description="edit objects, see core.annotate.edit"
     )
 
 
@@ -213,8 +213,8 @@ def create_api(
     import errno
 
     from core.data.errors import DemoFormatError
-    from core.data.export import ExportError
     from core.data.revisions import StaleRevisionError
+    from core.export.exporter import ExportError
 
     api = FastAPI(
         title="ropetwin inspector",
@@ -294,7 +294,7 @@ def create_api(
     def demo_id_param(
         # the pattern is documented; the check (400 with the rule) is validate_demo_id's
         demo_id: str = FastApiPath(
-            json_schema_extra={"pattern": DEMO_ID_PATTERN}, examples=["demo_000"]
+            json_schema_extra={"pattern": DEMO_ID_PATTERN.pattern}, examples=["demo_000"]
         ),
     ) -> str:
         try:

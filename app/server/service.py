@@ -8,7 +8,6 @@ core only through its public functions (core.data store/revisions/export, core.p
 
 from __future__ import annotations
 
-import re
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -19,9 +18,16 @@ import numpy as np
 
 from app.server.jobs import Job, JobRunner, ProgressFn
 from app.server.live import LiveSim
-from app.server.skeleton_edit import EditableSkeleton, EditError, lift_over_strands
+from core.annotate.apply import particles_from_skeleton
+from core.annotate.edit import EditableSkeleton, EditError
+from core.data.conventions import is_valid_name
+from core.data.jsonable import to_jsonable
+from core.perception.derived import initial_particles, perception_summary, read_perception
+from core.pipeline import playback_is_current
+from core.pipeline import rebuild_playback as pipeline_rebuild
+from core.sim.derived import read_playback
+from core.sim.playback import playback
 
-DEMO_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")
 REVIEW_STATES = ("unreviewed", "reviewed", "rejected")
 RAW = -1  # "revision" number that means the raw perception result
 
@@ -64,7 +70,7 @@ class SkeletonView:
 
 def validate_demo_id(demo_id: str) -> str:
     """Reject ids that could leave the dataset folder (path traversal) or are not ids at all."""
-    from core.data.store import validate_demo_id as core_validate
+    from core.data.conventions import validate_demo_id as core_validate
 
     try:
         return core_validate(demo_id)
@@ -119,7 +125,7 @@ class InspectorService:
         return sorted(self.dataset.splits)
 
     def code_version(self) -> str:
-        from core.data.store import code_version
+        from core.data.provenance import code_version
 
         return code_version()
 
@@ -170,6 +176,14 @@ class InspectorService:
         self.publish(Event("review", demo_id, result))
         return result
 
+    def perception(self, demo_id: str) -> Any | None:
+        """The demo's derived perception result (cloud, skeleton, particles), None if none."""
+        return read_perception(self.demo(demo_id))
+
+    def initial_particles(self, demo_id: str) -> np.ndarray:
+        """The rope the playback starts from: the latest revision's, else perception's."""
+        return initial_particles(self.demo(demo_id))
+
     def perception_summary(self, demo_id: str) -> dict[str, Any]:
         """Warnings and the lowest crossing confidence (cached; perception is read once)."""
         with self._lock:
@@ -181,7 +195,7 @@ class InspectorService:
         min_conf = 1.0
         n_cross = 0
         try:
-            summary = demo.perception_summary()
+            summary = perception_summary(demo)
         except Exception as exc:  # a broken derived file is itself a warning
             summary = None
             warnings.append(f"perception unreadable: {exc}")
@@ -256,7 +270,7 @@ class InspectorService:
         if rev is not None:
             skel = EditableSkeleton.from_arclength(rev.skeleton, list(rev.crossings))
             return SkeletonView(demo_id, rev.number, skel, np.asarray(rev.particles))
-        res = demo.perception()
+        res = read_perception(demo)
         if res is None:
             raise NotFoundError(f"demo {demo_id!r} has no perception result and no revision")
         skel = EditableSkeleton.from_arclength(res.skeleton.nodes, res.crossings)
@@ -286,11 +300,7 @@ class InspectorService:
 
     def particles_for(self, demo_id: str, skel: EditableSkeleton) -> np.ndarray:
         """Apply's geometry: over strands on top, then arc-length resampling to N particles."""
-        from core.perception.skeleton import resample
-
-        params = self.demo(demo_id).rope_params()
-        lifted = lift_over_strands(skel.nodes, skel.to_arclength(), params.radius)
-        return resample(lifted, params.n_particles)
+        return particles_from_skeleton(skel, self.demo(demo_id).rope_params())
 
     def submit_corrections(
         self,
@@ -366,24 +376,21 @@ class InspectorService:
         with self._lock:
             if key in self._playbacks:
                 return self._playbacks[key]
-        if rev == latest and self._derived_matches(demo_id, latest):
-            pb = self.demo(demo_id).playback()
+        demo = self.demo(demo_id)
+        if rev == latest and playback_is_current(demo, latest):
+            pb = read_playback(demo)
             if pb is not None:
                 with self._lock:
                     self._playbacks[key] = pb
                 return pb
         return None
 
-    def _derived_matches(self, demo_id: str, latest: int | None) -> bool:
-        """Whether derived/playback.npz was made from the latest revision's particles."""
-        stage = self.demo(demo_id).provenance().get("playback")
-        if not isinstance(stage, dict):
-            return latest is None
-        return stage.get("revision") == latest
-
     def rebuild_playback(self, demo_id: str, revision: int | None = None) -> Job:
         """Re-run the simulated playback in the background (progress on the job).
 
+        The latest revision's playback is the demo's derived one: core.pipeline's
+        `rebuild_playback` writes it (perceiving first if the demo has no result yet); an
+        older revision's (or the raw perception's) is simulated and kept in memory only.
         `revision=None` means the latest: such rebuilds coalesce (one job per demo that reruns
         while new revisions arrive), so a burst of corrections costs few simulations.
         """
@@ -393,27 +400,21 @@ class InspectorService:
             latest = self.latest_revision_number(demo_id)
             rev = latest if follow else revision
             demo = self.demo(demo_id)
-            try:
-                from core.pipeline import process_demo
-            except ImportError:  # the lead's pipeline not present: simulate, keep in memory
-                process_demo = None
             progress(0.05, f"revision {rev}: settle + playback")
 
             def cb(done: int, total: int) -> None:
                 frac = 0.1 + 0.9 * done / max(total, 1)
                 progress(frac, f"revision {rev}: frame {done}/{total}")
 
-            if rev == latest and process_demo is not None:
-                process_demo(demo, progress=cb)  # writes derived/playback.npz + provenance
-                pb = demo.playback()
+            if rev == latest:
+                start = None if rev is None else self.skeleton(demo_id, rev).particles
+                pb = pipeline_rebuild(demo, start, rev, progress=cb)
             else:
-                from core.sim.playback import playback
-
                 view = self.skeleton(demo_id, rev)
                 pb = playback(view.particles, demo.poses(), demo.rope_params(), progress=cb)
             with self._lock:
                 self._playbacks[(demo_id, rev)] = pb
-                self._summaries.pop(demo_id, None)  # processing may have made a perception
+                self._summaries.pop(demo_id, None)  # the rebuild may have made a perception
             progress(1.0, "playback ready")
             self.publish(Event("playback", demo_id, {"revision": rev}))
             return rev
@@ -448,7 +449,7 @@ class InspectorService:
     def load_run(self, name: str) -> Any:
         from core.policy.run import load_run
 
-        if not DEMO_ID_RE.match(name or "") or ".." in name:
+        if not is_valid_name(name):
             raise BadRequestError(f"invalid run name {name!r}")
         path = self.runs_dir() / name
         if not path.is_dir():
@@ -530,7 +531,7 @@ class InspectorService:
         progress: ProgressFn | None = None,
     ) -> dict[str, Any]:
         """core.data's export of the latest revision of each selected demo."""
-        from core.data.export import export_dataset
+        from core.export.exporter import export_dataset
 
         if fmt not in ("lerobot", "act-hdf5", "npz"):
             raise BadRequestError(f"format must be lerobot, act-hdf5 or npz, got {fmt!r}")
@@ -556,7 +557,7 @@ class InspectorService:
             "out": str(result.path),
             "n_episodes": result.n_episodes,
             "episodes": [e.get("id", e) if isinstance(e, dict) else e for e in result.episodes],
-            "skipped": _jsonable(result.skipped),
+            "skipped": to_jsonable(result.skipped),
             "seconds": round(float(result.seconds), 3),
         }
 
@@ -569,22 +570,6 @@ class InspectorService:
             return self.export(fmt, out, splits, reviewed_only, progress=progress)
 
         return self.start_job("export", f"export:{out}", work)
-
-
-def _jsonable(obj: Any) -> Any:
-    if obj is None or isinstance(obj, str | int | float | bool):
-        return obj
-    if isinstance(obj, Path):
-        return str(obj)
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return str(obj)
 
 
 __all__ = [

@@ -14,9 +14,9 @@ import numpy as np
 
 from app.server.compare import human_chunk
 from app.ui import style
-
-CHUNK = 20
-FPS = 30
+from core.data.conventions import DEFAULT_CHUNK_SIZE, FPS
+from core.perception.derived import read_perception
+from core.sim.derived import read_playback
 
 
 def record_demo(
@@ -36,7 +36,7 @@ def record_demo(
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     params = demo.rope_params()
     rope_rgb = [int(255 * c) for c in params.colour]
-    res = demo.perception()
+    res = read_perception(demo)
     if res is not None:
         cols = np.asarray(res.cloud.colours, dtype=np.float64)
         rec.log(
@@ -55,8 +55,8 @@ def record_demo(
         rec.log("world/skeleton/nodes", rr.Points3D(np.asarray(nodes), radii=0.003), static=True)
     poses = demo.poses()
     shown = [s for s in (series or {}).values() if s is not None]
-    k = shown[0].chunk_size if shown else CHUNK
-    pb = demo.playback()
+    k = shown[0].chunk_size if shown else DEFAULT_CHUNK_SIZE
+    pb = read_playback(demo)
     n = len(poses) if pb is None else min(len(poses), len(pb.particles))
     for t in range(n):
         rec.set_time("frame", sequence=t)

@@ -21,13 +21,13 @@ import numpy as np
 
 from app.server.compare import human_chunk
 from app.server.service import RAW, Event, NotFoundError
-from app.server.skeleton_edit import EditableSkeleton, EditError
 from app.ui.actions import InspectorActions
 from app.ui.jobwatch import JobWatch
+from app.ui.panels import build_panels
 from app.ui.scene import SceneLayers
+from core.annotate.edit import EditableSkeleton, EditError
+from core.data.conventions import DEFAULT_CHUNK_SIZE, FPS
 
-CHUNK = 20
-FPS = 30
 TOPICS = (
     "demos",  # the demo list changed (a review or a revision somewhere)
     "demo",  # another demo was opened
@@ -46,8 +46,6 @@ class Tab:
     """State machine behind one tab's panels; all public methods are safe from any thread."""
 
     def __init__(self, service: InspectorActions, client: Any, token: str | None = None) -> None:
-        from app.ui.panels import build_panels
-
         self.service = service
         self.client = client
         self.lock = threading.RLock()
@@ -124,7 +122,7 @@ class Tab:
         for s in self.series.values():
             if s is not None:
                 return s.chunk_size
-        return CHUNK
+        return DEFAULT_CHUNK_SIZE
 
     def demo_rows(self) -> list[dict[str, Any]]:
         return self.service.list_demos()
@@ -197,7 +195,7 @@ class Tab:
             params = demo.rope_params()
             self.poses = demo.poses()
             self.n_frames = len(self.poses)
-            centre = self._draw_demo(demo.perception(), params)
+            centre = self._draw_demo(self.service.perception(demo_id), params)
             self._load_skeleton(revision)
             self._load_playback()
             self.frame = 0
@@ -496,7 +494,7 @@ class Tab:
         if skel is not None and self.playback_key is not None:
             parts = self.service.skeleton(self.demo_id, self.playback_key).particles
         else:
-            parts = self.service.demo(self.demo_id).current_particles0()
+            parts = self.service.initial_particles(self.demo_id)
         g = self.poses[t]
         return parts, np.stack([g[0:7], g[8:15]]), np.array([g[7], g[15]])
 

@@ -100,3 +100,14 @@ def write_playback(demo, T: int, n: int, offset: float = 0.0, revision: int | No
     np.savez(demo.derived_dir / "playback.npz", particles=particles)
     demo.record_provenance("playback", params={"settle_seconds": 0.5}, revision=revision)
     return particles
+
+
+def write_perception(demo, particles: np.ndarray) -> None:
+    """A derived perception result whose particles (and skeleton) are `particles`."""
+    from core.perception.derived import write_perception as write
+    from core.perception.result import Diagnostics, PerceptionResult, PointCloud
+    from core.perception.skeleton import Skeleton
+
+    particles = np.asarray(particles, dtype=np.float64)
+    empty = PointCloud(np.zeros((0, 3)), np.zeros((0, 3)))
+    write(demo, PerceptionResult(particles, [], Skeleton(particles), empty, Diagnostics()))

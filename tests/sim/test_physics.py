@@ -92,7 +92,7 @@ def _catenary_sag(length: float, span: float) -> float:
 
 def test_hanging_rope_matches_catenary(warm_sim):
     """Hung between two grasped ends at span D = 0.6 L: sag within 10 % of the catenary."""
-    from core.sim.params import ROPE_PRESETS
+    from core.data.rope_params import ROPE_PRESETS
 
     params = ROPE_PRESETS["rope_a"].with_(n_particles=40)  # the softest preset
     pts = straight_layout(params, 40)
@@ -130,7 +130,7 @@ def test_hanging_rope_matches_catenary(warm_sim):
 
 def test_settle_keeps_the_crossing(warm_sim, rope_a):
     """A perceived state with one crossing settles onto the table with the same strand on top."""
-    from core.sim.rope import crossings
+    from core.sim.geometry import crossings
     from core.sim.scenes import crossing_layout
 
     pts = crossing_layout(rope_a, 40, loop=0.5)

@@ -23,7 +23,9 @@ class LayersPanel:
             "Keys: Space play/pause, ←/→ step, Home/End first/last frame, "
             "U undo, R redo, A apply (Ctrl/Cmd+K lists commands)."
         )
-        view.watch("demo", self._on_demo)
+        view.watch("demo", self._redraw_legend)
+        view.watch("series", self._redraw_legend)
 
-    def _on_demo(self) -> None:
-        self.legend.content = style.legend_markdown(self.view.rope_colour)
+    def _redraw_legend(self) -> None:
+        """The rope's own colour and the shown chunks' length."""
+        self.legend.content = style.legend_markdown(self.view.rope_colour, self.view.chunk_size)

@@ -9,8 +9,7 @@ from typing import Any
 import numpy as np
 
 from app.ui.actions import TabActions, TabView
-
-FPS = 30
+from core.data.conventions import FPS
 
 
 class ScrubPanel:
