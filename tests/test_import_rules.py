@@ -19,6 +19,11 @@ NO_APP = "core never imports app"
 PERCEPTION = "core.perception imports only core.data (of core)"
 SIM = "core.sim imports neither core.perception nor core.policy"
 ACYCLIC = "no import cycles in core or app (between sibling modules or packages, at any depth)"
+APP_LAYERS = (
+    "app's layers (every module placed): the CLI > launch > ui (viser) > server (the service)"
+)
+SERVER = "app.server is the service: it never imports app.ui, app.launch, app.cli nor viser"
+UI = "app.ui draws and asks the service: it imports no newton or warp itself"
 
 # (file to change, the import added inside a function, contract it breaks, what the report names)
 BREAKS = {
@@ -51,6 +56,36 @@ BREAKS = {
         "from core.data import store",
         ACYCLIC,
         "No cycles are allowed in core.data.",
+    ),
+    "server-imports-ui": (
+        "app/server/service.py",
+        "from app.ui.tab import Tab",
+        SERVER,
+        "app.server.service -> app.ui.tab",
+    ),
+    "server-imports-viser": (
+        "app/server/jobs.py",
+        "import viser",
+        SERVER,
+        "app.server.jobs -> viser",
+    ),
+    "ui-imports-warp": (
+        "app/ui/tab.py",
+        "import warp",
+        UI,
+        "app.ui.tab -> warp",
+    ),
+    "ui-imports-launch": (
+        "app/ui/viewer.py",
+        "from app.launch import launch",
+        APP_LAYERS,
+        "app.ui.viewer -> app.launch",
+    ),
+    "cycle-in-ui": (
+        "app/ui/widgets.py",
+        "from app.ui.tab import Tab",
+        ACYCLIC,
+        "No cycles are allowed in app.ui.",
     ),
 }
 
@@ -92,8 +127,7 @@ def clean_report(tmp_path_factory) -> str:
 @pytest.mark.parametrize("case", sorted(BREAKS))
 def test_a_forbidden_import_breaks_its_contract(case: str, clean_report: str, tmp_path) -> None:
     file, statement, contract, named = BREAKS[case]
-    if contract != ACYCLIC:  # (the cycle contract also covers app, restructured elsewhere)
-        assert _status(clean_report, contract) == "KEPT"
+    assert _status(clean_report, contract) == "KEPT"
     assert named not in clean_report
     root = _copy_tree(tmp_path)
     with open(root / file, "a", encoding="utf-8") as f:
