@@ -1,9 +1,11 @@
-"""The inspector's view of one dataset: demos, skeletons, corrections, playbacks, review, export.
+"""The inspector's service over one dataset: demos, skeletons, corrections, playbacks, review,
+runs, export, and every background job (`start_job`).
 
-Both front ends (REST and the viser panels) go through this one object, so an edit made in one
-is announced to the other: every change is published as an `Event` to the listeners. It calls
-core only through its public functions (core.data store/revisions/export, core.perception's
-`resample`, core.sim `playback`, core.pipeline `process_demo`, core.policy `load_run`).
+Both front ends (REST and the viser tabs of app.ui) go through this one object, so an edit made
+in one is announced to the other: every change is published as an `Event` to the listeners.
+It never imports app.ui or viser. It calls core only through its public functions
+(core.annotate `apply_edits`, core.pipeline `rebuild_playback` / `playback_is_current`, the
+derived readers of core.perception and core.sim, core.export, core.policy `load_run`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numpy as np
 
 from app.server.jobs import Job, JobRunner, ProgressFn
 from app.server.live import LiveSim
-from core.annotate.apply import particles_from_skeleton
+from core.annotate.apply import apply_edits
 from core.annotate.edit import EditableSkeleton, EditError
 from core.data.conventions import is_valid_name
 from core.data.jsonable import to_jsonable
@@ -298,10 +300,6 @@ class InspectorService:
             for rev in self.revision_store(demo_id).list()
         ]
 
-    def particles_for(self, demo_id: str, skel: EditableSkeleton) -> np.ndarray:
-        """Apply's geometry: over strands on top, then arc-length resampling to N particles."""
-        return particles_from_skeleton(skel, self.demo(demo_id).rope_params())
-
     def submit_corrections(
         self,
         demo_id: str,
@@ -313,29 +311,20 @@ class InspectorService:
         """Apply edits on top of revision `base` and save a new revision at once.
 
         Raises StaleRevisionError when `base` is not the latest revision (someone else saved
-        in between), EditError for an edit that does not apply. Starts the playback rebuild.
+        in between), EditError for an edit that does not apply (core.annotate's `apply_edits`
+        does the work). Starts the playback rebuild.
         """
-        from core.data.revisions import StaleRevisionError
-
         if not isinstance(edits, list) or not edits:
             raise BadRequestError("'edits' must be a non-empty list")
         author = (author or "").strip() or "anonymous"
+        demo = self.demo(demo_id)
         with self._demo_lock(demo_id):
-            latest = self.latest_revision_number(demo_id)
-            if base != latest:
-                raise StaleRevisionError(base, latest)
-            view = self.skeleton(demo_id, base)
-            new = view.skeleton.apply_all(edits)
-            particles = self.particles_for(demo_id, new)
-            rev = self.revision_store(demo_id).append(
-                base=base,
-                author=author,
-                edits=edits,
-                skeleton=new.nodes,
-                crossings=new.to_arclength(),
-                particles=particles,
-                code_version=self.code_version(),
-            )
+            try:
+                rev = apply_edits(demo, edits, author, base, code_version=self.code_version())
+            except LookupError as exc:
+                if type(exc) is not LookupError:  # (a KeyError is a bug, not a 404)
+                    raise
+                raise NotFoundError(str(exc)) from None
         number = _rev_number(rev)
         with self._lock:
             self._summaries.pop(demo_id, None)

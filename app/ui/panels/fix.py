@@ -89,21 +89,22 @@ class FixPanel:
         v = self.view
         if v.demo_id is None:
             return
-        self.revision_ids = {LATEST: None}
+        ids: dict[str, int | None] = {LATEST: None}
         for r in reversed(v.revision_rows()):
             what = ",".join(sorted({e.get("op", "?") for e in r["edits"]}))
-            self.revision_ids[f"r{r['number']} · {r['author']} · {what} · {r['time']}"] = r[
-                "number"
-            ]
-        self.revision_ids[RAW_LABEL] = RAW
+            ids[f"r{r['number']} · {r['author']} · {what} · {r['time']}"] = r["number"]
+        ids[RAW_LABEL] = RAW
+        # Replaced whole: a pick handled meanwhile (another thread) reads the old or the new
+        # labels, never a half-built map (a missing label would open the latest revision).
+        self.revision_ids = ids
         current = LATEST
         if v.view_raw:
             current = RAW_LABEL
         elif not v.follow_latest:
-            for k, n in self.revision_ids.items():
+            for k, n in ids.items():
                 if n == v.view_revision and k != LATEST:
                     current = k
-        set_dropdown(self.gui, self.rev_dd, list(self.revision_ids), current)
+        set_dropdown(self.gui, self.rev_dd, list(ids), current)
         skel = v.preview
         crossings = skel.to_arclength() if skel is not None else []
         labels = [

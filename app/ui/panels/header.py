@@ -37,17 +37,18 @@ class DemoHeader:
         view.watch("fix", self.refresh_info)
 
     def refresh_list(self) -> None:
-        self._demo_ids = {}
+        ids: dict[str, str] = {}
         current = None
         for r in self.view.demo_rows():
             flag = "⚠ " if r["warnings"] else ""
             conf = f" conf {r['min_confidence']:.2f}" if r["n_crossings"] else ""
             rev = f" r{r['revision']}" if r["revision"] else ""
             label = f"{flag}{r['id']}{conf}{rev} · {r['review']}"
-            self._demo_ids[label] = r["id"]
+            ids[label] = r["id"]
             if r["id"] == self.view.demo_id:
                 current = label
-        options = list(self._demo_ids) or ["(none)"]
+        self._demo_ids = ids  # whole (a pick on another thread never sees it half-built)
+        options = list(ids) or ["(none)"]
         set_dropdown(self.gui, self.demo_dd, options, current or options[0])
 
     def refresh_info(self) -> None:
