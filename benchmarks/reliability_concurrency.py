@@ -92,7 +92,7 @@ def rest_client(
     }
 
 
-RAW_LABEL, LATEST = "perception (raw)", "latest"  # app/ui/panels.py's Revision options
+RAW_LABEL, LATEST = "perception (raw)", "latest"  # app/ui/panels/fix.py's Revision options
 REPLIES = ("Saved", "Someone saved first", "Error", "Nothing to apply")
 
 
