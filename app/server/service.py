@@ -457,6 +457,14 @@ class InspectorService:
         except OSError:
             return 0
 
+    def run_chunk_size(self, name: str) -> int:
+        """A run's own chunk length k (its config.json's ACTConfig.chunk_size; no weights read)."""
+        from core.policy.configuration_act import ACTConfig
+
+        if not is_valid_name(name):
+            raise BadRequestError(f"invalid run name {name!r}")
+        return int(ACTConfig.load(self.runs_dir() / name / "config.json").chunk_size)
+
     def chunk_series(self, run: str, demo_id: str, revision: int | None) -> Job:
         """A run's chunk at every frame of a demo (its `partial` shows the frames so far);
         cached per run weights, demo and revision, so a retrained run is recomputed."""

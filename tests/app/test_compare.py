@@ -142,3 +142,31 @@ def test_train_sample_policies_reports_progress(
     steps = [m for _, m in seen if "step" in m]
     assert any(m.startswith("particles: step") and m.endswith("/40") for m in steps), seen[-5:]
     assert all(0.0 <= f <= 1.0 for f, _ in seen)
+
+
+def test_chunks_follow_the_runs_own_chunk_size(template_dataset: Path, tmp_path: Path) -> None:
+    """A run trained with k=8: the service reports k=8, its series holds 8-action chunks whose
+    L1 is taken against the human's 8th action, and the human chunk shown beside it has 8."""
+    import dataclasses
+
+    from core.policy.train import TrainOptions, build_config, train_from_source
+
+    ds = tmp_path / "ds"
+    shutil.copytree(template_dataset, ds)
+    cfg = build_config("particles", tiny=True, image_size=None, backbone_weights=None)
+    cfg = dataclasses.replace(cfg, chunk_size=8)
+    opts = TrainOptions(steps=2, device="cpu", eval_every=2, progress=False)
+    train_from_source(ds, cfg, ds / "runs" / "k8", opts)
+    service = InspectorService(ds)
+    assert service.run_chunk_size("k8") == 8
+    job = service.chunk_series("k8", "demo_000", None)
+    assert job.wait(120) and job.state == "done", job.error
+    s = job.result
+    poses = service.demo("demo_000").poses()
+    assert s.chunk_size == 8 and s.chunks.shape == (len(poses), 8, 16)
+    assert s.l1_end[3] == pytest.approx(
+        float(np.mean(np.abs(s.chunks[3][-1] - poses[3 + 8])))  # action[t+7] = poses[t+8]
+    )
+    human = compare.human_chunk(poses, 3, s.chunk_size)
+    assert human.shape == (8, 16) and np.array_equal(human, poses[4:12])
+    assert np.array_equal(compare.human_chunk(poses, len(poses) - 2, 8)[1:], poses[[-1] * 7])

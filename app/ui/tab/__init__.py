@@ -82,6 +82,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
         self._play_thread: threading.Thread | None = None
         self.frame_ms: deque[float] = deque(maxlen=120)
         self.runs: dict[str, str | None] = {"particles": None, "vision": None}
+        self.run_k: dict[str, int | None] = {"particles": None, "vision": None}  # their k
         self.series: dict[str, Any] = {"particles": None, "vision": None}
         self.ghost: np.ndarray | None = None
         self.closed = False
@@ -123,9 +124,11 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
     @property
     def chunk_size(self) -> int:
         """k of the chunks shown: the picked run's own chunk length, else the default."""
-        for s in self.series.values():
+        for variant, s in self.series.items():
             if s is not None:
                 return s.chunk_size
+            if self.run_k.get(variant):
+                return int(self.run_k[variant])
         return DEFAULT_CHUNK_SIZE
 
     def demo_rows(self) -> list[dict[str, Any]]:

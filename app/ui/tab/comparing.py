@@ -16,6 +16,7 @@ class CompareActions:
     def select_run(self, variant: str, run: str | None) -> None:
         with self.lock:
             self.runs[variant] = run
+            self.run_k[variant] = self._run_k(run) if run else None
             self.series[variant] = None
             self._emit("runs")
             if not run or self.demo_id is None:
@@ -41,6 +42,13 @@ class CompareActions:
             self.jobs.watch(
                 job, f"{variant} chunks", on_done=done, on_partial=lambda j: show(j.partial)
             )
+
+    def _run_k(self, run: str) -> int | None:
+        """The run's chunk length, None when its config cannot be read (the series job says why)."""
+        try:
+            return self.service.run_chunk_size(run)
+        except (OSError, ValueError):
+            return None
 
     def show_series(self, variant: str, series: Any) -> None:
         """Show a chunk series (app.server.compare.ChunkSeries) for a variant."""
