@@ -26,8 +26,8 @@ from app.server.service import (
     NotFoundError,
     validate_demo_id,
 )
+from core.data.conventions import DEMO_ID_PATTERN
 
-DEMO_ID_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}$"
 # Largest request body accepted: a correction of a few thousand skeleton nodes is ~1 MB.
 MAX_BODY_BYTES = 8 * 1024 * 1024
 Position = Annotated[list[float], Field(min_length=3, max_length=3)]
@@ -294,7 +294,7 @@ def create_api(
     def demo_id_param(
         # the pattern is documented; the check (400 with the rule) is validate_demo_id's
         demo_id: str = FastApiPath(
-            json_schema_extra={"pattern": DEMO_ID_PATTERN}, examples=["demo_000"]
+            json_schema_extra={"pattern": DEMO_ID_PATTERN.pattern}, examples=["demo_000"]
         ),
     ) -> str:
         try:

@@ -1,14 +1,15 @@
-"""The inspector's view of one dataset: demos, skeletons, corrections, playbacks, review, export.
+"""The inspector's service over one dataset: demos, skeletons, corrections, playbacks, review,
+runs, export, and every background job (`start_job`).
 
-Both front ends (REST and the viser panels) go through this one object, so an edit made in one
-is announced to the other: every change is published as an `Event` to the listeners. It calls
-core only through its public functions (core.data store/revisions/export, core.perception's
-`resample`, core.sim `playback`, core.pipeline `process_demo`, core.policy `load_run`).
+Both front ends (REST and the viser tabs of app.ui) go through this one object, so an edit made
+in one is announced to the other: every change is published as an `Event` to the listeners.
+It never imports app.ui or viser. It calls core only through its public functions
+(core.annotate `apply_edits`, core.pipeline `rebuild_playback` / `playback_is_current`, the
+derived readers of core.perception and core.sim, core.export, core.policy `load_run`).
 """
 
 from __future__ import annotations
 
-import re
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -18,12 +19,17 @@ from typing import Any
 import numpy as np
 
 from app.server.jobs import Job, JobRunner, ProgressFn
-from core.annotate.apply import particles_from_skeleton
+from app.server.live import LiveSim
+from core.annotate.apply import apply_edits
 from core.annotate.edit import EditableSkeleton, EditError
-from core.perception.derived import perception_summary, read_perception
+from core.data.conventions import is_valid_name
+from core.data.jsonable import to_jsonable
+from core.perception.derived import initial_particles, perception_summary, read_perception
+from core.pipeline import playback_is_current
+from core.pipeline import rebuild_playback as pipeline_rebuild
 from core.sim.derived import read_playback
+from core.sim.playback import playback
 
-DEMO_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")
 REVIEW_STATES = ("unreviewed", "reviewed", "rejected")
 RAW = -1  # "revision" number that means the raw perception result
 
@@ -116,10 +122,31 @@ class InspectorService:
 
                 traceback.print_exc()
 
+    def splits(self) -> list[str]:
+        """The dataset's split names, sorted."""
+        return sorted(self.dataset.splits)
+
     def code_version(self) -> str:
         from core.data.provenance import code_version
 
         return code_version()
+
+    # ------------------------------------------------------------------ jobs
+    def start_job(
+        self, kind: str, key: str, work: Callable[[ProgressFn], Any], rerun: bool = False
+    ) -> Job:
+        """The one way background work starts (rebuilds, chunk series, rollouts, training,
+        exports, recordings): a job on the shared runner, so every tab sees its progress."""
+        return self.jobs.submit(kind, key, work, rerun=rerun)
+
+    def add_job_listener(self, fn: Callable[[Job], None]) -> None:
+        self.jobs.add_listener(fn)
+
+    def remove_job_listener(self, fn: Callable[[Job], None]) -> None:
+        self.jobs.remove_listener(fn)
+
+    def job(self, job_id: int) -> Job | None:
+        return self.jobs.get(job_id)
 
     # ------------------------------------------------------------------ demos
     def demo(self, demo_id: str) -> Any:
@@ -150,6 +177,14 @@ class InspectorService:
         result = self.demo(demo_id).set_review(state, (by or "").strip() or "anonymous")
         self.publish(Event("review", demo_id, result))
         return result
+
+    def perception(self, demo_id: str) -> Any | None:
+        """The demo's derived perception result (cloud, skeleton, particles), None if none."""
+        return read_perception(self.demo(demo_id))
+
+    def initial_particles(self, demo_id: str) -> np.ndarray:
+        """The rope the playback starts from: the latest revision's, else perception's."""
+        return initial_particles(self.demo(demo_id))
 
     def perception_summary(self, demo_id: str) -> dict[str, Any]:
         """Warnings and the lowest crossing confidence (cached; perception is read once)."""
@@ -265,10 +300,6 @@ class InspectorService:
             for rev in self.revision_store(demo_id).list()
         ]
 
-    def particles_for(self, demo_id: str, skel: EditableSkeleton) -> np.ndarray:
-        """Apply's geometry: over strands on top, then arc-length resampling to N particles."""
-        return particles_from_skeleton(skel, self.demo(demo_id).rope_params())
-
     def submit_corrections(
         self,
         demo_id: str,
@@ -280,29 +311,20 @@ class InspectorService:
         """Apply edits on top of revision `base` and save a new revision at once.
 
         Raises StaleRevisionError when `base` is not the latest revision (someone else saved
-        in between), EditError for an edit that does not apply. Starts the playback rebuild.
+        in between), EditError for an edit that does not apply (core.annotate's `apply_edits`
+        does the work). Starts the playback rebuild.
         """
-        from core.data.revisions import StaleRevisionError
-
         if not isinstance(edits, list) or not edits:
             raise BadRequestError("'edits' must be a non-empty list")
         author = (author or "").strip() or "anonymous"
+        demo = self.demo(demo_id)
         with self._demo_lock(demo_id):
-            latest = self.latest_revision_number(demo_id)
-            if base != latest:
-                raise StaleRevisionError(base, latest)
-            view = self.skeleton(demo_id, base)
-            new = view.skeleton.apply_all(edits)
-            particles = self.particles_for(demo_id, new)
-            rev = self.revision_store(demo_id).append(
-                base=base,
-                author=author,
-                edits=edits,
-                skeleton=new.nodes,
-                crossings=new.to_arclength(),
-                particles=particles,
-                code_version=self.code_version(),
-            )
+            try:
+                rev = apply_edits(demo, edits, author, base, code_version=self.code_version())
+            except LookupError as exc:
+                if type(exc) is not LookupError:  # (a KeyError is a bug, not a 404)
+                    raise
+                raise NotFoundError(str(exc)) from None
         number = _rev_number(rev)
         with self._lock:
             self._summaries.pop(demo_id, None)
@@ -343,24 +365,21 @@ class InspectorService:
         with self._lock:
             if key in self._playbacks:
                 return self._playbacks[key]
-        if rev == latest and self._derived_matches(demo_id, latest):
-            pb = read_playback(self.demo(demo_id))
+        demo = self.demo(demo_id)
+        if rev == latest and playback_is_current(demo, latest):
+            pb = read_playback(demo)
             if pb is not None:
                 with self._lock:
                     self._playbacks[key] = pb
                 return pb
         return None
 
-    def _derived_matches(self, demo_id: str, latest: int | None) -> bool:
-        """Whether derived/playback.npz was made from the latest revision's particles."""
-        stage = self.demo(demo_id).provenance().get("playback")
-        if not isinstance(stage, dict):
-            return latest is None
-        return stage.get("revision") == latest
-
     def rebuild_playback(self, demo_id: str, revision: int | None = None) -> Job:
         """Re-run the simulated playback in the background (progress on the job).
 
+        The latest revision's playback is the demo's derived one: core.pipeline's
+        `rebuild_playback` writes it (perceiving first if the demo has no result yet); an
+        older revision's (or the raw perception's) is simulated and kept in memory only.
         `revision=None` means the latest: such rebuilds coalesce (one job per demo that reruns
         while new revisions arrive), so a burst of corrections costs few simulations.
         """
@@ -370,33 +389,27 @@ class InspectorService:
             latest = self.latest_revision_number(demo_id)
             rev = latest if follow else revision
             demo = self.demo(demo_id)
-            try:
-                from core.pipeline import process_demo
-            except ImportError:  # the lead's pipeline not present: simulate, keep in memory
-                process_demo = None
             progress(0.05, f"revision {rev}: settle + playback")
 
             def cb(done: int, total: int) -> None:
                 frac = 0.1 + 0.9 * done / max(total, 1)
                 progress(frac, f"revision {rev}: frame {done}/{total}")
 
-            if rev == latest and process_demo is not None:
-                process_demo(demo, progress=cb)  # writes derived/playback.npz + provenance
-                pb = read_playback(demo)
+            if rev == latest:
+                start = None if rev is None else self.skeleton(demo_id, rev).particles
+                pb = pipeline_rebuild(demo, start, rev, progress=cb)
             else:
-                from core.sim.playback import playback
-
                 view = self.skeleton(demo_id, rev)
                 pb = playback(view.particles, demo.poses(), demo.rope_params(), progress=cb)
             with self._lock:
                 self._playbacks[(demo_id, rev)] = pb
-                self._summaries.pop(demo_id, None)  # processing may have made a perception
+                self._summaries.pop(demo_id, None)  # the rebuild may have made a perception
             progress(1.0, "playback ready")
             self.publish(Event("playback", demo_id, {"revision": rev}))
             return rev
 
         key = f"playback:{demo_id}:" + ("latest" if follow else str(revision))
-        return self.jobs.submit("playback", key, work, rerun=follow)
+        return self.start_job("playback", key, work, rerun=follow)
 
     # ------------------------------------------------------------------ runs (policies)
     def runs_dir(self) -> Path:
@@ -425,7 +438,7 @@ class InspectorService:
     def load_run(self, name: str) -> Any:
         from core.policy.run import load_run
 
-        if not DEMO_ID_RE.match(name or "") or ".." in name:
+        if not is_valid_name(name):
             raise BadRequestError(f"invalid run name {name!r}")
         path = self.runs_dir() / name
         if not path.is_dir():
@@ -443,6 +456,67 @@ class InspectorService:
             return (self.runs_dir() / name / "model.safetensors").stat().st_mtime_ns
         except OSError:
             return 0
+
+    def run_chunk_size(self, name: str) -> int:
+        """A run's own chunk length k (its config.json's ACTConfig.chunk_size; no weights read)."""
+        from core.policy.configuration_act import ACTConfig
+
+        if not is_valid_name(name):
+            raise BadRequestError(f"invalid run name {name!r}")
+        return int(ACTConfig.load(self.runs_dir() / name / "config.json").chunk_size)
+
+    def chunk_series(self, run: str, demo_id: str, revision: int | None) -> Job:
+        """A run's chunk at every frame of a demo (its `partial` shows the frames so far);
+        cached per run weights, demo and revision, so a retrained run is recomputed."""
+        from app.server.compare import ChunkSeries, compute_series
+
+        key = (run, self.run_version(run), demo_id, revision)
+        cache = self.series_cache
+
+        def work(progress: ProgressFn) -> ChunkSeries:
+            if key in cache:
+                return cache[key]
+            progress(0.0, f"loading run {run}")
+            run_obj = self.load_run(run)
+            demo = self.demo(demo_id)
+
+            def partial(p: ChunkSeries) -> None:
+                progress(p.done / len(p.chunks), f"chunk {p.done}/{len(p.chunks)}", partial=p)
+
+            s = compute_series(run_obj, run, demo, progress, on_partial=partial)
+            cache[key] = s
+            return s
+
+        return self.start_job("chunks", f"chunks:{run}:{demo_id}:{revision}", work)
+
+    def rollout(
+        self, demo_id: str, particles: np.ndarray, pose_now: np.ndarray, chunk: np.ndarray, tag: str
+    ) -> Job:
+        """Execute a chunk open-loop in the sim from `particles`; the job's result is the rope
+        after the last action. One rollout at a time per `tag` (a tab)."""
+        from app.server.compare import rollout
+
+        params = self.demo(demo_id).rope_params()
+
+        def work(progress: ProgressFn) -> np.ndarray:
+            return rollout(particles, pose_now, chunk, params, progress)
+
+        return self.start_job("rollout", f"rollout:{tag}", work)
+
+    def train_sample_policies(self) -> Job:
+        """Train the small sample policies (both variants) into <dataset>/runs/sample-*."""
+        from app.server import compare
+
+        def work(progress: ProgressFn) -> list[str]:
+            return compare.train_sample_policies(self.path, progress=progress)
+
+        return self.start_job("train", "train-sample", work)
+
+    def live_sim(self, demo_id: str, revision: int | None) -> LiveSim:
+        """A twin to step frame by frame from a revision's particles (RAW: perception's)."""
+        demo = self.demo(demo_id)
+        particles = self.skeleton(demo_id, revision).particles
+        return LiveSim(particles, demo.poses(), demo.rope_params())
 
     # ------------------------------------------------------------------ export
     def export(
@@ -480,25 +554,19 @@ class InspectorService:
             "out": str(result.path),
             "n_episodes": result.n_episodes,
             "episodes": [e.get("id", e) if isinstance(e, dict) else e for e in result.episodes],
-            "skipped": _jsonable(result.skipped),
+            "skipped": to_jsonable(result.skipped),
             "seconds": round(float(result.seconds), 3),
         }
 
+    def export_job(
+        self, fmt: str, out: str | Path, splits: list[str] | None = None, reviewed_only=False
+    ) -> Job:
+        """`export` in the background (progress per demo on the job)."""
 
-def _jsonable(obj: Any) -> Any:
-    if obj is None or isinstance(obj, str | int | float | bool):
-        return obj
-    if isinstance(obj, Path):
-        return str(obj)
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return str(obj)
+        def work(progress: ProgressFn) -> dict[str, Any]:
+            return self.export(fmt, out, splits, reviewed_only, progress=progress)
+
+        return self.start_job("export", f"export:{out}", work)
 
 
 __all__ = [

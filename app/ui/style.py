@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from core.data.conventions import DEFAULT_CHUNK_SIZE
+
 # RGB 0-255. Human = black, particle policy = orange, vision policy = purple everywhere
 # (3D chunks, plots, legend); the live rope keeps its rope colour from RopeParams (red,
 # blue, yellow, green for the four presets), so none of these reuse those.
@@ -34,8 +36,10 @@ def confidence_colour(conf: float) -> tuple[int, int, int]:
     return (int(230 - 380 * (c - 0.5)), 220, 60)
 
 
-def legend_markdown(rope_rgb: tuple[int, int, int] = (217, 51, 38)) -> str:
-    """The legend panel: every layer with its colour swatch."""
+def legend_markdown(
+    rope_rgb: tuple[int, int, int] = (217, 51, 38), k: int = DEFAULT_CHUNK_SIZE
+) -> str:
+    """The legend panel: every layer with its colour swatch (k: the chunks' length)."""
 
     def sw(rgb: tuple[int, int, int]) -> str:
         return f'<span style="color:{hex_colour(rgb)}">&#9632;</span>'
@@ -48,7 +52,7 @@ def legend_markdown(rope_rgb: tuple[int, int, int] = (217, 51, 38)) -> str:
         (sw(CROSSING_OVER) + sw(CROSSING_UNDER), "crossing: white bar = over strand, dark = under"),
         (sw((230, 60, 40)) + sw((90, 220, 60)), "crossing marker: low → high confidence"),
         (sw(PENDING), "pending (not applied) edit"),
-        (sw(HUMAN), "human next-20 chunk"),
+        (sw(HUMAN), f"human next-{k} chunk"),
         (sw(PARTICLE_POLICY), "particle-policy chunk"),
         (sw(VISION_POLICY), "vision-policy chunk"),
         (sw(GHOST), "ghost rope: open-loop rollout"),

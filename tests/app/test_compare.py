@@ -44,7 +44,7 @@ def test_series_and_rollout_on_a_real_run(with_run: Path) -> None:
         }
     ]
     demo = service.demo("demo_000")
-    job = compare.series_job(service, "tiny-particles", "demo_000", None)
+    job = service.chunk_series("tiny-particles", "demo_000", None)
     assert job.wait(120) and job.state == "done", job.error
     s = job.result
     poses = demo.poses()
@@ -108,20 +108,20 @@ def test_a_retrained_run_is_reloaded_and_its_series_recomputed(
     ds = tmp_path / "ds"
     shutil.copytree(with_run, ds)
     service = InspectorService(ds)
-    first = compare.series_job(service, "tiny-particles", "demo_000", None)
+    first = service.chunk_series("tiny-particles", "demo_000", None)
     assert first.wait(120) and first.state == "done", first.error
     run_before = service.load_run("tiny-particles")
-    again = compare.series_job(service, "tiny-particles", "demo_000", None)
+    again = service.chunk_series("tiny-particles", "demo_000", None)
     assert again.wait(60) and again.result is first.result  # cached
     weights = ds / "runs" / "tiny-particles" / "model.safetensors"
     st = weights.stat()
     os.utime(weights, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))  # retrained
     assert service.load_run("tiny-particles") is not run_before
-    fresh = compare.series_job(service, "tiny-particles", "demo_000", None)
+    fresh = service.chunk_series("tiny-particles", "demo_000", None)
     assert fresh.wait(120) and fresh.state == "done"
     assert fresh.result is not first.result
     other = InspectorService(ds)  # another service (a server per dataset) has its own cache
-    mine = compare.series_job(other, "tiny-particles", "demo_000", None)
+    mine = other.chunk_series("tiny-particles", "demo_000", None)
     assert mine.wait(120) and mine.state == "done" and mine.result is not fresh.result
 
 
@@ -142,3 +142,31 @@ def test_train_sample_policies_reports_progress(
     steps = [m for _, m in seen if "step" in m]
     assert any(m.startswith("particles: step") and m.endswith("/40") for m in steps), seen[-5:]
     assert all(0.0 <= f <= 1.0 for f, _ in seen)
+
+
+def test_chunks_follow_the_runs_own_chunk_size(template_dataset: Path, tmp_path: Path) -> None:
+    """A run trained with k=8: the service reports k=8, its series holds 8-action chunks whose
+    L1 is taken against the human's 8th action, and the human chunk shown beside it has 8."""
+    import dataclasses
+
+    from core.policy.train import TrainOptions, build_config, train_from_source
+
+    ds = tmp_path / "ds"
+    shutil.copytree(template_dataset, ds)
+    cfg = build_config("particles", tiny=True, image_size=None, backbone_weights=None)
+    cfg = dataclasses.replace(cfg, chunk_size=8)
+    opts = TrainOptions(steps=2, device="cpu", eval_every=2, progress=False)
+    train_from_source(ds, cfg, ds / "runs" / "k8", opts)
+    service = InspectorService(ds)
+    assert service.run_chunk_size("k8") == 8
+    job = service.chunk_series("k8", "demo_000", None)
+    assert job.wait(120) and job.state == "done", job.error
+    s = job.result
+    poses = service.demo("demo_000").poses()
+    assert s.chunk_size == 8 and s.chunks.shape == (len(poses), 8, 16)
+    assert s.l1_end[3] == pytest.approx(
+        float(np.mean(np.abs(s.chunks[3][-1] - poses[3 + 8])))  # action[t+7] = poses[t+8]
+    )
+    human = compare.human_chunk(poses, 3, s.chunk_size)
+    assert human.shape == (8, 16) and np.array_equal(human, poses[4:12])
+    assert np.array_equal(compare.human_chunk(poses, len(poses) - 2, 8)[1:], poses[[-1] * 7])
