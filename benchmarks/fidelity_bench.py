@@ -9,10 +9,13 @@ For every chosen demo of the paper preset (generated when missing, then processe
   itself (what the observations give when the twin is perfect);
 - correlation over demos (and over frames) of the observed measures with the true drift.
 
-    .venv/bin/python benchmarks/fidelity_bench.py --dataset sessions/paper --every 6 \\
-        --json benchmarks/results/fidelity_paper_every6.json --plot docs/results/fidelity/every6
+    .venv/bin/python benchmarks/fidelity_bench.py --dataset sessions/paper --every 12 \\
+        --offsets 0,1,2 --json benchmarks/results/fidelity_paper_24.json \\
+        --plot docs/results/fidelity/paper_24
 
-`--every K` takes every K-th demo of the 96 (all four ropes and splits); `--every 1` all.
+`--every K --offsets 0,1,..` takes the demos whose plan index i has i % K in offsets
+(`--every 1` all 96). The train/val demos cycle over rope_a, rope_b, rope_c, so K = 12 with
+offsets 0,1,2 takes the three alike (plus rope_d's test demos at those indices).
 """
 
 from __future__ import annotations
@@ -33,11 +36,12 @@ def _load() -> str:
         return "?"
 
 
-def generate(dataset: Path, every: int, workers: int, seed: int) -> dict:
+def generate(dataset: Path, every: int, offsets: list[int], workers: int, seed: int) -> dict:
     """Make the chosen demos of the paper preset (those present are kept); their timings."""
     from core.synth.generate import PRESETS, generate_dataset, plan_dataset
 
-    ids = [s.demo_id for s in plan_dataset(PRESETS["paper"], seed)[::every]]
+    plan = plan_dataset(PRESETS["paper"], seed)
+    ids = [s.demo_id for i, s in enumerate(plan) if i % every in offsets]
     made: list[dict] = []
     t0 = time.perf_counter()
     generate_dataset(dataset, "paper", workers=workers, seed=seed, only=ids, on_demo=made.append)
@@ -157,6 +161,28 @@ def summarize(rows: list[dict]) -> dict:
             "corr_frames_wrist_iou_vs_truth": _corr(frame_iou, frame_truth),
             "corr_snapshots_distance_vs_truth": _corr(snaps_seen, snaps_truth),
         }
+    out["per_rope"] = {}
+    for rope in sorted({r["rope"] for r in rows}):
+        mine = [r for r in rows if r["rope"] == rope]
+        out["per_rope"][rope] = {
+            "demos": len(mine),
+            "world_factors": mine[0]["world_factors"],
+            **{
+                f"{name}_{key}_mm": float(np.mean([1000 * r[name]["summary"][key] for r in mine]))
+                for name in ("physics", "perception")
+                for key in ("truth_mean_m", "truth_last_m")
+            },
+            "physics_first_action_mm": float(
+                np.mean(
+                    [
+                        1000 * r["physics"]["truth"]["mean_m"][r["first_action_frame"]]
+                        for r in mine
+                        if r["first_action_frame"] is not None
+                    ]
+                    or [np.nan]
+                )
+            ),
+        }
     tr = [r["true_rope"] for r in rows]
     out["true_rope"] = {
         "wrist_iou_mean": float(np.nanmean([_nan(t["summary"]["wrist_iou"]) for t in tr])),
@@ -216,6 +242,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--dataset", type=Path, required=True, help="paper dataset (made if missing)")
     ap.add_argument("--every", type=int, default=1, help="every K-th demo of the 96")
+    ap.add_argument(
+        "--offsets",
+        default="0",
+        help="comma-separated i %% K kept (train/val cycle over 3 ropes: with K = 12, "
+        "offsets 0,1,2 take rope_a, rope_b, rope_c alike)",
+    )
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--frame-step", type=int, default=1, help="wrist frames: every k-th")
@@ -229,7 +261,8 @@ def main() -> None:
     from core.pipeline import process_dataset
 
     load0 = _load()
-    gen = generate(args.dataset, args.every, args.workers, args.seed)
+    offsets = [int(v) for v in args.offsets.split(",")]
+    gen = generate(args.dataset, args.every, offsets, args.workers, args.seed)
     t0 = time.perf_counter()
     outcomes = process_dataset(args.dataset, demo_ids=gen["demos"], workers=1, progress=True)
     t_process = time.perf_counter() - t0
@@ -242,6 +275,7 @@ def main() -> None:
         "machine": f"{os.cpu_count()} CPU cores, load average {load0} at start, {_load()} at end",
         "dataset": str(args.dataset),
         "every": args.every,
+        "offsets": offsets,
         "frame_step": args.frame_step,
         "generation": gen,
         "process_wall_s": t_process,
