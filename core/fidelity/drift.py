@@ -258,7 +258,7 @@ class WristProjector:
 
     def __init__(self, demo: Any, playback: Any = None) -> None:
         from core.data.wrist_cameras import demo_wrist_cameras
-        from core.fidelity.observations import snapshot_colour_model
+        from core.fidelity.observations import perception_cloud, snapshot_colour_model
 
         self.demo = demo
         self.playback = playback if playback is not None else demo.playback()
@@ -266,11 +266,10 @@ class WristProjector:
             raise ValueError(f"{demo.path}: no playback yet (run process)")
         self._cams = {c.name: c for c in demo_wrist_cameras(demo.path) or []}
         self.radius = float(demo.rope_params().radius)
-        self.model = (
-            snapshot_colour_model(demo.snapshot(), demo.current_particles0(), self.radius)
-            if self._cams
-            else None
-        )
+        self.model = None
+        if self._cams:
+            start, cloud = demo.current_particles0(), perception_cloud(demo)
+            self.model = snapshot_colour_model(demo.snapshot(), start, self.radius, cloud)
         self._frames: dict[str, np.ndarray] = {}
 
     @property

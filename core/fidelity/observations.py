@@ -67,17 +67,29 @@ class Observations:
 # ------------------------------------------------------------------------------ wrist
 
 
-def snapshot_colour_model(snapshot: Any, particles: np.ndarray, radius: float) -> ColourModel:
-    """Learn the rope's colour from a snapshot: the rope `particles` (N, 3) projected into each
-    view mark its pixels; everything else is background."""
-    from core.fidelity.wrist import project_rope
+def snapshot_colour_model(
+    snapshot: Any, particles: np.ndarray, radius: float, cloud: Any = None
+) -> ColourModel:
+    """Learn the rope's colour from a snapshot. With perception's rope `cloud` (points and
+    colours of the pixels its segmenter kept), the cloud's colours are the rope and pixels far
+    from its points the background, whatever the particle fit; without one, the rope
+    `particles` (N, 3) projected into each view mark the rope's pixels."""
+    import cv2
 
+    from core.fidelity.wrist import point_mask, project_rope
+
+    use_cloud = cloud is not None and len(cloud.points) >= 50
     images, masks = [], []
     for cam in snapshot.cameras:
-        mask, _ = project_rope(PinholeView.of(cam), particles, radius)
+        view = PinholeView.of(cam)
+        if use_cloud:
+            near = point_mask(view, cloud.points).astype(np.uint8)
+            mask = cv2.dilate(near, np.ones((5, 5), np.uint8)).astype(bool)
+        else:
+            mask, _ = project_rope(view, particles, radius)
         images.append(snapshot.rgb(cam.name))
         masks.append(mask)
-    return learn_colour_model(images, masks)
+    return learn_colour_model(images, masks, cloud.colours if use_cloud else None)
 
 
 def segment_stream(frames: np.ndarray, model: ColourModel) -> np.ndarray:
@@ -102,6 +114,15 @@ def load_wrist(demo: Any, model: ColourModel) -> list[WristObservation]:
             )
         out.append(WristObservation(cam, segment_stream(frames, model)))
     return out
+
+
+def perception_cloud(demo: Any) -> Any:
+    """The rope cloud of the demo's derived perception (None before perception)."""
+    try:
+        res = demo.perception()
+    except ValueError:  # a broken perception.json: fall back to the particles
+        return None
+    return None if res is None else res.cloud
 
 
 # --------------------------------------------------------------------- later snapshots
@@ -161,9 +182,9 @@ def load_observations(
 ) -> Observations:
     """Load (and segment / perceive) everything demo `demo` observed during its run.
 
-    `particles0` is the rope seen in the pre-grasp snapshot (default: the demo's current
-    initial state, its latest revision or perception); it teaches the wrist segmenter the
-    rope's colour.
+    The wrist segmenter learns the rope's colour from the pre-grasp snapshot: from perception's
+    rope cloud when there is one, else from `particles0` (default: the demo's current initial
+    state) projected into it.
     """
     from core.data.wrist_cameras import demo_wrist_cameras
 
@@ -173,7 +194,9 @@ def load_observations(
     if demo_wrist_cameras(demo.path):
         try:
             start = demo.current_particles0() if particles0 is None else particles0
-            obs.colour_model = snapshot_colour_model(demo.snapshot(), start, radius)
+            obs.colour_model = snapshot_colour_model(
+                demo.snapshot(), start, radius, perception_cloud(demo)
+            )
         except ValueError as exc:  # incl. DemoFormatError: no snapshot or no perception yet
             obs.problems.append(f"wrist cameras: cannot learn the rope's colour ({exc})")
         else:

@@ -183,9 +183,15 @@ class ColourModel:
         return {"rope": self.rope.tolist(), "background": self.background.tolist()}
 
 
-def learn_colour_model(images: Sequence[np.ndarray], rope_masks: Sequence[np.ndarray]):
-    """A ColourModel from RGB images (uint8) and their rope masks (the rest is background):
-    the rope's median feature and k-means clusters of the background (table, grippers, ...)."""
+def learn_colour_model(
+    images: Sequence[np.ndarray],
+    rope_masks: Sequence[np.ndarray],
+    rope_colours: np.ndarray | None = None,
+) -> ColourModel:
+    """A ColourModel from RGB images (uint8) and their rope masks (well outside them is
+    background): the rope's median feature and k-means clusters of the background (table,
+    grippers, ...). `rope_colours` (P, 3 in [0, 1]), e.g. a segmented cloud's, replace the
+    pixels inside the masks as the rope's samples."""
     import cv2
 
     rope, back = [], []
@@ -195,6 +201,8 @@ def learn_colour_model(images: Sequence[np.ndarray], rope_masks: Sequence[np.nda
         outer = ~cv2.dilate(m.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
         rope.append(f[inner if inner.sum() >= 20 else m])
         back.append(f[outer][::7])
+    if rope_colours is not None:
+        rope = [chroma(np.asarray(rope_colours, dtype=np.float32))]
     rope_f, back_f = np.concatenate(rope), np.concatenate(back).astype(np.float32)
     if len(rope_f) < 20 or len(back_f) < BACKGROUND_CLUSTERS:
         raise ValueError("too few rope or background pixels to learn the rope's colour")
@@ -202,6 +210,17 @@ def learn_colour_model(images: Sequence[np.ndarray], rope_masks: Sequence[np.nda
     cv2.setRNGSeed(0)
     _, _, centres = cv2.kmeans(back_f, BACKGROUND_CLUSTERS, None, crit, 3, cv2.KMEANS_PP_CENTERS)
     return ColourModel(np.median(rope_f, axis=0), centres.astype(np.float64))
+
+
+def point_mask(view: PinholeView, points: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the pixels that world points (P, 3) in front of the camera fall on."""
+    pc = view.to_camera(points)
+    pc = pc[pc[:, 2] > NEAR]
+    uv = np.floor(pc[:, :2] / pc[:, 2:] * np.diag(view.K)[:2] + view.K[:2, 2]).astype(int)
+    ok = (uv[:, 0] >= 0) & (uv[:, 0] < view.width) & (uv[:, 1] >= 0) & (uv[:, 1] < view.height)
+    mask = np.zeros((view.height, view.width), dtype=bool)
+    mask[uv[ok, 1], uv[ok, 0]] = True
+    return mask
 
 
 def segment_rope(rgb: np.ndarray, model: ColourModel) -> np.ndarray:
