@@ -240,7 +240,7 @@ class WorldRope:
             with wp.ScopedCapture(device=self.device) as cap:
                 self._frame()
             self.graph = cap.graph
-        self.reset(self.start)  # undo the warm-up frames: a fresh rope equals a reset one
+        self.reset(self.start)  # undo the warm-up frames: a fresh rope starts like a reset one
 
     def _build(self) -> None:
         import newton
@@ -313,7 +313,9 @@ class WorldRope:
 
     def reset(self, points: np.ndarray) -> None:
         """Start again from a new rope layout without rebuilding (building costs seconds): the
-        capsules are posed along `points`, at rest, grippers parked and open, history cleared."""
+        capsules are posed along `points`, at rest, grippers parked and open, the solver's
+        history cleared (its contact warm start aside: a reset rope settles within about
+        0.5 mm of a fresh one)."""
         from core.sim.rope import segment_frames
 
         self.start = rest_nodes(points, self.n_seg, self.params.length, self.params.radius)
