@@ -10,6 +10,7 @@ IoU and the symmetric chamfer distance [px] between the two masks.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -172,6 +173,9 @@ def chroma(rgb: np.ndarray) -> np.ndarray:
     return np.concatenate([rgb[..., :2] / s, 0.25 * s / 3.0], axis=-1)
 
 
+LUT_BITS = 6  # colour table resolution per channel (64 levels: 4/255 steps)
+
+
 @dataclass(frozen=True)
 class ColourModel:
     """Rope colour (its median feature) and background colour clusters, in `chroma` space."""
@@ -181,6 +185,22 @@ class ColourModel:
 
     def to_dict(self) -> dict[str, list]:
         return {"rope": self.rope.tolist(), "background": self.background.tolist()}
+
+    def is_rope(self, rgb01: np.ndarray) -> np.ndarray:
+        """Whether colours (..., 3 in [0, 1]) are nearer the rope's than every background's."""
+        f = chroma(np.asarray(rgb01, dtype=np.float32))
+        d_rope = np.linalg.norm(f - self.rope, axis=-1)
+        d_back = np.min(np.linalg.norm(f[..., None, :] - self.background, axis=-1), axis=-1)
+        return d_rope < d_back
+
+    @functools.cached_property
+    def table(self) -> np.ndarray:
+        """`is_rope` of every colour at LUT_BITS per channel, flat (2 ** (3 LUT_BITS),) bool:
+        segmenting a frame is then one lookup per pixel."""
+        n = 1 << LUT_BITS
+        levels = (np.arange(n, dtype=np.float32) + 0.5) / n
+        grid = np.stack(np.meshgrid(levels, levels, levels, indexing="ij"), axis=-1)
+        return self.is_rope(grid.reshape(-1, 3))
 
 
 def learn_colour_model(
@@ -224,13 +244,15 @@ def point_mask(view: PinholeView, points: np.ndarray) -> np.ndarray:
 
 
 def segment_rope(rgb: np.ndarray, model: ColourModel) -> np.ndarray:
-    """(H, W) bool: pixels whose colour is nearer the rope's than every background cluster."""
+    """(H, W) bool: pixels whose colour is nearer the rope's than every background cluster
+    (through the model's colour table), cleaned of isolated pixels by a 3x3 median."""
     import cv2
 
-    f = chroma(np.asarray(rgb, dtype=np.float32) / 255.0)
-    d_rope = np.linalg.norm(f - model.rope, axis=-1)
-    d_back = np.min(np.linalg.norm(f[..., None, :] - model.background, axis=-1), axis=-1)
-    mask = (d_rope < d_back).astype(np.uint8)
+    q = np.asarray(rgb, dtype=np.uint8) >> (8 - LUT_BITS)
+    index = (q[..., 0].astype(np.int32) << (2 * LUT_BITS)) | (
+        q[..., 1].astype(np.int32) << LUT_BITS
+    )
+    mask = model.table[index | q[..., 2]].astype(np.uint8)
     return cv2.medianBlur(mask, 3).astype(bool)
 
 
