@@ -252,6 +252,7 @@ def train(
     optimizer = make_optimizer(model, config)
 
     start_step, best_val, best_step, elapsed0 = 0, math.inf, -1, 0.0
+    noise_rng: torch.Tensor | None = None  # dropout and latent noise draw from torch's generator
     history: list[dict[str, float]] = []
     # sample indices on the device: no host<->device traffic or sync in the step loop
     gen = torch.Generator(device=device).manual_seed(opts.seed * 1000 + dist_ctx.rank)
@@ -264,6 +265,7 @@ def train(
         history = [r for r in _read_curves(out / "curves.csv") if r["step"] <= start_step]
         if f"rng_{dist_ctx.rank}" in extra_t:
             gen.set_state(extra_t[f"rng_{dist_ctx.rank}"].to(torch.uint8))
+        noise_rng = extra_t.get(f"torch_rng_{dist_ctx.rank}")
     elif dist_ctx.main:
         out.mkdir(parents=True, exist_ok=True)
         config.save(out / "config.json")
@@ -283,9 +285,17 @@ def train(
         )
     model.train()
 
+    def _noise_state() -> torch.Tensor:
+        if device.type == "cuda":
+            return torch.cuda.get_rng_state(device)
+        return torch.get_rng_state()
+
     def checkpoint(step: int, t_elapsed: float) -> None:
         save_weights(out / "last.safetensors", model, config)
-        rng = {f"rng_{dist_ctx.rank}": gen.get_state()}
+        rng = {
+            f"rng_{dist_ctx.rank}": gen.get_state(),
+            f"torch_rng_{dist_ctx.rank}": _noise_state(),
+        }
         save_optimizer(
             out / "optimizer.safetensors",
             optimizer,
@@ -300,6 +310,12 @@ def train(
             },
         )
         _write_curves(out, history)
+
+    if noise_rng is not None:  # resume draws the noise the uninterrupted run would have drawn
+        if device.type == "cuda":
+            torch.cuda.set_rng_state(noise_rng.to(torch.uint8), device)
+        else:
+            torch.set_rng_state(noise_rng.to(torch.uint8))
 
     pbar = None
     if opts.progress and dist_ctx.main:
