@@ -1,4 +1,5 @@
-"""Training: the loss falls on a fixed batch; the loop writes a run and resumes it."""
+"""Training: the loss falls on a fixed batch; the loop writes a run; a resumed run equals an
+uninterrupted one."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import json
 import pytest
 import torch
 
-from core.policy.checkpoint import CheckpointMismatchError
+from core.policy.checkpoint import CheckpointMismatchError, read_weights
 from core.policy.configuration_act import ACTConfig
 from core.policy.dataset import ChunkDataset, training_stats
 from core.policy.modeling_act import ACTPolicy
@@ -47,7 +48,7 @@ def test_optimizer_groups_and_defaults():
     assert sum(p.numel() for p in opt.param_groups[1]["params"]) == n_backbone
 
 
-def test_train_writes_a_run_and_resumes(tiny_demos, tmp_path):
+def test_train_writes_a_run_and_refuses_another_config_on_resume(tiny_demos, tmp_path):
     train_demos, val_demos, _ = tiny_demos
     cfg = ACTConfig.tiny("particles")
     out = tmp_path / "run"
@@ -71,17 +72,6 @@ def test_train_writes_a_run_and_resumes(tiny_demos, tmp_path):
     stats = json.loads((out / "stats.json").read_text())
     assert len(stats["action"]["mean"]) == 16 and len(stats["particles"]["std"]) == 3
 
-    resumed = train(
-        cfg,
-        train_demos,
-        val_demos,
-        out,
-        TrainOptions(steps=9, batch_size=4, eval_every=3, progress=False, resume=True, seed=1),
-    )
-    assert resumed.steps == 9
-    assert [r["step"] for r in resumed.history] == [3.0, 6.0, 9.0]
-    assert json.loads((out / "train.json").read_text())["steps"] == 9
-
     with pytest.raises(CheckpointMismatchError, match="config"):
         train(
             ACTConfig.tiny("particles", dim_model=16, n_heads=2),
@@ -90,6 +80,57 @@ def test_train_writes_a_run_and_resumes(tiny_demos, tmp_path):
             out,
             TrainOptions(steps=12, batch_size=4, progress=False, resume=True),
         )
+
+
+def _tensors(path) -> dict[str, torch.Tensor]:
+    from safetensors.torch import load_file
+
+    return load_file(str(path))
+
+
+def _curves(path) -> list[dict[str, str]]:
+    import csv
+
+    with open(path, newline="") as fh:
+        return [{k: v for k, v in row.items() if k != "elapsed_s"} for row in csv.DictReader(fh)]
+
+
+def test_six_steps_resumed_to_nine_equal_nine_steps(tiny_demos, tmp_path):
+    """Stopping after 6 steps and resuming to 9 gives the very run 9 steps in one go give:
+    the same weights (last and best), the same optimiser state (AdamW moments and step
+    counts) and the same curves. Exact equality: one CPU thread, the same operations in the
+    same order, so every float matches if resume restores everything the step depends on
+    (weights, optimiser, sample generator, dropout/latent-noise generator)."""
+    train_demos, val_demos, _ = tiny_demos
+    cfg = ACTConfig.tiny("particles")  # dropout 0.1: the noise generator matters too
+
+    def opts(steps: int, resume: bool = False) -> TrainOptions:
+        return TrainOptions(
+            steps=steps, batch_size=4, eval_every=3, progress=False, seed=1, resume=resume
+        )
+
+    whole, parts = tmp_path / "whole", tmp_path / "parts"
+    train(cfg, train_demos, val_demos, whole, opts(9))
+    train(cfg, train_demos, val_demos, parts, opts(6))
+    after6 = _tensors(parts / "last.safetensors")
+    resumed = train(cfg, train_demos, val_demos, parts, opts(9, resume=True))
+    assert resumed.steps == 9
+    assert [r["step"] for r in resumed.history] == [3.0, 6.0, 9.0]
+    assert json.loads((parts / "train.json").read_text())["steps"] == 9
+
+    for name in ("last.safetensors", "model.safetensors", "optimizer.safetensors"):
+        a, b = _tensors(whole / name), _tensors(parts / name)
+        assert sorted(a) == sorted(b), name
+        differ = [k for k in a if not torch.equal(a[k], b[k])]
+        assert not differ, f"{name}: {len(differ)} tensors differ, e.g. {differ[:3]}"
+    moments = [k for k in _tensors(whole / "optimizer.safetensors") if k.endswith("exp_avg_sq")]
+    assert moments, "the optimiser file holds no AdamW state"
+    # the last three steps really trained (the comparison is not between untouched copies)
+    last = _tensors(whole / "last.safetensors")
+    assert any(not torch.equal(last[k], after6[k]) for k in last)
+    assert _curves(whole / "curves.csv") == _curves(parts / "curves.csv")
+    w_cfg = read_weights(parts / "last.safetensors")[1]
+    assert w_cfg is not None and w_cfg.diff(cfg) == {}
 
 
 def test_time_limit_stops_early(tiny_demos, tmp_path):
