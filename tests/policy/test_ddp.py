@@ -11,9 +11,8 @@ import sys
 from pathlib import Path
 
 import torch
-from safetensors.torch import load_file
-
 from policy_demos import make_demo
+from safetensors.torch import load_file
 
 from core.policy.checkpoint import read_weights
 from core.policy.dataset import save_npz
