@@ -54,12 +54,26 @@ def test_series_and_rollout_on_a_real_run(with_run: Path) -> None:
     nums = s.numbers()
     assert nums["l1_k_initial_e3"] == pytest.approx(s.l1_end[0] * 1e3)
     assert nums["infer_ms_mean"] > 0
-    pb = service.playback("demo_000")
-    ghost = compare.rollout(pb.particles[5], poses[5], s.chunks[5], demo.rope_params())
-    assert ghost.shape == pb.particles[5].shape and np.all(np.isfinite(ghost))
     # A run name that tries to leave the runs folder is refused.
     with pytest.raises(ValueError):
         service.load_run("../demos")
+
+
+def test_rollout_of_the_humans_next_poses_lands_on_the_playback(template_dataset: Path) -> None:
+    """The ghost of a chunk that is the human's own next k poses is the human's rope k frames
+    later. From frame 2 (gripper open, rope at rest) the 20 poses close the gripper on the end
+    (frame 6) and pull it 8 cm (frames 10-22), so the rope moves 8 cm where it is pulled.
+    Not bit-equal: the ghost restarts from the particles alone (capsules rebuilt from them,
+    no velocities), measured 1.1 mm apart at most; 3 mm allowed, far below the 8 cm travel."""
+    service = InspectorService(template_dataset)
+    demo, pb = service.demo("demo_000"), service.playback("demo_000")
+    poses, t, k = demo.poses(), 2, 20
+    ghost = compare.rollout(pb.particles[t], poses[t], poses[t + 1 : t + 1 + k], demo.rope_params())
+    later = pb.particles[t + k]
+    assert ghost.shape == later.shape
+    assert np.linalg.norm(later - pb.particles[t], axis=1).max() > 0.07  # the chunk moves it
+    gap = np.linalg.norm(ghost - later, axis=1)
+    assert gap.max() < 0.003, f"ghost {1000 * gap.max():.1f} mm from the human's rope"
 
 
 def test_partial_series_show_the_frames_computed_so_far(with_run: Path) -> None:
