@@ -102,41 +102,51 @@ def test_restore_and_review(client: TestClient) -> None:
 
 
 @pytest.mark.parametrize(
-    "path,status",
+    "path,status,error",
     [
-        ("/api/demos/..%2F..%2Fetc", 404),  # starlette decodes %2F: no such route or bad id
-        ("/api/demos/..", 400),
-        ("/api/demos/.hidden", 400),
-        ("/api/demos/a%20b", 400),
-        ("/api/demos/nope", 404),
-        ("/api/demos/nope/skeleton", 404),
-        ("/api/demos/demo_000/skeleton?revision=7", 404),
+        ("/api/demos/..%2F..%2Fetc", 404, "http"),  # starlette decodes %2F: no such route
+        # httpx (like browsers, RFC 3986) removes a literal ".." segment before sending, so
+        # "/api/demos/.." would ask for /api; percent-encoded it reaches the id check (a raw
+        # request line with a literal ".." is sent in the real-socket test below)
+        ("/api/demos/%2E%2E", 400, "bad_id"),
+        ("/api/demos/.hidden", 400, "bad_id"),
+        ("/api/demos/a%20b", 400, "bad_id"),
+        ("/api/demos/nope", 404, "not_found"),
+        ("/api/demos/nope/skeleton", 404, "not_found"),
+        ("/api/demos/demo_000/skeleton?revision=7", 404, "not_found"),
     ],
 )
-def test_ids_are_validated_with_json_errors(client: TestClient, path: str, status: int) -> None:
+def test_ids_are_validated_with_json_errors(
+    client: TestClient, path: str, status: int, error: str
+) -> None:
     r = client.get(path)
-    assert r.status_code in (status, 400, 404)
-    assert r.status_code != 200
-    assert "message" in r.json()
+    assert r.status_code == status, r.text
+    assert r.json()["error"] == error and r.json()["message"]
 
 
 def test_bad_edits_are_json_errors_and_server_keeps_serving(client: TestClient) -> None:
+    # 409: valid edits that do not fit this skeleton; 422: malformed requests (ERROR_RESPONSES)
     cases = [
-        {"base": None, "edits": [{"op": "flip", "crossing": 9}]},
-        {"base": None, "edits": [{"op": "explode"}]},
-        {"base": None, "edits": [{"op": "move", "node": 0, "position": [1, "x", 2]}]},
-        {"base": None, "edits": []},
-        {"base": "one", "edits": [{"op": "flip", "crossing": 0}]},
-        {"edits": [{"op": "flip", "crossing": 0}]},
+        ({"base": None, "edits": [{"op": "flip", "crossing": 9}]}, 409, "bad_edit"),
+        ({"base": None, "edits": [{"op": "explode"}]}, 422, "invalid_request"),
+        (
+            {"base": None, "edits": [{"op": "move", "node": 0, "position": [1, "x", 2]}]},
+            422,
+            "invalid_request",
+        ),
+        ({"base": None, "edits": []}, 422, "invalid_request"),
+        ({"base": "one", "edits": [{"op": "flip", "crossing": 0}]}, 422, "invalid_request"),
+        ({"edits": [{"op": "flip", "crossing": 0}]}, 422, "invalid_request"),
     ]
-    for body in cases:
+    for body, status, error in cases:
         r = client.post("/api/demos/demo_000/corrections", json=body)
-        assert 400 <= r.status_code < 500, (body, r.status_code, r.text)
+        assert (r.status_code, r.json()["error"]) == (status, error), (body, r.text)
         assert r.json()["message"]
-    r = client.post(
-        "/api/demos/demo_000/corrections", content=b"{not json", headers={"content-type": "x"}
-    )
-    assert 400 <= r.status_code < 500
+    for ctype in ("x", "application/json"):
+        r = client.post(
+            "/api/demos/demo_000/corrections", content=b"{not json", headers={"content-type": ctype}
+        )
+        assert r.status_code == 422 and r.json()["error"] == "invalid_request", r.text
     assert client.get("/api/health").status_code == 200
     assert client.get("/api/demos/demo_000/revisions").json() == []
 
@@ -163,9 +173,13 @@ def test_export_uses_latest_revision_and_loads_back(client: TestClient, tmp_path
     files = sorted(out.rglob("*.npz"))
     assert files, list(out.rglob("*"))
     r = client.post("/api/export", json={"format": "zip", "out": str(tmp_path / "x")})
-    assert r.status_code == 400
+    assert r.status_code == 400 and "zip" in r.json()["message"], r.text
     r = client.post("/api/export", json={"format": "npz", "out": str(out)})  # exists
-    assert 400 <= r.status_code < 600 and r.json()["message"]
+    assert r.status_code == 409 and r.json()["error"] == "export_exists", r.text
+    r = client.post(
+        "/api/export", json={"format": "npz", "out": str(tmp_path / "y"), "splits": ["x"]}
+    )
+    assert r.status_code == 404 and r.json()["error"] == "not_found", r.text
 
 
 def _free_port() -> int:
@@ -185,9 +199,25 @@ def running(dataset: Path):
     r.stop()
 
 
+def _raw_get(base_url: str, target: str) -> tuple[int, dict]:
+    """GET with the request line exactly as given (no client normalises its path)."""
+    import socket
+
+    url = httpx.URL(base_url)
+    with socket.create_connection((url.host, url.port), timeout=30) as sock:
+        sock.sendall(f"GET {target} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n".encode())
+        data = b""
+        while chunk := sock.recv(65536):
+            data += chunk
+    head, _, body = data.partition(b"\r\n\r\n")
+    return int(head.split()[1]), json.loads(body)
+
+
 def test_real_socket_conflict_and_concurrent_editors_lose_nothing(running) -> None:
     base_url = running.api_url
     assert base_url.startswith("http://127.0.0.1:")
+    status, body = _raw_get(base_url, "/api/demos/..")  # a literal "..": the id check's 400
+    assert (status, body["error"]) == (400, "bad_id"), body
     with httpx.Client(base_url=base_url, timeout=30) as h:
         assert h.get("/api/health").json()["status"] == "ok"
         body = {"base": None, "author": "x", "edits": [{"op": "flip", "crossing": 0}]}

@@ -123,11 +123,11 @@ def test_disk_fault_gives_clear_error_and_keeps_edit(
             assert revs.status_code == 200 and len(revs.json()) == 1
             r = httpx.post(
                 f"{server.api_url}/api/export",
-                json={"format": "npz", "out": str(disk / "exp")},
+                json={"format": "npz", "out": "exp"},  # inside the export root, on the disk
                 timeout=60,
             )
-            assert r.status_code in (400, 503, 507), r.text
-            assert not (disk / "exp").exists()
+            assert r.status_code == want_status and want_text in r.json()["message"], r.text
+            assert not (disk / "exports" / "exp").exists()
             # UI: the tab (showing demo_001, the first listed) flips a crossing and applies
             _ui_flip_and_apply(tab)
             title, text = tab.wait_notification(want_text)
@@ -161,7 +161,8 @@ def test_file_where_a_folder_is_expected(dataset: Path) -> None:
     server = start_server(dataset)
     try:
         r = _post(server, "demo_000", None, move_edit(3, 1))
-        assert 400 <= r.status_code < 600 and r.status_code != 500, r.text
+        # a file in the way of a folder: 503 storage_error (ERROR_RESPONSES), not a 500
+        assert r.status_code == 503 and r.json()["error"] == "storage_error", r.text
         assert "revisions" in r.json()["message"], r.json()
         r = _post(server, "demo_001", None, move_edit(3, 1))  # other demos are unaffected
         assert r.status_code == 200, r.text

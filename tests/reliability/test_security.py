@@ -126,33 +126,36 @@ def test_writes_open_without_token_on_loopback(dataset: Path) -> None:
     assert r.status_code == 200, r.text
 
 
+# (id as sent, answer): 400 from the id check, 404 where the path matches no route (the client
+# drops a literal "..", starlette decodes %2F into a separator, or a double-encoded name)
 BAD_IDS = [
-    "..",
-    "...",
-    "%2e%2e",
-    "..%2F..%2Fdataset.json",
-    "%2E%2E%2F%2E%2E%2Fdataset.json",
-    "..%5C..%5Cdataset.json",
-    "%2Fetc%2Fpasswd",
-    "%252e%252e%252fdataset.json",
-    "demo_000%00",
-    ".hidden",
-    "-rf",
-    "a" * 200,
+    ("..", 404),
+    ("...", 400),
+    ("%2e%2e", 400),
+    ("..%2F..%2Fdataset.json", 404),
+    ("%2E%2E%2F%2E%2E%2Fdataset.json", 404),
+    ("..%5C..%5Cdataset.json", 400),
+    ("%2Fetc%2Fpasswd", 404),
+    ("%252e%252e%252fdataset.json", 404),
+    ("demo_000%00", 400),
+    (".hidden", 400),
+    ("-rf", 400),
+    ("a" * 200, 400),
 ]
 
 
-@pytest.mark.parametrize("bad", BAD_IDS)
-def test_demo_ids_cannot_escape(dataset: Path, bad: str) -> None:
+@pytest.mark.parametrize("bad,status", BAD_IDS)
+def test_demo_ids_cannot_escape(dataset: Path, bad: str, status: int) -> None:
     client = TestClient(create_api(InspectorService(dataset)), raise_server_exceptions=False)
+    error = "bad_id" if status == 400 else "http"
     for suffix in ("", "/skeleton", "/revisions"):
         r = client.get(f"/api/demos/{bad}{suffix}")
-        assert r.status_code in (400, 404, 422), (bad, suffix, r.status_code, r.text)
-        assert "message" in r.json()
+        assert (r.status_code, r.json()["error"]) == (status, error), (bad, suffix, r.text)
+        assert r.json()["message"]
     r = client.post(
         f"/api/demos/{bad}/corrections", json={"base": None, "edits": [move_edit(1, 1)]}
     )
-    assert r.status_code in (400, 404, 405, 422), (bad, r.status_code)
+    assert (r.status_code, r.json()["error"]) == (status, error), (bad, r.text)
     # Nothing was written anywhere but the demos that exist.
     written = [p for p in dataset.parent.rglob("revisions") if p.is_dir()]
     assert written == []
@@ -202,14 +205,17 @@ def test_export_paths_stay_inside_export_root(dataset: Path, tmp_path: Path) -> 
     ]
     for out in bad:
         r = client.post("/api/export", json={"format": "npz", "out": out})
-        assert r.status_code in (400, 422), (out, r.status_code, r.text)
+        # an empty name or a NUL byte fails the request schema (422); the rest resolve
+        # outside the root (400)
+        want = (422, "invalid_request") if out in ("", "\x00x") else (400, "bad_path")
+        assert (r.status_code, r.json()["error"]) == want, (out, r.text)
         assert r.json()["message"]
     assert not (tmp_path / "escaped").exists() and not (tmp_path / "absolute").exists()
     assert not victim.exists() and not Path("/tmp/ropetwin-absolute-escape").exists()
     # An encoded separator is just a character of a folder name inside the root.
     client.post("/api/demos/demo_000/corrections", json={"base": None, "edits": [move_edit(1, 1)]})
     r = client.post("/api/export", json={"format": "npz", "out": "..%2Fenc"})
-    assert r.status_code in (200, 409), r.text
+    assert r.status_code == 200 and (root / "..%2Fenc").is_dir(), r.text
     for p in tmp_path.iterdir():
         assert p.name in ("exports", "ds", "victim") or not p.name.startswith("enc"), p
     # Exporting the same folder twice is a clear 409, not a crash.
