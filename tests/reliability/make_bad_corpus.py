@@ -395,10 +395,15 @@ def demo_extra_junk(d: Path) -> dict:
     (demo / "revisions/000001.json.bak").write_text("{not json")
     (demo / "revisions/.000002.json.abc.tmp").write_text('{"half": ')
     (demo / "revisions/README").write_text("hand-written notes")
+    # (every folder holds a file: git keeps no empty folders, and the committed corpus must
+    # equal a regenerated one)
     (ds / "demos/not a demo").mkdir()
+    (ds / "demos/not a demo/notes.txt").write_text("a folder whose name is no demo id")
     (ds / "demos/stray_file.txt").write_text("x")
     (ds / "demos/.tmp-demo_009-x").mkdir()  # an interrupted add_demo
+    (ds / "demos/.tmp-demo_009-x/meta.json").write_text('{"id": "demo_009", "rope_')
     (ds / "demos/no_meta").mkdir()
+    (ds / "demos/no_meta/teleop.csv").write_text("t,left_x\n0.0,0.1\n")
     return dataset_expect(
         "junk files/folders inside a demo, its revisions/ and demos/",
         None,
@@ -460,7 +465,9 @@ def perception_corrupt(d: Path) -> dict:
     ds = small_dataset(d / "dataset")
     (ds / "demos/demo_001/derived/perception.json").write_text("[1, 2, 3]")
     return dataset_expect(
-        "derived/perception.json is a list", "demos/demo_001/derived/perception.json", ""
+        "derived/perception.json is a list",
+        "demos/demo_001/derived/perception.json",
+        "top level must be an object",
     )
 
 

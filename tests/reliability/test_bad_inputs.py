@@ -68,12 +68,83 @@ def _error_names(exc: BaseException) -> set[str]:
     return {c.__name__ for c in type(exc).__mro__}
 
 
-def test_corpus_in_repo_is_current(tmp_path: Path) -> None:
-    """The committed corpus has every case the generator knows (regenerate when adding one)."""
+VOLATILE_KEYS = {"created", "time", "code_version"}  # stamps of when and by which commit
+
+
+def _without_stamps(doc):
+    if isinstance(doc, dict):
+        return {k: _without_stamps(v) for k, v in doc.items() if k not in VOLATILE_KEYS}
+    if isinstance(doc, list):
+        return [_without_stamps(v) for v in doc]
+    return doc
+
+
+def _same_content(a: Path, b: Path) -> bool:
+    """Equal bytes, or equal content where a writer stamps the time (JSON), the zip entries'
+    dates (NPZ) or random initial weights (a checkpoint's tensors: names, dtypes, shapes and
+    metadata must agree, the values of an untrained policy need not)."""
+    if a.read_bytes() == b.read_bytes():
+        return True
+    if a.suffix == ".json":
+        try:
+            return _without_stamps(json.loads(a.read_text())) == _without_stamps(
+                json.loads(b.read_text())
+            )
+        except ValueError:
+            return False  # a broken JSON case must match byte for byte
+    if a.suffix == ".npz":
+        import numpy as np
+
+        with np.load(a) as za, np.load(b) as zb:
+            return sorted(za.files) == sorted(zb.files) and all(
+                np.array_equal(za[k], zb[k]) for k in za.files
+            )
+    if a.suffix == ".safetensors":
+        from safetensors import safe_open
+
+        def header(p: Path):
+            with safe_open(str(p), framework="pt") as f:
+                keys = sorted(f.keys())
+                return f.metadata(), [
+                    (k, f.get_slice(k).get_dtype(), f.get_slice(k).get_shape()) for k in keys
+                ]
+
+        return header(a) == header(b)
+    return False
+
+
+def _tree(root: Path) -> dict[str, Path]:
+    return {str(p.relative_to(root)): p for p in sorted(root.rglob("*"))}
+
+
+def test_corpus_in_repo_is_current(corpus: Path) -> None:
+    """The committed corpus is what the generator writes today: the same files and folders,
+    each with the same content (regenerate with make_bad_corpus.py after changing a case)."""
     repo_corpus = Path(__file__).resolve().parents[1] / "data" / "bad"
-    for name in CASES:
-        exp = repo_corpus / name / "expected.json"
-        assert exp.is_file(), f"{exp} missing: run tests/reliability/make_bad_corpus.py"
+    fresh, committed = _tree(corpus), _tree(repo_corpus)
+    hint = "run tests/reliability/make_bad_corpus.py and commit tests/data/bad"
+    assert sorted(fresh) == sorted(committed), (
+        f"missing {sorted(set(fresh) - set(committed))[:5]}, "
+        f"extra {sorted(set(committed) - set(fresh))[:5]}: {hint}"
+    )
+    differ = [
+        rel for rel, p in fresh.items() if p.is_file() and not _same_content(p, committed[rel])
+    ]
+    assert not differ, f"{differ[:5]} differ: {hint}"
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_every_case_names_a_specific_reason(corpus: Path, name: str) -> None:
+    """A case's reason (or warning) is a specific phrase the message must contain; an empty
+    or blank one would match any message."""
+    exp = _expected(corpus, name)
+    if exp["error"] is not None:
+        assert isinstance(exp["reason"], str) and len(exp["reason"].strip()) >= 3, exp
+        assert exp["file"], exp
+    elif "warning" in exp:
+        assert isinstance(exp["warning"], str) and len(exp["warning"].strip()) >= 3, exp
+    else:
+        assert exp.get("demos"), exp  # a no-error case says what must still load
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
