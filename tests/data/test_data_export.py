@@ -153,6 +153,151 @@ def test_act_hdf5(ds: Dataset, tmp_path: Path) -> None:
         )
 
 
+def _analytic_velocity(T: int, seed: int, fps: float) -> np.ndarray:
+    """d/dt of data_helpers.make_poses (T frames at `fps`), worked out by hand: positions and
+    openness are linear or a sine in s = frame / (T - 1); each quaternion is a rotation about z
+    by theta = 0.5 s + arm, q = (0, 0, sin(theta/2), cos(theta/2))."""
+    s = np.linspace(0.0, 1.0, T)
+    ds_dt = fps / (T - 1)
+    vel = np.zeros((T, 16))
+    for arm in (0, 1):
+        b = arm * 8
+        theta = 0.5 * s + arm
+        vel[:, b + 0] = 0.05
+        vel[:, b + 1] = 0.1 * 2.0 * np.cos(2 * s + seed)
+        vel[:, b + 2] = 0.02
+        vel[:, b + 5] = 0.25 * np.cos(theta / 2)
+        vel[:, b + 6] = -0.25 * np.sin(theta / 2)
+        vel[:, b + 7] = -0.5
+    return vel * ds_dt
+
+
+def test_act_hdf5_qvel_is_the_time_derivative_of_qpos(tmp_path: Path) -> None:
+    """qvel against the analytic derivative of the test poses, in units per second. 60 frames:
+    np.gradient's central differences are then within 0.02 % of the derivative's scale inside
+    and its one-sided ends within 2 %; a time base off by the frame rate is 30x off."""
+    T60 = 60
+    ds = build_dataset(tmp_path / "ds", demos=(("d0", "train"), ("d1", "val")), T=T60, wrist=False)
+    out = tmp_path / "act"
+    export_dataset(ds, out, "act-hdf5", progress=False)
+    for i, seed in ((0, 0), (1, 1)):
+        with h5py.File(out / f"episode_{i}.hdf5", "r") as f:
+            qvel = f["/observations/qvel"][()].astype(np.float64)
+            t = f["/t"][()]
+        np.testing.assert_allclose(t, np.arange(T60) / 30.0, atol=1e-12)
+        want = _analytic_velocity(T60, seed, 30.0)
+        scale = np.abs(want).max(axis=0) + 1e-9  # per channel
+        err = np.abs(qvel - want) / scale
+        assert err[1:-1].max() < 2e-3, f"inner frames off by {100 * err[1:-1].max():.2f} %"
+        assert err[[0, -1]].max() < 0.03, f"end frames off by {100 * err[[0, -1]].max():.2f} %"
+        for c in (3, 4, 11, 12):  # qx, qy of both arms never move
+            assert np.abs(qvel[:, c]).max() < 1e-6
+
+
+def _arrow_dtype(feature: dict) -> str:
+    return {"float32": "float", "float64": "double", "int64": "int64"}[feature["dtype"]]
+
+
+def _read_lerobot_v3(root: Path) -> tuple[dict, dict[int, dict[str, np.ndarray]]]:
+    """(info, {episode_index: {feature: (T, *shape) array}}) read as the LeRobot v3.0 format
+    defines it, not through core.data: meta/info.json gives fps, features and the data/video
+    path templates; each row of meta/episodes/chunk-*/file-*.parquet names the data file and
+    row range (dataset_from_index..to) and each video's file and time span of the episode."""
+    import cv2
+
+    info = json.loads((root / "meta" / "info.json").read_text())
+    fps = info["fps"]
+    ep_files = sorted((root / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
+    rows = [r for f in ep_files for r in pq.read_table(f).to_pylist()]
+    episodes: dict[int, dict[str, np.ndarray]] = {}
+    decoded: dict[Path, np.ndarray] = {}
+    for row in rows:
+        data_file = root / info["data_path"].format(
+            chunk_index=row["data/chunk_index"], file_index=row["data/file_index"]
+        )
+        table = pq.read_table(data_file)
+        index = np.asarray(table.column("index").to_pylist())
+        sel = np.flatnonzero(
+            (index >= row["dataset_from_index"]) & (index < row["dataset_to_index"])
+        )
+        assert len(sel) == row["length"] == row["dataset_to_index"] - row["dataset_from_index"]
+        ep: dict[str, np.ndarray] = {}
+        for key, feat in info["features"].items():
+            if feat["dtype"] == "video":
+                vkey = f"videos/{key}"
+                path = root / info["video_path"].format(
+                    video_key=key,
+                    chunk_index=row[f"{vkey}/chunk_index"],
+                    file_index=row[f"{vkey}/file_index"],
+                )
+                if path not in decoded:
+                    cap, frames = cv2.VideoCapture(str(path)), []
+                    while (got := cap.read())[0]:
+                        frames.append(cv2.cvtColor(got[1], cv2.COLOR_BGR2RGB))
+                    cap.release()
+                    decoded[path] = np.stack(frames)
+                first = round(row[f"{vkey}/from_timestamp"] * fps)
+                last = round(row[f"{vkey}/to_timestamp"] * fps)
+                ep[key] = decoded[path][first:last]
+                assert ep[key].shape == (row["length"], *feat["shape"]), key
+                continue
+            field = table.schema.field(key).type
+            while hasattr(field, "value_type"):
+                field = field.value_type
+            assert str(field) == _arrow_dtype(feat), (key, field)
+            col = table.column(key).take(sel).to_pylist()
+            ep[key] = np.asarray(col, dtype=feat["dtype"]).reshape(len(sel), *feat["shape"])
+        assert (ep["episode_index"][:, 0] == row["episode_index"]).all()
+        episodes[row["episode_index"]] = ep
+    return info, episodes
+
+
+def test_lerobot_v3_read_back_by_the_format_spec(ds: Dataset, tmp_path: Path) -> None:
+    """Every episode, read by the format's own rules (above), is its demo: state = poses[t],
+    action = poses[t+1] (the last frame repeated), the playback particles, frame index and
+    timestamps at the dataset's fps, the wrist videos frame for frame; stats.json agrees
+    with the frames; tasks resolve through tasks.parquet."""
+    out = tmp_path / "lr"
+    export_dataset(ds, out, "lerobot", progress=False)
+    info, episodes = _read_lerobot_v3(out)
+    manifest = {e["episode_index"]: e["id"] for e in _manifest(out)["episodes"]}
+    assert sorted(episodes) == sorted(manifest) == list(range(info["total_episodes"]))
+    fps = info["fps"]
+    for i, ep in episodes.items():
+        demo = ds.demo(manifest[i])
+        poses = demo.poses()
+        n = len(poses)
+        np.testing.assert_array_equal(ep["frame_index"][:, 0], np.arange(n))
+        np.testing.assert_allclose(ep["timestamp"][:, 0], np.arange(n) / fps, atol=1e-6)
+        np.testing.assert_allclose(ep["observation.state"], poses, atol=1e-6)
+        np.testing.assert_allclose(
+            ep["action"], poses[np.minimum(np.arange(n) + 1, n - 1)], atol=1e-6
+        )
+        np.testing.assert_allclose(
+            ep["observation.particles"], demo.playback_particles(), atol=1e-6
+        )
+        for cam in ("left", "right"):
+            src = demo.wrist_frames(cam).astype(int)
+            diff = np.abs(ep[f"observation.images.{cam}"].astype(int) - src).mean()
+            assert diff < 8, (i, cam, diff)  # lossy MPEG-4 of smooth gradients
+    every = {
+        k: np.concatenate([ep[k] for ep in episodes.values()])
+        for k in ("observation.state", "action")
+    }
+    stats = json.loads((out / "meta" / "stats.json").read_text())
+    for key, arr in every.items():
+        st = stats[key]
+        np.testing.assert_allclose(st["mean"], arr.mean(0), atol=1e-5)
+        np.testing.assert_allclose(st["std"], arr.std(0), atol=1e-5)
+        np.testing.assert_allclose(st["min"], arr.min(0), atol=1e-6)
+        np.testing.assert_allclose(st["max"], arr.max(0), atol=1e-6)
+        assert st["count"] == [len(arr)]
+    tasks = pq.read_table(out / "meta" / "tasks.parquet").to_pandas()
+    names = {int(ti): name for name, ti in zip(tasks.index, tasks["task_index"], strict=True)}
+    for ep in episodes.values():
+        assert {names[int(ti)] for ti in ep["task_index"][:, 0]} == {"untangle the rope"}
+
+
 def test_npz(ds: Dataset, tmp_path: Path) -> None:
     out = tmp_path / "n"
     export_dataset(ds, out, "npz", progress=False)
