@@ -46,20 +46,44 @@ def test_dragged_strand_never_passes_through_the_other(warm_sim, rope_a):
     assert closest >= 1.9 * rope_a.radius, f"strands came to {closest / rope_a.radius:.2f} r"
 
 
-def test_two_gripper_pull_keeps_length(warm_sim, rope_a):
-    """Both ends grasped, lifted and pulled apart to 90 % of the length: stretch < 1.5 %."""
-    pts = straight_layout(rope_a, 40)
+def _slack_arc(params, n: int, chord: float) -> np.ndarray:
+    """The rope laid on the table as a circular arc whose ends are `chord` x length apart."""
+    from core.sim.rope import prepare_initial
+
+    c = chord * params.length
+    R = brentq(lambda R: 2 * R * np.arcsin(c / (2 * R)) - params.length, c / 2 + 1e-6, 100.0)
+    phi = np.arcsin(c / (2 * R))
+    a = np.linspace(-phi, phi, 400)
+    pts = np.stack([R * np.sin(a), R * np.cos(a) - R * np.cos(phi), np.full_like(a, params.radius)])
+    return prepare_initial(pts.T, params, n)
+
+
+def test_two_gripper_pull_apart_until_taut_keeps_length(warm_sim, rope_a):
+    """A slack rope (an arc, ends 0.7 L apart) is grasped 10 % in from each end and pulled
+    apart on the table to 5 % past the length of rope between the grips: the rope ends taut
+    and straight between them, the grips still hold it (having slid along it instead of
+    stretching it), and its length never changes by 1.5 % or more."""
+    pts = _slack_arc(rope_a, 40, chord=0.7)
+    k = 4
+    between = rope_length(pts[k : len(pts) - k])
+    a, b = pts[k].copy(), pts[-1 - k].copy()
     sim = _sim(pts, rope_a)
-    a, b = pts[0].copy(), pts[-1].copy()
     sim.set_grippers(pose16(a, 0.0, b, 0.0))
+    held0 = sim.grasped_segments()
     assert sim.grasped_all()[0].all()
+    mid, u = 0.5 * (a + b), (b - a) / np.linalg.norm(b - a)
+    span0, span1 = float(np.linalg.norm(b - a)), 1.05 * between
     worst = 0.0
-    for t in range(1, 61):
-        s = t / 60
-        la = a + s * np.array([0.04, 0.05, 0.20])
-        lb = b + s * np.array([-0.04, 0.05, 0.20])
-        sim.step(pose16(la, 0.0, lb, 0.0))
+    for t in range(1, 91):  # 2 s pulling apart, then 1 s held
+        span = span0 + min(t / 60, 1.0) * (span1 - span0)
+        sim.step(pose16(mid - u * span / 2, 0.0, mid + u * span / 2, 0.0))
         worst = max(worst, abs(rope_length(sim.particles()) / rope_a.length - 1))
+    p = sim.particles().astype(np.float64)
+    inner = p[k : len(p) - k]
+    straight = np.linalg.norm(inner[-1] - inner[0]) / rope_length(inner)
+    assert straight > 0.99, f"not taut: chord / length {straight:.4f} between the grips"
+    assert sim.grasped_all()[0].all(), "a grip let go"
+    assert sim.grasped_segments() != held0, "the grips never slid: the pull was not taut"
     assert worst < 0.015, f"length changed by {100 * worst:.2f} %"
 
 

@@ -31,7 +31,8 @@ def test_same_inputs_same_trajectory(warm_sim, rope_a, tmp_path):
     r2 = playback(pts, traj, rope_a, settle_seconds=0.1)
     assert r1.particles.shape == (20, 40, 3) and r1.particles.dtype == np.float32
     assert r1.gripper_poses.shape == (20, 2, 7) and r1.openness.shape == (20, 2)
-    assert r1.grasped[:2, 0].tolist() == [False, True] or r1.grasped[2:, 0].all()
+    # particles[t] is the rope with the grippers at poses[t]: the left one closes at frame 2
+    assert r1.grasped[:, 0].tolist() == [t >= 2 for t in range(20)]
     assert not r1.grasped[:, 1].any()
     np.testing.assert_array_equal(r1.particles, r2.particles)
     # the grasped end was lifted, so the trajectory is not trivially constant
@@ -78,7 +79,10 @@ def test_batch_matches_single_playback(warm_sim, rope_a):
         batch = batch_playback(
             [pts, other], [traj, traj2], rope_a, device="cpu", settle_seconds=0.1
         )
-    single = playback(other, traj2, rope_a, settle_seconds=0.1)
     assert len(batch) == 2 and len(batch[0]) == 12 and len(batch[1]) == 8
-    np.testing.assert_allclose(batch[1].particles, single.particles, atol=1e-4)
-    assert batch[1].grasped[-1, 0]
+    for res, start, poses in zip(batch, (pts, other), (traj, traj2), strict=True):
+        single = playback(start, poses, rope_a, settle_seconds=0.1)
+        np.testing.assert_allclose(res.particles, single.particles, atol=1e-4)
+        np.testing.assert_array_equal(res.grasped, single.grasped)
+        np.testing.assert_allclose(res.gripper_poses, single.gripper_poses, atol=1e-6)
+        assert res.grasped[-1, 0]
