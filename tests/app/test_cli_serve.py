@@ -1,5 +1,6 @@
 """`ropetwin serve` as a real process (URLs printed, REST up, clean exit on Ctrl-C, token when
-bound off loopback) and `ropetwin record` writing a Rerun recording."""
+bound off loopback) and `ropetwin record` writing a Rerun recording (read back with rerun's
+own reader)."""
 
 from __future__ import annotations
 
@@ -13,9 +14,12 @@ import time
 from pathlib import Path
 
 import httpx
+import pytest
 from typer.testing import CliRunner
 
 from app.cli import app as cli_app
+from core.data.store import Dataset
+from tests.rrd_reader import assert_demo_recording
 
 
 def _free_port() -> int:
@@ -64,8 +68,14 @@ def test_serve_prints_urls_and_stops_on_ctrl_c(dataset: Path) -> None:
         page = httpx.get(seen["viser"], timeout=10)
         assert page.status_code == 200 and "<html" in page.text.lower()
         proc.send_signal(signal.SIGINT)
-        rc = proc.wait(timeout=40)  # the server prints its threads' stacks after 25 s
-        assert rc == 0, proc.stdout.read()[-6000:]
+        # A hung stop is the server's own to report: past 25 s it dumps every thread's stack
+        # and exits 1. Here only a generous backstop (a loaded machine is slow, not hung).
+        rc = proc.wait(timeout=300)
+        rest = proc.stdout.read()
+        assert rc == 0, rest[-6000:]
+        assert "stopping ..." in rest and "Timeout (" not in rest, rest[-6000:]
+        with pytest.raises(httpx.TransportError):  # the port is closed: it really stopped
+            httpx.get(f"{seen['api']}/api/health", timeout=10)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -74,8 +84,6 @@ def test_serve_prints_urls_and_stops_on_ctrl_c(dataset: Path) -> None:
 
 def test_off_loopback_binds_need_a_write_token() -> None:
     # Decided before binding (tests bind 127.0.0.1 only); the REST side is test_rest's.
-    import pytest
-
     from app.server.inspector import write_token
 
     assert write_token("127.0.0.1", None) is None and write_token("localhost", None) is None
@@ -105,7 +113,4 @@ def test_record_writes_a_rerun_recording(dataset: Path, tmp_path: Path) -> None:
         cli_app, ["record", "demo_000", "--dataset", str(dataset), "--out", str(out)]
     )
     assert r.exit_code == 0, r.output
-    data = out.read_bytes()
-    assert data[:4] == b"RRF2"  # Rerun's file header
-    for entity in (b"world/rope", b"world/chunks/human", b"world/cloud", b"world/gripper"):
-        assert entity in data, entity
+    assert_demo_recording(out, Dataset.open(dataset).demo("demo_000"))
