@@ -272,9 +272,13 @@ def rope_scene_mesh(centerline: np.ndarray, radius: float, colour, sides: int = 
 
 @functools.lru_cache(maxsize=16)
 def _pixel_dirs(width: int, height: int, k_bytes: bytes) -> np.ndarray:
-    """Camera-frame ray directions (H*W, 3) through pixel centres, z component exactly 1."""
+    """Camera-frame ray directions (H*W, 3) through pixel centres, z component exactly 1.
+
+    OpenCV convention, as fusion reads it: pixel (row i, column j) is centred on image
+    coordinates (j, i), not (j + 0.5, i + 0.5).
+    """
     K = np.frombuffer(k_bytes, dtype=np.float64).reshape(3, 3)
-    u, v = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
     pix = np.stack([u, v, np.ones_like(u)], -1).reshape(-1, 3)
     d = pix @ np.linalg.inv(K).T
     d[:, 2] = 1.0
