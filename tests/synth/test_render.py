@@ -38,7 +38,7 @@ def test_box_at_known_depth_and_pixels():
     np.testing.assert_allclose(z, 0.8)
     u0, u1 = sorted(uv[:, 0])
     v0, v1 = sorted(uv[:, 1])
-    uu, vv = np.meshgrid(np.arange(160) + 0.5, np.arange(120) + 0.5)
+    uu, vv = np.meshgrid(np.arange(160), np.arange(120))  # OpenCV: pixel centres
     inside = (uu > u0 + 2) & (uu < u1 - 2) & (vv > v0 + 2) & (vv < v1 - 2)
     outside = (uu < u0 - 2) | (uu > u1 + 2) | (vv < v0 - 2) | (vv > v1 + 2)
     assert inside.sum() > 100
@@ -152,3 +152,33 @@ def test_plain_trimesh_scenes_render():
     assert depth[0, 0] == 0.0 and not mask[0, 0]  # nothing behind the box: no measurement
     with pytest.raises(TypeError, match="cannot render"):
         render_views([object()], [cam])
+
+
+def test_render_matches_a_pinhole_written_here():
+    """A tilted camera with non-square pixels and an off-centre principal point over a box on
+    the table: the renderer's depth and mask equal what tests/pinhole_truth.py computes with
+    its own projection (not the renderer's) for every pixel not on an edge."""
+    from scipy.ndimage import binary_erosion
+
+    from tests.pinhole_truth import BOX, H, K, W, camera_pose, project, truth_images
+
+    T = camera_pose()
+    depth, top, side, table = truth_images(T)
+    assert top.sum() > 100 and side.sum() > 20 and table.sum() > 1000  # all three in view
+    (lo, hi, h) = BOX
+    box = trimesh.creation.box((hi[0] - lo[0], hi[1] - lo[1], h))
+    box.apply_translation(((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, h / 2))
+    scene = [table_mesh(), SceneMesh.from_trimesh(box, (0.1, 0.8, 0.1), label="rope")]
+    rgb, d, mask = render_views(scene, [Camera("c", W, H, K, T)], noise=False)["c"]
+    inner = binary_erosion(top) | binary_erosion(table)  # away from edges (no subpixel area)
+    assert inner.sum() > 0.6 * (top.sum() + table.sum())
+    err = np.abs(d - depth)[inner]
+    assert err.max() < 1e-5, f"depth off by up to {1000 * err.max():.2f} mm"
+    boxed = top | side  # every face of the box is labelled "rope"
+    assert (mask == boxed)[binary_erosion(boxed) | binary_erosion(~boxed)].all()
+    # the box's top corners land where this file's projection puts them
+    corners = np.array([[lo[0], lo[1], h], [hi[0], lo[1], h], [hi[0], hi[1], h], [lo[0], hi[1], h]])
+    for u, v in project(T, corners):
+        near = mask[max(0, round(v) - 1) : round(v) + 2, max(0, round(u) - 1) : round(u) + 2]
+        assert near.any(), (u, v)
+    assert rgb[inner & top][:, 1].mean() > rgb[inner & table][:, 1].mean() + 40
