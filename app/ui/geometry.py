@@ -12,7 +12,11 @@ def xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
 
 
 def tube_faces(n_points: int, sides: int = 8) -> np.ndarray:
-    """Triangle indices of a tube with `sides` vertices per ring and end caps (fixed per N)."""
+    """Triangle indices of a tube with `sides` vertices per ring and end caps (fixed per N).
+
+    Wound counter-clockwise seen from outside (sides and caps alike), so the normals point out
+    and a front-side material shows the outer surface.
+    """
     faces = []
     for i in range(n_points - 1):
         for j in range(sides):
@@ -20,8 +24,8 @@ def tube_faces(n_points: int, sides: int = 8) -> np.ndarray:
             b = i * sides + (j + 1) % sides
             c = (i + 1) * sides + j
             d = (i + 1) * sides + (j + 1) % sides
-            faces.append((a, c, b))
-            faces.append((b, c, d))
+            faces.append((a, b, c))
+            faces.append((b, d, c))
     start = n_points * sides
     end = start + 1
     for j in range(sides):
