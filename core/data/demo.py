@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 import uuid
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -17,7 +16,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from core.data.atomic import atomic_write_bytes, atomic_write_json
+from core.data.atomic import atomic_write_bytes, atomic_write_json, make_temp_dir
 from core.data.conventions import FPS, actions_from_poses, is_valid_name
 from core.data.errors import NPZ_READ_ERRORS, DemoFormatError
 from core.data.files import read_json, write_npz
@@ -160,7 +159,7 @@ class Demo:
         snap = source if isinstance(source, Snapshot) else read_snapshot(source)
         if self.snapshot_dir.exists() and not replace:
             raise FileExistsError(f"{self.snapshot_dir}: demo already has a snapshot")
-        tmp = Path(tempfile.mkdtemp(prefix=".tmp-snapshot-", dir=self.path))
+        tmp = make_temp_dir(self.path, prefix=".tmp-snapshot-")
         try:
             copy_snapshot(snap, tmp)
             read_snapshot(tmp)  # the copy must validate too

@@ -14,7 +14,7 @@ def file_lock(path: str | os.PathLike[str]) -> Iterator[None]:
     """Hold an exclusive lock on `path` (created if needed) for the `with` block."""
     lock_path = Path(path)
     lock_path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+    fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666)  # less the umask, as any file
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
         yield

@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 import uuid
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from core.data.atomic import atomic_write_bytes, atomic_write_json
+from core.data.atomic import atomic_write_bytes, atomic_write_json, make_temp_dir
 from core.data.conventions import FPS, is_valid_name, validate_demo_id
 from core.data.demo import Demo, DemoInfo
 from core.data.errors import DemoFormatError
@@ -235,7 +234,7 @@ class Dataset:
         n_frames = 0 if poses is None else len(poses)
 
         self.demos_dir.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{demo_id}-", dir=self.demos_dir))
+        tmp = make_temp_dir(self.demos_dir, prefix=f".tmp-{demo_id}-")
         try:
             if poses is not None:
                 write_npz(tmp / "teleop.npz", t=t, poses=poses)

@@ -1,7 +1,8 @@
 """The LeRobot v3.0 export (LeRobot 0.4's layout: multi-episode parquet and mp4 files, meta/).
 
 `observation.state` = poses[t], `action` = poses[t + 1] (last repeated), `observation.particles`
-the playback rope, `observation.images.<cam>` the wrist videos.
+the playback rope (N, 3) and the same flattened as `observation.environment_state` (3N,), the
+key LeRobot's policies read; `observation.images.<cam>` the wrist videos (H.264).
 """
 
 from __future__ import annotations
@@ -33,33 +34,56 @@ VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.m
 EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 
 
-class _Stats:
-    """Running min/max/mean/std/count over the first axis."""
+QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)  # LeRobot 0.4's DEFAULT_QUANTILES: q01 .. q99
 
-    def __init__(self) -> None:
-        self.n = 0
-        self.s = self.ss = self.lo = self.hi = None
 
-    def add(self, x: np.ndarray) -> None:
-        x = np.asarray(x, dtype=np.float64)
-        s, ss, lo, hi = x.sum(0), (x * x).sum(0), x.min(0), x.max(0)
-        if self.n == 0:
-            self.s, self.ss, self.lo, self.hi = s, ss, lo, hi
-        else:
-            self.s, self.ss = self.s + s, self.ss + ss
-            self.lo, self.hi = np.minimum(self.lo, lo), np.maximum(self.hi, hi)
-        self.n += len(x)
+def _quantile_key(q: float) -> str:
+    return f"q{round(q * 100):02d}"
 
-    def to_dict(self) -> dict[str, Any]:
-        mean = self.s / self.n
-        std = np.sqrt(np.maximum(self.ss / self.n - mean * mean, 0.0))
-        return {
-            "min": self.lo.tolist(),
-            "max": self.hi.tolist(),
-            "mean": mean.tolist(),
-            "std": std.tolist(),
-            "count": [int(self.n)],
-        }
+
+def feature_stats(x: np.ndarray, count: int | None = None) -> dict[str, np.ndarray]:
+    """One episode's stats over the first axis, as LeRobot 0.4 keeps them: min, max, mean,
+    std, count (frames; `count` overrides it for image pixels) and the q01..q99 quantiles."""
+    x = np.asarray(x, dtype=np.float64)
+    stats = {
+        "min": x.min(0),
+        "max": x.max(0),
+        "mean": x.mean(0),
+        "std": x.std(0),
+        "count": np.array([len(x) if count is None else count]),
+    }
+    for q, value in zip(QUANTILES, np.quantile(x, QUANTILES, axis=0), strict=True):
+        stats[_quantile_key(q)] = value
+    return stats
+
+
+def aggregate_stats(episodes: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Dataset stats from per-episode ones, as LeRobot 0.4.4's `aggregate_feature_stats`:
+    exact min/max/mean/std (count-weighted, parallel variance), quantiles count-weighted means
+    of the episodes' quantiles."""
+    counts = np.stack([e["count"] for e in episodes]).astype(np.float64)
+    total = counts.sum(0)
+    means = np.stack([e["mean"] for e in episodes])
+    w = counts.reshape(-1, *([1] * (means.ndim - 1)))
+    mean = (means * w).sum(0) / total
+    var = ((np.stack([e["std"] for e in episodes]) ** 2 + (means - mean) ** 2) * w).sum(0) / total
+    out = {
+        "min": np.min([e["min"] for e in episodes], axis=0),
+        "max": np.max([e["max"] for e in episodes], axis=0),
+        "mean": mean,
+        "std": np.sqrt(var),
+        "count": total.astype(np.int64),
+    }
+    for q in map(_quantile_key, QUANTILES):
+        out[q] = (np.stack([e[q] for e in episodes]) * w).sum(0) / total
+    return out
+
+
+def _stats_json(stats: dict[str, np.ndarray], image: bool = False) -> dict[str, list]:
+    """JSON lists; image stats per channel with shape (3, 1, 1), count stays (1,)."""
+    return {
+        k: (v.reshape(-1, 1, 1) if image and k != "count" else v).tolist() for k, v in stats.items()
+    }
 
 
 class _RotatingFile:
@@ -72,15 +96,15 @@ class _RotatingFile:
         self.bytes = 0.0
         self.started = False
 
-    def place(self, nbytes: float) -> tuple[int, int, bool]:
-        """(chunk, file, new_file) for an episode of `nbytes`."""
-        new = not self.started
-        if self.started and self.bytes + nbytes > self.limit:
+    def place(self, nbytes: float, new: bool = False) -> tuple[int, int, bool]:
+        """(chunk, file, new_file) for an episode of `nbytes`; `new` forces a new file."""
+        if self.started and (new or self.bytes + nbytes > self.limit):
             self.file += 1
             if self.file >= CHUNKS_SIZE:
                 self.chunk, self.file = self.chunk + 1, 0
             self.bytes = 0.0
             new = True
+        new = new or not self.started
         self.started = True
         self.bytes += nbytes
         return self.chunk, self.file, new
@@ -119,24 +143,33 @@ def write_lerobot(ds: Dataset, root: Path, episodes: Iterator[EpisodeData]) -> l
     return out.records
 
 
+def sample_frames(frames: np.ndarray) -> np.ndarray:
+    """The frames LeRobot 0.4 computes an episode's image stats on: up to ~T^0.75 of them
+    (all below 100), evenly spaced, every k-th pixel of views of 300 px or more (to ~150 px)."""
+    T, h, w = frames.shape[:3]
+    n = T if T < 100 else max(100, min(int(T**0.75), 10_000))
+    sub = frames[np.round(np.linspace(0, T - 1, n)).astype(int)]
+    if max(h, w) >= 300:
+        k = int(max(h, w) / 150)
+        sub = sub[:, ::k, ::k]
+    return sub
+
+
 class LeRobotWriter:
     """Episodes into LeRobot's multi-episode files (parquet rows, one mp4 per camera and file),
-    with per-episode rows and running stats; `finish` writes meta/. The first episode fixes
-    the particle count and cameras: later ones that differ are skipped with a warning."""
+    with per-episode rows and stats; `finish` writes meta/. The wrist streams are copied in as
+    they are stored (H.264, no re-encode). The first episode fixes the particle count and
+    cameras: later ones that differ are skipped with a warning."""
 
     def __init__(self, root: Path, fps: int) -> None:
         self.root, self.fps = root, fps
         self.records: list[dict[str, Any]] = []
         self.ep_rows: list[dict[str, Any]] = []
-        keys = ("observation.state", "action", "observation.particles", "timestamp")
-        keys += ("frame_index", "episode_index", "index", "task_index")
-        self.stats = {k: _Stats() for k in keys}
-        self.image_stats: dict[str, _Stats] = {}
+        self.ep_stats: dict[str, list[dict[str, np.ndarray]]] = {}
         self.data_rot = _RotatingFile(DATA_FILE_MB * 1024**2)
         self.video_rot: dict[str, _RotatingFile] = {}
         self.data_writer: Any = None  # pyarrow.parquet.ParquetWriter of the current data file
-        self.video_writers: dict[str, Any] = {}
-        self.video_frames: dict[str, int] = {}  # frames already in each key's current file
+        self.videos: dict[str, Any] = {}  # camera -> core.data.video.Mp4Concat of its file
         self.cams: list[str] | None = None
         self.cam_shape: dict[str, tuple[int, int]] = {}
         self.n_particles: int | None = None
@@ -176,16 +209,16 @@ class LeRobotWriter:
             ("observation.state", ep.state),
             ("action", ep.action),
             ("observation.particles", ep.particles),
-            ("timestamp", ts[:, None]),
-            ("frame_index", frame_index[:, None]),
-            ("episode_index", np.full((T, 1), ep_index)),
-            ("index", index[:, None]),
-            ("task_index", np.zeros((T, 1))),
+            ("observation.environment_state", ep.particles.reshape(T, -1)),
+            ("timestamp", ts),
+            ("frame_index", frame_index),
+            ("episode_index", np.full(T, ep_index)),
+            ("index", index),
+            ("task_index", np.zeros(T)),
         ):
-            self.stats[key].add(arr)
-            ep_stats = _Stats()
-            ep_stats.add(arr)
-            for k, v in ep_stats.to_dict().items():
+            stats = feature_stats(arr.reshape(T, -1) if arr.ndim == 1 else arr)
+            self.ep_stats.setdefault(key, []).append(stats)
+            for k, v in _stats_json(stats).items():
                 row[f"stats/{key}/{k}"] = v
         self.ep_rows.append(row)
         self.global_index += T
@@ -199,15 +232,15 @@ class LeRobotWriter:
         self.n_particles = ep.particles.shape[1]
         self.cams = sorted(ep.wrist)
         for cam in self.cams:
-            _, h, w, _ = video_info(ep.wrist[cam])
-            self.cam_shape[cam] = (h, w)
+            info = video_info(ep.wrist[cam])
+            self.cam_shape[cam] = (info.height, info.width)
             self.video_rot[cam] = _RotatingFile(VIDEO_FILE_MB * 1024**2)
-            self.image_stats[cam] = _Stats()
         self.schema = pa.schema(
             [
                 ("observation.state", _vec_type(pa, 16)),
                 ("action", _vec_type(pa, 16)),
                 ("observation.particles", pa.list_(pa.list_(pa.float32()))),
+                ("observation.environment_state", _vec_type(pa, 3 * self.n_particles)),
                 ("timestamp", pa.float32()),
                 ("frame_index", pa.int64()),
                 ("episode_index", pa.int64()),
@@ -245,6 +278,7 @@ class LeRobotWriter:
                 "observation.state": _fixed_lists(pa, ep.state),
                 "action": _fixed_lists(pa, ep.action),
                 "observation.particles": _nested_lists(pa, ep.particles),
+                "observation.environment_state": _fixed_lists(pa, ep.particles.reshape(T, -1)),
                 "timestamp": pa.array(ts, type=pa.float32()),
                 "frame_index": pa.array(frame_index),
                 "episode_index": pa.array(np.full(T, ep_index, dtype=np.int64)),
@@ -253,7 +287,7 @@ class LeRobotWriter:
             },
             schema=self.schema,
         )
-        chunk, file, new = self.data_rot.place(T * (4 * (32 + 3 * self.n_particles) + 36))
+        chunk, file, new = self.data_rot.place(T * (4 * (32 + 6 * self.n_particles) + 36))
         if new:
             if self.data_writer is not None:
                 self.data_writer.close()
@@ -263,60 +297,61 @@ class LeRobotWriter:
         self.data_writer.write_table(table)
         return chunk, file
 
-    def _write_video(self, ep: EpisodeData, cam: str) -> dict[str, Any]:
-        """The episode's frames of `cam` into its current mp4; the episode row's video keys."""
-        import cv2
+    def _episode_video(self, ep: EpisodeData, cam: str) -> tuple[bytes, np.ndarray]:
+        """The episode's H.264 stream of `cam` (as stored; an older stream, or one whose length
+        is not the episode's, is encoded once here) and its decoded frames (for the stats)."""
+        from core.data.video import encode_mp4, h264_mp4, read_mp4
 
-        from core.data.video import FOURCC, read_mp4
-
-        T, fps = len(ep.state), self.fps
-        key = f"observation.images.{cam}"
-        frames = read_mp4(ep.wrist[cam])
+        T = len(ep.state)
+        data = h264_mp4(ep.wrist[cam], self.fps)
+        frames = read_mp4(data)
         if len(frames) != T:
             frames = (
                 frames[:T]
                 if len(frames) > T
                 else np.concatenate([frames, np.repeat(frames[-1:], T - len(frames), axis=0)])
             )
+            data = encode_mp4(frames, self.fps, what=ep.wrist[cam])
             ep.record["warnings"].append(f"wrist {cam}: frame count fixed to {T}")
-        vchunk, vfile, vnew = self.video_rot[cam].place(frames.nbytes / 20.0)
+        return data, frames
+
+    def _write_video(self, ep: EpisodeData, cam: str) -> dict[str, Any]:
+        """The episode's stream of `cam` appended to its current mp4; the row's video keys."""
+        from core.data.video import Mp4Concat
+
+        T, key = len(ep.state), f"observation.images.{cam}"
+        data, frames = self._episode_video(ep, cam)
+        current = self.videos.get(cam)
+        vchunk, vfile, vnew = self.video_rot[cam].place(
+            len(data), new=current is not None and not current.accepts(data)
+        )
         if vnew:
-            if cam in self.video_writers:
-                self.video_writers[cam].release()
+            if current is not None:
+                current.close()
             vpath = self.root / VIDEO_PATH.format(
                 video_key=key, chunk_index=vchunk, file_index=vfile
             )
-            vpath.parent.mkdir(parents=True, exist_ok=True)
-            h, w = self.cam_shape[cam]
-            self.video_writers[cam] = cv2.VideoWriter(
-                str(vpath), cv2.VideoWriter_fourcc(*FOURCC), float(fps), (w, h)
-            )
-            self.video_frames[cam] = 0
-        for frame in frames:
-            self.video_writers[cam].write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
-        from_ts = self.video_frames[cam] / fps
-        self.video_frames[cam] += T
+            self.videos[cam] = Mp4Concat(vpath, self.fps)
+        from_ts, _ = self.videos[cam].add(data)
         row: dict[str, Any] = {
             f"videos/{key}/chunk_index": vchunk,
             f"videos/{key}/file_index": vfile,
             f"videos/{key}/from_timestamp": float(from_ts),
-            f"videos/{key}/to_timestamp": float(from_ts + T / fps),
+            f"videos/{key}/to_timestamp": float(from_ts + T / self.fps),
         }
-        # image stats on a subsample (every ~10th frame, every 4th pixel), as LeRobot does
-        sub = frames[:: max(1, T // 10), ::4, ::4].reshape(-1, 3).astype(np.float64) / 255
-        self.image_stats[cam].add(sub)
-        ep_stats = _Stats()
-        ep_stats.add(sub)
-        for k, v in ep_stats.to_dict().items():
-            row[f"stats/{key}/{k}"] = _image_stat(k, v)
+        sub = sample_frames(frames)
+        stats = feature_stats(sub.reshape(-1, 3) / 255.0, count=len(sub))
+        self.ep_stats.setdefault(key, []).append(stats)
+        for k, v in _stats_json(stats, image=True).items():
+            row[f"stats/{key}/{k}"] = v
         return row
 
     def close(self) -> None:
         """Close the open data and video files (also after a failure)."""
         if self.data_writer is not None:
             self.data_writer.close()
-        for w in self.video_writers.values():
-            w.release()
+        for v in self.videos.values():
+            v.close()
 
     def finish(self) -> None:
         """meta/: the episodes parquet, tasks, info.json (features) and stats.json."""
@@ -346,21 +381,28 @@ class LeRobotWriter:
             "features": self._features(),
         }
         atomic_write_json(meta / "info.json", info)
-        all_stats = {k: s.to_dict() for k, s in self.stats.items()}
-        for cam, s in self.image_stats.items():
-            all_stats[f"observation.images.{cam}"] = {
-                k: _image_stat(k, v) for k, v in s.to_dict().items()
-            }
+        all_stats = {
+            key: _stats_json(aggregate_stats(eps), image=key.startswith("observation.images."))
+            for key, eps in self.ep_stats.items()
+        }
         atomic_write_json(meta / "stats.json", all_stats)
 
     def _features(self) -> dict[str, Any]:
+        from core.data.video import CODEC, PIX_FMT
+
+        n = self.n_particles
         features: dict[str, Any] = {
             "observation.state": {"dtype": "float32", "shape": [16], "names": ARM_NAMES},
             "action": {"dtype": "float32", "shape": [16], "names": ARM_NAMES},
             "observation.particles": {
                 "dtype": "float32",
-                "shape": [self.n_particles, 3],
+                "shape": [n, 3],
                 "names": ["particle", "xyz"],
+            },
+            "observation.environment_state": {
+                "dtype": "float32",
+                "shape": [3 * n],
+                "names": [f"p{i:03d}_{c}" for i in range(n) for c in "xyz"],
             },
         }
         for cam in self.cams or []:
@@ -372,8 +414,8 @@ class LeRobotWriter:
                 "info": {
                     "video.height": h,
                     "video.width": w,
-                    "video.codec": "mpeg4",
-                    "video.pix_fmt": "yuv420p",
+                    "video.codec": CODEC,
+                    "video.pix_fmt": PIX_FMT,
                     "video.is_depth_map": False,
                     "video.fps": self.fps,
                     "video.channels": 3,
@@ -391,10 +433,3 @@ class LeRobotWriter:
             }
         )
         return features
-
-
-def _image_stat(name: str, value: list) -> list:
-    """LeRobot keeps per-channel image stats with shape (3, 1, 1); count stays (1,)."""
-    if name == "count":
-        return value
-    return [[[float(v)]] for v in value]

@@ -111,12 +111,29 @@ def test_lerobot_v3(ds: Dataset, tmp_path: Path) -> None:
     assert stats["action"]["count"] == [3 * T]
     np.testing.assert_allclose(stats["observation.state"]["mean"], state.mean(0), atol=1e-5)
 
+    env = np.stack(df["observation.environment_state"].to_numpy())
+    np.testing.assert_array_equal(env, parts.reshape(3 * T, 3 * N))
+    assert feats["observation.environment_state"]["shape"] == [3 * N]
+    for q in ("q01", "q10", "q50", "q90", "q99"):
+        per_episode = np.quantile(state.reshape(3, T, 16), float(q[1:]) / 100, axis=1)
+        np.testing.assert_allclose(  # as LeRobot 0.4.4: the frame-weighted mean over episodes
+            stats["observation.state"][q], per_episode.mean(0), atol=1e-6
+        )
+        np.testing.assert_allclose(
+            eps[f"stats/action/{q}"][1],
+            np.quantile(action[T : 2 * T], float(q[1:]) / 100, axis=0),
+            atol=1e-6,
+        )
+        assert np.array(stats["observation.images.left"][q]).shape == (3, 1, 1)
+        assert np.array(stats["observation.environment_state"][q]).shape == (3 * N,)
+    assert stats["observation.images.left"]["count"] == [3 * T]  # frames, not pixels
+    assert feats["observation.images.left"]["info"]["video.codec"] == "h264"
+
     vid = out / "videos" / "observation.images.left" / "chunk-000" / "file-000.mp4"
-    n, h, w, fps = video_info(vid)
-    assert (n, h, w, fps) == (3 * T, 24, 32, 30.0)
+    assert tuple(video_info(vid)) == (3 * T, 24, 32, 30.0, "h264")
     frames = read_mp4(vid)
     src = ds.demo("d1").wrist_frames("left")
-    assert np.abs(frames[T : 2 * T].astype(int) - src.astype(int)).mean() < 8
+    assert np.abs(frames[T : 2 * T].astype(int) - src.astype(int)).mean() < 3
 
 
 def test_manifest_records_revisions_and_stale_playback(ds: Dataset, tmp_path: Path) -> None:
