@@ -262,21 +262,13 @@ def load_npz(
 
 
 def _decode_mp4(data: bytes, what: str) -> np.ndarray:
-    """(T, H, W, 3) uint8 RGB frames from MP4 bytes (through a temporary file, OpenCV)."""
-    import os
-    import tempfile
-
+    """(T, H, W, 3) uint8 RGB frames from MP4 bytes, decoded in memory."""
     from core.data.video import read_mp4
 
-    fd, tmp = tempfile.mkstemp(suffix=".mp4")
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        return read_mp4(tmp)
+        return read_mp4(data)
     except Exception as exc:
         raise PolicyDataError(f"{what}: cannot decode the video ({exc})") from None
-    finally:
-        os.unlink(tmp)
 
 
 def load_split(
