@@ -161,6 +161,13 @@ def register(app: typer.Typer) -> None:
             help="Demos without derived playback: 'skip' them or use the 'static' initial state.",
         ),
         overwrite: bool = typer.Option(False, "--overwrite", help="Replace OUT if it exists."),
+        episode_length: str = typer.Option(
+            None,
+            "--episode-length",
+            help="act-hdf5 only: pad (holding the last frame) or cut every episode to N frames, "
+            "or 'max' for the longest demo, so stock ACT can stack them; the true length is "
+            "the `true_length` attribute.",
+        ),
     ) -> None:
         """Export the latest revision of each demo (LeRobot v3.0, ACT HDF5 or NPZ)."""
         from core.export.exporter import ExportError, export_dataset
@@ -175,6 +182,7 @@ def register(app: typer.Typer) -> None:
                 progress=True,
                 overwrite=overwrite,
                 missing_playback=missing_playback,
+                episode_length=episode_length,
             )
         except (ExportError, ValueError, OSError) as exc:
             _fail(exc)

@@ -10,6 +10,7 @@ the same OUT removes the temp folders of writers that died.
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import time
@@ -60,13 +61,23 @@ def export_dataset(
     progress: bool | Callable[[int, int], None] = True,
     overwrite: bool = False,
     missing_playback: str = "skip",
+    episode_length: int | str | None = None,
 ) -> ExportResult:
     """Export `dataset` to `out` in `format` ("lerobot" | "act-hdf5" | "npz").
 
     progress: True for a tqdm bar, False for none, or a callback(done, total) (the app's bar).
+    episode_length (act-hdf5 only): every episode padded (last frame held) or cut to this many
+    frames, or "max" for the longest selected demo, so stock ACT can stack the episodes.
     """
     if format not in FORMATS:
         raise ValueError(f"unknown export format {format!r}; choose one of {FORMATS}")
+    if episode_length is not None and format != "act-hdf5":
+        raise ValueError("episode_length applies to the act-hdf5 format only")
+    if episode_length is not None and episode_length != "max":
+        if not str(episode_length).isdigit() or int(episode_length) < 1:
+            raise ValueError(
+                f"episode_length must be a positive integer or 'max', got {episode_length!r}"
+            )
     if missing_playback not in ("skip", "static"):
         raise ValueError("missing_playback must be 'skip' or 'static'")
     start = time.perf_counter()
@@ -110,8 +121,12 @@ def export_dataset(
             yield ep
             tick(done)
 
+    writer = WRITERS[format]
+    if episode_length is not None:
+        n = max((d.meta.n_frames for d in demos), default=1) if episode_length == "max" else 0
+        writer = functools.partial(writer, episode_length=n or int(episode_length))
     try:
-        records = WRITERS[format](ds, tmp, episodes())
+        records = writer(ds, tmp, episodes())
         if not records:
             raise ExportError(
                 f"{ds.path}: nothing to export ({len(skipped)} demos skipped: "
@@ -128,6 +143,7 @@ def export_dataset(
             "splits": splits,
             "reviewed_only": reviewed_only,
             "missing_playback": missing_playback,
+            "episode_length": getattr(writer, "keywords", {}).get("episode_length"),
             "episodes": records,
             "skipped": skipped,
         }

@@ -275,3 +275,61 @@ def test_overwrite_without_the_atomic_swap(ds: Dataset, tmp_path: Path, monkeypa
         export_dataset(ds, out, "npz", progress=False)  # no --overwrite: restored, kept
     assert _manifest(out)["format"] == "act-hdf5"
     assert not list(exports.glob(".out.old-*"))
+
+
+def test_act_hdf5_fixed_episode_length_stacks(tmp_path: Path) -> None:
+    """Stock ACT's get_norm_stats stacks every episode's qpos/action: unequal lengths fail, a
+    fixed --episode-length (last frame held, true length kept) stacks."""
+    from data_helpers import make_poses, smooth_frames
+
+    ds = build_dataset(tmp_path / "ds", demos=(("d0", "train"),), T=T, n_particles=N)
+    long = ds.add_demo(
+        "d1",
+        "rope_a",
+        "train",
+        "synthetic",
+        make_poses(T + 5, seed=1),
+        wrist={c: smooth_frames(T + 5, seed=7) for c in ("left", "right")},
+    )
+    write_playback(long, T + 5, N)
+
+    def stack(out: Path, key: str) -> np.ndarray:
+        arrays = []
+        for i in range(2):
+            with h5py.File(out / f"episode_{i}.hdf5", "r") as f:
+                arrays.append(f[key][()])
+        return np.stack(arrays)
+
+    export_dataset(ds, tmp_path / "plain", "act-hdf5", progress=False)
+    with pytest.raises(ValueError, match="same shape"):
+        stack(tmp_path / "plain", "/observations/qpos")
+
+    out = tmp_path / "fixed"
+    export_dataset(ds, out, "act-hdf5", progress=False, episode_length="max")
+    qpos, action = stack(out, "/observations/qpos"), stack(out, "/action")
+    assert qpos.shape == action.shape == (2, T + 5, 16)
+    with h5py.File(out / "episode_0.hdf5", "r") as f:
+        assert int(f.attrs["true_length"]) == T
+        poses = ds.demo("d0").poses()
+        np.testing.assert_allclose(f["/observations/qpos"][:T], poses, atol=1e-6)
+        np.testing.assert_allclose(
+            f["/observations/qpos"][T:], np.repeat(poses[-1:], 5, 0), atol=1e-6
+        )
+        np.testing.assert_allclose(f["/action"][T:], np.repeat(poses[-1:], 5, 0), atol=1e-6)
+        assert not f["/observations/qvel"][T:].any()
+        img = f["/observations/images/left"][()]
+        assert img.shape[0] == T + 5 and (img[T:] == img[T - 1]).all()
+        assert f["/observations/particles"].shape == (T + 5, N, 3)
+        np.testing.assert_allclose(np.diff(f["/t"][()]), 1 / 30)
+    with h5py.File(out / "episode_1.hdf5", "r") as f:
+        assert int(f.attrs["true_length"]) == T + 5
+    assert _manifest(out)["episode_length"] == T + 5
+
+    export_dataset(ds, tmp_path / "cut", "act-hdf5", progress=False, episode_length=T)
+    assert stack(tmp_path / "cut", "/action").shape == (2, T, 16)
+    eps = _manifest(tmp_path / "cut")["episodes"]
+    assert eps[1]["true_length"] == T and "cut from" in eps[1]["warnings"][0]
+    with pytest.raises(ValueError, match="act-hdf5 format only"):
+        export_dataset(ds, tmp_path / "x", "npz", progress=False, episode_length=10)
+    with pytest.raises(ValueError, match="positive integer"):
+        export_dataset(ds, tmp_path / "x", "act-hdf5", progress=False, episode_length="-3")
