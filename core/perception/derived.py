@@ -61,8 +61,8 @@ def write_perception(demo: Demo, result: PerceptionResult) -> PerceptionSummary:
 def perception_summary(demo: Demo) -> PerceptionSummary | None:
     """Warnings and crossing confidences of derived/perception.json, without its cloud.
 
-    Listing a dataset needs only these, and perception.json (~0.5 MB with the cloud) is slow to
-    parse by the hundred, so they are kept in derived/perception_summary.json, tied to the
+    Listing a dataset needs only these, and reading every perception result (JSON + cloud) is slow
+    by the hundred, so they are kept in derived/perception_summary.json, tied to the
     perception file's size and mtime: a newer perception is read again.
     """
     key = _perception_key(demo)

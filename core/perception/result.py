@@ -1,4 +1,9 @@
-"""What perception returns: particles, crossings, skeleton, fused cloud, diagnostics (JSON I/O)."""
+"""What perception returns: particles, crossings, skeleton, fused cloud, diagnostics.
+
+Stored as one JSON file plus, beside it, the fused cloud's arrays in `<stem>.cloud.npz` (the
+JSON names it under "cloud": {"file", "n_points"}); files that hold the cloud as JSON lists
+(before the npz) still read.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +11,7 @@ import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from zipfile import BadZipFile
 
 import numpy as np
 
@@ -13,6 +19,13 @@ from core.perception.skeleton import Crossing, Skeleton
 
 FORMAT = "ropetwin-perception"
 VERSION = 1
+CLOUD_SUFFIX = ".cloud.npz"
+
+
+def cloud_path(json_path: str | os.PathLike[str]) -> Path:
+    """Where the cloud arrays of the result at `json_path` are stored: `<stem>.cloud.npz`."""
+    p = Path(json_path)
+    return p.with_name(p.stem + CLOUD_SUFFIX)
 
 
 @dataclass
@@ -32,6 +45,30 @@ class PointCloud:
     def from_dict(cls, d: dict) -> PointCloud:
         pts = np.asarray(d.get("points", []), dtype=np.float64).reshape(-1, 3)
         cols = np.asarray(d.get("colours", []), dtype=np.float64).reshape(-1, 3)
+        return cls(points=pts, colours=cols)
+
+    def to_npz_bytes(self) -> bytes:
+        """points and colours as float32 arrays of an .npz (no pickles)."""
+        import io
+
+        buf = io.BytesIO()
+        np.savez(
+            buf,
+            points=np.asarray(self.points, dtype=np.float32).reshape(-1, 3),
+            colours=np.asarray(self.colours, dtype=np.float32).reshape(-1, 3),
+        )
+        return buf.getvalue()
+
+    @classmethod
+    def from_npz(cls, path: Path, n_points: int) -> PointCloud:
+        """Read `to_npz_bytes`' file; ValueError when it does not hold `n_points` points."""
+        with np.load(path, allow_pickle=False) as z:
+            pts = np.asarray(z["points"], dtype=np.float64)
+            cols = np.asarray(z["colours"], dtype=np.float64)
+        if pts.shape != (n_points, 3) or cols.shape != (n_points, 3):
+            raise ValueError(
+                f"points {pts.shape} / colours {cols.shape}, the result says ({n_points}, 3)"
+            )
         return cls(points=pts, colours=cols)
 
 
@@ -81,10 +118,16 @@ class PerceptionResult:
         }
 
     def to_json(self, path: str | os.PathLike[str], include_cloud: bool = True) -> Path:
-        """Write atomically (temp file + rename) so a reader never sees half a result."""
-        from core.data.atomic import atomic_write_json
+        """Write the JSON and, with the cloud, `<stem>.cloud.npz` beside it, each atomically
+        (temp file + rename; the cloud first) so a reader never sees half a result."""
+        from core.data.atomic import atomic_write_bytes, atomic_write_json
 
-        return atomic_write_json(path, self.to_dict(include_cloud=include_cloud), indent=None)
+        doc = self.to_dict(include_cloud=False)
+        if include_cloud:
+            npz = cloud_path(path)
+            atomic_write_bytes(npz, self.cloud.to_npz_bytes())
+            doc["cloud"] = {"file": npz.name, "n_points": int(len(self.cloud.points))}
+        return atomic_write_json(path, doc, indent=None)
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "<dict>") -> PerceptionResult:
@@ -121,4 +164,18 @@ class PerceptionResult:
             d = json.loads(p.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError
             raise PerceptionError("load", f"cannot read JSON: {exc}", str(p)) from exc
+        cloud = d.get("cloud") if isinstance(d, dict) else None
+        if isinstance(cloud, dict) and "file" in cloud:
+            npz = cloud_path(p)
+            if cloud["file"] != npz.name:
+                raise PerceptionError(
+                    "load", f"cloud.file must be {npz.name!r}, got {cloud['file']!r}", str(p)
+                )
+            try:
+                loaded = PointCloud.from_npz(npz, int(cloud.get("n_points", -1)))
+            except (OSError, ValueError, KeyError, TypeError, EOFError, BadZipFile) as exc:
+                raise PerceptionError("load", f"cannot read the cloud: {exc}", str(npz)) from None
+            res = cls.from_dict({**d, "cloud": {}}, source=str(p))
+            res.cloud = loaded
+            return res
         return cls.from_dict(d, source=str(p))
