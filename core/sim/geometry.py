@@ -154,7 +154,7 @@ def segment_frames(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     d = np.diff(points, axis=0)
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     quats = np.empty((len(d), 4))
-    quats[0] = Q.from_two_vectors(np.array([0.0, 0.0, 1.0]), d[0])
+    quats[0] = Q.from_two_vectors(Q.Z_AXIS, d[0])
     for i in range(1, len(d)):  # parallel transport: minimal rotation from segment to segment
-        quats[i] = Q.normalize(Q.multiply(Q.from_two_vectors(d[i - 1], d[i]), quats[i - 1]))
+        quats[i] = Q.multiply(Q.from_two_vectors(d[i - 1], d[i]), quats[i - 1])
     return 0.5 * (points[:-1] + points[1:]), quats

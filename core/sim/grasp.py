@@ -17,20 +17,6 @@ SLIP_MAX_SEGMENTS = 1.5  # a grip slides at most this many segments before it mo
 SLIP_MAX_HANDOVERS = 6  # segments a grip may let go of in one frame
 
 
-def rotate1(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """One vector rotated by one xyzw quaternion (plain floats: called per frame per grip)."""
-    x, y, z, w = (float(c) for c in q)
-    vx, vy, vz = (float(c) for c in v)
-    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
-    return np.array(
-        [
-            vx + w * tx + (y * tz - z * ty),
-            vy + w * ty + (z * tx - x * tz),
-            vz + w * tz + (x * ty - y * tx),
-        ]
-    )
-
-
 def slide_length(ends: Sequence[np.ndarray], axes: Sequence[np.ndarray], allowed: float):
     """How far two grips slide their rope ends inward (along `axes`) to come `allowed` apart.
 
@@ -79,7 +65,7 @@ class Grasping:
             self._closed[w, g] = True
             base = w * self.bodies_per_world
             caps = body_q[base : base + self.n_seg]
-            axis = Q.rotate(caps[:, 3:7], np.array([0.0, 0.0, 1.0]))
+            axis = Q.rotate(caps[:, 3:7], Q.Z_AXIS)
             h = self._half[w]
             seg_a = caps[:, :3] - h * axis
             seg_b = caps[:, :3] + h * axis
@@ -126,9 +112,9 @@ class Grasping:
         segs = self._grasp_segments[w][g]
         k = int(np.argmax([inward * s for s in segs]))
         xp = self._joint_X_p[self._grasp_joint(w, g, k)]
-        axis = rotate1(xp[3:7], np.array([0.0, 0.0, inward]))
+        axis = Q.rotate(xp[3:7], np.array([0.0, 0.0, inward]))
         local = xp[:3] + self._half[w] * axis
-        return pose[:3] + rotate1(pose[3:7], local), rotate1(pose[3:7], axis)
+        return pose[:3] + Q.rotate(pose[3:7], local), Q.rotate(pose[3:7], axis)
 
     def _hand_over(self, w: int, g: int, inward: float, body_q: np.ndarray) -> None:
         """Gripper g lets its innermost segment go and holds the next one outward instead."""
@@ -238,7 +224,7 @@ class Grasping:
             if sg <= 0.0:
                 continue
             # the held segments move together (a rigid shift keeps their joint closed)
-            shift = sg * rotate1(Q.conjugate(pose[g][3:7]), axes[g])
+            shift = sg * Q.rotate(Q.conjugate(pose[g][3:7]), axes[g])
             for k in range(len(self._grasp_segments[w][g])):
                 self._joint_X_p[self._grasp_joint(w, g, k)][:3] += shift
             self._slid[w, g] += sg

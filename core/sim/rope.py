@@ -285,7 +285,7 @@ class RopeSim(ModelBuilding, Grasping):
         """Capsule centrelines of a world: start points (M, 3) and end points (M, 3)."""
         base = world * self.bodies_per_world
         caps = self.state_0.body_q.numpy()[base : base + self.n_seg].astype(np.float64)
-        axis = Q.rotate(caps[:, 3:7], np.array([0.0, 0.0, 1.0]))
+        axis = Q.rotate(caps[:, 3:7], Q.Z_AXIS)
         h = self._half[world]
         return caps[:, :3] - h * axis, caps[:, :3] + h * axis
 
