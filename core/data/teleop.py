@@ -16,9 +16,9 @@ QUAT_SLICES = (slice(3, 7), slice(11, 15))
 def sign_consistent(quats: np.ndarray) -> np.ndarray:
     """Flip quaternions (T, 4) so consecutive ones have a non-negative dot product."""
     q = np.array(quats, dtype=np.float64, copy=True)
-    for i in range(1, len(q)):
-        if np.dot(q[i], q[i - 1]) < 0:
-            q[i] = -q[i]
+    # q[i] is flipped when an odd number of the steps up to it reverse the hemisphere
+    step = np.einsum("ij,ij->i", q[1:], q[:-1]) < 0
+    q[1:][np.cumsum(step) % 2 == 1] *= -1
     return q
 
 

@@ -184,12 +184,10 @@ def voxel_downsample(
     flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
     uniq, inv, counts = np.unique(flat, return_inverse=True, return_counts=True)
     n = len(uniq)
-    Pm = np.zeros((n, 3))
-    Cm = np.zeros((n, 3))
-    np.add.at(Pm, inv, P)
-    np.add.at(Cm, inv, C)
-    Fm = np.full(n, np.inf)
-    np.minimum.at(Fm, inv, F)
+    Pm = np.stack([np.bincount(inv, weights=P[:, k], minlength=n) for k in range(3)], axis=1)
+    Cm = np.stack([np.bincount(inv, weights=C[:, k], minlength=n) for k in range(3)], axis=1)
+    order = np.argsort(inv, kind="stable")
+    Fm = np.minimum.reduceat(np.asarray(F, dtype=np.float64)[order], np.cumsum(counts) - counts)
     return Pm / counts[:, None], Cm / counts[:, None], Fm
 
 

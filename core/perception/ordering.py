@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.data.polyline import cumulative_arc_length, points_at
+from core.data.polyline import cumulative_arc_length, points_at, segment_pairs, within
 from core.perception.crossings import Junction
 from core.perception.graph import Graph
 
@@ -304,15 +304,11 @@ def refine_crossing(pts: np.ndarray, ia: int, ib: int, reach: int) -> tuple[int,
     b0, b1 = max(ib - reach, 0), min(ib + reach, n - 2)
     if a1 <= a0 or b1 <= b0:
         return ia, ib
-    P, R = pts[a0:a1], pts[a0 + 1 : a1 + 1] - pts[a0:a1]
-    Q, S = pts[b0:b1], pts[b0 + 1 : b1 + 1] - pts[b0:b1]
-    # solve P_i + t R_i = Q_j + u S_j for all pairs (i, j)
-    rxs = R[:, None, 0] * S[None, :, 1] - R[:, None, 1] * S[None, :, 0]
-    qp = Q[None, :, :] - P[:, None, :]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (qp[..., 0] * S[None, :, 1] - qp[..., 1] * S[None, :, 0]) / rxs
-        u = (qp[..., 0] * R[:, None, 1] - qp[..., 1] * R[:, None, 0]) / rxs
-    hit = (np.abs(rxs) > 1e-12) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+    xy = np.asarray(pts, dtype=np.float64)[:, :2]
+    P, R = xy[a0:a1], xy[a0 + 1 : a1 + 1] - xy[a0:a1]
+    Q, S = xy[b0:b1], xy[b0 + 1 : b1 + 1] - xy[b0:b1]
+    t, u, ok = segment_pairs(P, R, Q, S, eps=1e-12)  # P_i + t R_i = Q_j + u S_j
+    hit = ok & within(t, "closed") & within(u, "closed")
     if abs(ia - ib) <= 2 * reach:  # one strand's window overlaps the other's: not a crossing
         i_idx = np.arange(a0, a1)[:, None]
         j_idx = np.arange(b0, b1)[None, :]

@@ -20,24 +20,13 @@ def count_crossings(particles: np.ndarray) -> int:
     Counts pairs of non-adjacent segments whose top-down projections intersect; each such pair
     is one over/under crossing of the rope diagram.
     """
-    p = np.asarray(particles, dtype=np.float64)[:, :2]
+    from core.data.polyline import self_intersections
+
+    p = np.asarray(particles, dtype=np.float64)
     if p.ndim != 2 or p.shape[0] < 4:
         return 0
-    a, b = p[:-1], p[1:]  # segments (S, 2)
-    d = b - a
-
-    def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-
-    # orientation of segment j's endpoints relative to segment i, and vice versa
-    o1 = cross(d[:, None], a[None, :] - a[:, None])
-    o2 = cross(d[:, None], b[None, :] - a[:, None])
-    o3 = cross(d[None, :], a[:, None] - a[None, :])
-    o4 = cross(d[None, :], b[:, None] - a[None, :])
-    hit = (o1 * o2 < 0) & (o3 * o4 < 0)
-    s = len(a)
-    i, j = np.triu_indices(s, k=2)
-    return int(hit[i, j].sum())
+    i, _, _, _ = self_intersections(p, min_gap=2, bounds="open", eps=0.0)
+    return len(i)
 
 
 @dataclass

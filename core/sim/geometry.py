@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.data.polyline import cumulative_arc_length
+from core.data.polyline import cumulative_arc_length, self_intersections
 from core.data.rope_params import RopeParams
 from core.sim import quat as Q
 from core.sim.validation import validate_particles
@@ -90,21 +90,11 @@ def crossings(points: np.ndarray) -> list[tuple[int, int, bool]]:
     Used to check that settling keeps the topology (same crossings, same strand on top).
     """
     p = np.asarray(points, dtype=np.float64)
-    a, b = p[:-1, :2], p[1:, :2]
-    d = b - a
-    m = len(a)
-    i, j = np.triu_indices(m, k=2)
-    den = d[i, 0] * d[j, 1] - d[i, 1] * d[j, 0]
-    ok = np.abs(den) > 1e-15
-    w = a[j] - a[i]
-    s = np.where(ok, (w[:, 0] * d[j, 1] - w[:, 1] * d[j, 0]) / np.where(ok, den, 1), -1)
-    t = np.where(ok, (w[:, 0] * d[i, 1] - w[:, 1] * d[i, 0]) / np.where(ok, den, 1), -1)
-    hit = ok & (s >= 0) & (s <= 1) & (t >= 0) & (t <= 1)
     out = []
-    for k in np.flatnonzero(hit):
-        zi = p[i[k], 2] + s[k] * (p[i[k] + 1, 2] - p[i[k], 2])
-        zj = p[j[k], 2] + t[k] * (p[j[k] + 1, 2] - p[j[k], 2])
-        out.append((int(i[k]), int(j[k]), bool(zi > zj)))
+    for i, j, s, t in zip(*self_intersections(p, min_gap=2, bounds="closed"), strict=True):
+        zi = p[i, 2] + s * (p[i + 1, 2] - p[i, 2])
+        zj = p[j, 2] + t * (p[j + 1, 2] - p[j, 2])
+        out.append((int(i), int(j), bool(zi > zj)))
     return out
 
 

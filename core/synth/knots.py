@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from core.data.polyline import cumulative_arc_length, resample_polyline
+from core.data.polyline import cumulative_arc_length, resample_polyline, self_intersections
 
 KNOT_TYPES = ("overhand", "loop", "figure_eight", "s_curve")
 # number of crossings each diagram has by construction
@@ -165,33 +165,10 @@ def _base_curve(kind: str, rng: np.random.Generator) -> tuple[np.ndarray, np.nda
 
 
 def _segment_intersections(xy: np.ndarray, skip: int = 2):
-    """All proper intersections between non-adjacent segments of a 2D polyline.
-
-    Returns (i, j, a, b): segment indices i < j and parameters a, b in [0, 1) along them.
-    """
-    p = xy[:-1]
-    r = xy[1:] - p
-    n = len(p)
-    out = []
-    # bounding-box prefilter per pair, vectorised by rows
-    lo = np.minimum(xy[:-1], xy[1:])
-    hi = np.maximum(xy[:-1], xy[1:])
-    for i in range(n - skip - 1):
-        j = np.arange(i + skip + 1, n)
-        ok = np.all(lo[j] <= hi[i], axis=1) & np.all(hi[j] >= lo[i], axis=1)
-        j = j[ok]
-        if len(j) == 0:
-            continue
-        qp = p[j] - p[i]
-        rxs = r[i, 0] * r[j, 1] - r[i, 1] * r[j, 0]
-        good = np.abs(rxs) > 1e-15
-        j, qp, rxs = j[good], qp[good], rxs[good]
-        a = (qp[:, 0] * r[j, 1] - qp[:, 1] * r[j, 0]) / rxs
-        b = (qp[:, 0] * r[i, 1] - qp[:, 1] * r[i, 0]) / rxs
-        hit = (a >= 0) & (a < 1) & (b >= 0) & (b < 1)
-        hits = zip(j[hit], a[hit], b[hit], strict=True)
-        out.extend((i, int(jj), float(aa), float(bb)) for jj, aa, bb in hits)
-    return out
+    """All proper intersections between segments of a 2D polyline more than `skip` apart:
+    (i, j, a, b) with i < j and parameters a, b in [0, 1) along them."""
+    hits = self_intersections(xy, min_gap=skip + 1, bounds="half-open")
+    return [(int(i), int(j), float(a), float(b)) for i, j, a, b in zip(*hits, strict=True)]
 
 
 def find_crossings(centerline: np.ndarray, min_separation: float = 0.0) -> list[TrueCrossing]:
