@@ -10,51 +10,57 @@ lives in core.data; core.sim builds its model from it.
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass, field
-from typing import Any
+from dataclasses import asdict, field
+from typing import Annotated, Any
+
+from pydantic import ConfigDict, Field
+from pydantic.dataclasses import dataclass
+
+from core.data.validation import reports_as
+
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Unit = Annotated[float, Field(strict=True, ge=0, le=1)]
+
+_NUMBER = {
+    "type": "RopeParams.{key} must be a number, got {input!r}",
+    "finite_number": "RopeParams.{key} must be finite, got {input!r}",
+    "greater_than": "RopeParams.{key} must be > 0, got {input!r}",
+    "greater_than_equal": "RopeParams.{key} must be >= 0, got {input!r}",
+}
+_NUMBERS = ("length", "radius", "mass_per_m", "bend_stiffness", "twist_stiffness", "damping")
+TEMPLATES = {
+    **{k: _NUMBER for k in (*_NUMBERS, "friction")},
+    "n_particles": "RopeParams.n_particles must be an int >= 3, got {input!r}",
+    "colour": "RopeParams.colour must be 3 floats in [0, 1], got {input!r}",
+    "name": "RopeParams.name must be a string, got {input!r}",
+}
 
 
-@dataclass(frozen=True)
+@reports_as(ValueError, TEMPLATES)
+@dataclass(frozen=True, config=ConfigDict(strict=True, extra="forbid"))
 class RopeParams:
-    """One rope type: geometry, mass, stiffness, damping and table friction."""
+    """One rope type: geometry, mass, stiffness, damping and table friction (a pydantic
+    dataclass: fields are validated on construction, ValueError names the field)."""
 
-    length: float = 0.8
-    radius: float = 0.005
-    mass_per_m: float = 0.05
-    bend_stiffness: float = 2.0e-4
-    twist_stiffness: float = 2.0e-4
-    damping: float = 0.02
-    friction: float = 0.6
-    n_particles: int = 100
+    length: Positive = 0.8
+    radius: Positive = 0.005
+    mass_per_m: Positive = 0.05
+    bend_stiffness: NonNegative = 2.0e-4
+    twist_stiffness: NonNegative = 2.0e-4
+    damping: NonNegative = 0.02
+    friction: NonNegative = 0.6
+    n_particles: Annotated[int, Field(ge=3)] = 100
     name: str = ""
-    colour: tuple[float, float, float] = field(default=(0.85, 0.2, 0.15))
+    colour: Annotated[tuple[Unit, Unit, Unit], Field(strict=False)] = field(  # a list too
+        default=(0.85, 0.2, 0.15)
+    )
 
     def __post_init__(self) -> None:
-        positive = ("length", "radius", "mass_per_m")
-        non_negative = ("bend_stiffness", "twist_stiffness", "damping", "friction")
-        for key in positive + non_negative:
-            value = getattr(self, key)
-            if not isinstance(value, int | float) or isinstance(value, bool):
-                raise ValueError(f"RopeParams.{key} must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"RopeParams.{key} must be finite, got {value!r}")
-            if key in positive and value <= 0:
-                raise ValueError(f"RopeParams.{key} must be > 0, got {value!r}")
-            if value < 0:
-                raise ValueError(f"RopeParams.{key} must be >= 0, got {value!r}")
-        if not isinstance(self.n_particles, int) or self.n_particles < 3:
-            raise ValueError(
-                f"RopeParams.n_particles must be an int >= 3, got {self.n_particles!r}"
-            )
         if self.radius * 4.0 > self.length:
             raise ValueError(
                 f"RopeParams.radius ({self.radius}) is too large for length {self.length}"
             )
-        colour = tuple(float(c) for c in self.colour)
-        if len(colour) != 3 or not all(0.0 <= c <= 1.0 for c in colour):
-            raise ValueError(f"RopeParams.colour must be 3 floats in [0, 1], got {self.colour!r}")
-        object.__setattr__(self, "colour", colour)
 
     @property
     def segment_length(self) -> float:
@@ -76,10 +82,7 @@ class RopeParams:
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f"RopeParams.from_dict: unknown keys {unknown}")
-        kwargs = dict(d)
-        if "colour" in kwargs:
-            kwargs["colour"] = tuple(kwargs["colour"])
-        return cls(**kwargs)
+        return cls(**d)
 
     def with_(self, **changes: Any) -> RopeParams:
         """A copy with some fields changed (validated again)."""

@@ -8,65 +8,34 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass, field
+from dataclasses import field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
+
+from pydantic import ConfigDict, Field
+from pydantic.dataclasses import dataclass
 
 from core.data.conventions import DEFAULT_CHUNK_SIZE
+from core.data.validation import reports_as
 
 VARIANTS = ("particles", "vision")
+PositiveInt = Annotated[int, Field(gt=0)]
+Rate = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
 
 class ConfigError(ValueError):
     """A config file or value is invalid (names the file or field)."""
 
 
-@dataclass
-class ACTConfig:
-    """ACT hyper-parameters; `variant` selects the observation encoder (particles or pixels)."""
-
-    variant: str = "particles"
-    # Arrays
-    state_dim: int = 16  # proprio: bimanual [x, y, z, qx, qy, qz, qw, open] x 2
-    action_dim: int = 16
-    chunk_size: int = DEFAULT_CHUNK_SIZE  # k
-    n_particles: int = 100
-    # Vision
-    cameras: tuple[str, ...] = ("left", "right")
-    image_height: int = 480
-    image_width: int = 640
-    backbone: str = "resnet18"
-    frozen_backbone_bn: bool = False  # True when ImageNet weights are loaded (as DETR/ACT)
-    # Transformer
-    dim_model: int = 512
-    n_heads: int = 8
-    dim_feedforward: int = 3200
-    n_encoder_layers: int = 4
-    n_decoder_layers: int = 7
-    n_vae_encoder_layers: int = 4
-    dropout: float = 0.1
-    latent_dim: int = 32
-    particle_hidden_dim: int = 512  # width of the particle MLP's hidden layer
-    # Loss
-    kl_weight: float = 10.0
-    # Optimiser
-    lr: float = 1e-5
-    lr_backbone: float = 1e-5
-    weight_decay: float = 1e-4
-    grad_clip_norm: float = 10.0
-    # Normalisation floor for standard deviations (as ACT: std clipped at 1e-2)
-    min_std: float = 1e-2
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        self.cameras = tuple(self.cameras)
-        self.validate()
-
-    def validate(self) -> None:
-        """Raise ConfigError naming the first invalid field."""
-        if self.variant not in VARIANTS:
-            raise ConfigError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
-        positive = (
+_POSITIVE = "{key} must be a positive integer, got {input!r}"
+TEMPLATES = {
+    "variant": f"variant must be one of {VARIANTS}, got {{input!r}}",
+    "backbone": "backbone must be 'resnet18', got {input!r}",
+    "dropout": "dropout must be in [0, 1), got {input!r}",
+    "cameras": "cameras must be a list of camera names, got {input!r}",
+    **{
+        k: _POSITIVE
+        for k in (
             "state_dim",
             "action_dim",
             "chunk_size",
@@ -82,10 +51,59 @@ class ACTConfig:
             "latent_dim",
             "particle_hidden_dim",
         )
-        for name in positive:
-            value = getattr(self, name)
-            if not isinstance(value, int) or value <= 0:
-                raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+    },
+    **{
+        k: "{key} must be a non-negative number, got {input!r}"
+        for k in ("kl_weight", "lr", "lr_backbone", "weight_decay", "grad_clip_norm", "min_std")
+    },
+}
+
+
+@reports_as(ConfigError, TEMPLATES)
+@dataclass(config=ConfigDict(strict=True, extra="forbid"))
+class ACTConfig:
+    """ACT hyper-parameters; `variant` selects the observation encoder (particles or pixels).
+    A pydantic dataclass: fields are validated on construction (ConfigError names the field)."""
+
+    variant: Literal["particles", "vision"] = "particles"
+    # Arrays
+    state_dim: PositiveInt = 16  # proprio: bimanual [x, y, z, qx, qy, qz, qw, open] x 2
+    action_dim: PositiveInt = 16
+    chunk_size: PositiveInt = DEFAULT_CHUNK_SIZE  # k
+    n_particles: PositiveInt = 100
+    # Vision
+    cameras: Annotated[tuple[str, ...], Field(strict=False)] = ("left", "right")  # or a list
+    image_height: PositiveInt = 480
+    image_width: PositiveInt = 640
+    backbone: Literal["resnet18"] = "resnet18"
+    frozen_backbone_bn: bool = False  # True when ImageNet weights are loaded (as DETR/ACT)
+    # Transformer
+    dim_model: PositiveInt = 512
+    n_heads: PositiveInt = 8
+    dim_feedforward: PositiveInt = 3200
+    n_encoder_layers: PositiveInt = 4
+    n_decoder_layers: PositiveInt = 7
+    n_vae_encoder_layers: PositiveInt = 4
+    dropout: Annotated[float, Field(ge=0, lt=1)] = 0.1
+    latent_dim: PositiveInt = 32
+    particle_hidden_dim: PositiveInt = 512  # width of the particle MLP's hidden layer
+    # Loss
+    kl_weight: Rate = 10.0
+    # Optimiser
+    lr: Rate = 1e-5
+    lr_backbone: Rate = 1e-5
+    weight_decay: Rate = 1e-4
+    grad_clip_norm: Rate = 10.0
+    # Normalisation floor for standard deviations (as ACT: std clipped at 1e-2)
+    min_std: Rate = 1e-2
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ConfigError naming the first invalid combination of fields (each field's own
+        type and range are checked by the model on construction)."""
         if self.dim_model % self.n_heads:
             raise ConfigError(
                 f"dim_model ({self.dim_model}) must divide by n_heads ({self.n_heads})"
@@ -96,10 +114,6 @@ class ACTConfig:
             raise ConfigError("dim_model must divide by 4 for 2D sinusoidal encodings")
         if self.variant == "vision" and not self.cameras:
             raise ConfigError("the vision variant needs at least one camera")
-        if self.backbone != "resnet18":
-            raise ConfigError(f"backbone must be 'resnet18', got {self.backbone!r}")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ConfigError(f"dropout must be in [0, 1), got {self.dropout!r}")
 
     @classmethod
     def tiny(cls, variant: str = "particles", **overrides: Any) -> ACTConfig:
