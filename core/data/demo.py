@@ -12,9 +12,10 @@ import shutil
 import uuid
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Annotated, Any, Protocol
 
 import numpy as np
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
 from core.data.atomic import atomic_write_bytes, atomic_write_json, make_temp_dir
 from core.data.conventions import FPS, actions_from_poses, is_valid_name
@@ -28,6 +29,7 @@ from core.data.review import read_review, write_review
 from core.data.revisions import RevisionStore
 from core.data.rope_params import RopeParams
 from core.data.snapshot import Snapshot, copy_snapshot, read_snapshot
+from core.data.validation import integral, validate_doc
 
 
 class DatasetView(Protocol):
@@ -63,23 +65,40 @@ class DemoInfo:
     def from_dict(cls, d: dict[str, Any], file: str | os.PathLike[str] = "meta.json") -> DemoInfo:
         if not isinstance(d, dict):
             raise DemoFormatError(file, "meta.json must be a JSON object")
-        for key in ("id", "rope_id", "split"):
-            if not isinstance(d.get(key), str):
-                raise DemoFormatError(file, f"missing or non-string key {key!r}")
-        known = {"id", "rope_id", "split", "fps", "source", "n_frames", "created"}
-        try:
-            return cls(
-                id=d["id"],
-                rope_id=d["rope_id"],
-                split=d["split"],
-                fps=float(d.get("fps", FPS)),
-                source=str(d.get("source", "real")),
-                n_frames=int(d.get("n_frames", 0)),
-                created=str(d.get("created", "")),
-                extra={k: v for k, v in d.items() if k not in known},
-            )
-        except (TypeError, ValueError, OverflowError) as exc:  # e.g. "n_frames": [1] or inf
-            raise DemoFormatError(file, f"bad fps/n_frames value: {exc}") from None
+        doc = validate_doc(MetaDoc, d, file, META_TEMPLATES)
+        return cls(
+            id=doc.id,
+            rope_id=doc.rope_id,
+            split=doc.split,
+            fps=doc.fps,
+            source=doc.source,
+            n_frames=doc.n_frames,
+            created=doc.created,
+            extra=dict(doc.model_extra or {}),
+        )
+
+
+class MetaDoc(BaseModel):
+    """A demo's meta.json (what listing a dataset reads); extra keys are kept as DemoInfo.extra."""
+
+    model_config = ConfigDict(extra="allow", strict=True)
+
+    id: str
+    rope_id: str
+    split: str
+    fps: Annotated[float, Field(gt=0, allow_inf_nan=False)] = float(FPS)
+    source: str = Field("real", description="real | synthetic | teleop-import | snapshot-import")
+    n_frames: Annotated[int, BeforeValidator(integral), Field(ge=0)] = Field(
+        0, description="length of teleop.npz"
+    )
+    created: str = ""
+
+
+META_TEMPLATES = {
+    **{k: "missing or non-string key {key!r}" for k in ("id", "rope_id", "split")},
+    **{k: "bad fps/n_frames value: {key} = {input!r}" for k in ("fps", "n_frames")},
+    **{k: "{key} must be a string, got {input!r}" for k in ("source", "created")},
+}
 
 
 class Demo:

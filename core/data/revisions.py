@@ -12,9 +12,10 @@ import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
 
 from core.data.atomic import atomic_write_json
 from core.data.errors import DemoFormatError
@@ -22,6 +23,7 @@ from core.data.jsonable import to_jsonable
 from core.data.locking import file_lock
 from core.data.provenance import code_version as current_code_version
 from core.data.provenance import now
+from core.data.validation import integral, validate_doc
 
 _REV_RE = re.compile(r"^(\d{6})\.json$")
 
@@ -69,38 +71,62 @@ class Revision:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], file: str | os.PathLike[str]) -> Revision:
-        try:
-            known = {
-                "number",
-                "base",
-                "time",
-                "author",
-                "edits",
-                "skeleton",
-                "crossings",
-                "particles",
-                "code_version",
-            }
-            particles = np.asarray(d["particles"], dtype=np.float64)
-            skeleton = np.asarray(d["skeleton"], dtype=np.float64).reshape(-1, 3)
-            if particles.ndim != 2 or particles.shape[1] != 3:
-                raise DemoFormatError(file, f"particles must be (N, 3), got {particles.shape}")
-            return cls(
-                number=int(d["number"]),
-                base=None if d["base"] is None else int(d["base"]),
-                time=str(d["time"]),
-                author=str(d["author"]),
-                edits=list(d["edits"]),
-                skeleton=skeleton,
-                crossings=list(d["crossings"]),
-                particles=particles,
-                code_version=str(d["code_version"]),
-                extra={k: v for k, v in d.items() if k not in known},
-            )
-        except KeyError as exc:
-            raise DemoFormatError(file, f"missing key {exc}") from None
-        except (TypeError, ValueError, OverflowError, AttributeError) as exc:
-            raise DemoFormatError(file, f"malformed revision: {exc}") from None
+        doc = validate_doc(RevisionDoc, d, file, REVISION_TEMPLATES)
+        return cls(
+            number=doc.number,
+            base=doc.base,
+            time=doc.time,
+            author=doc.author,
+            edits=doc.edits,
+            skeleton=np.asarray(doc.skeleton, dtype=np.float64).reshape(-1, 3),
+            crossings=doc.crossings,
+            particles=np.asarray(doc.particles, dtype=np.float64).reshape(-1, 3),
+            code_version=doc.code_version,
+            extra=dict(doc.model_extra or {}),
+        )
+
+
+def _points(v: Any) -> Any:
+    """A flat list of x, y, z triples is read as rows too (as numpy's reshape(-1, 3) did)."""
+    if isinstance(v, list) and v and not any(isinstance(x, list) for x in v) and len(v) % 3 == 0:
+        return [v[i : i + 3] for i in range(0, len(v), 3)]
+    return v
+
+
+def _n_by_3(v: list[list[float]]) -> list[list[float]]:
+    if any(len(row) != 3 for row in v):
+        shape = (len(v), len(v[0])) if all(len(r) == len(v[0]) for r in v) else (len(v), "ragged")
+        raise ValueError(f"particles must be (N, 3), got {shape}")
+    return v
+
+
+Points = Annotated[list[list[float]], BeforeValidator(_points)]
+
+
+class RevisionDoc(BaseModel):
+    """revisions/<NNNNNN>.json: one complete corrected rope state and the edits that made it
+    (extra keys are kept)."""
+
+    model_config = ConfigDict(extra="allow", strict=True)
+
+    number: Annotated[int, BeforeValidator(integral), Field(ge=1)]
+    base: Annotated[int, BeforeValidator(integral), Field(ge=1)] | None
+    time: str
+    author: str
+    edits: list[dict[str, Any]]
+    skeleton: Points = Field(description="(M, 3) ordered skeleton nodes, metres")
+    crossings: list[dict[str, Any]]
+    particles: Annotated[Points, AfterValidator(_n_by_3)] = Field(
+        description="(N, 3) particles, metres"
+    )
+    code_version: str
+
+
+REVISION_TEMPLATES = {
+    k: "malformed revision: {loc} = {input!r}"
+    for k in ("number", "base", "time", "author", "edits", "skeleton", "crossings", "code_version")
+}
+REVISION_TEMPLATES["particles"] = "particles must be (N, 3), got {input!r}"
 
 
 class RevisionStore:

@@ -18,8 +18,8 @@ from pydantic.dataclasses import dataclass
 
 from core.data.validation import reports_as
 
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False, strict=True)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False, strict=True)]
 Unit = Annotated[float, Field(strict=True, ge=0, le=1)]
 
 _NUMBER = {
@@ -38,7 +38,7 @@ TEMPLATES = {
 
 
 @reports_as(ValueError, TEMPLATES)
-@dataclass(frozen=True, config=ConfigDict(strict=True, extra="forbid"))
+@dataclass(frozen=True, config=ConfigDict(extra="forbid"))  # each field strict: no "1" for 1
 class RopeParams:
     """One rope type: geometry, mass, stiffness, damping and table friction (a pydantic
     dataclass: fields are validated on construction, ValueError names the field)."""
@@ -50,9 +50,9 @@ class RopeParams:
     twist_stiffness: NonNegative = 2.0e-4
     damping: NonNegative = 0.02
     friction: NonNegative = 0.6
-    n_particles: Annotated[int, Field(ge=3)] = 100
-    name: str = ""
-    colour: Annotated[tuple[Unit, Unit, Unit], Field(strict=False)] = field(  # a list too
+    n_particles: Annotated[int, Field(ge=3, strict=True)] = 100
+    name: Annotated[str, Field(strict=True)] = ""
+    colour: tuple[Unit, Unit, Unit] = field(  # a list too
         default=(0.85, 0.2, 0.15)
     )
 

@@ -6,6 +6,7 @@ without decoding pixels; pixels are decoded lazily by `Snapshot.rgb/depth/mask`.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import re
@@ -13,12 +14,22 @@ import shutil
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    model_validator,
+)
 
 from core.data.atomic import atomic_write_bytes, atomic_write_json
 from core.data.errors import DemoFormatError
+from core.data.validation import integral, validate_doc
 
 CAMERAS_FILE = "cameras.json"
 MAX_CAMERAS = 8
@@ -160,68 +171,139 @@ def png_header(path: Path) -> tuple[int, int, int, int]:
     return width, height, bit_depth, colour
 
 
-def _matrix(value: Any, shape: tuple[int, int], file: str, key: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise SnapshotError(file, f"{key} is not a numeric matrix") from None
-    if arr.size == shape[0] * shape[1] and arr.ndim == 1:
-        arr = arr.reshape(shape)  # a flat row-major list is accepted too
-    if arr.shape != shape:
-        raise SnapshotError(file, f"{key} must be {shape[0]}x{shape[1]}, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise SnapshotError(file, f"{key} contains NaN or infinity")
-    return arr
+def _matrix(rows: int, cols: int) -> Any:
+    """A row-major rows x cols matrix of finite numbers (a flat list of rows*cols too)."""
+
+    def flat_to_rows(v: Any) -> Any:
+        if (
+            isinstance(v, list)
+            and len(v) == rows * cols
+            and not any(isinstance(x, list) for x in v)
+        ):
+            return [v[i * cols : (i + 1) * cols] for i in range(rows)]
+        return v
+
+    def check(v: list[list[float]], info: ValidationInfo) -> list[list[float]]:
+        arr = np.asarray(v, dtype=np.float64) if v and all(len(r) == len(v[0]) for r in v) else None
+        shape = arr.shape if arr is not None else (len(v), "ragged")
+        if arr is None or arr.shape != (rows, cols):
+            raise ValueError(f"{info.field_name} must be {rows}x{cols}, got shape {shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{info.field_name} contains NaN or infinity")
+        return v
+
+    return Annotated[list[list[float]], BeforeValidator(flat_to_rows), AfterValidator(check)]
+
+
+class CameraDoc(BaseModel):
+    """One camera entry of cameras.json (extra keys are kept and ignored)."""
+
+    model_config = ConfigDict(extra="allow", strict=True)
+
+    name: Annotated[str, Field(pattern=_CAM_NAME.pattern)]
+    width: Annotated[int, BeforeValidator(integral), Field(gt=0)]
+    height: Annotated[int, BeforeValidator(integral), Field(gt=0)]
+    K: _matrix(3, 3) = Field(description="OpenCV intrinsics, row-major")
+    T_world_cam: _matrix(4, 4) = Field(description="camera -> world rigid pose, row-major")
+    depth_scale: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
+        1000.0, description="depth PNG units per metre"
+    )
+
+    @model_validator(mode="after")
+    def _geometry(self) -> CameraDoc:
+        if ".." in self.name:
+            raise ValueError(f"name {self.name!r} is not a valid camera/folder name")
+        K, T = np.asarray(self.K), np.asarray(self.T_world_cam)
+        if not np.allclose(K[2], [0.0, 0.0, 1.0], atol=1e-9):
+            raise ValueError(f"K's last row must be [0, 0, 1], got {K[2].tolist()}")
+        if K[0, 0] <= 0 or K[1, 1] <= 0:
+            raise ValueError("K focal lengths fx, fy must be positive")
+        if abs(K[1, 0]) > 1e-9 or abs(K[2, 0]) > 1e-9:
+            raise ValueError("K must be upper triangular")
+        if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+            raise ValueError(f"T_world_cam's last row must be [0, 0, 0, 1], got {T[3].tolist()}")
+        R = T[:3, :3]
+        det = float(np.linalg.det(R))
+        if abs(det) < 1e-6:
+            raise ValueError(f"T_world_cam is not invertible (det(R) = {det:.3g})")
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-4) or det < 0:
+            raise ValueError("T_world_cam's rotation is not orthonormal (not a rigid pose)")
+        return self
+
+    def camera(self) -> CameraInfo:
+        return CameraInfo(
+            self.name,
+            self.width,
+            self.height,
+            np.asarray(self.K, dtype=np.float64),
+            np.asarray(self.T_world_cam, dtype=np.float64),
+            float(self.depth_scale),
+        )
+
+
+def _up_vector(v: list[float]) -> list[float]:
+    if len(v) != 3 or np.linalg.norm(v) < 1e-9 or not np.all(np.isfinite(v)):
+        raise ValueError(f"up must be a non-zero 3-vector, got {v!r}")
+    return v
+
+
+class CamerasDoc(BaseModel):
+    """cameras.json: the calibrated views of a snapshot, in the world frame (z up)."""
+
+    model_config = ConfigDict(extra="allow", strict=True)
+
+    frame: Literal["world"] = "world"
+    up: Annotated[list[float], AfterValidator(_up_vector)] = [0.0, 0.0, 1.0]
+    cameras: Annotated[list[CameraDoc], Field(min_length=1, max_length=MAX_CAMERAS)]
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> CamerasDoc:
+        names = [c.name for c in self.cameras]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ValueError(f"duplicate camera names {sorted(dup)}")
+        return self
+
+
+_NUMBER = "{key} must be a number, got {input!r}"
+CAMERA_TEMPLATES = {
+    "name": "name {input!r} is not a valid camera/folder name",
+    "width": "width must be a positive integer, got {input!r}",
+    "height": "height must be a positive integer, got {input!r}",
+    "K": "K is not a numeric matrix",
+    "T_world_cam": "T_world_cam is not a numeric matrix",
+    "depth_scale": {"greater_than": "depth_scale must be positive, got {input!r}", "*": _NUMBER},
+    "frame": "frame must be 'world', got {input!r}",
+    "up": "up must be a non-zero 3-vector, got {input!r}",
+    "cameras": f"cameras must be a list of 1..{MAX_CAMERAS} cameras",
+}
+
+
+def _where_camera(loc: tuple, doc: Any, index: int | None = None) -> str:
+    """ "camera 'left': " (or "cameras[2]: " before its name is known) for a problem inside a
+    camera entry; nothing for the document's own keys."""
+    if index is None:
+        if len(loc) < 2 or loc[0] != "cameras" or not isinstance(loc[1], int):
+            return ""
+        index, entry = loc[1], doc["cameras"][loc[1]]
+    else:
+        entry = doc
+    name = entry.get("name") if isinstance(entry, dict) else None
+    if isinstance(name, str) and _CAM_NAME.match(name) and ".." not in name:
+        return f"camera {name!r}: "
+    return f"cameras[{index}]: "
 
 
 def _parse_camera(d: Any, file: str, index: int) -> CameraInfo:
-    where = f"cameras[{index}]"
     if not isinstance(d, dict):
-        raise SnapshotError(file, f"{where} must be an object")
-    for key in ("name", "width", "height", "K", "T_world_cam"):
-        if key not in d:
-            raise SnapshotError(file, f"{where} is missing key {key!r}")
-    name = d["name"]
-    if not isinstance(name, str) or not _CAM_NAME.match(name) or ".." in name:
-        raise SnapshotError(file, f"{where}.name {name!r} is not a valid camera/folder name")
-    where = f"camera {name!r}"
-    dims = {}
-    for key in ("width", "height"):
-        v = d[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or int(v) != v or v <= 0:
-            raise SnapshotError(file, f"{where}: {key} must be a positive integer, got {v!r}")
-        dims[key] = int(v)
-    K = _matrix(d["K"], (3, 3), file, f"{where}: K")
-    if not np.allclose(K[2], [0.0, 0.0, 1.0], atol=1e-9):
-        raise SnapshotError(file, f"{where}: K's last row must be [0, 0, 1], got {K[2].tolist()}")
-    if K[0, 0] <= 0 or K[1, 1] <= 0:
-        raise SnapshotError(file, f"{where}: K focal lengths fx, fy must be positive")
-    if abs(K[1, 0]) > 1e-9 or abs(K[2, 0]) > 1e-9:
-        raise SnapshotError(file, f"{where}: K must be upper triangular")
-    T = _matrix(d["T_world_cam"], (4, 4), file, f"{where}: T_world_cam")
-    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
-        raise SnapshotError(
-            file, f"{where}: T_world_cam's last row must be [0, 0, 0, 1], got {T[3].tolist()}"
-        )
-    R = T[:3, :3]
-    det = float(np.linalg.det(R))
-    if abs(det) < 1e-6:
-        raise SnapshotError(file, f"{where}: T_world_cam is not invertible (det(R) = {det:.3g})")
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-4) or det < 0:
-        raise SnapshotError(
-            file, f"{where}: T_world_cam's rotation is not orthonormal (not a rigid pose)"
-        )
-    scale = d.get("depth_scale", 1000.0)
-    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not np.isfinite(scale):
-        raise SnapshotError(file, f"{where}: depth_scale must be a number, got {scale!r}")
-    if scale <= 0:
-        raise SnapshotError(file, f"{where}: depth_scale must be positive, got {scale!r}")
-    return CameraInfo(name, dims["width"], dims["height"], K, T, float(scale))
+        raise SnapshotError(file, f"cameras[{index}] must be an object")
+    where = functools.partial(_where_camera, index=index)
+    doc = validate_doc(CameraDoc, d, file, CAMERA_TEMPLATES, where, error=SnapshotError)
+    return doc.camera()
 
 
 def parse_cameras_json(path: Path) -> tuple[list[CameraInfo], np.ndarray]:
     """Validate a cameras.json file; returns the cameras and the world up vector."""
-    file = str(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -234,28 +316,15 @@ def parse_cameras_json(path: Path) -> tuple[list[CameraInfo], np.ndarray]:
         raise SnapshotError(path, f"invalid JSON: {exc}") from None
     if not isinstance(doc, dict):
         raise SnapshotError(path, "top level must be a JSON object")
-    frame = doc.get("frame", "world")
-    if frame != "world":
-        raise SnapshotError(path, f"frame must be 'world', got {frame!r}")
-    try:
-        up = np.asarray(doc.get("up", [0.0, 0.0, 1.0]), dtype=float)
-    except (TypeError, ValueError):
-        raise SnapshotError(
-            path, f"up must be a non-zero 3-vector, got {doc.get('up')!r}"
-        ) from None
-    if up.shape != (3,) or not np.all(np.isfinite(up)) or np.linalg.norm(up) < 1e-9:
-        raise SnapshotError(path, f"up must be a non-zero 3-vector, got {doc.get('up')!r}")
-    cams = doc.get("cameras")
-    if cams is None:
-        raise SnapshotError(path, "missing key 'cameras'")
-    if not isinstance(cams, list) or not 1 <= len(cams) <= MAX_CAMERAS:
-        raise SnapshotError(path, f"cameras must be a list of 1..{MAX_CAMERAS} cameras")
-    cameras = [_parse_camera(c, file, i) for i, c in enumerate(cams)]
-    names = [c.name for c in cameras]
-    dup = {n for n in names if names.count(n) > 1}
-    if dup:
-        raise SnapshotError(path, f"duplicate camera names {sorted(dup)}")
-    return cameras, up / np.linalg.norm(up)
+    if isinstance(doc.get("cameras"), list):
+        for i, c in enumerate(doc["cameras"]):
+            if not isinstance(c, dict):
+                raise SnapshotError(path, f"cameras[{i}] must be an object")
+    parsed = validate_doc(
+        CamerasDoc, doc, path, CAMERA_TEMPLATES, _where_camera, error=SnapshotError
+    )
+    up = np.asarray(parsed.up, dtype=float)
+    return [c.camera() for c in parsed.cameras], up / np.linalg.norm(up)
 
 
 def _check_png(path: Path, cam: CameraInfo, kind: str) -> None:

@@ -11,9 +11,10 @@ import os
 import shutil
 import uuid
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
 from core.data.atomic import atomic_write_bytes, atomic_write_json, make_temp_dir
 from core.data.conventions import FPS, is_valid_name, validate_demo_id
@@ -23,8 +24,10 @@ from core.data.files import npy_bytes, read_json, write_npz
 from core.data.jsonable import to_jsonable
 from core.data.locking import file_lock
 from core.data.provenance import now
+from core.data.rope_params import TEMPLATES as ROPE_TEMPLATES
 from core.data.rope_params import RopeParams
 from core.data.snapshot import Snapshot, SnapshotError, store_snapshot
+from core.data.validation import validate_doc
 
 __all__ = [
     "Dataset",
@@ -37,6 +40,36 @@ __all__ = [
 
 FORMAT_NAME = "ropetwin-dataset"
 FORMAT_VERSION = 1
+
+
+class DatasetDoc(BaseModel):
+    """dataset.json: the dataset's identity, frame rate, rope types and split lists."""
+
+    model_config = ConfigDict(extra="allow")  # strict per field: a rope is read from a dict
+
+    format: Literal["ropetwin-dataset"]
+    version: Literal[1]
+    name: Annotated[str, Field(strict=True)] = ""
+    fps: Annotated[int, Field(gt=0, strict=True)] = FPS
+    created: Annotated[str, Field(strict=True)] = ""
+    ropes: dict[str, RopeParams] = Field({}, description="rope id -> RopeParams")
+    splits: Annotated[dict[str, list[str]], Field(strict=True)] = Field(
+        {}, description="split name -> demo ids"
+    )
+
+
+DATASET_TEMPLATES = {
+    "version": "unsupported version {input!r}",
+    "ropes": "'ropes' and 'splits' must be objects",
+    "splits": "'ropes' and 'splits' must be objects",
+    "fps": "fps must be a positive integer, got {input!r}",
+    "name": "name must be a string, got {input!r}",
+    **ROPE_TEMPLATES,
+}
+
+
+def _where_rope(loc: tuple, doc: Any) -> str:
+    return f"rope {loc[1]!r}: " if len(loc) > 1 and loc[0] == "ropes" else ""
 
 
 class DemoNotFoundError(LookupError):
@@ -90,12 +123,7 @@ class Dataset:
         doc = read_json(file)
         if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
             raise DemoFormatError(file, f"not a ropetwin dataset (format != {FORMAT_NAME!r})")
-        if doc.get("version") != FORMAT_VERSION:
-            raise DemoFormatError(file, f"unsupported version {doc.get('version')!r}")
-        if not isinstance(doc.get("ropes", {}), dict) or not isinstance(
-            doc.get("splits", {}), dict
-        ):
-            raise DemoFormatError(file, "'ropes' and 'splits' must be objects")
+        validate_doc(DatasetDoc, doc, file, DATASET_TEMPLATES, _where_rope)
         doc.setdefault("ropes", {})
         doc.setdefault("splits", {})
         return cls(root, doc)

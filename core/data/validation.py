@@ -33,6 +33,13 @@ def _dotted(loc: tuple) -> str:
     return out
 
 
+def integral(v: Any) -> Any:
+    """A BeforeValidator: 640.0 is read as 640 (JSON writers may emit integral floats)."""
+    if isinstance(v, float) and v.is_integer():
+        return int(v)
+    return v
+
+
 def describe(exc: ValidationError, templates: Templates | None = None) -> tuple[tuple, str]:
     """(location, reason) of the first problem (a missing key before any other): a message a
     validator raised is kept word for word; others come from `templates` or a plain default."""
