@@ -88,7 +88,7 @@ class MetaDoc(BaseModel):
     split: str
     fps: Annotated[float, Field(gt=0, allow_inf_nan=False)] = float(FPS)
     source: str = Field("real", description="real | synthetic | teleop-import | snapshot-import")
-    n_frames: Annotated[int, BeforeValidator(integral), Field(ge=0)] = Field(
+    n_frames: Annotated[int, Field(ge=0), BeforeValidator(integral)] = Field(
         0, description="length of teleop.npz"
     )
     created: str = ""

@@ -109,8 +109,8 @@ class RevisionDoc(BaseModel):
 
     model_config = ConfigDict(extra="allow", strict=True)
 
-    number: Annotated[int, BeforeValidator(integral), Field(ge=1)]
-    base: Annotated[int, BeforeValidator(integral), Field(ge=1)] | None
+    number: Annotated[int, Field(ge=1), BeforeValidator(integral)]
+    base: Annotated[int, Field(ge=1), BeforeValidator(integral)] | None
     time: str
     author: str
     edits: list[dict[str, Any]]

@@ -24,6 +24,7 @@ from pydantic import (
     ConfigDict,
     Field,
     ValidationInfo,
+    WithJsonSchema,
     model_validator,
 )
 
@@ -192,7 +193,14 @@ def _matrix(rows: int, cols: int) -> Any:
             raise ValueError(f"{info.field_name} contains NaN or infinity")
         return v
 
-    return Annotated[list[list[float]], BeforeValidator(flat_to_rows), AfterValidator(check)]
+    rows_schema = {"type": "array", "items": {"type": "number"}, "minItems": cols, "maxItems": cols}
+    schema = {"type": "array", "items": rows_schema, "minItems": rows, "maxItems": rows}
+    return Annotated[
+        list[list[float]],
+        BeforeValidator(flat_to_rows),
+        AfterValidator(check),
+        WithJsonSchema(schema),
+    ]
 
 
 class CameraDoc(BaseModel):
@@ -201,8 +209,8 @@ class CameraDoc(BaseModel):
     model_config = ConfigDict(extra="allow", strict=True)
 
     name: Annotated[str, Field(pattern=_CAM_NAME.pattern)]
-    width: Annotated[int, BeforeValidator(integral), Field(gt=0)]
-    height: Annotated[int, BeforeValidator(integral), Field(gt=0)]
+    width: Annotated[int, Field(gt=0), BeforeValidator(integral)]
+    height: Annotated[int, Field(gt=0), BeforeValidator(integral)]
     K: _matrix(3, 3) = Field(description="OpenCV intrinsics, row-major")
     T_world_cam: _matrix(4, 4) = Field(description="camera -> world rigid pose, row-major")
     depth_scale: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
