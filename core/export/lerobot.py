@@ -57,6 +57,36 @@ def feature_stats(x: np.ndarray, count: int | None = None) -> dict[str, np.ndarr
     return stats
 
 
+def image_stats(frames: np.ndarray) -> dict[str, np.ndarray]:
+    """`feature_stats` of uint8 RGB frames (n, h, w, 3) as per-channel values in [0, 1], exact
+    (numpy's linear quantiles) from each channel's 256-bin histogram; count = n frames."""
+    n_px = int(np.prod(frames.shape[:3]))
+    hist = np.stack([np.bincount(frames[..., c].ravel(), minlength=256) for c in range(3)])
+    v = np.arange(256) / 255.0
+    mean = hist @ v / n_px
+    var = (hist * (v[None, :] - mean[:, None]) ** 2).sum(1) / n_px
+    cum = np.cumsum(hist, axis=1)
+    nz = hist > 0
+    stats = {
+        "min": v[nz.argmax(1)],
+        "max": v[255 - nz[:, ::-1].argmax(1)],
+        "mean": mean,
+        "std": np.sqrt(var),
+        "count": np.array([len(frames)]),
+    }
+
+    def order_stat(k: int) -> np.ndarray:  # the k-th smallest value of each channel
+        return v[[np.searchsorted(cum[c], k, side="right") for c in range(3)]]
+
+    for q in QUANTILES:
+        h = (n_px - 1) * q
+        lo = int(np.floor(h))
+        x_lo = order_stat(lo)
+        x_hi = order_stat(min(lo + 1, n_px - 1))
+        stats[_quantile_key(q)] = x_lo + (h - lo) * (x_hi - x_lo)
+    return stats
+
+
 def aggregate_stats(episodes: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     """Dataset stats from per-episode ones, as LeRobot 0.4.4's `aggregate_feature_stats`:
     exact min/max/mean/std (count-weighted, parallel variance), quantiles count-weighted means
@@ -339,8 +369,7 @@ class LeRobotWriter:
             f"videos/{key}/from_timestamp": float(from_ts),
             f"videos/{key}/to_timestamp": float(from_ts + T / self.fps),
         }
-        sub = sample_frames(frames)
-        stats = feature_stats(sub.reshape(-1, 3) / 255.0, count=len(sub))
+        stats = image_stats(sample_frames(frames))
         self.ep_stats.setdefault(key, []).append(stats)
         for k, v in _stats_json(stats, image=True).items():
             row[f"stats/{key}/{k}"] = v

@@ -333,3 +333,21 @@ def test_act_hdf5_fixed_episode_length_stacks(tmp_path: Path) -> None:
         export_dataset(ds, tmp_path / "x", "npz", progress=False, episode_length=10)
     with pytest.raises(ValueError, match="positive integer"):
         export_dataset(ds, tmp_path / "x", "act-hdf5", progress=False, episode_length="-3")
+
+
+def test_image_stats_from_histograms_equal_numpy() -> None:
+    """LeRobot's per-channel image stats, computed exactly from 256-bin histograms."""
+    from core.export.lerobot import image_stats, sample_frames
+
+    frames = np.random.default_rng(5).integers(0, 256, (150, 20, 30, 3), dtype=np.uint8)
+    frames[..., 2] //= 9  # a skewed channel
+    sub = sample_frames(frames)
+    assert len(sub) == 100  # LeRobot samples 100 of 150 frames
+    got = image_stats(sub)
+    px = sub.reshape(-1, 3) / 255.0
+    want = {"min": px.min(0), "max": px.max(0), "mean": px.mean(0), "std": px.std(0)}
+    for q in (1, 10, 50, 90, 99):
+        want[f"q{q:02d}"] = np.quantile(px, q / 100, axis=0)
+    for k, v in want.items():
+        np.testing.assert_allclose(got[k], v, atol=1e-12, err_msg=k)
+    assert got["count"].tolist() == [100]
