@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 import os
+from collections.abc import Sequence
 from fractions import Fraction
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -97,19 +98,28 @@ def video_info(source: Source) -> VideoInfo:
         return VideoInfo(int(n), s.height, s.width, float(rate), s.codec_context.name)
 
 
-def read_mp4(source: Source) -> np.ndarray:
-    """Decode every frame of an MP4 (a path, or its bytes: no temp file) into (T, H, W, 3)
-    uint8 RGB."""
+def read_mp4(source: Source, indices: Sequence[int] | None = None) -> np.ndarray:
+    """Decode an MP4 (a path, or its bytes: no temp file) into (T, H, W, 3) uint8 RGB, or only
+    the frames at `indices` (sorted, in decode order; the others are decoded, not converted)."""
     import av
 
     what = _name(source)
+    wanted = None if indices is None else set(int(i) for i in indices)
     with _open(source, what) as c:
+        stream = c.streams.video[0]
+        stream.thread_type = "AUTO"  # frame and slice threads of the decoder
         try:
-            frames = [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
+            frames = [
+                f.to_ndarray(format="rgb24")
+                for i, f in enumerate(c.decode(stream))
+                if wanted is None or i in wanted
+            ]
         except av.error.FFmpegError as exc:
             raise DemoFormatError(what, f"cannot be decoded ({exc})") from None
     if not frames:
         raise DemoFormatError(what, "video has no decodable frames")
+    if wanted is not None and len(frames) != len(wanted):
+        raise DemoFormatError(what, f"has {len(frames)} of the {len(wanted)} frames asked for")
     return np.stack(frames)
 
 

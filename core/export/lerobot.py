@@ -57,11 +57,24 @@ def feature_stats(x: np.ndarray, count: int | None = None) -> dict[str, np.ndarr
     return stats
 
 
+def _channel_histograms(frames: np.ndarray, block: int = 64) -> np.ndarray:
+    """(3, 256) int64 pixel counts per channel (OpenCV's calcHist, ~10x numpy's bincount; its
+    float32 counts are exact below 2^24, so frames are counted `block` at a time)."""
+    import cv2
+
+    hist = np.zeros((3, 256), dtype=np.int64)
+    for i in range(0, len(frames), block):
+        img = np.ascontiguousarray(frames[i : i + block]).reshape(-1, frames.shape[2], 3)
+        for c in range(3):
+            hist[c] += cv2.calcHist([img], [c], None, [256], [0, 256]).ravel().astype(np.int64)
+    return hist
+
+
 def image_stats(frames: np.ndarray) -> dict[str, np.ndarray]:
     """`feature_stats` of uint8 RGB frames (n, h, w, 3) as per-channel values in [0, 1], exact
     (numpy's linear quantiles) from each channel's 256-bin histogram; count = n frames."""
     n_px = int(np.prod(frames.shape[:3]))
-    hist = np.stack([np.bincount(frames[..., c].ravel(), minlength=256) for c in range(3)])
+    hist = _channel_histograms(frames)
     v = np.arange(256) / 255.0
     mean = hist @ v / n_px
     var = (hist * (v[None, :] - mean[:, None]) ** 2).sum(1) / n_px
@@ -173,16 +186,25 @@ def write_lerobot(ds: Dataset, root: Path, episodes: Iterator[EpisodeData]) -> l
     return out.records
 
 
-def sample_frames(frames: np.ndarray) -> np.ndarray:
-    """The frames LeRobot 0.4 computes an episode's image stats on: up to ~T^0.75 of them
-    (all below 100), evenly spaced, every k-th pixel of views of 300 px or more (to ~150 px)."""
-    T, h, w = frames.shape[:3]
+def sample_indices(T: int) -> np.ndarray:
+    """The frames LeRobot 0.4 computes an episode's image stats on: all of them below 100,
+    else ~T^0.75 (100 to 10,000) evenly spaced."""
     n = T if T < 100 else max(100, min(int(T**0.75), 10_000))
-    sub = frames[np.round(np.linspace(0, T - 1, n)).astype(int)]
-    if max(h, w) >= 300:
-        k = int(max(h, w) / 150)
-        sub = sub[:, ::k, ::k]
-    return sub
+    return np.unique(np.round(np.linspace(0, T - 1, n)).astype(int))
+
+
+def downsample(frames: np.ndarray) -> np.ndarray:
+    """Every k-th pixel of views of 300 px or more (to ~150 px), as LeRobot's stats do."""
+    h, w = frames.shape[1:3]
+    if max(h, w) < 300:
+        return frames
+    k = int(max(h, w) / 150)
+    return frames[:, ::k, ::k]
+
+
+def sample_frames(frames: np.ndarray) -> np.ndarray:
+    """`frames` (T, H, W, 3) as LeRobot samples them for image stats."""
+    return downsample(frames[sample_indices(len(frames))])
 
 
 class LeRobotWriter:
@@ -329,28 +351,28 @@ class LeRobotWriter:
 
     def _episode_video(self, ep: EpisodeData, cam: str) -> tuple[bytes, np.ndarray]:
         """The episode's H.264 stream of `cam` (as stored; an older stream, or one whose length
-        is not the episode's, is encoded once here) and its decoded frames (for the stats)."""
-        from core.data.video import encode_mp4, h264_mp4, read_mp4
+        is not the episode's, is encoded once here) and the frames its image stats are on."""
+        from core.data.video import encode_mp4, h264_mp4, read_mp4, video_info
 
         T = len(ep.state)
         data = h264_mp4(ep.wrist[cam], self.fps)
+        if video_info(data).n_frames == T:
+            return data, downsample(read_mp4(data, indices=sample_indices(T)))
         frames = read_mp4(data)
-        if len(frames) != T:
-            frames = (
-                frames[:T]
-                if len(frames) > T
-                else np.concatenate([frames, np.repeat(frames[-1:], T - len(frames), axis=0)])
-            )
-            data = encode_mp4(frames, self.fps, what=ep.wrist[cam])
-            ep.record["warnings"].append(f"wrist {cam}: frame count fixed to {T}")
-        return data, frames
+        frames = (
+            frames[:T]
+            if len(frames) > T
+            else np.concatenate([frames, np.repeat(frames[-1:], T - len(frames), axis=0)])
+        )
+        ep.record["warnings"].append(f"wrist {cam}: frame count fixed to {T}")
+        return encode_mp4(frames, self.fps, what=ep.wrist[cam]), sample_frames(frames)
 
     def _write_video(self, ep: EpisodeData, cam: str) -> dict[str, Any]:
         """The episode's stream of `cam` appended to its current mp4; the row's video keys."""
         from core.data.video import Mp4Concat
 
         T, key = len(ep.state), f"observation.images.{cam}"
-        data, frames = self._episode_video(ep, cam)
+        data, sampled = self._episode_video(ep, cam)
         current = self.videos.get(cam)
         vchunk, vfile, vnew = self.video_rot[cam].place(
             len(data), new=current is not None and not current.accepts(data)
@@ -369,7 +391,7 @@ class LeRobotWriter:
             f"videos/{key}/from_timestamp": float(from_ts),
             f"videos/{key}/to_timestamp": float(from_ts + T / self.fps),
         }
-        stats = image_stats(sample_frames(frames))
+        stats = image_stats(sampled)
         self.ep_stats.setdefault(key, []).append(stats)
         for k, v in _stats_json(stats, image=True).items():
             row[f"stats/{key}/{k}"] = v

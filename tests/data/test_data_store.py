@@ -139,13 +139,14 @@ def test_unknown_demo_rope_and_duplicate(tiny_dataset: Dataset) -> None:
 
 
 def test_listing_never_touches_images(tiny_dataset: Dataset, monkeypatch) -> None:
+    import av
     import cv2
 
     def boom(*a, **k):
         raise AssertionError("listing decoded an image or video")
 
     monkeypatch.setattr(cv2, "imread", boom)
-    monkeypatch.setattr(cv2, "VideoCapture", boom)
+    monkeypatch.setattr(av, "open", boom)  # wrist videos are read through PyAV
     monkeypatch.setattr(np, "load", boom)
     infos = tiny_dataset.list_demos()
     assert [i.id for i in infos] == ["d0", "d1", "d2"]
