@@ -41,16 +41,16 @@ def _quantile_key(q: float) -> str:
     return f"q{round(q * 100):02d}"
 
 
-def feature_stats(x: np.ndarray, count: int | None = None) -> dict[str, np.ndarray]:
-    """One episode's stats over the first axis, as LeRobot 0.4 keeps them: min, max, mean,
-    std, count (frames; `count` overrides it for image pixels) and the q01..q99 quantiles."""
+def feature_stats(x: np.ndarray) -> dict[str, np.ndarray]:
+    """One episode's stats over the first axis (frames), as LeRobot 0.4 keeps them: min, max,
+    mean, std, count and the q01..q99 quantiles."""
     x = np.asarray(x, dtype=np.float64)
     stats = {
         "min": x.min(0),
         "max": x.max(0),
         "mean": x.mean(0),
         "std": x.std(0),
-        "count": np.array([len(x) if count is None else count]),
+        "count": np.array([len(x)]),
     }
     for q, value in zip(QUANTILES, np.quantile(x, QUANTILES, axis=0), strict=True):
         stats[_quantile_key(q)] = value
