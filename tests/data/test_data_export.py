@@ -111,12 +111,29 @@ def test_lerobot_v3(ds: Dataset, tmp_path: Path) -> None:
     assert stats["action"]["count"] == [3 * T]
     np.testing.assert_allclose(stats["observation.state"]["mean"], state.mean(0), atol=1e-5)
 
+    env = np.stack(df["observation.environment_state"].to_numpy())
+    np.testing.assert_array_equal(env, parts.reshape(3 * T, 3 * N))
+    assert feats["observation.environment_state"]["shape"] == [3 * N]
+    for q in ("q01", "q10", "q50", "q90", "q99"):
+        per_episode = np.quantile(state.reshape(3, T, 16), float(q[1:]) / 100, axis=1)
+        np.testing.assert_allclose(  # as LeRobot 0.4.4: the frame-weighted mean over episodes
+            stats["observation.state"][q], per_episode.mean(0), atol=1e-6
+        )
+        np.testing.assert_allclose(
+            eps[f"stats/action/{q}"][1],
+            np.quantile(action[T : 2 * T], float(q[1:]) / 100, axis=0),
+            atol=1e-6,
+        )
+        assert np.array(stats["observation.images.left"][q]).shape == (3, 1, 1)
+        assert np.array(stats["observation.environment_state"][q]).shape == (3 * N,)
+    assert stats["observation.images.left"]["count"] == [3 * T]  # frames, not pixels
+    assert feats["observation.images.left"]["info"]["video.codec"] == "h264"
+
     vid = out / "videos" / "observation.images.left" / "chunk-000" / "file-000.mp4"
-    n, h, w, fps = video_info(vid)
-    assert (n, h, w, fps) == (3 * T, 24, 32, 30.0)
+    assert tuple(video_info(vid)) == (3 * T, 24, 32, 30.0, "h264")
     frames = read_mp4(vid)
     src = ds.demo("d1").wrist_frames("left")
-    assert np.abs(frames[T : 2 * T].astype(int) - src.astype(int)).mean() < 8
+    assert np.abs(frames[T : 2 * T].astype(int) - src.astype(int)).mean() < 3
 
 
 def test_manifest_records_revisions_and_stale_playback(ds: Dataset, tmp_path: Path) -> None:
@@ -403,3 +420,79 @@ def test_overwrite_without_the_atomic_swap(ds: Dataset, tmp_path: Path, monkeypa
         export_dataset(ds, out, "npz", progress=False)  # no --overwrite: restored, kept
     assert _manifest(out)["format"] == "act-hdf5"
     assert not list(exports.glob(".out.old-*"))
+
+
+def test_act_hdf5_fixed_episode_length_stacks(tmp_path: Path) -> None:
+    """Stock ACT's get_norm_stats stacks every episode's qpos/action: unequal lengths fail, a
+    fixed --episode-length (last frame held, true length kept) stacks."""
+    from data_helpers import make_poses, smooth_frames
+
+    ds = build_dataset(tmp_path / "ds", demos=(("d0", "train"),), T=T, n_particles=N)
+    long = ds.add_demo(
+        "d1",
+        "rope_a",
+        "train",
+        "synthetic",
+        make_poses(T + 5, seed=1),
+        wrist={c: smooth_frames(T + 5, seed=7) for c in ("left", "right")},
+    )
+    write_playback(long, T + 5, N)
+
+    def stack(out: Path, key: str) -> np.ndarray:
+        arrays = []
+        for i in range(2):
+            with h5py.File(out / f"episode_{i}.hdf5", "r") as f:
+                arrays.append(f[key][()])
+        return np.stack(arrays)
+
+    export_dataset(ds, tmp_path / "plain", "act-hdf5", progress=False)
+    with pytest.raises(ValueError, match="same shape"):
+        stack(tmp_path / "plain", "/observations/qpos")
+
+    out = tmp_path / "fixed"
+    export_dataset(ds, out, "act-hdf5", progress=False, episode_length="max")
+    qpos, action = stack(out, "/observations/qpos"), stack(out, "/action")
+    assert qpos.shape == action.shape == (2, T + 5, 16)
+    with h5py.File(out / "episode_0.hdf5", "r") as f:
+        assert int(f.attrs["true_length"]) == T
+        poses = ds.demo("d0").poses()
+        np.testing.assert_allclose(f["/observations/qpos"][:T], poses, atol=1e-6)
+        np.testing.assert_allclose(
+            f["/observations/qpos"][T:], np.repeat(poses[-1:], 5, 0), atol=1e-6
+        )
+        np.testing.assert_allclose(f["/action"][T:], np.repeat(poses[-1:], 5, 0), atol=1e-6)
+        assert not f["/observations/qvel"][T:].any()
+        img = f["/observations/images/left"][()]
+        assert img.shape[0] == T + 5 and (img[T:] == img[T - 1]).all()
+        assert f["/observations/particles"].shape == (T + 5, N, 3)
+        np.testing.assert_allclose(np.diff(f["/t"][()]), 1 / 30)
+    with h5py.File(out / "episode_1.hdf5", "r") as f:
+        assert int(f.attrs["true_length"]) == T + 5
+    assert _manifest(out)["episode_length"] == T + 5
+
+    export_dataset(ds, tmp_path / "cut", "act-hdf5", progress=False, episode_length=T)
+    assert stack(tmp_path / "cut", "/action").shape == (2, T, 16)
+    eps = _manifest(tmp_path / "cut")["episodes"]
+    assert eps[1]["true_length"] == T and "cut from" in eps[1]["warnings"][0]
+    with pytest.raises(ValueError, match="act-hdf5 format only"):
+        export_dataset(ds, tmp_path / "x", "npz", progress=False, episode_length=10)
+    with pytest.raises(ValueError, match="positive integer"):
+        export_dataset(ds, tmp_path / "x", "act-hdf5", progress=False, episode_length="-3")
+
+
+def test_image_stats_from_histograms_equal_numpy() -> None:
+    """LeRobot's per-channel image stats, computed exactly from 256-bin histograms."""
+    from core.export.lerobot import image_stats, sample_frames
+
+    frames = np.random.default_rng(5).integers(0, 256, (150, 20, 30, 3), dtype=np.uint8)
+    frames[..., 2] //= 9  # a skewed channel
+    sub = sample_frames(frames)
+    assert len(sub) == 100  # LeRobot samples 100 of 150 frames
+    got = image_stats(sub)
+    px = sub.reshape(-1, 3) / 255.0
+    want = {"min": px.min(0), "max": px.max(0), "mean": px.mean(0), "std": px.std(0)}
+    for q in (1, 10, 50, 90, 99):
+        want[f"q{q:02d}"] = np.quantile(px, q / 100, axis=0)
+    for k, v in want.items():
+        np.testing.assert_allclose(got[k], v, atol=1e-12, err_msg=k)
+    assert got["count"].tolist() == [100]

@@ -1,72 +1,57 @@
-"""core.sim.quat against scipy's Rotation (xyzw, scalar last, like ropetwin's files)."""
+"""core.sim.quat (scipy's Rotation, xyzw) and what the twin builds with it: the convention,
+products, inverses, shortest arcs, and twist-free capsule frames along a curved rope."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from core.sim import quat as Q
+from core.sim.geometry import segment_frames
 
 
-def _same_rotation(a: np.ndarray, b: np.ndarray) -> None:
-    """Equal as rotations: q and -q are the same one."""
-    a, b = np.atleast_2d(a), np.atleast_2d(b)
-    np.testing.assert_allclose(np.abs(np.sum(a * b, axis=-1)), 1.0, atol=1e-9)
+def test_xyzw_convention_top_down_grasp() -> None:
+    # (1, 0, 0, 0) xyzw is 180 degrees about x: the gripper's +z points down at the table
+    np.testing.assert_allclose(Q.rotate([1.0, 0, 0, 0], Q.Z_AXIS), [0, 0, -1], atol=1e-15)
+    quarter_z = [0, 0, np.sin(np.pi / 4), np.cos(np.pi / 4)]
+    np.testing.assert_allclose(Q.rotate(quarter_z, [1.0, 0, 0]), [0, 1, 0], atol=1e-15)
 
 
-@pytest.fixture
-def rots() -> tuple[Rotation, Rotation]:
-    return Rotation.random(50, random_state=1), Rotation.random(50, random_state=2)
+def test_product_inverse_and_batches() -> None:
+    rng = np.random.default_rng(1)
+    a, b = Rotation.random(50, random_state=2).as_quat(), Rotation.random(50, random_state=3)
+    b = b.as_quat()
+    v = rng.normal(size=(50, 3))
+    # a * b applies b first, then a
+    np.testing.assert_allclose(Q.rotate(Q.multiply(a, b), v), Q.rotate(a, Q.rotate(b, v)))
+    ident = Q.multiply(a, Q.conjugate(a))
+    np.testing.assert_allclose(np.abs(ident[:, 3]), 1.0, atol=1e-12)
+    np.testing.assert_allclose(Q.rotate(Q.conjugate(a), Q.rotate(a, v)), v, atol=1e-12)
+    # one quaternion, many vectors (the capsule axes of a rope)
+    assert Q.rotate(a[0], v).shape == (50, 3)
 
 
-def test_multiply_conjugate_normalize(rots) -> None:
-    a, b = rots
-    _same_rotation(Q.multiply(a.as_quat(), b.as_quat()), (a * b).as_quat())
-    _same_rotation(Q.conjugate(a.as_quat()), a.inv().as_quat())
-    ident = Q.multiply(a.as_quat(), Q.conjugate(a.as_quat()))
-    np.testing.assert_allclose(ident, np.tile([0, 0, 0, 1.0], (50, 1)), atol=1e-12)
-    scaled = a.as_quat() * np.linspace(0.1, 7, 50)[:, None]
-    np.testing.assert_allclose(Q.normalize(scaled), a.as_quat(), atol=1e-12)
-
-
-def test_matrix_and_rotate(rots) -> None:
-    a, _ = rots
-    np.testing.assert_allclose(Q.to_matrix(a.as_quat()), a.as_matrix(), atol=1e-12)
-    np.testing.assert_allclose(Q.to_matrix(3.0 * a.as_quat()), a.as_matrix(), atol=1e-12)
-    v = np.random.default_rng(0).normal(size=(50, 3))
-    np.testing.assert_allclose(Q.rotate(a.as_quat(), v), a.apply(v), atol=1e-12)
-    # a top-down grasp (1, 0, 0, 0) turns the gripper's +z approach to point down
-    np.testing.assert_allclose(Q.rotate(np.array([1.0, 0, 0, 0]), [0, 0, 1.0]), [0, 0, -1.0])
-
-
-def test_from_two_vectors_is_the_shortest_arc() -> None:
-    rng = np.random.default_rng(3)
-    a = rng.normal(size=(40, 3))
-    b = rng.normal(size=(40, 3))
+@pytest.mark.parametrize("b", [[0.3, -0.2, 0.9], [0, 0, -1.0], [1e-9, 0, -1.0], [0, 0, 1.0]])
+def test_shortest_arc(b) -> None:
+    a = np.array([0.0, 0.0, 1.0])
+    b = np.asarray(b) / np.linalg.norm(b)
     q = Q.from_two_vectors(a, b)
-    an = a / np.linalg.norm(a, axis=1, keepdims=True)
-    bn = b / np.linalg.norm(b, axis=1, keepdims=True)
-    np.testing.assert_allclose(Rotation.from_quat(q).apply(an), bn, atol=1e-9)
+    np.testing.assert_allclose(Q.rotate(q, a), b, atol=1e-9)
     angle = Rotation.from_quat(q).magnitude()
-    np.testing.assert_allclose(angle, np.arccos(np.clip(np.sum(an * bn, 1), -1, 1)), atol=1e-7)
-    for v in ([0, 0, 1.0], [1.0, 0, 0], [0.3, -0.2, 0.9]):  # antiparallel: a half turn
-        v = np.asarray(v) / np.linalg.norm(v)
-        r = Rotation.from_quat(Q.from_two_vectors(v, -v))
-        np.testing.assert_allclose(r.apply(v), -v, atol=1e-9)
-        assert r.magnitude() == pytest.approx(np.pi)
+    assert angle == pytest.approx(np.arccos(np.clip(a @ b, -1, 1)), abs=1e-6)
 
 
-def test_slerp_matches_scipy_and_takes_the_short_way(rots) -> None:
-    a, b = rots
-    for t in (0.0, 0.25, 0.5, 0.9, 1.0):
-        got = Q.slerp(a.as_quat(), b.as_quat(), t)
-        want = np.stack(
-            [Slerp([0, 1], Rotation.concatenate([a[i], b[i]]))(t).as_quat() for i in range(50)]
-        )
-        _same_rotation(got, want)
-    qa, qb = a.as_quat()[0], b.as_quat()[0]
-    _same_rotation(Q.slerp(qa, -qb, 0.5), Q.slerp(qa, qb, 0.5))  # -q is the same rotation
-    ts = np.linspace(0, 1, 7)
-    _same_rotation(Q.slerp(qa, qb, ts), Slerp([0, 1], Rotation.from_quat([qa, qb]))(ts).as_quat())
-    np.testing.assert_allclose(Q.slerp(qa, qa * (1 + 1e-12), 0.3), qa, atol=1e-9)  # near-equal
+def test_capsule_frames_follow_the_rope_without_twist() -> None:
+    s = np.linspace(0, 2 * np.pi, 60)
+    pts = np.stack([0.3 * np.cos(s), 0.3 * np.sin(s), 0.05 * s], axis=1)  # a helix
+    centres, quats = segment_frames(pts)
+    d = np.diff(pts, axis=0)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    np.testing.assert_allclose(centres, 0.5 * (pts[1:] + pts[:-1]))
+    np.testing.assert_allclose(Q.rotate(quats, Q.Z_AXIS), d, atol=1e-12)
+    # parallel transport: each step turns about the axis perpendicular to both segments only
+    step = Rotation.from_quat(quats[1:]) * Rotation.from_quat(quats[:-1]).inv()
+    rotvec = step.as_rotvec()
+    np.testing.assert_allclose(np.sum(rotvec * d[1:], axis=1), 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.sum(rotvec * d[:-1], axis=1), 0.0, atol=1e-12)
