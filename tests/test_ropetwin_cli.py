@@ -57,9 +57,9 @@ def test_synth_then_process_through_the_cli(tmp_path) -> None:
     and the playback covers every teleop frame."""
     import numpy as np
 
+    from core.data.polyline import resample_polyline as resample
     from core.data.store import Dataset
     from core.perception.derived import read_perception
-    from core.perception.skeleton import resample
     from core.sim.derived import read_playback
 
     out = tmp_path / "ds"

@@ -93,11 +93,17 @@ def _points(v: Any) -> Any:
     return v
 
 
-def _n_by_3(v: list[list[float]]) -> list[list[float]]:
-    if any(len(row) != 3 for row in v):
-        shape = (len(v), len(v[0])) if all(len(r) == len(v[0]) for r in v) else (len(v), "ragged")
-        raise ValueError(f"particles must be (N, 3), got {shape}")
-    return v
+def _rows_of_3(name: str, n: str) -> Any:
+    """An after-validator: every row of `name` has 3 numbers (the error gives the shape)."""
+
+    def check(v: list[list[float]]) -> list[list[float]]:
+        if any(len(row) != 3 for row in v):
+            same = all(len(r) == len(v[0]) for r in v)
+            shape = (len(v), len(v[0])) if same else (len(v), "ragged")
+            raise ValueError(f"{name} must be ({n}, 3), got {shape}")
+        return v
+
+    return AfterValidator(check)
 
 
 Points = Annotated[list[list[float]], BeforeValidator(_points)]
@@ -114,9 +120,11 @@ class RevisionDoc(BaseModel):
     time: str
     author: str
     edits: list[dict[str, Any]]
-    skeleton: Points = Field(description="(M, 3) ordered skeleton nodes, metres")
+    skeleton: Annotated[Points, _rows_of_3("skeleton", "M")] = Field(
+        description="(M, 3) ordered skeleton nodes, metres"
+    )
     crossings: list[dict[str, Any]]
-    particles: Annotated[Points, AfterValidator(_n_by_3)] = Field(
+    particles: Annotated[Points, _rows_of_3("particles", "N")] = Field(
         description="(N, 3) particles, metres"
     )
     code_version: str
@@ -127,6 +135,7 @@ REVISION_TEMPLATES = {
     for k in ("number", "base", "time", "author", "edits", "skeleton", "crossings", "code_version")
 }
 REVISION_TEMPLATES["particles"] = "particles must be (N, 3), got {input!r}"
+REVISION_TEMPLATES["skeleton"] = "skeleton must be (M, 3), got {input!r}"
 
 
 class RevisionStore:

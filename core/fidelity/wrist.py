@@ -68,7 +68,7 @@ def _box_entry_depth(pix: np.ndarray, view: PinholeView, boxes: list[tuple]) -> 
     skipped without a test."""
     T_cam_world = np.linalg.inv(view.T_world_cam)
     f, c = np.diag(view.K)[:2], view.K[:2, 2]
-    rays = np.column_stack([(pix + 0.5 - c) / f, np.ones(len(pix))])
+    rays = np.column_stack([(pix - c) / f, np.ones(len(pix))])  # OpenCV: centres at (u, v)
     best = np.full(len(pix), np.inf)
     for B, half in boxes:
         T = T_cam_world @ B
@@ -127,7 +127,7 @@ def rope_depth(view: PinholeView, particles: np.ndarray, radius: float) -> np.nd
     x = lo[seg, 0] + local % size[seg, 0]
     y = lo[seg, 1] + local // size[seg, 0]
     ab = (b2 - a2)[seg]
-    ax, ay = x + 0.5 - a2[seg, 0], y + 0.5 - a2[seg, 1]
+    ax, ay = x - a2[seg, 0], y - a2[seg, 1]  # pixel (x, y) is centred on (x, y), as in OpenCV
     u = np.clip((ax * ab[:, 0] + ay * ab[:, 1]) / np.maximum((ab * ab).sum(1), 1e-12), 0, 1)
     dist = np.hypot(ax - u * ab[:, 0], ay - u * ab[:, 1])
     inside = dist <= ra[seg] + u * (rb[seg] - ra[seg])
@@ -236,7 +236,7 @@ def point_mask(view: PinholeView, points: np.ndarray) -> np.ndarray:
     """(H, W) bool: the pixels that world points (P, 3) in front of the camera fall on."""
     pc = view.to_camera(points)
     pc = pc[pc[:, 2] > NEAR]
-    uv = np.floor(pc[:, :2] / pc[:, 2:] * np.diag(view.K)[:2] + view.K[:2, 2]).astype(int)
+    uv = np.rint(pc[:, :2] / pc[:, 2:] * np.diag(view.K)[:2] + view.K[:2, 2]).astype(int)
     ok = (uv[:, 0] >= 0) & (uv[:, 0] < view.width) & (uv[:, 1] >= 0) & (uv[:, 1] < view.height)
     mask = np.zeros((view.height, view.width), dtype=bool)
     mask[uv[ok, 1], uv[ok, 0]] = True

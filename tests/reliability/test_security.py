@@ -295,8 +295,12 @@ def test_viser_session_needs_the_token_when_set(dataset: Path) -> None:
         tab = ViserWsClient(server.viser_port).connect()
         tab.wait_for_gui("Apply")
         tab.wait_for_gui("Write token")
-        time.sleep(1.0)
-        first = next(o for o in tab.prop("Crossing", "options") if str(o).startswith("C"))
+        first = tab.wait_until(
+            lambda: next(
+                (o for o in tab.prop("Crossing", "options") or () if str(o).startswith("C")), None
+            ),
+            "the demo's crossings listed",
+        )
         tab.set_slider("Crossing", first)
         time.sleep(0.3)
         tab.click("Flip over/under")
