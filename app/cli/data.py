@@ -147,7 +147,9 @@ def register(app: typer.Typer) -> None:
     @app.command("import-wrist")
     def import_wrist_cmd(
         directory: Path = typer.Argument(
-            ..., help="Folder with cameras.json (wrist calibration) and one <camera>.mp4 each."
+            ...,
+            help="Folder with cameras.json (wrist calibration), one <camera>.mp4 each and "
+            "optionally <camera>_depth/000000.png ... (16-bit PNG depth in mm, 0 = none).",
         ),
         dataset: Path = typer.Option(..., "--dataset", "-d", help="Dataset folder."),
         demo: str = typer.Option(..., "--demo", help="Demo id (must exist, with its teleop)."),
@@ -157,7 +159,8 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Import calibrated wrist-camera streams: cameras.json gives each camera's arm, size,
         intrinsics K and pose in the gripper frame (T_gripper_cam); every stream must have the
-        demo's frame count. Nothing is written on error."""
+        demo's frame count. Depth frames, when given, are validated (16-bit, one channel, the
+        camera's size, one per frame). Nothing is written on error."""
         from core.data.errors import DemoFormatError
         from core.data.store import Dataset, DemoNotFoundError
         from core.data.wrist_cameras import import_wrist

@@ -219,6 +219,27 @@ class Demo:
 
         return read_mp4(self.wrist_path(cam))
 
+    def wrist_depth_cameras(self) -> list[str]:
+        """Names of the stored wrist depth streams (wrist/<cam>_depth/), sorted."""
+        from core.data.wrist_depth import depth_cameras
+
+        return depth_cameras(self.path / "wrist")
+
+    def wrist_depth_path(self, cam: str) -> Path:
+        """The folder of wrist camera `cam`'s 16-bit depth PNG frames (core.data.wrist_depth)."""
+        from core.data.wrist_depth import depth_dir
+
+        if not is_valid_name(cam):
+            raise ValueError(f"invalid wrist camera name {cam!r}")
+        return depth_dir(self.path / "wrist", cam)
+
+    def wrist_depth(self, cam: str) -> np.ndarray:
+        """(T, H, W) uint16 depth in millimetres of wrist camera `cam` (0 = no measurement),
+        validated against the demo's frame count."""
+        from core.data.wrist_depth import read_depth_frames
+
+        return read_depth_frames(self.wrist_depth_path(cam), self.meta.n_frames or None)
+
     def ground_truth(self, name: str) -> Any:
         """ground_truth/<name>.npy (ndarray) or <name>.json; None when absent."""
         if not is_valid_name(name):

@@ -234,6 +234,7 @@ class Dataset:
         overwrite: bool = False,
         wrist_cameras: list[Any] | None = None,
         later_snapshots: dict[int, Any] | None = None,
+        wrist_depth: dict[str, np.ndarray] | None = None,
     ) -> Demo:
         """Write one demo atomically (all-or-nothing) and record it in the split list.
 
@@ -246,6 +247,7 @@ class Dataset:
         teleop_raw: the original teleop file, kept as teleop_raw.<ext>.
         meta: extra keys stored in meta.json.
         wrist_cameras: core.data.wrist_cameras.WristCamera calibration -> wrist/cameras.json.
+        wrist_depth: {cam: (T,H,W) uint16 mm} -> wrist/<cam>_depth/NNNNNN.png (16-bit PNGs).
         later_snapshots: {frame: snapshot (as `snapshot`)} -> snapshots/<frame>/.
         """
         from core.data.teleop import check_trajectory
@@ -288,6 +290,17 @@ class Dataset:
                             f"{len(frames)} frames but the trajectory has {n_frames}",
                         )
                     write_mp4(tmp / "wrist" / f"{cam}.mp4", frames, fps=self.fps)
+            for cam, depth in (wrist_depth or {}).items():
+                from core.data.wrist_depth import depth_dir, write_depth_frames
+
+                if not is_valid_name(cam):
+                    raise ValueError(f"invalid wrist camera name {cam!r}")
+                if poses is not None and len(depth) != n_frames:
+                    raise DemoFormatError(
+                        depth_dir(final / "wrist", cam),
+                        f"{len(depth)} depth frames but the trajectory has {n_frames}",
+                    )
+                write_depth_frames(depth_dir(tmp / "wrist", cam), np.asarray(depth))
             if wrist_cameras:
                 from core.data.wrist_cameras import write_wrist_cameras
 

@@ -18,7 +18,8 @@ from pydantic.dataclasses import dataclass
 from core.data.conventions import DEFAULT_CHUNK_SIZE
 from core.data.validation import reports_as
 
-VARIANTS = ("particles", "vision")
+VARIANTS = ("particles", "vision", "rgbd")
+IMAGE_VARIANTS = ("vision", "rgbd")  # the wrist-camera variants (RGB; RGB + depth)
 PositiveInt = Annotated[int, Field(gt=0)]
 Rate = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
@@ -56,16 +57,18 @@ TEMPLATES = {
         k: "{key} must be a non-negative number, got {input!r}"
         for k in ("kl_weight", "lr", "lr_backbone", "weight_decay", "grad_clip_norm", "min_std")
     },
+    "depth_max_m": "depth_max_m must be a positive number, got {input!r}",
 }
 
 
 @reports_as(ConfigError, TEMPLATES)
 @dataclass(config=ConfigDict(strict=True, extra="forbid"))
 class ACTConfig:
-    """ACT hyper-parameters; `variant` selects the observation encoder (particles or pixels).
+    """ACT hyper-parameters; `variant` selects the observation encoder: particles, wrist RGB
+    ("vision") or wrist RGB + depth ("rgbd", a 4-channel ResNet-18 stem).
     A pydantic dataclass: fields are validated on construction (ConfigError names the field)."""
 
-    variant: Literal["particles", "vision"] = "particles"
+    variant: Literal["particles", "vision", "rgbd"] = "particles"
     # Arrays
     state_dim: PositiveInt = 16  # proprio: bimanual [x, y, z, qx, qy, qz, qw, open] x 2
     action_dim: PositiveInt = 16
@@ -77,6 +80,8 @@ class ACTConfig:
     image_width: PositiveInt = 640
     backbone: Literal["resnet18"] = "resnet18"
     frozen_backbone_bn: bool = False  # True when ImageNet weights are loaded (as DETR/ACT)
+    # Depth (rgbd): metres clipped to [0, depth_max_m], then z-scored with training statistics
+    depth_max_m: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 2.0
     # Transformer
     dim_model: PositiveInt = 512
     n_heads: PositiveInt = 8
@@ -110,10 +115,20 @@ class ACTConfig:
             )
         if self.dim_model % 2:
             raise ConfigError("dim_model must be even (sinusoidal position encodings)")
-        if self.variant == "vision" and self.dim_model % 4:
+        if self.uses_images and self.dim_model % 4:
             raise ConfigError("dim_model must divide by 4 for 2D sinusoidal encodings")
-        if self.variant == "vision" and not self.cameras:
-            raise ConfigError("the vision variant needs at least one camera")
+        if self.uses_images and not self.cameras:
+            raise ConfigError(f"the {self.variant} variant needs at least one camera")
+
+    @property
+    def uses_images(self) -> bool:
+        """True for the wrist-camera variants (vision, rgbd)."""
+        return self.variant in IMAGE_VARIANTS
+
+    @property
+    def uses_depth(self) -> bool:
+        """True for the RGB-D variant (wrist depth beside RGB)."""
+        return self.variant == "rgbd"
 
     @classmethod
     def tiny(cls, variant: str = "particles", **overrides: Any) -> ACTConfig:

@@ -2,7 +2,8 @@
 
 Semantics (docs/ARCHITECTURE.md): proprio at t = poses[t]; action at t = poses[t+1] (the last
 frame repeats); a chunk from t is actions[t : t+k], padded past the demo's end. The state is the
-rope at frame t from the derived sim playback (particle policy) or the wrist frames at t.
+rope at frame t from the derived sim playback (particle policy) or the wrist frames at t (+ the
+wrist depth at t for rgbd, millimetres as stored, bit-exact).
 
 Demos are read once into `DemoArrays` (from a core.data Dataset, or from an NPZ written by
 `save_npz`, so training runs where core.data's heavy dependencies are absent); `ChunkDataset`
@@ -39,6 +40,10 @@ class DemoArrays:
     particles: np.ndarray | None = None  # (T, N, 3) float32
     frames: dict[str, np.ndarray] = field(default_factory=dict)  # cam -> (T, H, W, 3) uint8
     videos: dict[str, bytes] = field(default_factory=dict)  # cam -> MP4 bytes (not decoded)
+    depth: dict[str, np.ndarray] = field(default_factory=dict)  # cam -> (T, H, W) uint16 mm
+    # closed-loop evaluation: the rope the twin starts from (latest revision or perception)
+    start_particles: np.ndarray | None = None  # (M, 3) float64
+    rope_params: dict | None = None  # core.data.rope_params.RopeParams.to_dict() of rope_id
 
     @property
     def n_frames(self) -> int:
@@ -66,6 +71,18 @@ def resize_frames(frames: np.ndarray, height: int, width: int) -> np.ndarray:
 
     return np.stack(
         [cv2.resize(f, (width, height), interpolation=cv2.INTER_AREA) for f in frames], axis=0
+    )
+
+
+def resize_depth(depth: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(T, H, W) depth resized to (height, width) by nearest neighbour (no mixing with the
+    0 = no-measurement pixels; as is if equal)."""
+    if depth.shape[1:3] == (height, width):
+        return depth
+    import cv2
+
+    return np.stack(
+        [cv2.resize(f, (width, height), interpolation=cv2.INTER_NEAREST) for f in depth], axis=0
     )
 
 
@@ -104,6 +121,8 @@ def load_demo_arrays(
     particle_source: str = "playback",
     skip_missing: bool = False,
     skipped: list[str] | None = None,
+    depth: bool = False,
+    start_states: bool = False,
 ) -> list[DemoArrays]:
     """Read the demos of `splits` from a core.data Dataset (poses, playback particles, frames).
 
@@ -112,7 +131,9 @@ def load_demo_arrays(
     replay of the latest revision, the default) or "ground_truth" (a synthetic demo's true rope,
     ground_truth/world_particles.npy, arc-length resampled to `n_particles`). With
     `skip_missing`, demos without particles are left out (their ids appended to `skipped`)
-    instead of raising.
+    instead of raising. `depth` reads the wrist depth of `cameras` too (validated: a bad file
+    is a DemoFormatError naming it); `start_states` keeps each demo's start rope and rope
+    parameters (what a closed-loop rollout in the twin needs).
     """
     if particle_source not in ("playback", "ground_truth"):
         raise ValueError(f"particle_source must be playback or ground_truth, not {particle_source}")
@@ -132,6 +153,11 @@ def load_demo_arrays(
         demo = ds.demo(info.id)
         poses = np.asarray(demo.poses(), dtype=np.float32)
         arr = DemoArrays(info.id, info.split, info.rope_id, poses)
+        if start_states:
+            from core.perception.derived import initial_particles
+
+            arr.start_particles = np.asarray(initial_particles(demo), dtype=np.float64)
+            arr.rope_params = demo.rope_params().to_dict()
         if particles and particle_source == "ground_truth":
             raw = demo.ground_truth("world_particles")
             if raw is None:
@@ -154,6 +180,14 @@ def load_demo_arrays(
                     f"{demo.path}: playback has {p.shape[0]} frames, teleop {poses.shape[0]}"
                 )
             arr.particles = p if p.shape[1] == n_particles else resample_particles(p, n_particles)
+        for cam in cameras if depth else ():
+            d = demo.wrist_depth(cam)
+            if d.shape[0] != poses.shape[0]:
+                raise PolicyDataError(
+                    f"{demo.wrist_depth_path(cam)}: {d.shape[0]} depth frames, "
+                    f"teleop {poses.shape[0]}"
+                )
+            arr.depth[cam] = d if image_size is None else resize_depth(d, *image_size)
         for cam in cameras:
             if video_bytes:
                 from core.data.video import video_info
@@ -199,9 +233,18 @@ def save_npz(path: str | Path, demos: Sequence[DemoArrays], meta: dict | None = 
     cams = sorted(set.intersection(*(set(d.frames) for d in demos)))
     for cam in cams:
         arrays[f"frames_{cam}"] = np.concatenate([d.frames[cam] for d in demos])
+    for cam in sorted(set.intersection(*(set(d.depth) for d in demos))):
+        arrays[f"depth_{cam}"] = np.concatenate([d.depth[cam] for d in demos]).astype(np.uint16)
+    ropes = {}
     for i, d in enumerate(demos):
         for cam, data in d.videos.items():
             arrays[f"video_{cam}_{i}"] = np.frombuffer(data, dtype=np.uint8)
+        if d.start_particles is not None:
+            arrays[f"start_{i}"] = np.asarray(d.start_particles, dtype=np.float64)
+        if d.rope_params is not None:
+            ropes[d.rope_id] = d.rope_params
+    if ropes:
+        arrays["ropes_json"] = np.array(json.dumps(ropes))
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
@@ -233,6 +276,14 @@ def load_npz(
         poses = z["poses"]
         parts = z["particles"] if "particles" in z else None
         frames = {k[len("frames_") :]: z[k] for k in z.files if k.startswith("frames_")}
+        depth = {k[len("depth_") :]: z[k] for k in z.files if k.startswith("depth_")}
+        for cam, arr in depth.items():
+            if arr.dtype != np.uint16 or arr.ndim != 3 or arr.shape[0] != bounds[-1]:
+                raise PolicyDataError(
+                    f"{p}: depth_{cam} must be (frames, H, W) uint16 mm with {bounds[-1]} "
+                    f"frames, got {arr.shape} {arr.dtype}"
+                )
+        ropes = json.loads(str(z["ropes_json"])) if "ropes_json" in z else {}
         videos: dict[int, dict[str, bytes]] = {}
         for key in z.files:
             if key.startswith("video_"):
@@ -248,7 +299,11 @@ def load_npz(
                 poses[a:b],
                 None if parts is None else parts[a:b],
                 {cam: f[a:b] for cam, f in frames.items()},
+                depth={cam: f[a:b] for cam, f in depth.items()},
+                rope_params=ropes.get(str(z["rope_ids"][i])),
             )
+            if f"start_{i}" in z:
+                d.start_particles = z[f"start_{i}"]
             for cam, data in videos.get(i, {}).items():
                 if cam not in d.frames and (cameras is None or cam in cameras):
                     d.frames[cam] = _decode_mp4(data, f"{p} (video_{cam}_{i})")
@@ -271,6 +326,18 @@ def _decode_mp4(data: bytes, what: str) -> np.ndarray:
         raise PolicyDataError(f"{what}: cannot decode the video ({exc})") from None
 
 
+def observation_kwargs(config) -> dict:
+    """What `load_split` must read for an ACTConfig: particles, cameras, image size, depth."""
+    images = config.uses_images
+    return dict(
+        particles=config.variant == "particles",
+        cameras=tuple(config.cameras) if images else (),
+        image_size=(config.image_height, config.image_width) if images else None,
+        n_particles=config.n_particles,
+        depth=config.uses_depth,
+    )
+
+
 def load_split(
     source: str | Path,
     splits: Sequence[str],
@@ -280,8 +347,10 @@ def load_split(
     image_size: tuple[int, int] | None = None,
     n_particles: int = 100,
     progress: bool = False,
+    depth: bool = False,
 ) -> list[DemoArrays]:
-    """Demos of `splits` from a dataset folder or an NPZ made by `save_npz`."""
+    """Demos of `splits` from a dataset folder or an NPZ made by `save_npz` (`depth`: the
+    wrist depth of `cameras` too)."""
     p = Path(source)
     if p.suffix == ".npz":
         demos = load_npz(p, splits, cameras=cameras)
@@ -293,8 +362,13 @@ def load_split(
             missing = [c for c in cameras if c not in d.frames]
             if missing:
                 raise PolicyDataError(f"{p}: has no frames for camera(s) {missing}")
+            missing = [c for c in cameras if depth and c not in d.depth]
+            if missing:
+                raise PolicyDataError(f"{p}: has no depth for camera(s) {missing}")
             if image_size is not None:
                 d.frames = {c: resize_frames(d.frames[c], *image_size) for c in cameras}
+                if depth:
+                    d.depth = {c: resize_depth(d.depth[c], *image_size) for c in cameras}
         return demos
     return load_demo_arrays(
         p,
@@ -304,6 +378,7 @@ def load_split(
         image_size=image_size,
         n_particles=n_particles,
         progress=progress,
+        depth=depth,
     )
 
 
@@ -343,6 +418,7 @@ class ChunkDataset(torch.utils.data.Dataset):
         self.actions = torch.as_tensor(np.concatenate([d.actions() for d in demos]), device=device)
         self.particles = None
         self.images = None
+        self.depth = None
         if variant == "particles":
             if any(d.particles is None for d in demos):
                 raise PolicyDataError("the particle variant needs particles for every demo")
@@ -361,6 +437,16 @@ class ChunkDataset(torch.utils.data.Dataset):
                 ),
                 device=device,
             )
+        if variant == "rgbd":
+            for d in demos:
+                missing = [c for c in self.cameras if c not in d.depth]
+                if missing:
+                    raise PolicyDataError(f"demo {d.demo_id} has no wrist depth for {missing}")
+            # (G, V, H, W) int16 mm: beyond 32.767 m is clipped (the policy clips far below)
+            mm = np.stack(
+                [np.concatenate([d.depth[c] for d in demos]) for c in self.cameras], axis=1
+            )
+            self.depth = torch.as_tensor(np.minimum(mm, 32767).astype(np.int16), device=device)
 
     def __len__(self) -> int:
         return int(self.frame_idx.shape[0])
@@ -377,6 +463,8 @@ class ChunkDataset(torch.utils.data.Dataset):
             batch["particles"] = self.particles[g]
         if self.images is not None:
             batch["images"] = self.images[g]
+        if self.depth is not None:
+            batch["depth"] = self.depth[g]
         return batch
 
     def __getitem__(self, j: int) -> dict[str, torch.Tensor]:
@@ -398,6 +486,7 @@ class ChunkDataset(torch.utils.data.Dataset):
             "actions",
             "particles",
             "images",
+            "depth",
         ):
             value = getattr(self, name)
             if value is not None:
@@ -405,11 +494,28 @@ class ChunkDataset(torch.utils.data.Dataset):
         return self
 
 
-def training_stats(demos: Sequence[DemoArrays], min_std: float, with_particles: bool) -> dict:
-    """Z-score statistics from the training demos (proprio, actions, particles)."""
-    from core.policy.normalize import compute_stats
+def training_stats(
+    demos: Sequence[DemoArrays],
+    min_std: float,
+    with_particles: bool,
+    depth_cameras: Sequence[str] = (),
+    depth_max_m: float = 2.0,
+    depth_every: int = 10,
+) -> dict:
+    """Z-score statistics from the training demos (proprio, actions, particles; the depth of
+    `depth_cameras`, every `depth_every`-th frame, in clipped metres)."""
+    from core.policy.normalize import compute_stats, depth_metres
 
     proprio = np.concatenate([d.poses for d in demos])
     actions = np.concatenate([d.actions() for d in demos])
     parts = np.concatenate([d.particles for d in demos]) if with_particles else None
-    return compute_stats(proprio, actions, parts, min_std)
+    depth = None
+    if depth_cameras:
+        depth = np.concatenate(
+            [
+                depth_metres(d.depth[c][::depth_every], depth_max_m)
+                for d in demos
+                for c in depth_cameras
+            ]
+        )
+    return compute_stats(proprio, actions, parts, min_std, depth)

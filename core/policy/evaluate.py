@@ -39,6 +39,9 @@ def _inputs(cfg, demos: Sequence[DemoArrays], which: list[tuple[int, int]], devi
     else:
         imgs = np.stack([np.stack([demos[i].frames[c][t] for c in cfg.cameras]) for i, t in which])
         out["images"] = torch.as_tensor(imgs, device=device)
+    if cfg.uses_depth:
+        depth = np.stack([np.stack([demos[i].depth[c][t] for c in cfg.cameras]) for i, t in which])
+        out["depth"] = torch.as_tensor(depth.astype(np.float32), device=device)
     return out
 
 
@@ -228,20 +231,13 @@ def evaluate_run(
 ) -> dict[str, Any]:
     """Accuracy + timing of a run on a split; writes metrics.json into the run folder."""
     from core.data.atomic import atomic_write_json
-    from core.policy.dataset import load_split
+    from core.policy.dataset import load_split, observation_kwargs
     from core.policy.run import load_policy
 
     run = Path(run_dir)
     dev = torch.device(device)
     policy, cfg = load_policy(run, device="cpu")
-    demos = load_split(
-        source,
-        [split],
-        particles=cfg.variant == "particles",
-        cameras=cfg.cameras if cfg.variant == "vision" else (),
-        image_size=(cfg.image_height, cfg.image_width) if cfg.variant == "vision" else None,
-        n_particles=cfg.n_particles,
-    )
+    demos = load_split(source, [split], **observation_kwargs(cfg))
     policy.to(dev)
     metrics = accuracy_metrics(policy, demos, dev, all_timesteps=all_timesteps)
     metrics.update({"split": split, "variant": cfg.variant, "run": str(run)})

@@ -1,4 +1,4 @@
-"""ACT (Action Chunking with Transformers) as a CVAE, with a particle or a wrist-camera encoder.
+"""ACT (Action Chunking with Transformers) as a CVAE, with a particle, wrist RGB or RGB-D encoder.
 
 Written for CUDA-graph capture and `torch.compile(mode="reduce-overhead")`: `predict` creates no
 CPU tensors, has no data-dependent control flow and keeps every shape static; position
@@ -6,7 +6,8 @@ encodings and the zero latent are buffers. Post-norm transformer (as DETR/ACT), 
 layer's output feeds a linear action head.
 
 Inputs are raw (un-normalised) arrays; the z-scoring statistics are buffers of `normalizer`, so a
-checkpoint carries them. Images: (B, V, H, W, 3) uint8 or floats in [0, 1].
+checkpoint carries them. Images: (B, V, H, W, 3) uint8 or floats in [0, 1]; depth (rgbd):
+(B, V, H, W) millimetres as stored (core.data.wrist_depth), any integer or float dtype.
 """
 
 from __future__ import annotations
@@ -161,7 +162,8 @@ class ParticleEncoder(nn.Module):
 
 
 class VisionEncoder(nn.Module):
-    """One shared ResNet-18 over every view: layer4 -> 1x1 conv -> tokens, 2D sine PE per view."""
+    """One shared ResNet-18 over every view: layer4 -> 1x1 conv -> tokens, 2D sine PE per view.
+    For rgbd the stem takes 4 channels (RGB + normalised depth); the rest is unchanged."""
 
     def __init__(self, cfg: ACTConfig) -> None:
         super().__init__()
@@ -170,6 +172,11 @@ class VisionEncoder(nn.Module):
 
         norm_layer = FrozenBatchNorm2d if cfg.frozen_backbone_bn else nn.BatchNorm2d
         net = resnet18(weights=None, norm_layer=norm_layer)
+        self.in_channels = 4 if cfg.uses_depth else 3
+        if self.in_channels != 3:
+            net.conv1 = nn.Conv2d(
+                self.in_channels, 64, kernel_size=7, stride=2, padding=3, bias=False
+            )
         self.backbone = nn.Sequential(
             net.conv1,
             net.bn1,
@@ -188,14 +195,17 @@ class VisionEncoder(nn.Module):
         self.register_buffer("pos", pos, persistent=False)
 
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """images: (B, V, 3, H, W) normalised -> (B, V*h*w, d) tokens and (V*h*w, d) PE."""
+        """images: (B, V, C, H, W) normalised -> (B, V*h*w, d) tokens and (V*h*w, d) PE."""
         b, v = images.shape[:2]
         feats = self.proj(self.backbone(images.flatten(0, 1)))  # (B*V, d, h, w)
         tokens = feats.flatten(2).transpose(1, 2)  # (B*V, h*w, d)
         return tokens.reshape(b, v * tokens.shape[1], tokens.shape[2]), self.pos
 
     def load_backbone_weights(self, path: str | Path) -> None:
-        """Load torchvision ResNet-18 ImageNet weights from a local .safetensors or .pth file."""
+        """Load torchvision ResNet-18 ImageNet weights from a local .safetensors or .pth file.
+
+        A 4-channel stem (rgbd) takes the RGB filters as they are and, for depth, their mean
+        over the three colour channels."""
         p = Path(path)
         if not p.is_file():
             raise FileNotFoundError(f"{p}: backbone weights file not found")
@@ -210,6 +220,8 @@ class VisionEncoder(nn.Module):
         for key, value in state.items():
             head = key.split(".")[0]
             if head in names:
+                if key == "conv1.weight" and self.in_channels == 4 and value.shape[1] == 3:
+                    value = torch.cat((value, value.mean(dim=1, keepdim=True)), dim=1)
                 mapped[f"{names.index(head)}{key[len(head) :]}"] = value
         missing, _ = self.backbone.load_state_dict(mapped, strict=False)
         missing = [m for m in missing if not m.endswith("num_batches_tracked")]
@@ -224,7 +236,13 @@ class ACTPolicy(nn.Module):
         super().__init__()
         self.config = cfg
         d = cfg.dim_model
-        self.normalizer = Normalizer(cfg.state_dim, cfg.action_dim, cfg.variant == "particles")
+        self.normalizer = Normalizer(
+            cfg.state_dim,
+            cfg.action_dim,
+            cfg.variant == "particles",
+            with_depth=cfg.uses_depth,
+            depth_max_m=cfg.depth_max_m,
+        )
         # CVAE encoder (training only): [CLS, proprio, actions] -> (mu, logvar) of z
         self.vae_cls = nn.Embedding(1, d)
         self.vae_proprio_proj = nn.Linear(cfg.state_dim, d)
@@ -279,24 +297,37 @@ class ACTPolicy(nn.Module):
         return []
 
     def _observation(
-        self, particles: torch.Tensor | None, images: torch.Tensor | None
+        self,
+        particles: torch.Tensor | None,
+        images: torch.Tensor | None,
+        depth: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         dtype = self.compute_dtype()
-        if self.config.variant == "particles":
+        cfg = self.config
+        if cfg.variant == "particles":
             if particles is None:
                 raise ValueError("the particle policy needs `particles` (B, N, 3)")
             return self.obs_encoder(self.normalizer.particles(particles).to(dtype))
         if images is None:
-            raise ValueError("the vision policy needs `images` (B, V, H, W, 3)")
+            raise ValueError(f"the {cfg.variant} policy needs `images` (B, V, H, W, 3)")
         if images.dim() != 5 or images.shape[-1] != 3:
             raise ValueError(f"images must be (B, V, H, W, 3), got {tuple(images.shape)}")
-        cfg = self.config
-        if tuple(images.shape[1:4]) != (len(cfg.cameras), cfg.image_height, cfg.image_width):
+        want = (len(cfg.cameras), cfg.image_height, cfg.image_width)
+        if tuple(images.shape[1:4]) != want:
             raise ValueError(
                 f"images have shape {tuple(images.shape[1:4])} (V, H, W); this policy expects "
-                f"{(len(cfg.cameras), cfg.image_height, cfg.image_width)}"
+                f"{want}"
             )
         x = self.normalizer.images(images.permute(0, 1, 4, 2, 3))
+        if cfg.uses_depth:
+            if depth is None:
+                raise ValueError("the rgbd policy needs `depth` (B, V, H, W) in millimetres")
+            if tuple(depth.shape) != (images.shape[0], *want):
+                raise ValueError(
+                    f"depth must be (B, V, H, W) = {(images.shape[0], *want)}, "
+                    f"got {tuple(depth.shape)}"
+                )
+            x = torch.cat((x, self.normalizer.depth(depth)), dim=2)
         return self.obs_encoder(x.to(dtype))
 
     def _encode_latent(
@@ -335,7 +366,8 @@ class ACTPolicy(nn.Module):
         """Training/validation losses: L1 over non-padded steps + kl_weight * KL.
 
         batch: proprio (B,16), actions (B,k,16), action_is_pad (B,k) bool, and particles
-        (B,N,3) or images (B,V,H,W,3). In eval mode z is the posterior mean (deterministic).
+        (B,N,3) or images (B,V,H,W,3) (+ depth (B,V,H,W) mm for rgbd). In eval mode z is the
+        posterior mean (deterministic).
         """
         if self.vae_layers is None:
             raise RuntimeError("the CVAE encoder was dropped; this policy can only predict")
@@ -348,7 +380,9 @@ class ACTPolicy(nn.Module):
             latent = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
         else:
             latent = mu
-        obs, obs_pos = self._observation(batch.get("particles"), batch.get("images"))
+        obs, obs_pos = self._observation(
+            batch.get("particles"), batch.get("images"), batch.get("depth")
+        )
         pred = self._decode(latent, proprio_n, obs, obs_pos).float()
         valid = (~is_pad).to(pred.dtype).unsqueeze(-1)
         n_valid = (valid.sum() * pred.shape[-1]).clamp_min(1.0)
@@ -362,11 +396,12 @@ class ACTPolicy(nn.Module):
         proprio: torch.Tensor,
         particles: torch.Tensor | None = None,
         images: torch.Tensor | None = None,
+        depth: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Raw action chunk (B, k, action_dim) float32 with z = 0 (the prior mean)."""
         dtype = self.compute_dtype()
         proprio_n = self.normalizer.proprio(proprio).to(dtype)
-        obs, obs_pos = self._observation(particles, images)
+        obs, obs_pos = self._observation(particles, images, depth)
         latent = self.zero_latent.expand(proprio.shape[0], -1)
         pred = self._decode(latent, proprio_n, obs, obs_pos)
         return self.normalizer.unaction(pred.float())

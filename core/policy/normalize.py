@@ -1,7 +1,9 @@
 """Z-score statistics of the training set, stored inside the checkpoint as model buffers.
 
 Proprio, actions and particles are normalised with their training-split mean and standard
-deviation (std floored at `min_std`, as ACT does); images use the ImageNet mean/std.
+deviation (std floored at `min_std`, as ACT does); images use the ImageNet mean/std; wrist depth
+(millimetres in, as stored) is clipped to [0, depth_max_m] metres and z-scored with the training
+split's mean/std over all its pixels (0 = no measurement counts as 0 m).
 """
 
 from __future__ import annotations
@@ -15,17 +17,30 @@ from torch import nn
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
-STAT_KEYS = ("proprio", "action", "particles")
+STAT_KEYS = ("proprio", "action", "particles", "depth")
+MM_PER_M = 1000.0
+
+
+def depth_metres(depth_mm: np.ndarray, depth_max_m: float) -> np.ndarray:
+    """Stored depth (mm) -> metres clipped to [0, depth_max_m] (what the rgbd policy sees)."""
+    return np.clip(np.asarray(depth_mm, dtype=np.float64) / MM_PER_M, 0.0, depth_max_m)
 
 
 def compute_stats(
-    proprio: np.ndarray, actions: np.ndarray, particles: np.ndarray | None, min_std: float
+    proprio: np.ndarray,
+    actions: np.ndarray,
+    particles: np.ndarray | None,
+    min_std: float,
+    depth_m: np.ndarray | None = None,
 ) -> dict[str, dict[str, np.ndarray]]:
-    """Mean/std per channel: proprio (…,16), actions (…,16), particles (…,3) over all points."""
+    """Mean/std per channel: proprio (…,16), actions (…,16), particles (…,3) over all points,
+    depth (metres, clipped) one value over all pixels."""
     out: dict[str, dict[str, np.ndarray]] = {}
     arrays = {"proprio": proprio, "action": actions}
     if particles is not None:
         arrays["particles"] = particles
+    if depth_m is not None:
+        arrays["depth"] = np.asarray(depth_m).reshape(-1, 1)
     for key, arr in arrays.items():
         flat = np.asarray(arr, dtype=np.float64).reshape(-1, arr.shape[-1])
         if flat.shape[0] == 0:
@@ -39,9 +54,18 @@ def compute_stats(
 class Normalizer(nn.Module):
     """Holds mean/std buffers (saved with the weights) and applies z-scoring on the device."""
 
-    def __init__(self, state_dim: int, action_dim: int, with_particles: bool) -> None:
+    def __init__(
+        self,
+        state_dim: int,
+        action_dim: int,
+        with_particles: bool,
+        with_depth: bool = False,
+        depth_max_m: float = 2.0,
+    ) -> None:
         super().__init__()
         self.with_particles = with_particles
+        self.with_depth = with_depth
+        self.depth_max_m = float(depth_max_m)
         self.register_buffer("proprio_mean", torch.zeros(state_dim))
         self.register_buffer("proprio_std", torch.ones(state_dim))
         self.register_buffer("action_mean", torch.zeros(action_dim))
@@ -49,13 +73,22 @@ class Normalizer(nn.Module):
         if with_particles:
             self.register_buffer("particles_mean", torch.zeros(3))
             self.register_buffer("particles_std", torch.ones(3))
+        if with_depth:
+            self.register_buffer("depth_mean", torch.zeros(1))
+            self.register_buffer("depth_std", torch.ones(1))
         self.register_buffer("image_mean", torch.tensor(IMAGENET_MEAN).view(1, 1, 3, 1, 1))
         self.register_buffer("image_std", torch.tensor(IMAGENET_STD).view(1, 1, 3, 1, 1))
 
+    def _keys(self) -> list[str]:
+        return (
+            ["proprio", "action"]
+            + (["particles"] if self.with_particles else [])
+            + (["depth"] if self.with_depth else [])
+        )
+
     def set_stats(self, stats: dict[str, dict[str, Any]]) -> None:
         """Copy statistics (arrays or lists) into the buffers."""
-        keys = ["proprio", "action"] + (["particles"] if self.with_particles else [])
-        for key in keys:
+        for key in self._keys():
             if key not in stats:
                 raise ValueError(f"statistics lack {key!r}")
             for part in ("mean", "std"):
@@ -68,10 +101,9 @@ class Normalizer(nn.Module):
                 buf.copy_(value)
 
     def stats_dict(self) -> dict[str, dict[str, list[float]]]:
-        keys = ["proprio", "action"] + (["particles"] if self.with_particles else [])
         return {
             k: {p: getattr(self, f"{k}_{p}").float().cpu().tolist() for p in ("mean", "std")}
-            for k in keys
+            for k in self._keys()
         }
 
     def proprio(self, x: torch.Tensor) -> torch.Tensor:
@@ -91,3 +123,8 @@ class Normalizer(nn.Module):
         if x.dtype == torch.uint8:
             x = x.to(self.image_mean.dtype) / 255.0
         return (x - self.image_mean) / self.image_std
+
+    def depth(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, V, H, W) depth in millimetres (any dtype) -> (B, V, 1, H, W) z-scored metres."""
+        m = (x.to(self.depth_mean.dtype) / MM_PER_M).clamp(0.0, self.depth_max_m)
+        return ((m - self.depth_mean) / self.depth_std).unsqueeze(2)

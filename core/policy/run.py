@@ -64,7 +64,7 @@ def _demo_inputs(run: PolicyRun, demo) -> dict[str, np.ndarray]:
     if key in run._cache:
         return run._cache[key]
     from core.perception.derived import initial_particles
-    from core.policy.dataset import resample_particles, resize_frames
+    from core.policy.dataset import resample_particles, resize_depth, resize_frames
     from core.sim.derived import read_playback_particles
 
     cfg = run.config
@@ -83,6 +83,11 @@ def _demo_inputs(run: PolicyRun, demo) -> dict[str, np.ndarray]:
             c: resize_frames(
                 np.asarray(demo.wrist_frames(c), np.uint8), cfg.image_height, cfg.image_width
             )
+            for c in cfg.cameras
+        }
+    if cfg.uses_depth:
+        arrays["depth"] = {
+            c: resize_depth(demo.wrist_depth(c), cfg.image_height, cfg.image_width)
             for c in cfg.cameras
         }
     run._cache.clear()  # keep one demo
@@ -117,6 +122,9 @@ def predict_chunks(run: PolicyRun, demo, frames: Sequence[int], batch_size: int 
             else:
                 cams = [arrays["frames"][c][sel] for c in run.config.cameras]
                 inp["images"] = torch.as_tensor(np.stack(cams, axis=1), device=dev)
+            if run.config.uses_depth:
+                d = np.stack([arrays["depth"][c][sel] for c in run.config.cameras], axis=1)
+                inp["depth"] = torch.as_tensor(d.astype(np.float32), device=dev)
             out.append(run.policy.predict(**inp).float().cpu().numpy())
     return np.concatenate(out) if out else np.zeros((0, run.config.chunk_size, 16), np.float32)
 
@@ -126,8 +134,10 @@ def predict_from_arrays(
     proprio: np.ndarray,
     particles: np.ndarray | None = None,
     images: np.ndarray | None = None,
+    depth: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(k, 16) chunk from raw arrays: proprio (16,), particles (N,3) or images (V,H,W,3)."""
+    """(k, 16) chunk from raw arrays: proprio (16,), particles (N,3) or images (V,H,W,3)
+    (+ depth (V,H,W) mm for rgbd)."""
     dev = run.device
     inp: dict[str, torch.Tensor] = {
         "proprio": torch.as_tensor(np.asarray(proprio, np.float32)[None], device=dev)
@@ -136,5 +146,7 @@ def predict_from_arrays(
         inp["particles"] = torch.as_tensor(np.asarray(particles, np.float32)[None], device=dev)
     if images is not None:
         inp["images"] = torch.as_tensor(np.asarray(images, np.uint8)[None], device=dev)
+    if depth is not None:
+        inp["depth"] = torch.as_tensor(np.asarray(depth, np.float32)[None], device=dev)
     with torch.no_grad():
         return run.policy.predict(**inp)[0].float().cpu().numpy()

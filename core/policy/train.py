@@ -31,7 +31,13 @@ from core.policy.checkpoint import (
 )
 from core.policy.configuration_act import VARIANTS, ACTConfig
 from core.policy.configuration_train import AMP_MODES, TrainOptions
-from core.policy.dataset import ChunkDataset, DemoArrays, load_split, training_stats
+from core.policy.dataset import (
+    ChunkDataset,
+    DemoArrays,
+    load_split,
+    observation_kwargs,
+    training_stats,
+)
 from core.policy.modeling_act import ACTPolicy
 
 CURVE_FIELDS = (
@@ -244,9 +250,15 @@ class _Trainer:
             self.config = saved
         config = self.config
         self.model = model = ACTPolicy(config)
-        stats = training_stats(train_demos, config.min_std, config.variant == "particles")
+        stats = training_stats(
+            train_demos,
+            config.min_std,
+            config.variant == "particles",
+            depth_cameras=config.cameras if config.uses_depth else (),
+            depth_max_m=config.depth_max_m,
+        )
         model.normalizer.set_stats(stats)
-        if opts.backbone_weights and config.variant == "vision" and not resuming:
+        if opts.backbone_weights and config.uses_images and not resuming:
             model.obs_encoder.load_backbone_weights(opts.backbone_weights)
         model.to(device)
         self.optimizer = make_optimizer(model, config)
@@ -419,15 +431,7 @@ def train_from_source(
     val_split: str = "val",
 ) -> TrainResult:
     """Load the train/val demos from a dataset folder or NPZ, then `train`."""
-    kw = dict(
-        particles=config.variant == "particles",
-        cameras=config.cameras if config.variant == "vision" else (),
-        image_size=(config.image_height, config.image_width)
-        if config.variant == "vision"
-        else None,
-        n_particles=config.n_particles,
-        progress=opts.progress,
-    )
+    kw = dict(observation_kwargs(config), progress=opts.progress)
     train_demos = load_split(source, [train_split], **kw)
     val_demos = load_split(source, [val_split], **kw)
     return train(config, train_demos, val_demos, out_dir, opts)
@@ -452,7 +456,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[str, str, ACTConfig, 
     ap.add_argument("--backbone-weights", default=d.backbone_weights)
     ap.add_argument("--resume", action="store_true", default=d.resume)
     ap.add_argument("--tiny", action="store_true")
-    ap.add_argument("--image-size", default=None, help="HxW for the vision variant, e.g. 240x320")
+    ap.add_argument("--image-size", default=None, help="HxW for vision/rgbd, e.g. 240x320")
     ap.add_argument("--lr", type=float, default=None, help=f"learning rate (default {c.lr:g})")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)

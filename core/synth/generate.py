@@ -34,6 +34,7 @@ class SynthPreset:
     snapshot_size: tuple[int, int] = (640, 480)  # width, height of each snapshot view
     n_views: int = 4
     wrist_size: tuple[int, int] = (224, 224)
+    wrist_depth: bool = True  # render the wrist cameras' depth too (wrist/<cam>_depth/ PNGs)
     duration_scale: float = 1.0  # < 1 makes the operator faster (shorter demos)
     max_duration: float | None = None  # [s] cut the recording
     world_particles: int | None = None  # world rope nodes (default: 4x the twin's segments + 1)
@@ -137,6 +138,7 @@ def _generate_demo(
     from core.data.rope_params import ROPE_PRESETS
     from core.data.store import Dataset
     from core.data.teleop import import_teleop
+    from core.data.wrist_depth import metres_to_mm
     from core.synth.knots import KnotLayout, find_crossings, same_topology
     from core.synth.operator import script_demo
     from core.synth.render import default_wrist_cameras, snapshot_views, table_mesh
@@ -205,8 +207,19 @@ def _generate_demo(
     snap = snapshot_views(truth0, pw.radius, pw.colour, cams, rng, grippers0, table)
     lap("snapshot_render")
     ww, wh = preset.wrist_size
+    wrist_depth: dict[str, np.ndarray] | None = {} if preset.wrist_depth else None
     wrist = render_wrist_streams(
-        res.particles, res.gripper_poses, res.openness, pw.radius, pw.colour, rng, ww, wh, table
+        res.particles,
+        res.gripper_poses,
+        res.openness,
+        pw.radius,
+        pw.colour,
+        rng,
+        ww,
+        wh,
+        table,
+        depth_out=wrist_depth,
+        depth_rng=np.random.default_rng([spec.seed, 1]),
     )
     lap("wrist_render")
     events = grasp_events(res.grasped, t30, res.particles, poses30)
@@ -253,6 +266,9 @@ def _generate_demo(
         ground_truth=ground_truth,
         teleop_raw=raw,
         wrist_cameras=wrist_calibration(ww, wh),
+        wrist_depth=None
+        if wrist_depth is None
+        else {cam: metres_to_mm(d) for cam, d in wrist_depth.items()},
         later_snapshots=later,
         meta={
             "knot": spec.kind,

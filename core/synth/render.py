@@ -377,6 +377,7 @@ def render_views(
     light_dir: Sequence[float] = (0.3, -0.4, 1.0),
     max_range: float = 3.0,
     rgb_only: bool = False,
+    depth_rng: np.random.Generator | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Ray-cast each camera: {cam name: (rgb (H,W,3) uint8, depth (H,W) float32 m, mask bool)}.
 
@@ -384,6 +385,7 @@ def render_views(
     axial noise sigma = 0.4 mm + 1.5 mm * z^2, dropout at depth discontinuities, grazing angles
     and at random, and mm quantisation; RGB gets sensor noise and a slight blur. The mask is the
     exact rope silhouette (what a good segmenter would give). `rgb_only` skips the depth model.
+    `depth_rng` draws the depth noise apart from the RGB noise (default: `rng` for both).
     """
     import open3d as o3d
 
@@ -460,7 +462,8 @@ def render_views(
         depth[depth > max_range] = 0.0
         depth = depth.reshape(H, W)
         if noise and not rgb_only:
-            depth = _depth_noise(depth, cos_view.reshape(H, W), rng, cam.depth_scale)
+            noise_rng = rng if depth_rng is None else depth_rng
+            depth = _depth_noise(depth, cos_view.reshape(H, W), noise_rng, cam.depth_scale)
         out[cam.name] = (rgb8, depth.astype(np.float32), rope_mask.reshape(H, W))
     return out
 

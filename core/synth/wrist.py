@@ -1,4 +1,4 @@
-"""Wrist cameras: one RGB camera fixed to each gripper, rendered along a rope trajectory.
+"""Wrist cameras: one RGB-D camera fixed to each gripper, rendered along a rope trajectory.
 
 The camera sits on the gripper body behind the fingers, offset sideways, looking along the
 approach axis towards the fingertips (like a RealSense on a Robotiq wrist), so the fingers
@@ -98,10 +98,15 @@ def render_wrist_streams(
     height: int = 224,
     table: SceneMesh | None = None,
     progress=None,
+    depth_out: dict[str, np.ndarray] | None = None,
+    depth_rng: np.random.Generator | None = None,
 ) -> dict[str, np.ndarray]:
     """RGB streams {cam: (T,H,W,3) uint8} of both wrist cameras along a rope trajectory.
 
     particles (T,N,3), gripper_poses (T,2,7), openness (T,2): a core.sim PlaybackResult's.
+    With `depth_out` (a dict to fill), the same cameras' depth is rendered too, with the
+    depth-sensor model (render_views): {cam: (T,H,W) float32 metres, 0 = no measurement}; its
+    noise comes from `depth_rng`, so the RGB streams are the same with or without depth.
     """
     T = len(particles)
     if gripper_poses.shape[:2] != (T, 2) or openness.shape != (T, 2):
@@ -111,6 +116,11 @@ def render_wrist_streams(
         )
     table = table if table is not None else table_mesh()
     out = {cam: np.empty((T, height, width, 3), dtype=np.uint8) for cam in WRIST_CAMS}
+    with_depth = depth_out is not None
+    if with_depth:
+        depth_rng = depth_rng if depth_rng is not None else np.random.default_rng(0)
+        for cam in WRIST_CAMS:
+            depth_out[cam] = np.empty((T, height, width), dtype=np.float32)
     for t in range(T):
         scene = [
             table,
@@ -118,10 +128,17 @@ def render_wrist_streams(
             *gripper_meshes(gripper_poses[t], openness[t]),
         ]
         views = render_views(
-            scene, wrist_cameras(gripper_poses[t], width, height), rng, noise=True, rgb_only=True
+            scene,
+            wrist_cameras(gripper_poses[t], width, height),
+            rng,
+            noise=True,
+            rgb_only=not with_depth,
+            depth_rng=depth_rng,
         )
         for cam in WRIST_CAMS:
             out[cam][t] = views[cam][0]
+            if with_depth:
+                depth_out[cam][t] = views[cam][1]
         if progress is not None:
             progress(t + 1, T)
     return out

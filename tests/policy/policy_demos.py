@@ -7,8 +7,12 @@ import numpy as np
 from core.policy.dataset import DemoArrays
 
 
-def make_demo(demo_id: str, split: str, n_frames: int, seed: int, cams=()) -> DemoArrays:
-    """Two grippers moving on smooth curves; a rope whose particles follow the left gripper."""
+def make_demo(
+    demo_id: str, split: str, n_frames: int, seed: int, cams=(), depth: bool = False
+) -> DemoArrays:
+    """Two grippers moving on smooth curves; a rope whose particles follow the left gripper.
+    Wrist frames show a bright band at the left gripper's x; with `depth` the same band is a
+    near surface (150 mm) on a 400 mm background, in uint16 millimetres."""
     rng = np.random.default_rng(seed)
     t = np.linspace(0, 1, n_frames)[:, None]
     phase = rng.uniform(0, 2 * np.pi)
@@ -36,4 +40,11 @@ def make_demo(demo_id: str, split: str, n_frames: int, seed: int, cams=()) -> De
         for i in range(n_frames):
             img[i, :, max(0, x[i] - 3) : x[i] + 3] = 255
         frames[c] = img
-    return DemoArrays(demo_id, split, "rope_a", poses, particles, frames)
+    depths = {}
+    for c in cams if depth else ():
+        d = np.full((n_frames, 64, 64), 400, np.uint16)
+        x = ((poses[:, 8] + 0.4) / 0.8 * 63).astype(int).clip(0, 63)  # the right gripper's x
+        for i in range(n_frames):
+            d[i, :, max(0, x[i] - 3) : x[i] + 3] = 150
+        depths[c] = d
+    return DemoArrays(demo_id, split, "rope_a", poses, particles, frames, depth=depths)
