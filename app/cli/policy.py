@@ -41,6 +41,23 @@ def _dataset_of(demo: Path, run: Path, dataset: Path | None) -> tuple[Path, str]
     )
 
 
+def _closed_loop(run: Path, dataset: Path, split: str, device: str, sim_device: str | None):
+    from core.policy.closed_loop import evaluate_closed_loop
+
+    try:
+        m = evaluate_closed_loop(run, dataset, split, device, sim_device, progress=True)
+    except (ValueError, FileNotFoundError, RuntimeError) as exc:
+        _fail(exc)
+    d, h = m["final_distance_to_human_mm"], m["human_replay"]
+    typer.echo(
+        f"{m['variant']} closed loop on {split} ({m['n_demos']} demos): knot undone "
+        f"{m['knot_undone_rate']:.0%} (human {m['human_knot_undone_rate']:.0%}); final rope "
+        f"{d['mean']:.1f} ± {d['std']:.1f} mm from the human's (human replay "
+        f"{h['final_distance_to_human_mm']['mean']:.2f} mm)"
+    )
+    typer.echo(f"  written {run / 'closed_loop.json'}")
+
+
 def register(app: typer.Typer) -> None:
     """Add this module's subcommands to the main app."""
 
@@ -127,10 +144,25 @@ def register(app: typer.Typer) -> None:
         device: str = typer.Option("cpu", "--device", help="cpu | cuda"),
         timing: bool = typer.Option(True, "--timing/--no-timing", help="Measure inference time."),
         iters: int = typer.Option(200, "--iters", help="Timed inference steps (after warm-up)."),
+        closed_loop: bool = typer.Option(
+            False,
+            "--closed-loop",
+            help="Instead: roll the policy closed-loop in the twin from each demo's start for "
+            "the demo's length; knot-undone rate and final distance to the human's rope "
+            "(the human's own actions through the same loop beside it). Writes "
+            "RUN/closed_loop.json.",
+        ),
+        sim_device: str | None = typer.Option(
+            None, "--sim-device", help="Twin device for --closed-loop (default: --device)."
+        ),
     ) -> None:
-        """The paper's metric: L1 at the end of the k-step chunk from each demo's initial state."""
+        """The paper's metric: L1 at the end of the k-step chunk from each demo's initial state
+        (or, with --closed-loop, the closed-loop knot-undone rate in the twin)."""
         from core.policy.evaluate import evaluate_run
 
+        if closed_loop:
+            _closed_loop(run, dataset, split, device, sim_device)
+            return
         try:
             m = evaluate_run(
                 run, dataset, split, device, timing_modes=None if timing else [], n_iters=iters
@@ -216,13 +248,17 @@ def register(app: typer.Typer) -> None:
             help="playback (derived sim replay of the latest revision) or ground_truth "
             "(a synthetic demo's true rope, resampled).",
         ),
+        depth: bool = typer.Option(
+            False, "--depth", help="Include the wrist depth of --cameras (for the rgbd variant)."
+        ),
         skip_unprocessed: bool = typer.Option(
             False,
             "--skip-unprocessed",
             help="Leave out demos that have no derived playback (listed) instead of failing.",
         ),
     ) -> None:
-        """Export the arrays policy training needs into one NPZ (no core.data needed to read it)."""
+        """Export the arrays policy training needs into one NPZ (no core.data needed to read it),
+        with each demo's start rope and rope parameters for closed-loop evaluation."""
         from core.policy.dataset import load_demo_arrays, save_npz
 
         size = None
@@ -243,6 +279,8 @@ def register(app: typer.Typer) -> None:
                 particle_source=particles,
                 skip_missing=skip_unprocessed,
                 skipped=skipped,
+                depth=depth,
+                start_states=True,
             )
             meta = {
                 "dataset": str(dataset),

@@ -116,7 +116,9 @@ def test_bad_depth_is_a_clear_error(tmp_path):
     from core.policy.dataset import load_split
 
     with pytest.raises(PolicyDataError, match="no depth"):
-        load_split(tmp_path / "nodepth.npz", ["test"], particles=False, cameras=["left"], depth=True)
+        load_split(
+            tmp_path / "nodepth.npz", ["test"], particles=False, cameras=["left"], depth=True
+        )
 
 
 def test_import_wrist_takes_depth_and_refuses_a_bad_one(tmp_path):
