@@ -251,6 +251,12 @@ def register(app: typer.Typer) -> None:
         depth: bool = typer.Option(
             False, "--depth", help="Include the wrist depth of --cameras (for the rgbd variant)."
         ),
+        depth_size: str | None = typer.Option(
+            None,
+            "--depth-size",
+            help="Resize the depth to HxW (nearest: stored millimetres kept, fewer pixels) to "
+            "make the NPZ smaller to carry; loaders scale it back to the policy's input size.",
+        ),
         skip_unprocessed: bool = typer.Option(
             False,
             "--skip-unprocessed",
@@ -282,8 +288,16 @@ def register(app: typer.Typer) -> None:
                 depth=depth,
                 start_states=True,
             )
+            if depth_size:
+                from core.policy.dataset import resize_depth
+
+                dh, dw = (int(x) for x in depth_size.lower().split("x"))
+                for d in demos:
+                    d.depth = {c: resize_depth(v, dh, dw) for c, v in d.depth.items()}
             meta = {
                 "dataset": str(dataset),
+                "depth": depth,
+                "depth_size": depth_size,
                 "particles": particles,
                 "cameras": cams,
                 "skipped_unprocessed": skipped,

@@ -22,6 +22,8 @@ class TrainOptions:
     max_val_samples: int = 4096
     val_batch_size: int = 256
     time_limit_s: float | None = None
+    deadline_unix: float | None = None  # stop at this wall-clock time (time.time()), e.g. a batch
+    patience: int | None = None  # stop after this many validations without a better val loss
     amp: str = "none"  # "none" | "bf16" (CUDA autocast)
     backbone_weights: str | None = None
     resume: bool = False

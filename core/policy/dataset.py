@@ -257,11 +257,15 @@ def read_npz_meta(path: str | Path) -> dict:
 
 
 def load_npz(
-    path: str | Path, splits: Sequence[str] | None = None, cameras: Sequence[str] | None = None
+    path: str | Path,
+    splits: Sequence[str] | None = None,
+    cameras: Sequence[str] | None = None,
+    depth: bool = True,
 ) -> list[DemoArrays]:
     """Read demos written by `save_npz`, optionally only those of `splits`.
 
-    Encoded wrist videos are decoded for `cameras` (None = every camera, () = none).
+    Encoded wrist videos are decoded for `cameras` (None = every camera, () = none); the
+    wrist depth arrays are read when `depth`.
     """
     p = Path(path)
     if not p.is_file():
@@ -276,8 +280,8 @@ def load_npz(
         poses = z["poses"]
         parts = z["particles"] if "particles" in z else None
         frames = {k[len("frames_") :]: z[k] for k in z.files if k.startswith("frames_")}
-        depth = {k[len("depth_") :]: z[k] for k in z.files if k.startswith("depth_")}
-        for cam, arr in depth.items():
+        depths = {k[len("depth_") :]: z[k] for k in z.files if depth and k.startswith("depth_")}
+        for cam, arr in depths.items():
             if arr.dtype != np.uint16 or arr.ndim != 3 or arr.shape[0] != bounds[-1]:
                 raise PolicyDataError(
                     f"{p}: depth_{cam} must be (frames, H, W) uint16 mm with {bounds[-1]} "
@@ -299,7 +303,7 @@ def load_npz(
                 poses[a:b],
                 None if parts is None else parts[a:b],
                 {cam: f[a:b] for cam, f in frames.items()},
-                depth={cam: f[a:b] for cam, f in depth.items()},
+                depth={cam: f[a:b] for cam, f in depths.items()},
                 rope_params=ropes.get(str(z["rope_ids"][i])),
             )
             if f"start_{i}" in z:
@@ -353,7 +357,7 @@ def load_split(
     wrist depth of `cameras` too)."""
     p = Path(source)
     if p.suffix == ".npz":
-        demos = load_npz(p, splits, cameras=cameras)
+        demos = load_npz(p, splits, cameras=cameras, depth=depth)
         if not demos:
             raise PolicyDataError(f"{p}: no demos in split(s) {list(splits)}")
         for d in demos:

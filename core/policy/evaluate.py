@@ -91,6 +91,7 @@ def accuracy_metrics(
         "l1_end_of_chunk_per_demo_1e-3": (per_step0[:, -1] * 1e3).tolist(),
         "position_l1_end_of_chunk_mm": _mean_std(pos0, 1e3),
         "l1_per_step_1e-3": (per_step0.mean(axis=0) * 1e3).tolist(),
+        "l1_per_step_per_demo_1e-3": (per_step0 * 1e3).tolist(),
     }
     if all_timesteps:
         which = [(i, t) for i, d in enumerate(demos) for t in range(d.n_frames - k + 1)]

@@ -337,6 +337,7 @@ class _Trainer:
             n_running += 1
             elapsed = self.elapsed0 + time.perf_counter() - t0
             out_of_time = opts.time_limit_s is not None and elapsed >= opts.time_limit_s
+            out_of_time |= opts.deadline_unix is not None and time.time() >= opts.deadline_unix
             out_of_time = self.dist.any_true(out_of_time, device)
             if pbar is not None:
                 pbar.update(1)
@@ -344,11 +345,19 @@ class _Trainer:
                 self._validate(elapsed, running, n_running, pbar)
                 running = {k: zero.clone() for k in running}
                 n_running = 0
-            if out_of_time:
+            if out_of_time or self._stalled():
                 break
         if pbar is not None:
             pbar.close()
         self.elapsed = self.elapsed0 + time.perf_counter() - t0
+
+    def _stalled(self) -> bool:
+        """True once `patience` validations in a row did not improve the best val loss."""
+        p = self.opts.patience
+        if p is None or not self.history:
+            return False
+        since_best = sum(1 for r in self.history if r["step"] > self.best_step)
+        return since_best >= p
 
     def _validate(
         self, elapsed: float, running: dict[str, torch.Tensor], n_running: int, pbar: Any
@@ -452,6 +461,15 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[str, str, ACTConfig, 
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--eval-every", type=int, default=d.eval_every, help="validate every N steps")
     ap.add_argument("--time-limit", type=float, default=d.time_limit_s, help="seconds")
+    ap.add_argument(
+        "--deadline", type=float, default=d.deadline_unix, help="stop at this time.time()"
+    )
+    ap.add_argument(
+        "--patience",
+        type=int,
+        default=d.patience,
+        help="stop after N validations without a better validation loss",
+    )
     ap.add_argument("--amp", default=d.amp, choices=AMP_MODES)
     ap.add_argument("--backbone-weights", default=d.backbone_weights)
     ap.add_argument("--resume", action="store_true", default=d.resume)
@@ -468,6 +486,8 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[str, str, ACTConfig, 
         seed=a.seed,
         eval_every=a.eval_every,
         time_limit_s=a.time_limit,
+        deadline_unix=a.deadline,
+        patience=a.patience,
         amp=a.amp,
         backbone_weights=a.backbone_weights,
         resume=a.resume,

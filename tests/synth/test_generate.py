@@ -98,9 +98,13 @@ def test_tiny_generation_opens_and_validates(tiny_dataset):
     t_raw, p_raw = read_teleop(demo.path / "teleop_raw.npz")
     assert np.mean(np.diff(t_raw)) == pytest.approx(0.01, rel=0.01)
     np.testing.assert_allclose(np.interp(demo.times(), t_raw, p_raw[:, 0]), poses[:, 0], atol=1e-6)
+    assert demo.wrist_depth_cameras() == ["left", "right"]
     for cam in ("left", "right"):
         frames = demo.wrist_frames(cam)
         assert frames.shape == (T, 32, 32, 3) and frames.dtype == np.uint8
+        depth = demo.wrist_depth(cam)  # same cameras, 16-bit millimetres, 0 = none
+        assert depth.shape == (T, 32, 32) and depth.dtype == np.uint16
+        assert (depth > 0).mean() > 0.5 and 20 < np.median(depth[depth > 0]) < 1500
     # ground truth
     centerline = demo.ground_truth("centerline")
     world = demo.ground_truth("world_particles")
