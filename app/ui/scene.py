@@ -26,6 +26,7 @@ LAYERS = {
     "chunk_human": "human chunk",
     "chunk_particles": "particle-policy chunk",
     "chunk_vision": "vision-policy chunk",
+    "chunk_rgbd": "RGB-D-policy chunk",
     "ghost": "ghost rope (rollout)",
 }
 DEFAULT_OFF = ("particles",)

@@ -10,6 +10,7 @@ from core.data.conventions import DEFAULT_CHUNK_SIZE
 HUMAN = (20, 20, 20)
 PARTICLE_POLICY = (245, 130, 20)
 VISION_POLICY = (150, 70, 210)
+RGBD_POLICY = (20, 170, 160)
 GHOST = (220, 0, 220)
 PARTICLES = (230, 230, 230)
 GRIPPER_LEFT = (70, 110, 200)
@@ -21,7 +22,12 @@ CROSSING_OVER = (255, 255, 255)
 CROSSING_UNDER = (30, 30, 30)
 PENDING = (255, 220, 0)
 
-CHUNK_COLOURS = {"human": HUMAN, "particles": PARTICLE_POLICY, "vision": VISION_POLICY}
+CHUNK_COLOURS = {
+    "human": HUMAN,
+    "particles": PARTICLE_POLICY,
+    "vision": VISION_POLICY,
+    "rgbd": RGBD_POLICY,
+}
 
 
 def hex_colour(rgb: tuple[int, int, int]) -> str:
@@ -55,6 +61,7 @@ def legend_markdown(
         (sw(HUMAN), f"human next-{k} chunk"),
         (sw(PARTICLE_POLICY), "particle-policy chunk"),
         (sw(VISION_POLICY), "vision-policy chunk"),
+        (sw(RGBD_POLICY), "RGB-D-policy chunk"),
         (sw(GHOST), "ghost rope: open-loop rollout"),
         (sw(GRIPPER_LEFT) + sw(GRIPPER_RIGHT), "left / right gripper"),
     ]

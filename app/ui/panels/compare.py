@@ -1,5 +1,5 @@
-"""The Compare tab: a particle run and a vision run side by side (their chunk series, the L1
-at the end of each chunk against the human's, inference time), open-loop rollouts, and
+"""The Compare tab: a particle, a vision and an RGB-D run side by side (their chunk series, the
+L1 at the end of each chunk against the human's, inference time), open-loop rollouts, and
 training the sample policies when the dataset has none."""
 
 from __future__ import annotations
@@ -11,17 +11,15 @@ import numpy as np
 from app.ui import style
 from app.ui.actions import TabActions, TabView
 from app.ui.widgets import on_choice, set_dropdown
+from core.policy.configuration_act import VARIANTS
 
-VARIANTS = ("particles", "vision")
+RUN_LABELS = {"particles": "Particle run", "vision": "Vision run", "rgbd": "RGB-D run"}
 
 
 class ComparePanel:
     def __init__(self, gui: Any, act: TabActions, view: TabView) -> None:
         self.gui, self.view = gui, view
-        self.run_dd = {
-            "particles": gui.add_dropdown("Particle run", ["(none)"]),
-            "vision": gui.add_dropdown("Vision run", ["(none)"]),
-        }
+        self.run_dd = {v: gui.add_dropdown(RUN_LABELS.get(v, v), ["(none)"]) for v in VARIANTS}
         self.train_btn = gui.add_button("Train sample policies", visible=False)
         rollout_dd = gui.add_dropdown("Rollout policy", list(VARIANTS))
         rollout_btn = gui.add_button("Rollout")
@@ -67,10 +65,12 @@ class ComparePanel:
         x, data = self._plot_data(self.view.frame)
         series = (
             uplot.Series(label="frame"),
-            uplot.Series(
-                label="particles L1", stroke=style.hex_colour(style.PARTICLE_POLICY), width=2
+            *(
+                uplot.Series(
+                    label=f"{v} L1", stroke=style.hex_colour(style.CHUNK_COLOURS[v]), width=2
+                )
+                for v in VARIANTS
             ),
-            uplot.Series(label="vision L1", stroke=style.hex_colour(style.VISION_POLICY), width=2),
             uplot.Series(label="cursor", stroke="#444444", width=1, fill="rgba(0,0,0,0.3)"),
         )
         with self._plot_container:

@@ -31,6 +31,7 @@ from app.ui.tab.exporting import ExportActions
 from app.ui.tab.playing import PlayingActions
 from core.annotate.edit import EditableSkeleton
 from core.data.conventions import DEFAULT_CHUNK_SIZE
+from core.policy.configuration_act import VARIANTS
 
 TOPICS = (
     "demos",  # the demo list changed (a review or a revision somewhere)
@@ -81,9 +82,9 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
         self.live_sim: Any = None  # app.server.live.LiveSim while Live is on
         self._play_thread: threading.Thread | None = None
         self.frame_ms: deque[float] = deque(maxlen=120)
-        self.runs: dict[str, str | None] = {"particles": None, "vision": None}
-        self.run_k: dict[str, int | None] = {"particles": None, "vision": None}  # their k
-        self.series: dict[str, Any] = {"particles": None, "vision": None}
+        self.runs: dict[str, str | None] = dict.fromkeys(VARIANTS)
+        self.run_k: dict[str, int | None] = dict.fromkeys(VARIANTS)  # their k
+        self.series: dict[str, Any] = dict.fromkeys(VARIANTS)
         self.ghost: np.ndarray | None = None
         self.closed = False
         self.jobs = JobWatch(self._job_progress, lambda t, m: self.notify(t, m, error=True))
@@ -197,7 +198,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
             self.applied_undo, self.applied_redo = [], []
             self.selected_node = None
             self.ghost = None
-            self.series = {"particles": None, "vision": None}
+            self.series = dict.fromkeys(VARIANTS)
             self.live_sim = None
             params = demo.rope_params()
             self.poses = demo.poses()
@@ -354,7 +355,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
             self.frame = t
             particles, gposes, openness = self.frame_state(t)
             chunks: dict[str, np.ndarray | None] = {"human": self.human_chunk(t)}
-            for variant in ("particles", "vision"):
+            for variant in VARIANTS:
                 s = self.series.get(variant)
                 chunks[variant] = None if s is None else s.chunk_at(t)
             with self.client.atomic():
