@@ -11,7 +11,8 @@
 # ~/dw and the data parts (../shared/tools/device-parts.sh) to ~/dp by earlier calls, or the
 # folders .dwheels*/.dparts* carried in this one. Env: DATA (the NPZ inside the project,
 # default .policy_data/paper.npz), RUNS (default ~/ptable/runs), SEEDS, VARIANTS, EXTRA_TRAIN
-# and EXTRA_EVAL (more options for benchmarks/paper_table.py), ACT_ROOT (default .act_orig).
+# and EXTRA_EVAL (more options for benchmarks/paper_table.py), ACT_ROOT (default .act_orig),
+# PYTHON (default python3).
 # Writes $OUT/log.txt, gpu.txt, metrics.json, l1_curves.csv, train_curves.csv.
 set -uo pipefail
 phase=${1:?usage: paper_table_device.sh train|eval|all [BUDGET_S]}
@@ -22,6 +23,7 @@ runs=${RUNS:-$HOME/ptable/runs}
 act_root=${ACT_ROOT:-.act_orig}
 mkdir -p "$out" "$runs"
 export PYTHONUNBUFFERED=1
+py=${PYTHON:-python3}
 {
 
 # wheels the machine lacks (pydantic, av, warp, newton): assembled and installed once
@@ -29,7 +31,7 @@ mkdir -p ~/dw ~/dp
 cp .dwheels*/* ~/dw/ 2>/dev/null
 if [ ! -f /tmp/site/.installed ] && ls ~/dw/*.part00 >/dev/null 2>&1; then
   (cd ~/dw && for b in $(ls *.part00 | sed 's/\.part00$//'); do cat "$b".part* > "$b"; done)
-  python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site ~/dw/*.whl \
+  "$py" -m pip install -q --no-index --no-deps --no-compile --target /tmp/site ~/dw/*.whl \
     && touch /tmp/site/.installed
 fi
 export PYTHONPATH=/tmp/site${PYTHONPATH:+:$PYTHONPATH}
@@ -42,7 +44,7 @@ fi
 
 
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv 2>/dev/null | tee "$out/gpu.txt"
-python3 - <<'EOF'
+"$py" - <<'EOF'
 import importlib
 for m in ("torch", "numpy", "pydantic", "safetensors", "av", "scipy", "matplotlib", "tqdm",
           "warp", "newton", "open3d", "cv2"):
@@ -56,13 +58,13 @@ ls -la "$data"
 seeds=${SEEDS:-0,1,2}
 variants=${VARIANTS:-particles,vision,rgbd}
 if [ "$phase" = train ] || [ "$phase" = all ]; then
-  python3 benchmarks/paper_table.py train "$data" --runs "$runs" --budget "$budget" \
+  "$py" benchmarks/paper_table.py train "$data" --runs "$runs" --budget "$budget" \
     --seeds "$seeds" --variants "$variants" ${EXTRA_TRAIN:-}
 fi
 if [ "$phase" = eval ] || [ "$phase" = all ]; then
   act=()
   [ -d "$act_root" ] && act=(--act-root "$act_root")
-  python3 benchmarks/paper_table.py eval "$data" --runs "$runs" --out "$out" "${act[@]}" \
+  "$py" benchmarks/paper_table.py eval "$data" --runs "$runs" --out "$out" "${act[@]}" \
     ${EXTRA_EVAL:-}
 fi
 ls -la "$out"

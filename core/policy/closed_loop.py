@@ -93,12 +93,11 @@ def policy_actor(run) -> Actor:
     return act
 
 
-def wrist_renderer(config, params: Sequence, size: tuple[int, int] = (224, 224)) -> Callable:
-    """observe(sim) for image policies: both wrist cameras rendered from the twin's state with
-    core.synth's renderer (needs open3d), at the dataset's wrist `size` (W, H), then resized
-    to the policy's input as training frames were."""
+def wrist_renderer(config, params: Sequence) -> Callable:
+    """observe(sim) for image policies: the wrist cameras rendered from the twin's state with
+    core.synth's renderer (needs open3d; its wrist mount and 80 degree field of view) straight
+    at the policy's input size, RGB and depth (mm) with the generator's sensor noise."""
     from core.data.wrist_depth import metres_to_mm
-    from core.policy.dataset import resize_depth, resize_frames
     from core.synth.render import render_views, rope_scene_mesh, table_mesh
     from core.synth.wrist import gripper_meshes, wrist_cameras
 
@@ -115,11 +114,10 @@ def wrist_renderer(config, params: Sequence, size: tuple[int, int] = (224, 224))
                 rope_scene_mesh(parts[w], p.radius, p.colour, sides=8),
                 *gripper_meshes(poses, cmd[w, :, 7]),
             ]
-            views = render_views(scene, wrist_cameras(poses, *size), rng, rgb_only=False)
-            rgb = np.stack([views[c][0] for c in config.cameras])
-            images.append(resize_frames(rgb, config.image_height, config.image_width))
-            mm = np.stack([metres_to_mm(views[c][1]) for c in config.cameras])
-            depth.append(resize_depth(mm, config.image_height, config.image_width))
+            cams = wrist_cameras(poses, config.image_width, config.image_height)
+            views = render_views(scene, cams, rng, rgb_only=not config.uses_depth)
+            images.append(np.stack([views[c][0] for c in config.cameras]))
+            depth.append(np.stack([metres_to_mm(views[c][1]) for c in config.cameras]))
         return {"images": np.stack(images), "depth": np.stack(depth)}
 
     return observe

@@ -309,7 +309,9 @@ def load_npz(
             if f"start_{i}" in z:
                 d.start_particles = z[f"start_{i}"]
             for cam, data in videos.get(i, {}).items():
-                if cam not in d.frames and (cameras is None or cam in cameras):
+                if cam not in d.frames and cameras is not None and cam not in cameras:
+                    d.videos[cam] = data  # kept encoded (save_npz writes it back as it was)
+                elif cam not in d.frames:
                     d.frames[cam] = _decode_mp4(data, f"{p} (video_{cam}_{i})")
                     if d.frames[cam].shape[0] != d.n_frames:
                         raise PolicyDataError(
