@@ -38,6 +38,7 @@ class ClosedLoopDemo:
     human_crossings_end: int
     final_distance_mm: float  # mean point distance of the final rope to the human's
     final_particles: np.ndarray  # (N, 3)
+    actions: np.ndarray  # (n_steps, 16) executed, after ensembling
 
     @property
     def knot_undone(self) -> bool:
@@ -163,6 +164,7 @@ def closed_loop(
     start_crossings = [count_crossings(p) for p in parts]
     final = [parts[w].copy() for w in range(len(demos))]
     proprio = first.copy()
+    executed = []
     observe = (lambda: renderer(sim)) if renderer is not None else _no_views
     steps = range(int(lengths.max()) - 1)
     if progress:
@@ -175,6 +177,7 @@ def closed_loop(
         done = t >= lengths - 1  # finished demos hold their last command
         action[done] = proprio[done]
         sim.step(action)
+        executed.append(action)
         parts = sim.particles_all()
         if not np.isfinite(parts).all():
             bad = np.flatnonzero(~np.isfinite(parts).all(axis=(1, 2))).tolist()
@@ -198,6 +201,7 @@ def closed_loop(
                 count_crossings(human),
                 dist,
                 final[w],
+                np.asarray([a[w] for a in executed[: lengths[w] - 1]]).reshape(-1, 16),
             )
         )
     return out

@@ -74,6 +74,7 @@ def test_human_actions_replay_the_playback_and_the_policy_drives_its_own(world):
     human = closed_loop(human_actor(demos, k), demos, k)
     for r, d in zip(human, demos, strict=True):
         assert r.n_steps == N_FRAMES - 1
+        np.testing.assert_allclose(r.actions, executable(d.poses[1:]), atol=1e-9)
         assert r.final_distance_mm < 0.05  # the same twin, the same actions: the playback
         assert r.crossings_end == count_crossings(d.particles[-1])
         assert r.knot_undone == (count_crossings(d.particles[-1]) == 0)
@@ -96,6 +97,7 @@ def test_human_actions_replay_the_playback_and_the_policy_drives_its_own(world):
             chunk = act(proprio, particles, None)[w]
             executed.append(executable(ens.update(chunk)))
         np.testing.assert_allclose(seen[1][0][w], executed[0], atol=1e-12)  # proprio = last action
+        np.testing.assert_allclose(mine[w].actions, executed, atol=1e-12)
         replay = playback(d.start_particles, np.concatenate([d.poses[:1], executed]), _p(d))
         np.testing.assert_allclose(mine[w].final_particles, replay.particles[-1], atol=1e-5)
         # the tiny policy never grasps: its rope stays where the human's was dragged from
