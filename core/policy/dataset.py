@@ -77,13 +77,12 @@ def resize_frames(frames: np.ndarray, height: int, width: int) -> np.ndarray:
 def resize_depth(depth: np.ndarray, height: int, width: int) -> np.ndarray:
     """(T, H, W) depth resized to (height, width) by nearest neighbour (no mixing with the
     0 = no-measurement pixels; as is if equal)."""
-    if depth.shape[1:3] == (height, width):
+    h, w = depth.shape[1:3]
+    if (h, w) == (height, width):
         return depth
-    import cv2
-
-    return np.stack(
-        [cv2.resize(f, (width, height), interpolation=cv2.INTER_NEAREST) for f in depth], axis=0
-    )
+    rows = np.minimum((np.arange(height) * h) // height, h - 1)  # numpy only: no OpenCV needed
+    cols = np.minimum((np.arange(width) * w) // width, w - 1)
+    return np.ascontiguousarray(depth[:, rows][:, :, cols])
 
 
 def resample_particles(particles: np.ndarray, n: int) -> np.ndarray:

@@ -85,6 +85,12 @@ def test_depth_round_trips_bit_exactly(tmp_path):
     batch = data.gather(torch.arange(len(data)))
     want = np.minimum(np.stack([_depth(24, 1), _depth(24, 11)], axis=1), 32767)
     np.testing.assert_array_equal(batch["depth"].numpy(), want)
+    # carried at a lower size (policy-arrays --depth-size): nearest neighbour, values kept
+    from core.policy.dataset import resize_depth
+
+    half = resize_depth(_depth(24, 3), 12, 16)
+    assert half.dtype == np.uint16 and set(np.unique(half)) <= set(np.unique(_depth(24, 3)))
+    np.testing.assert_array_equal(resize_depth(resize_depth(half, 24, 32), 12, 16), half)
     # metres -> mm: rounded, invalid values are 0
     mm = metres_to_mm(np.array([0.0004, 0.0006, 1.2345, -1.0, np.nan, 70.0]))
     np.testing.assert_array_equal(mm, [0, 1, 1234, 0, 0, 0])
