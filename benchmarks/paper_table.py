@@ -144,6 +144,26 @@ def _human_closed_loop(demos, k: int, sim_device: str) -> dict:
         return {"skipped": f"{type(exc).__name__}: {exc}"}
 
 
+def for_config(demos, cfg) -> list:
+    """The demos as this config's policy reads them: wrist frames and depth at its input size
+    (depth may have been carried smaller: `policy-arrays --depth-size`)."""
+    from dataclasses import replace
+
+    from core.policy.dataset import resize_depth, resize_frames
+
+    if not cfg.uses_images:
+        return list(demos)
+    h, w = cfg.image_height, cfg.image_width
+    return [
+        replace(
+            d,
+            frames={c: resize_frames(f, h, w) for c, f in d.frames.items()},
+            depth={c: resize_depth(f, h, w) for c, f in d.depth.items()},
+        )
+        for d in demos
+    ]
+
+
 def _example(cfg, demo) -> dict[str, torch.Tensor]:
     ex = {"proprio": torch.as_tensor(demo.poses[:1])}
     if cfg.variant == "particles":
@@ -162,7 +182,7 @@ def _timings(run_dir: Path, demo, device: torch.device, modes, iters: int) -> li
 
     dtypes = {"fp32": torch.float32, "bf16": torch.bfloat16}
     _, cfg = load_policy(run_dir, "cpu")
-    example = _example(cfg, demo)
+    example = _example(cfg, for_config([demo], cfg)[0])
     rows = []
     for mode, dt in modes:
         if device.type != "cuda" and mode != "eager":
@@ -242,18 +262,19 @@ def eval_all(a: argparse.Namespace) -> dict:
         cfg = run.config
         seed = int(json.loads((run_dir / "train.json").read_text())["options"]["seed"])
         first_run.setdefault(cfg.variant, run_dir)
-        m = accuracy_metrics(run.policy, test, device)
+        demos = for_config(test, cfg)
+        m = accuracy_metrics(run.policy, demos, device)
         entry = {
             "variant": cfg.variant,
             "seed": seed,
             "train": summary.get("runs", {}).get(run_dir.name),
             "test": m,
         }
-        if not a.no_closed_loop:
+        if not a.no_closed_loop and cfg.variant in a.closed_loop_variants.split(","):
             if not human_done:
                 result["closed_loop_human"] = _human_closed_loop(test, cfg.chunk_size, sim_device)
                 human_done = True
-            entry["closed_loop"] = _closed_loop(run, test, None, sim_device)
+            entry["closed_loop"] = _closed_loop(run, demos, None, sim_device)
         result["runs"][run_dir.name] = entry
         for demo_id, per_step in zip(m["demo_ids"], m["l1_per_step_per_demo_1e-3"], strict=True):
             for step, v in enumerate(per_step, start=1):
@@ -338,6 +359,11 @@ def main(argv: list[str] | None = None) -> None:
     e.add_argument("--split", default="test")
     e.add_argument("--sim-device", default=None, help="twin device for the closed loop")
     e.add_argument("--no-closed-loop", action="store_true")
+    e.add_argument(
+        "--closed-loop-variants",
+        default=",".join(VARIANTS),
+        help="variants rolled out closed-loop (image ones need open3d to render the views)",
+    )
     e.add_argument("--modes", default="eager:fp32,graph:fp32,graph:bf16", help="timing modes")
     e.add_argument("--iters", type=int, default=300, help="timed steps per mode")
     e.add_argument(
