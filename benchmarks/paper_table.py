@@ -260,7 +260,8 @@ def eval_all(a: argparse.Namespace) -> dict:
     for run_dir in sorted(p for p in runs.iterdir() if (p / "model.safetensors").is_file()):
         run = load_run(run_dir, device=str(device))
         cfg = run.config
-        seed = int(json.loads((run_dir / "train.json").read_text())["options"]["seed"])
+        seed = int(run_dir.name.rsplit("_s", 1)[1])  # run_<variant>_s<seed> (train.json may
+        # be missing when a run was stopped at the hard limit; its best checkpoint is there)
         first_run.setdefault(cfg.variant, run_dir)
         demos = for_config(test, cfg)
         m = accuracy_metrics(run.policy, demos, device)

@@ -5,8 +5,10 @@
 #
 #   bash benchmarks/paper_table_device.sh PHASE [BUDGET_S]
 #
-# PHASE: train (the runs stay on the machine under $RUNS while it is warm), eval (reads them),
-# or all (train for BUDGET_S, then eval, in one command: keep BUDGET_S + ~150 s < 600 s).
+# PHASE: setup (install the carried wheels, unpack the carried data, list what imports: do it
+# once, after the carry calls, so that training gets the whole next call), train (the runs stay
+# on the machine under $RUNS while it is warm), eval (reads them), or all (train for BUDGET_S,
+# then eval, in one command: keep BUDGET_S + ~150 s < 600 s).
 # Before: the wheel parts (../shared/tools/device-wheels.sh, see docs/results.md) copied to
 # ~/dw and the data parts (../shared/tools/device-parts.sh) to ~/dp by earlier calls, or the
 # folders .dwheels*/.dparts* carried in this one. Env: DATA (the NPZ inside the project,
@@ -15,7 +17,7 @@
 # PYTHON (default python3).
 # Writes $OUT/log.txt, gpu.txt, metrics.json, l1_curves.csv, train_curves.csv.
 set -uo pipefail
-phase=${1:?usage: paper_table_device.sh train|eval|all [BUDGET_S]}
+phase=${1:?usage: paper_table_device.sh setup|train|eval|all [BUDGET_S]}
 budget=${2:-540}
 out=${OUT:-/tmp/out}
 data=${DATA:-.policy_data/paper.npz}
@@ -55,6 +57,7 @@ for m in ("torch", "numpy", "pydantic", "safetensors", "av", "scipy", "matplotli
         print(f"{m} MISSING ({type(exc).__name__})")
 EOF
 ls -la "$data"
+[ "$phase" = setup ] && exit 0
 seeds=${SEEDS:-0,1,2}
 variants=${VARIANTS:-particles,vision,rgbd}
 if [ "$phase" = train ] || [ "$phase" = all ]; then
