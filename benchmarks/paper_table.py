@@ -276,6 +276,8 @@ def eval_all(a: argparse.Namespace) -> dict:
                 result["closed_loop_human"] = _human_closed_loop(test, cfg.chunk_size, sim_device)
                 human_done = True
             entry["closed_loop"] = _closed_loop(run, demos, None, sim_device)
+        elif not a.no_closed_loop:
+            entry["closed_loop"] = {"skipped": "not in --closed-loop-variants"}
         result["runs"][run_dir.name] = entry
         for demo_id, per_step in zip(m["demo_ids"], m["l1_per_step_per_demo_1e-3"], strict=True):
             for step, v in enumerate(per_step, start=1):
