@@ -143,3 +143,18 @@ def test_time_limit_stops_early(tiny_demos, tmp_path):
         TrainOptions(steps=10_000, batch_size=2, eval_every=1000, progress=False, time_limit_s=0.5),
     )
     assert 0 < res.steps < 10_000 and (tmp_path / "r" / "model.safetensors").is_file()
+
+
+def test_deadline_and_patience_stop_a_run(tiny_demos, tmp_path):
+    import time
+
+    train_demos, val_demos, _ = tiny_demos
+    past = TrainOptions(steps=50, batch_size=2, eval_every=5, progress=False, deadline_unix=1.0)
+    res = train(ACTConfig.tiny("particles"), train_demos, val_demos, tmp_path / "a", past)
+    assert res.steps == 1 and (tmp_path / "a" / "model.safetensors").is_file()
+    # lr 0: the validation loss never improves on the first, so 2 more validations end the run
+    still = ACTConfig.tiny("particles", lr=0.0, dropout=0.0)
+    opts = TrainOptions(steps=50, batch_size=2, eval_every=2, progress=False, patience=2)
+    opts.deadline_unix = time.time() + 600
+    res = train(still, train_demos, val_demos, tmp_path / "b", opts)
+    assert res.steps == 6 and res.best_step == 2 and len(res.history) == 3
