@@ -59,7 +59,13 @@ def test_colours() -> None:
     ramp = np.array([style.confidence_colour(c) for c in np.linspace(0, 1, 21)])
     assert np.all(np.diff(ramp[:, 0]) <= 0) and np.all(np.diff(ramp[:, 1]) >= 0)
     assert np.all((ramp >= 0) & (ramp <= 255))
-    layer = {style.HUMAN, style.PARTICLE_POLICY, style.VISION_POLICY, style.RGBD_POLICY, style.GHOST}
+    layer = {
+        style.HUMAN,
+        style.PARTICLE_POLICY,
+        style.VISION_POLICY,
+        style.RGBD_POLICY,
+        style.GHOST,
+    }
     assert len(layer) == 5
     ropes = {tuple(int(round(255 * c)) for c in p.colour) for p in ROPE_PRESETS.values()}
     assert not layer & ropes  # no layer reuses a rope's colour
