@@ -31,7 +31,13 @@ from core.policy.checkpoint import (
 )
 from core.policy.configuration_act import VARIANTS, ACTConfig
 from core.policy.configuration_train import AMP_MODES, TrainOptions
-from core.policy.dataset import ChunkDataset, DemoArrays, load_split, training_stats
+from core.policy.dataset import (
+    ChunkDataset,
+    DemoArrays,
+    load_split,
+    observation_kwargs,
+    training_stats,
+)
 from core.policy.modeling_act import ACTPolicy
 
 CURVE_FIELDS = (
@@ -244,9 +250,15 @@ class _Trainer:
             self.config = saved
         config = self.config
         self.model = model = ACTPolicy(config)
-        stats = training_stats(train_demos, config.min_std, config.variant == "particles")
+        stats = training_stats(
+            train_demos,
+            config.min_std,
+            config.variant == "particles",
+            depth_cameras=config.cameras if config.uses_depth else (),
+            depth_max_m=config.depth_max_m,
+        )
         model.normalizer.set_stats(stats)
-        if opts.backbone_weights and config.variant == "vision" and not resuming:
+        if opts.backbone_weights and config.uses_images and not resuming:
             model.obs_encoder.load_backbone_weights(opts.backbone_weights)
         model.to(device)
         self.optimizer = make_optimizer(model, config)
@@ -325,6 +337,7 @@ class _Trainer:
             n_running += 1
             elapsed = self.elapsed0 + time.perf_counter() - t0
             out_of_time = opts.time_limit_s is not None and elapsed >= opts.time_limit_s
+            out_of_time |= opts.deadline_unix is not None and time.time() >= opts.deadline_unix
             out_of_time = self.dist.any_true(out_of_time, device)
             if pbar is not None:
                 pbar.update(1)
@@ -332,11 +345,19 @@ class _Trainer:
                 self._validate(elapsed, running, n_running, pbar)
                 running = {k: zero.clone() for k in running}
                 n_running = 0
-            if out_of_time:
+            if out_of_time or self._stalled():
                 break
         if pbar is not None:
             pbar.close()
         self.elapsed = self.elapsed0 + time.perf_counter() - t0
+
+    def _stalled(self) -> bool:
+        """True once `patience` validations in a row did not improve the best val loss."""
+        p = self.opts.patience
+        if p is None or not self.history:
+            return False
+        since_best = sum(1 for r in self.history if r["step"] > self.best_step)
+        return since_best >= p
 
     def _validate(
         self, elapsed: float, running: dict[str, torch.Tensor], n_running: int, pbar: Any
@@ -419,15 +440,7 @@ def train_from_source(
     val_split: str = "val",
 ) -> TrainResult:
     """Load the train/val demos from a dataset folder or NPZ, then `train`."""
-    kw = dict(
-        particles=config.variant == "particles",
-        cameras=config.cameras if config.variant == "vision" else (),
-        image_size=(config.image_height, config.image_width)
-        if config.variant == "vision"
-        else None,
-        n_particles=config.n_particles,
-        progress=opts.progress,
-    )
+    kw = dict(observation_kwargs(config), progress=opts.progress)
     train_demos = load_split(source, [train_split], **kw)
     val_demos = load_split(source, [val_split], **kw)
     return train(config, train_demos, val_demos, out_dir, opts)
@@ -448,11 +461,20 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[str, str, ACTConfig, 
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--eval-every", type=int, default=d.eval_every, help="validate every N steps")
     ap.add_argument("--time-limit", type=float, default=d.time_limit_s, help="seconds")
+    ap.add_argument(
+        "--deadline", type=float, default=d.deadline_unix, help="stop at this time.time()"
+    )
+    ap.add_argument(
+        "--patience",
+        type=int,
+        default=d.patience,
+        help="stop after N validations without a better validation loss",
+    )
     ap.add_argument("--amp", default=d.amp, choices=AMP_MODES)
     ap.add_argument("--backbone-weights", default=d.backbone_weights)
     ap.add_argument("--resume", action="store_true", default=d.resume)
     ap.add_argument("--tiny", action="store_true")
-    ap.add_argument("--image-size", default=None, help="HxW for the vision variant, e.g. 240x320")
+    ap.add_argument("--image-size", default=None, help="HxW for vision/rgbd, e.g. 240x320")
     ap.add_argument("--lr", type=float, default=None, help=f"learning rate (default {c.lr:g})")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
@@ -464,6 +486,8 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[str, str, ACTConfig, 
         seed=a.seed,
         eval_every=a.eval_every,
         time_limit_s=a.time_limit,
+        deadline_unix=a.deadline,
+        patience=a.patience,
         amp=a.amp,
         backbone_weights=a.backbone_weights,
         resume=a.resume,
