@@ -114,7 +114,7 @@ def train_all(a: argparse.Namespace) -> dict:
 # --------------------------------------------------------------------------------- eval
 def _closed_loop(run, demos, human_ref: dict | None, sim_device: str) -> dict:
     """Closed loop of one run over the test demos, or why it was skipped."""
-    from core.policy.closed_loop import closed_loop, policy_actor, summarise, wrist_renderer
+    from core.closed_loop import closed_loop, policy_actor, summarise, wrist_renderer
 
     cfg = run.config
     try:
@@ -133,7 +133,7 @@ def _closed_loop(run, demos, human_ref: dict | None, sim_device: str) -> dict:
 
 
 def _human_closed_loop(demos, k: int, sim_device: str) -> dict:
-    from core.policy.closed_loop import closed_loop, human_actor, summarise
+    from core.closed_loop import closed_loop, human_actor, summarise
 
     try:
         t0 = time.perf_counter()

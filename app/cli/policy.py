@@ -42,7 +42,7 @@ def _dataset_of(demo: Path, run: Path, dataset: Path | None) -> tuple[Path, str]
 
 
 def _closed_loop(run: Path, dataset: Path, split: str, device: str, sim_device: str | None):
-    from core.policy.closed_loop import evaluate_closed_loop
+    from core.closed_loop import evaluate_closed_loop
 
     try:
         m = evaluate_closed_loop(run, dataset, split, device, sim_device, progress=True)

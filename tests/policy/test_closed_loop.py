@@ -11,10 +11,10 @@ from policy_demos import make_demo
 from typer.testing import CliRunner
 
 from app.cli import app
+from core.closed_loop import closed_loop, evaluate_closed_loop, human_actor, policy_actor
 from core.data.revisions import RevisionStore
 from core.data.rope_params import ROPE_PRESETS
 from core.data.store import Dataset
-from core.policy.closed_loop import closed_loop, evaluate_closed_loop, human_actor, policy_actor
 from core.policy.configuration_act import ACTConfig
 from core.policy.dataset import load_demo_arrays
 from core.policy.ensembling import TemporalEnsembler
