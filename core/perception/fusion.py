@@ -227,21 +227,24 @@ def fuse_points(
         return P, C, F
     P, C, F = voxel_downsample(P, C, F, voxel)
     if len(P) > nb_neighbors * 2:
-        keep = statistical_inliers(P, F, nb_neighbors, std_ratio)
+        keep = statistical_inliers(P, F, nb_neighbors, std_ratio, cell=2.0 * voxel)
         P, C, F = P[keep], C[keep], F[keep]
     return P, C, F
 
 
 def statistical_inliers(
-    P: np.ndarray, F: np.ndarray, nb_neighbors: int = 12, std_ratio: float = 2.5
+    P: np.ndarray,
+    F: np.ndarray,
+    nb_neighbors: int = 12,
+    std_ratio: float = 2.5,
+    cell: float = 0.003,
 ) -> np.ndarray:
     """Statistical outlier test (mean distance to the k nearest neighbours above mean + r std),
     except that a point whose neighbours are no further than ~3 of its own pixel footprints is
-    kept: far-away parts of the rope are sparse, not outliers."""
-    from scipy.spatial import cKDTree
+    kept: far-away parts of the rope are sparse, not outliers. `cell`: the neighbour search's
+    grid cell, about the k-th neighbour's distance (twice the fusion voxel)."""
+    from core.perception.neighbours import knn_distances
 
-    d, _ = cKDTree(P).query(P, k=nb_neighbors + 1)
-    d = d.astype(np.float64)
-    md = d[:, 1:].mean(axis=1)
+    md = knn_distances(P, nb_neighbors, cell).mean(axis=1)
     thr = md.mean() + std_ratio * md.std()
     return (md <= thr) | (md <= 3.0 * F)

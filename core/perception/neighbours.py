@@ -1,0 +1,134 @@
+"""Exact k-nearest-neighbour distances of a 3D cloud to itself, searched on a uniform grid.
+
+The fused rope cloud is one point per 1.5 mm voxel, so a point's nearest neighbours lie in the
+27 grid cells around it almost always: scanning those cells (numba) is ~10x cheaper than a k-d
+tree query per point (scipy's cKDTree: ~2 us a point). The search widens shell by shell until
+the k-th distance found is within the radius already covered, so the answer is exact for every
+point, sparse or isolated ones included.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+_MAX_CELLS = 1 << 23  # the dense cell table's size limit (int64 starts: 64 MB at most)
+
+
+@njit(cache=True, nogil=True)
+def _cell_table(flat: np.ndarray, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points grouped by cell (a counting sort): `order` lists point indices cell by cell, the
+    points of cell c are order[starts[c]:starts[c + 1]]."""
+    starts = np.zeros(n_cells + 1, np.int64)
+    for c in flat:
+        starts[c + 1] += 1
+    for c in range(n_cells):
+        starts[c + 1] += starts[c]
+    fill = starts[:-1].copy()
+    order = np.empty(len(flat), np.int64)
+    for i in range(len(flat)):
+        order[fill[flat[i]]] = i
+        fill[flat[i]] += 1
+    return order, starts
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _scan(Ps, i, lo, hi, best) -> None:
+    """Insert the squared distances from point i to points lo..hi-1 into `best` (ascending),
+    leaving i itself out."""
+    k = len(best)
+    px, py, pz = Ps[i, 0], Ps[i, 1], Ps[i, 2]
+    for s in range(lo, hi):
+        if s == i:
+            continue
+        dx = px - Ps[s, 0]
+        dy = py - Ps[s, 1]
+        dz = pz - Ps[s, 2]
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 >= best[k - 1]:
+            continue
+        j = k - 1
+        while j > 0 and best[j - 1] > d2:
+            best[j] = best[j - 1]
+            j -= 1
+        best[j] = d2
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _gap2(p, lo_cell, hi_cell, cell) -> float:
+    """Squared distance along one axis from coordinate p to the cells lo_cell..hi_cell."""
+    a, b = lo_cell * cell, (hi_cell + 1) * cell
+    if p < a:
+        return (a - p) * (a - p)
+    if p > b:
+        return (p - b) * (p - b)
+    return 0.0
+
+
+@njit(cache=True, nogil=True)
+def _knn_kernel(Ps, keys, lo, dims, starts, k, cell) -> np.ndarray:
+    """k nearest distances of points sorted by cell (Ps, their cells `keys`, grid origin lo):
+    shell by shell of cells around each point's own until the k-th distance is within the
+    shells' reach; columns and cells farther than the k-th distance so far are skipped."""
+    n = Ps.shape[0]
+    out = np.empty((n, k), np.float64)
+    best = np.empty(k, np.float64)
+    r_max = max(dims[0], max(dims[1], dims[2]))
+    for i in range(n):
+        best[:] = np.inf
+        cx, cy, cz = keys[i, 0], keys[i, 1], keys[i, 2]
+        px, py, pz = Ps[i, 0] - lo[0], Ps[i, 1] - lo[1], Ps[i, 2] - lo[2]
+        r = 0
+        while True:
+            # the shell of cells at Chebyshev distance r from the point's own cell: whole
+            # z columns on its sides, the top and bottom cells inside
+            z0, z1 = max(cz - r, 0), min(cz + r, dims[2] - 1)
+            for ix in range(max(cx - r, 0), min(cx + r, dims[0] - 1) + 1):
+                gx = _gap2(px, ix, ix, cell)
+                if gx >= best[k - 1]:
+                    continue
+                for iy in range(max(cy - r, 0), min(cy + r, dims[1] - 1) + 1):
+                    gxy = gx + _gap2(py, iy, iy, cell)
+                    if gxy >= best[k - 1]:
+                        continue
+                    col = (ix * dims[1] + iy) * dims[2]
+                    if r == 0 or ix == cx - r or ix == cx + r or iy == cy - r or iy == cy + r:
+                        if gxy + _gap2(pz, z0, z1, cell) < best[k - 1]:
+                            _scan(Ps, i, starts[col + z0], starts[col + z1 + 1], best)
+                        continue
+                    for iz in (cz - r, cz + r):
+                        if 0 <= iz < dims[2] and gxy + _gap2(pz, iz, iz, cell) < best[k - 1]:
+                            _scan(Ps, i, starts[col + iz], starts[col + iz + 1], best)
+            reach = r * cell  # every point not yet scanned is at least this far
+            if best[k - 1] <= reach * reach or r > r_max:
+                break
+            r += 1
+        for j in range(k):
+            out[i, j] = np.sqrt(best[j])
+    return out
+
+
+def knn_distances(P: np.ndarray, k: int, cell: float) -> np.ndarray:
+    """Distances (n, k), ascending, from each point of P (n, 3) to its k nearest other points
+    (inf where fewer than k others exist). `cell` (same units as P) is the search grid's cell:
+    about the distance of the k-th neighbour is fastest. Equal to
+    `cKDTree(P).query(P, k + 1)[0][:, 1:]` for points without duplicates."""
+    P = np.ascontiguousarray(P, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise ValueError(f"knn_distances needs (n, 3) points, got shape {P.shape}")
+    if len(P) == 0 or k <= 0:
+        return np.zeros((len(P), max(k, 0)))
+    if not np.isfinite(P).all():
+        raise ValueError("knn_distances got non-finite points")
+    lo = P.min(axis=0)
+    span = P.max(axis=0) - lo
+    cell = float(cell)
+    while np.prod(np.floor(span / cell) + 1) > _MAX_CELLS:
+        cell *= 2.0  # a cloud spread far apart: coarser cells keep the table small (still exact)
+    keys = np.floor((P - lo) / cell).astype(np.int64)
+    dims = keys.max(axis=0) + 1
+    flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
+    order, starts = _cell_table(flat, int(np.prod(dims)))
+    out = np.empty((len(P), k))
+    out[order] = _knn_kernel(P[order], keys[order], lo, dims, starts, int(k), cell)
+    return out
