@@ -59,15 +59,25 @@ class View:
     def colours(self, sel: np.ndarray) -> np.ndarray:
         return self.rgb.reshape(-1, 3)[self.flat(sel)].astype(np.float64) / 255.0
 
-    def heights(self, normal: np.ndarray, d: float) -> np.ndarray:
-        """Signed height above the plane n.x + d = 0 of every pixel (NaN where no depth)."""
+    def height_terms(
+        self, normal: np.ndarray, d: float
+    ) -> tuple[np.ndarray, np.ndarray, np.float32]:
+        """(row, col, offset), float32: a pixel's height above the plane n.x + d = 0 is
+        depth * (row[y] + col[x]) + offset (rays are (x(col), y(row), 1), so their dot with
+        the normal in the camera frame is a sum of a row and a column term)."""
         R, t = self.T_world_cam[:3, :3], self.T_world_cam[:3, 3]
         n_cam = (R.T @ normal).astype(np.float32)
-        # rays are (x(col), y(row), 1): their dot with n_cam is a sum of a row and a column term
         col = self.rays[0, :, 0] * n_cam[0]
         row = self.rays[:, 0, 1] * n_cam[1] + n_cam[2]
-        h = self.depth * (row[:, None] + col[None, :]) + np.float32(normal @ t + d)
-        return np.where(self.valid, h, np.float32(np.nan))
+        return row, col, np.float32(normal @ t + d)
+
+    def heights(self, normal: np.ndarray, d: float, step: int = 1) -> np.ndarray:
+        """Signed height above the plane n.x + d = 0 of every `step`-th pixel in both
+        directions (NaN where no depth)."""
+        row, col, off = self.height_terms(normal, d)
+        depth = self.depth[::step, ::step]
+        h = depth * (row[::step, None] + col[None, ::step]) + off
+        return np.where(depth > 0, h, np.float32(np.nan))
 
     def project(self, pts_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World points -> pixel (x, y) and depth along the optical axis."""

@@ -144,13 +144,20 @@ def _trace_pixels(skel: np.ndarray) -> Graph:
     order = np.argsort(lab_c[free], kind="stable")
     free = free[order]
     starts = np.r_[0, np.nonzero(np.diff(lab_c[free]))[0] + 1, len(free)]
+    # each chain is walked from its first end (a ring from its first pixel): one depth-first
+    # walk from an extra node joined to every chain's start visits the chains one by one
+    at = np.where(chain_deg[free] < 2, np.arange(len(free)), len(free))
+    first_end = np.minimum.reduceat(at, starts[:-1])
+    rings = first_end >= starts[1:]
+    roots = free[np.where(rings, starts[:-1], first_end)]
+    hub = np.full(len(roots), n)
+    rr, cc = np.r_[r[chain], hub, roots], np.r_[c[chain], roots, hub]
+    adj2 = coo_matrix((np.ones(len(rr)), (rr, cc)), shape=(n + 1, n + 1)).tocsr()
+    walk = depth_first_order(adj2, n, directed=False, return_predecessors=False)[1:]
+    cut = np.r_[0, np.nonzero(np.diff(lab_c[walk]))[0] + 1, len(walk)]
+    seqs = {int(lab_c[walk[a]]): walk[a:b] for a, b in zip(cut[:-1], cut[1:], strict=True)}
     for k in range(len(starts) - 1):
-        comp = free[starts[k] : starts[k + 1]]
-        ends = comp[chain_deg[comp] < 2]
-        ring = len(ends) == 0
-        seq = depth_first_order(
-            adj, int(comp[0] if ring else ends[0]), directed=False, return_predecessors=False
-        )
+        seq, ring = seqs[int(lab_c[free[starts[k]]])], bool(rings[k])
         if ring:
             if len(seq) < 3:
                 continue

@@ -66,45 +66,82 @@ def _gap2(p, lo_cell, hi_cell, cell) -> float:
 
 
 @njit(cache=True, nogil=True)
+def _widen(Ps, i, keys, lo, dims, starts, cell, r, best) -> None:
+    """Go on searching for point i's neighbours from shell r (the shells before it are in
+    `best`): shell by shell of cells at Chebyshev distance r from its own cell until the k-th
+    distance is within the shells' reach, skipping cells farther than the k-th so far."""
+    k = len(best)
+    cx, cy, cz = keys[i, 0], keys[i, 1], keys[i, 2]
+    px, py, pz = Ps[i, 0] - lo[0], Ps[i, 1] - lo[1], Ps[i, 2] - lo[2]
+    r_max = max(dims[0], max(dims[1], dims[2]))
+    while best[k - 1] > ((r - 1) * cell) ** 2 and r <= r_max + 1:
+        # whole z columns on the shell's sides, the top and bottom cells inside
+        z0, z1 = max(cz - r, 0), min(cz + r, dims[2] - 1)
+        for ix in range(max(cx - r, 0), min(cx + r, dims[0] - 1) + 1):
+            gx = _gap2(px, ix, ix, cell)
+            if gx >= best[k - 1]:
+                continue
+            for iy in range(max(cy - r, 0), min(cy + r, dims[1] - 1) + 1):
+                gxy = gx + _gap2(py, iy, iy, cell)
+                if gxy >= best[k - 1]:
+                    continue
+                col = (ix * dims[1] + iy) * dims[2]
+                if ix == cx - r or ix == cx + r or iy == cy - r or iy == cy + r:
+                    if gxy + _gap2(pz, z0, z1, cell) < best[k - 1]:
+                        _scan(Ps, i, starts[col + z0], starts[col + z1 + 1], best)
+                    continue
+                for iz in (cz - r, cz + r):
+                    if 0 <= iz < dims[2] and gxy + _gap2(pz, iz, iz, cell) < best[k - 1]:
+                        _scan(Ps, i, starts[col + iz], starts[col + iz + 1], best)
+        r += 1
+
+
+@njit(cache=True, nogil=True)
 def _knn_kernel(Ps, keys, lo, dims, starts, k, cell) -> np.ndarray:
-    """k nearest distances of points sorted by cell (Ps, their cells `keys`, grid origin lo):
-    shell by shell of cells around each point's own until the k-th distance is within the
-    shells' reach; columns and cells farther than the k-th distance so far are skipped."""
+    """k nearest distances of points sorted by cell (Ps, their cells `keys`, grid origin lo).
+    The points of one cell share their 27 surrounding cells: those are gathered once and
+    scanned for each; a point whose k-th distance is beyond one cell searches on (`_widen`)."""
     n = Ps.shape[0]
     out = np.empty((n, k), np.float64)
     best = np.empty(k, np.float64)
-    r_max = max(dims[0], max(dims[1], dims[2]))
-    for i in range(n):
-        best[:] = np.inf
+    most = 0
+    for c in range(len(starts) - 1):
+        most = max(most, starts[c + 1] - starts[c])
+    buf = np.empty((27 * most, 3), np.float64)
+    ids = np.empty(27 * most, np.int64)
+    i = 0
+    while i < n:
         cx, cy, cz = keys[i, 0], keys[i, 1], keys[i, 2]
-        px, py, pz = Ps[i, 0] - lo[0], Ps[i, 1] - lo[1], Ps[i, 2] - lo[2]
-        r = 0
-        while True:
-            # the shell of cells at Chebyshev distance r from the point's own cell: whole
-            # z columns on its sides, the top and bottom cells inside
-            z0, z1 = max(cz - r, 0), min(cz + r, dims[2] - 1)
-            for ix in range(max(cx - r, 0), min(cx + r, dims[0] - 1) + 1):
-                gx = _gap2(px, ix, ix, cell)
-                if gx >= best[k - 1]:
+        z0, z1 = max(cz - 1, 0), min(cz + 1, dims[2] - 1)
+        m = 0
+        for ix in range(max(cx - 1, 0), min(cx + 1, dims[0] - 1) + 1):
+            for iy in range(max(cy - 1, 0), min(cy + 1, dims[1] - 1) + 1):
+                col = (ix * dims[1] + iy) * dims[2]
+                for s in range(starts[col + z0], starts[col + z1 + 1]):
+                    buf[m, 0], buf[m, 1], buf[m, 2] = Ps[s, 0], Ps[s, 1], Ps[s, 2]
+                    ids[m] = s
+                    m += 1
+        own = (cx * dims[1] + cy) * dims[2] + cz
+        for q in range(starts[own], starts[own + 1]):
+            best[:] = np.inf
+            px, py, pz = Ps[q, 0], Ps[q, 1], Ps[q, 2]
+            for t in range(m):
+                dx = px - buf[t, 0]
+                dy = py - buf[t, 1]
+                dz = pz - buf[t, 2]
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 >= best[k - 1] or ids[t] == q:
                     continue
-                for iy in range(max(cy - r, 0), min(cy + r, dims[1] - 1) + 1):
-                    gxy = gx + _gap2(py, iy, iy, cell)
-                    if gxy >= best[k - 1]:
-                        continue
-                    col = (ix * dims[1] + iy) * dims[2]
-                    if r == 0 or ix == cx - r or ix == cx + r or iy == cy - r or iy == cy + r:
-                        if gxy + _gap2(pz, z0, z1, cell) < best[k - 1]:
-                            _scan(Ps, i, starts[col + z0], starts[col + z1 + 1], best)
-                        continue
-                    for iz in (cz - r, cz + r):
-                        if 0 <= iz < dims[2] and gxy + _gap2(pz, iz, iz, cell) < best[k - 1]:
-                            _scan(Ps, i, starts[col + iz], starts[col + iz + 1], best)
-            reach = r * cell  # every point not yet scanned is at least this far
-            if best[k - 1] <= reach * reach or r > r_max:
-                break
-            r += 1
-        for j in range(k):
-            out[i, j] = np.sqrt(best[j])
+                j = k - 1
+                while j > 0 and best[j - 1] > d2:
+                    best[j] = best[j - 1]
+                    j -= 1
+                best[j] = d2
+            if best[k - 1] > cell * cell:
+                _widen(Ps, q, keys, lo, dims, starts, cell, 2, best)
+            for j in range(k):
+                out[q, j] = np.sqrt(best[j])
+        i = starts[own + 1]
     return out
 
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from core.perception.errors import PerceptionError
 from core.perception.fusion import Plane, View
@@ -23,6 +24,55 @@ def _chroma(rgb: np.ndarray) -> np.ndarray:
     """Shading-robust colour features: chromaticity (r, g) and a damped brightness."""
     s = rgb.sum(axis=-1, keepdims=True) + 1e-3
     return np.concatenate([rgb[..., :2] / s, 0.25 * s / 3.0], axis=-1)
+
+
+@njit(cache=True, nogil=True)
+def _classify(depth, rgb, row, col, off, h_low, h_min, h_max, t_med, r_med, out) -> None:
+    """Rope pixels of one view, in one pass: standing between `h_low` and `h_max` off the table
+    and closer in colour to the rope than to the table (within `h_min`: much closer)."""
+    H, W = depth.shape
+    for y in range(H):
+        for x in range(W):
+            z = depth[y, x]
+            out[y, x] = False
+            if z <= 0:
+                continue
+            h = z * (row[y] + col[x]) + off
+            if not (h > h_low and h < h_max):
+                continue
+            r = np.float32(rgb[y, x, 0]) / np.float32(255.0)
+            g = np.float32(rgb[y, x, 1]) / np.float32(255.0)
+            b = np.float32(rgb[y, x, 2]) / np.float32(255.0)
+            s = r + g + b + np.float32(1e-3)
+            f0, f1, f2 = r / s, g / s, np.float32(0.25) * s / np.float32(3.0)
+            d_t = (f0 - t_med[0]) ** 2 + (f1 - t_med[1]) ** 2 + (f2 - t_med[2]) ** 2
+            d_r = (f0 - r_med[0]) ** 2 + (f1 - r_med[1]) ** 2 + (f2 - r_med[2]) ** 2
+            out[y, x] = (h > h_min and d_r < d_t) or d_r < 0.25 * d_t
+
+
+@njit(cache=True, nogil=True)
+def _colour_samples(depth, rgb, row, col, off, h_table, h_rope, h_max):
+    """Colour samples (uint8 RGB rows) of one view: the table (every 4th pixel of a 4 px grid
+    within `h_table` of the plane) and the rope (a 2 px grid, between h_rope and h_max)."""
+    H, W = depth.shape
+    tab = np.empty(((H // 4 + 1) * (W // 4 + 1) // 4 + 1, 3), np.uint8)
+    rope = np.empty(((H // 2 + 1) * (W // 2 + 1), 3), np.uint8)
+    n_t = n_r = seen_t = 0
+    for y in range(0, H, 2):
+        for x in range(0, W, 2):
+            z = depth[y, x]
+            if z <= 0:
+                continue
+            h = z * (row[y] + col[x]) + off
+            if h > h_rope and h < h_max:
+                rope[n_r] = rgb[y, x]
+                n_r += 1
+            if y % 4 == 0 and x % 4 == 0 and abs(h) < h_table:
+                if seen_t % 4 == 0:
+                    tab[n_t] = rgb[y, x]
+                    n_t += 1
+                seen_t += 1
+    return tab[:n_t], rope[:n_r]
 
 
 @dataclass
@@ -37,22 +87,28 @@ class PlaneSegmenter:
 
     def segment(self, snap, views: list[View], plane: Plane) -> dict[str, np.ndarray]:
         h_min = self.h_min if self.h_min is not None else max(3.0 * plane.noise, 0.0015)
-        heights = {v.name: v.heights(plane.normal, plane.d) for v in views}
-        cand = {n: (h > h_min) & (h < self.h_max) for n, h in heights.items()}
         if not self.use_colour:
-            return cand
+            return self._by_height(views, plane, h_min)
         # colour models: table from points on the plane, rope from points clearly above it
         tab, rope = [], []
         for v in views:
-            h = heights[v.name][::4, ::4]
-            rgb = v.rgb[::4, ::4].astype(np.float32) / 255.0
-            tab.append(rgb[np.abs(h) < 1.5 * plane.noise][::4])
-            h2 = heights[v.name][::2, ::2]
-            rope.append(v.rgb[::2, ::2][(h2 > 2 * h_min) & (h2 < self.h_max)] / 255.0)
-        tab_c = _chroma(np.concatenate(tab)) if tab else np.zeros((0, 3))
-        rope_c = _chroma(np.concatenate(rope)) if rope else np.zeros((0, 3))
+            row, col, off = v.height_terms(plane.normal, plane.d)
+            t_px, r_px = _colour_samples(
+                v.depth,
+                v.rgb,
+                row,
+                col,
+                off,
+                np.float32(1.5 * plane.noise),
+                np.float32(2 * h_min),
+                np.float32(self.h_max),
+            )
+            tab.append(t_px)
+            rope.append(r_px)
+        tab_c = _chroma(np.concatenate(tab).astype(np.float32) / 255.0)
+        rope_c = _chroma(np.concatenate(rope) / 255.0)
         if len(tab_c) < 50 or len(rope_c) < 50:
-            return cand
+            return self._by_height(views, plane, h_min)
         t_med, r_med = np.median(tab_c, axis=0), np.median(rope_c, axis=0)
         t_spread = np.median(np.linalg.norm(tab_c - t_med, axis=1)) + 1e-4
         sep = float(np.linalg.norm(t_med - r_med))
@@ -61,19 +117,33 @@ class PlaneSegmenter:
                 f"rope colour is close to the table colour (separation {sep / t_spread:.1f} x "
                 "table spread): segmented by height only"
             )
-            return cand
+            return self._by_height(views, plane, h_min)
         out = {}
         for v in views:
-            h = heights[v.name]
-            low = (h > 2.0 * plane.noise) & (h < self.h_max)
-            idx = np.flatnonzero(low)
-            feat = _chroma(v.rgb.reshape(-1, 3)[idx].astype(np.float32) / 255.0)
-            d_t = np.linalg.norm(feat - t_med, axis=-1)
-            d_r = np.linalg.norm(feat - r_med, axis=-1)
-            keep = (cand[v.name].reshape(-1)[idx] & (d_r < d_t)) | (d_r < 0.5 * d_t)
-            m = np.zeros(h.size, bool)
-            m[idx[keep]] = True
-            out[v.name] = m.reshape(h.shape)
+            row, col, off = v.height_terms(plane.normal, plane.d)
+            m = np.empty(v.depth.shape, bool)
+            _classify(
+                v.depth,
+                v.rgb,
+                row,
+                col,
+                off,
+                np.float32(2.0 * plane.noise),
+                np.float32(h_min),
+                np.float32(self.h_max),
+                t_med.astype(np.float64),
+                r_med.astype(np.float64),
+                m,
+            )
+            out[v.name] = m
+        return out
+
+    def _by_height(self, views: list[View], plane: Plane, h_min: float) -> dict[str, np.ndarray]:
+        """Rope = pixels between h_min and h_max off the table, whatever their colour."""
+        out = {}
+        for v in views:
+            h = v.heights(plane.normal, plane.d)
+            out[v.name] = (h > h_min) & (h < self.h_max)
         return out
 
 
