@@ -386,12 +386,15 @@ def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None
 
 def branch_direction(pts: np.ndarray, width: float) -> np.ndarray:
     """Unit direction of a branch leaving its junction, read between 0.5 and 2.5 rope widths."""
-    s = cumulative_arc_length(pts)
+    head = pts[: int(2.5 * width) + 3]  # points are about a pixel apart: enough, mostly
+    s = cumulative_arc_length(head)
+    if s[-1] < 2.5 * width and len(head) < len(pts):
+        head, s = pts, cumulative_arc_length(pts)
     L = s[-1]
     if L <= 0:
         return np.zeros(2)
     t0, t1 = min(0.5 * width, 0.3 * L), min(2.5 * width, L)
-    p0, p1 = points_at(pts[:, :2], t0, s), points_at(pts[:, :2], t1, s)
+    p0, p1 = points_at(head[:, :2], np.array([t0, t1]), s)
     v = p1 - p0
     n = np.linalg.norm(v)
     return v / n if n > 0 else np.zeros(2)

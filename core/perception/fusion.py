@@ -8,9 +8,10 @@ cloud, voxel-downsampled, and cleaned of outliers.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
+from numba import njit
 
 from core.perception.errors import PerceptionError
 
@@ -26,8 +27,10 @@ class View:
     rgb: np.ndarray  # (H, W, 3) uint8
     rays: np.ndarray  # (H, W, 3)
 
-    def __post_init__(self) -> None:
-        self.valid = self.depth > 0
+    @cached_property
+    def valid(self) -> np.ndarray:
+        """(H, W) bool: pixels with a depth measurement."""
+        return self.depth > 0
 
     @staticmethod
     def flat(sel: np.ndarray) -> np.ndarray:
@@ -59,6 +62,23 @@ class View:
     def colours(self, sel: np.ndarray) -> np.ndarray:
         return self.rgb.reshape(-1, 3)[self.flat(sel)].astype(np.float64) / 255.0
 
+    def samples(self, idx: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, ...]:
+        """`points`, `colours` and `footprints` (on a surface with `normal`) of the pixels at
+        flat indices idx, in one pass."""
+        R, t = self.T_world_cam[:3, :3], self.T_world_cam[:3, 3]
+        n_cam = R.T @ np.asarray(normal, float)
+        f = float(0.5 * (self.K[0, 0] + self.K[1, 1]))
+        return _samples(
+            np.asarray(idx, np.int64),
+            self.depth.reshape(-1),
+            self.rays.reshape(-1, 3),
+            self.rgb.reshape(-1, 3),
+            np.ascontiguousarray(R),
+            np.ascontiguousarray(t),
+            n_cam,
+            f,
+        )
+
     def height_terms(
         self, normal: np.ndarray, d: float
     ) -> tuple[np.ndarray, np.ndarray, np.float32]:
@@ -86,6 +106,29 @@ class View:
         z = p[:, 2]
         uv = (p @ self.K.T)[:, :2] / np.where(np.abs(z) > 1e-9, z, 1e-9)[:, None]
         return uv, z
+
+
+@njit(cache=True, nogil=True)
+def _samples(idx, depth, rays, rgb, R, t, n_cam, f):
+    """World points, colours (0-1) and footprints of the pixels at flat indices idx (what
+    View.points, View.colours and View.footprints compute, per pixel)."""
+    n = len(idx)
+    P = np.empty((n, 3))
+    C = np.empty((n, 3))
+    F = np.empty(n)
+    for j in range(n):
+        i = idx[j]
+        z = np.float64(depth[i])
+        rx, ry, rz = rays[i, 0], rays[i, 1], rays[i, 2]
+        x, y, w = np.float64(rx) * z, np.float64(ry) * z, np.float64(rz) * z
+        for k in range(3):
+            P[j, k] = R[k, 0] * x + R[k, 1] * y + R[k, 2] * w + t[k]
+            C[j, k] = rgb[i, k] / 255.0
+        cos = abs(rx * n_cam[0] + ry * n_cam[1] + rz * n_cam[2]) / np.sqrt(
+            rx * rx + ry * ry + rz * rz
+        )
+        F[j] = z / f / max(cos, 0.2)
+    return P, C, F
 
 
 @dataclass
@@ -116,7 +159,7 @@ def load_views(snap) -> tuple[list[View], list[str]]:
     views, warnings = [], []
     for cam in snap.cameras:
         depth = np.asarray(snap.depth(cam.name), dtype=np.float32)
-        if not np.any(depth > 0):
+        if not depth.size or depth.max() <= 0:  # (no NaN: decoded from 16-bit PNG)
             warnings.append(f"camera {cam.name}: depth.png is all zero (no measurement); skipped")
             continue
         K = np.asarray(cam.K, dtype=np.float64)
@@ -145,9 +188,9 @@ def fit_table_plane(
 
     pts = []
     for v in views:
-        sel = np.zeros(v.depth.shape, bool)
-        sel[::stride, ::stride] = True
-        pts.append(v.points(sel & v.valid))
+        H, W = v.depth.shape
+        grid = (np.arange(0, H, stride)[:, None] * W + np.arange(0, W, stride)[None, :]).ravel()
+        pts.append(v.points(grid[v.depth.reshape(-1)[grid] > 0]))
     Q = np.concatenate(pts)
     if len(Q) < 100:
         raise PerceptionError("fusion", f"only {len(Q)} depth points: too few to find a table")
@@ -187,30 +230,44 @@ def fit_table_plane(
     return Plane(normal=n, d=d, inlier_fraction=float(frac), noise=max(noise, 2e-4))
 
 
+@njit(cache=True, nogil=True)
+def _voxel_means(inv, n, P, C, F):
+    """Per voxel (`inv`: each point's voxel, of n): mean point and colour, smallest footprint;
+    sums run in point order (what numpy's bincount gives)."""
+    Ps = np.zeros((n, 3))
+    Cs = np.zeros((n, 3))
+    cnt = np.zeros(n)
+    Fm = np.full(n, np.inf)
+    for i in range(len(inv)):
+        v = inv[i]
+        for k in range(3):
+            Ps[v, k] += P[i, k]
+            Cs[v, k] += C[i, k]
+        cnt[v] += 1.0
+        Fm[v] = min(Fm[v], F[i])
+    for v in range(n):
+        for k in range(3):
+            Ps[v, k] /= cnt[v]
+            Cs[v, k] /= cnt[v]
+    return Ps, Cs, Fm
+
+
 def voxel_downsample(
     P: np.ndarray, C: np.ndarray, F: np.ndarray, voxel: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Average points and colours per voxel; keep the smallest pixel footprint of each voxel."""
+    """Average points and colours per voxel; keep the smallest pixel footprint of each voxel.
+    Voxels come out in the order of their (x, y, z) grid index."""
     keys = np.floor(P / voxel).astype(np.int64)
     keys -= keys.min(axis=0)
     dims = keys.max(axis=0) + 1
     flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
     order = np.argsort(flat, kind="stable")
     fs = flat[order]
-    start = np.r_[0, np.nonzero(np.diff(fs))[0] + 1]
+    new = np.r_[True, fs[1:] != fs[:-1]]
     inv = np.empty(len(flat), np.int64)
-    inv[order] = np.repeat(np.arange(len(start)), np.diff(np.r_[start, len(fs)]))
-    n = len(start)
-    counts = np.bincount(inv, minlength=n).astype(np.float64)
-
-    def mean(X: np.ndarray) -> np.ndarray:
-        return (
-            np.stack([np.bincount(inv, X[:, k], minlength=n) for k in range(3)], 1)
-            / counts[:, None]
-        )
-
-    Fm = np.minimum.reduceat(F[order], start)
-    return mean(P), mean(C), Fm
+    inv[order] = np.cumsum(new) - 1
+    P, C, F = (np.ascontiguousarray(X, dtype=np.float64) for X in (P, C, F))
+    return _voxel_means(inv, int(new.sum()), P, C, F)
 
 
 def fuse_points(

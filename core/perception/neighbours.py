@@ -13,6 +13,14 @@ import numpy as np
 from numba import njit
 
 _MAX_CELLS = 1 << 23  # the dense cell table's size limit (int64 starts: 64 MB at most)
+# the 27 cell offsets around a cell, nearest first (itself, faces, edges, corners)
+_NEAR = np.array(
+    sorted(
+        ((x, y, z) for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1)),
+        key=lambda o: o[0] ** 2 + o[1] ** 2 + o[2] ** 2,
+    ),
+    np.int64,
+)
 
 
 @njit(cache=True, nogil=True)
@@ -112,15 +120,16 @@ def _knn_kernel(Ps, keys, lo, dims, starts, k, cell) -> np.ndarray:
     i = 0
     while i < n:
         cx, cy, cz = keys[i, 0], keys[i, 1], keys[i, 2]
-        z0, z1 = max(cz - 1, 0), min(cz + 1, dims[2] - 1)
         m = 0
-        for ix in range(max(cx - 1, 0), min(cx + 1, dims[0] - 1) + 1):
-            for iy in range(max(cy - 1, 0), min(cy + 1, dims[1] - 1) + 1):
-                col = (ix * dims[1] + iy) * dims[2]
-                for s in range(starts[col + z0], starts[col + z1 + 1]):
-                    buf[m, 0], buf[m, 1], buf[m, 2] = Ps[s, 0], Ps[s, 1], Ps[s, 2]
-                    ids[m] = s
-                    m += 1
+        for o in range(27):  # nearest cells first: the k best fill early, fewer insertions
+            ix, iy, iz = cx + _NEAR[o, 0], cy + _NEAR[o, 1], cz + _NEAR[o, 2]
+            if not (0 <= ix < dims[0] and 0 <= iy < dims[1] and 0 <= iz < dims[2]):
+                continue
+            c = (ix * dims[1] + iy) * dims[2] + iz
+            for s in range(starts[c], starts[c + 1]):
+                buf[m, 0], buf[m, 1], buf[m, 2] = Ps[s, 0], Ps[s, 1], Ps[s, 2]
+                ids[m] = s
+                m += 1
         own = (cx * dims[1] + cy) * dims[2] + cz
         for q in range(starts[own], starts[own + 1]):
             best[:] = np.inf

@@ -230,11 +230,11 @@ def _fuse(views: list, masks: dict, plane, cell: float, run: _Run):
     """The rope points of every view fused into one cloud: (points, colours, footprints)."""
     from core.perception.fusion import fuse_points
 
-    sel = [np.flatnonzero(masks[v.name] & v.valid) for v in views]
-    pts = [v.points(i) for v, i in zip(views, sel, strict=True)]
-    cols = [v.colours(i) for v, i in zip(views, sel, strict=True)]
-    fps = [v.footprints(i, plane.normal) for v, i in zip(views, sel, strict=True)]
-    P, C, F = fuse_points(pts, cols, fps, voxel=cell * 1.5)
+    # every segmenter marks only pixels with depth (their height is known)
+    pts, cols, fps = zip(
+        *(v.samples(np.flatnonzero(masks[v.name]), plane.normal) for v in views), strict=True
+    )
+    P, C, F = fuse_points(list(pts), list(cols), list(fps), voxel=cell * 1.5)
     if len(P) < 50:
         raise PerceptionError(
             "fusion", f"only {len(P)} rope points after fusion: too few for a rope", run.src
@@ -295,8 +295,9 @@ def _junctions(fp: _Footprint, cell: float, run: _Run) -> tuple[dict, list]:
 
     def branch_height(pts: np.ndarray) -> float:
         seg = pts[int(0.8 * width) : int(3 * width) + 1]
-        h = raster.height_at(seg) if len(seg) else np.array([np.nan])
-        return float(np.nanmedian(h)) if np.isfinite(h).any() else float("nan")
+        h = raster.height_at(seg)
+        h = h[np.isfinite(h)]
+        return float(np.median(h)) if len(h) else float("nan")
 
     def arm_top(pts: np.ndarray) -> float:
         """Highest top just off a junction (0.3-1.2 widths): a strand climbing onto another."""

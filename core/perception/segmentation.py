@@ -31,14 +31,17 @@ def _classify(depth, rgb, row, col, off, h_low, h_min, h_max, t_med, r_med, out)
     """Rope pixels of one view, in one pass: standing between `h_low` and `h_max` off the table
     and closer in colour to the rope than to the table (within `h_min`: much closer)."""
     H, W = depth.shape
+    hs = np.empty(W, np.float32)
     for y in range(H):
+        # heights of the row first (a branch-free loop the compiler vectorises), then the
+        # colour test for the few pixels that stand off the table
+        ry = row[y]
         for x in range(W):
-            z = depth[y, x]
+            hs[x] = depth[y, x] * (ry + col[x]) + off
             out[y, x] = False
-            if z <= 0:
-                continue
-            h = z * (row[y] + col[x]) + off
-            if not (h > h_low and h < h_max):
+        for x in range(W):
+            h = hs[x]
+            if not (h > h_low and h < h_max) or depth[y, x] <= 0:
                 continue
             r = np.float32(rgb[y, x, 0]) / np.float32(255.0)
             g = np.float32(rgb[y, x, 1]) / np.float32(255.0)
