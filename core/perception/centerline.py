@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 
 from core.perception.errors import PerceptionError
 from core.perception.graph import Graph, skeleton_graph
@@ -210,6 +211,34 @@ class Raster:
         return cache[key]
 
 
+@njit(cache=True, nogil=True)
+def _splat(occ, x, y, k):
+    """Occupancy with a disc of radius k[i] cells drawn at each sample (x[i], y[i]) whose 5x5
+    neighbourhood is sparse (fewer than 45 % of its cells occupied, read before drawing)."""
+    h, w = occ.shape
+    out = occ.copy()
+    for i in range(len(x)):
+        r = k[i]
+        if r <= 0:
+            continue
+        n = 0
+        for dy in range(-2, 3):
+            for dx in range(-2, 3):
+                # reflected at the border, as a box filter would (the margin keeps it inside)
+                yy, xx = y[i] + dy, x[i] + dx
+                yy = -yy - 1 if yy < 0 else (2 * h - yy - 1 if yy >= h else yy)
+                xx = -xx - 1 if xx < 0 else (2 * w - xx - 1 if xx >= w else xx)
+                n += occ[yy, xx]
+        if n >= 11.25:  # 0.45 x 25
+            continue
+        for dy in range(-r, r + 1):
+            for dx in range(-r, r + 1):
+                yy, xx = y[i] + dy, x[i] + dx
+                if dx * dx + dy * dy <= r * r and 0 <= yy < h and 0 <= xx < w:
+                    out[yy, xx] = True
+    return out
+
+
 def rasterise(
     uvh: np.ndarray, cell: float, footprint: np.ndarray | None = None, margin_cells: int = 6
 ) -> Raster:
@@ -240,18 +269,8 @@ def rasterise(
     height = np.where(occ, total / np.maximum(count, 1), np.nan)
     if footprint is not None:
         # splat only where the samples are sparse: dense areas keep the gaps between strands
-        box = cv2.blur(occ.astype(np.float32), (5, 5), borderType=cv2.BORDER_REFLECT)
-        sparse = box[y, x] < 0.45
-        k = np.clip(np.rint(0.5 * np.asarray(footprint) / cell - 0.5), 0, 3).astype(int)
-        for r in range(1, 4):
-            sel = (k == r) & sparse
-            if not np.any(sel):
-                continue
-            layer = np.zeros((h, w), bool)
-            layer[y[sel], x[sel]] = True
-            yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
-            disc = ((xx * xx + yy * yy) <= r * r).astype(np.uint8)
-            occ |= cv2.dilate(layer.view(np.uint8), disc, borderValue=0) > 0
+        k = np.clip(np.rint(0.5 * np.asarray(footprint) / cell - 0.5), 0, 3).astype(np.int64)
+        occ = _splat(occ, x.astype(np.int64), y.astype(np.int64), k)
     # close the gaps between sparse samples (about one voxel) without merging separate strands
     padded = np.pad(occ, 2).view(np.uint8)
     occ = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, _K3, borderValue=0)[2:-2, 2:-2] > 0

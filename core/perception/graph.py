@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 _NB = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)])
 
@@ -95,13 +96,101 @@ class Graph:
                 break
 
 
-def _trace_pixels(skel: np.ndarray) -> Graph:
-    """Skeleton pixels -> graph, vectorised: node pixels (not exactly two 8-neighbours) grouped
-    into clusters (one node each, at their centroid); the chains of two-neighbour pixels between
-    them become edges, ordered by a depth-first walk; chains with no node are closed rings."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components, depth_first_order
+@njit(cache=True, nogil=True)
+def _clusters_and_chains(nb, is_node, xy):
+    """Node pixels grouped into 8-connected clusters (labelled in order of their first pixel,
+    with centroids), and the chains of the other pixels, each walked from its first end (a
+    ring from its first pixel, towards its lower neighbour), in order of their first pixel.
 
+    Returns (cluster of each pixel (-1: none), centroids (m, 2), walk (pixels, chain after
+    chain), chain starts in walk (c + 1), whether each chain is a ring)."""
+    n = len(is_node)
+    lab = np.full(n, -1, np.int64)
+    stack = np.empty(n, np.int64)
+    cx = np.zeros(n)
+    cy = np.zeros(n)
+    cnt = np.zeros(n)
+    m = 0
+    for i in range(n):  # clusters, labelled in order of their lowest pixel
+        if not is_node[i] or lab[i] >= 0:
+            continue
+        lab[i] = m
+        top = 0
+        stack[0] = i
+        while top >= 0:
+            p = stack[top]
+            top -= 1
+            for j in range(8):
+                q = nb[p, j]
+                if q >= 0 and is_node[q] and lab[q] < 0:
+                    lab[q] = m
+                    top += 1
+                    stack[top] = q
+        m += 1
+    for i in range(n):  # centroids, summed in pixel order
+        if lab[i] >= 0:
+            cx[lab[i]] += xy[i, 0]
+            cy[lab[i]] += xy[i, 1]
+            cnt[lab[i]] += 1.0
+    cent = np.empty((m, 2))
+    for k in range(m):
+        cent[k, 0] = cx[k] / cnt[k]
+        cent[k, 1] = cy[k] / cnt[k]
+    # chains: members by flood fill, then a walk from the lowest end
+    seen = np.zeros(n, np.bool_)
+    walked = np.zeros(n, np.bool_)
+    walk = np.empty(n, np.int64)
+    starts = np.empty(n + 1, np.int64)
+    ring = np.empty(n, np.bool_)
+    members = np.empty(n, np.int64)
+    n_walk = 0
+    n_chain = 0
+    for i in range(n):
+        if is_node[i] or seen[i]:
+            continue
+        seen[i] = True
+        n_mem = 0
+        top = 0
+        stack[0] = i
+        first_end = -1
+        while top >= 0:
+            p = stack[top]
+            top -= 1
+            members[n_mem] = p
+            n_mem += 1
+            deg = 0
+            for j in range(8):
+                q = nb[p, j]
+                if q >= 0 and not is_node[q]:
+                    deg += 1
+                    if not seen[q]:
+                        seen[q] = True
+                        top += 1
+                        stack[top] = q
+            if deg < 2 and (first_end < 0 or p < first_end):
+                first_end = p
+        starts[n_chain] = n_walk
+        ring[n_chain] = first_end < 0
+        cur = i if first_end < 0 else first_end  # i: the chain's lowest pixel
+        while cur >= 0:
+            walked[cur] = True
+            walk[n_walk] = cur
+            n_walk += 1
+            nxt = -1
+            for j in range(8):
+                q = nb[cur, j]
+                if q >= 0 and not is_node[q] and not walked[q] and (nxt < 0 or q < nxt):
+                    nxt = q
+            cur = nxt
+        n_chain += 1
+    starts[n_chain] = n_walk
+    return lab, cent, walk[:n_walk], starts[: n_chain + 1], ring[:n_chain]
+
+
+def _trace_pixels(skel: np.ndarray) -> Graph:
+    """Skeleton pixels -> graph: node pixels (not exactly two 8-neighbours) grouped into
+    clusters (one node each, at their centroid); the chains of two-neighbour pixels between
+    them become edges, walked end to end; chains with no node are closed rings."""
     pad = np.pad(np.asarray(skel, bool), 1)
     ys, xs = np.nonzero(pad)
     n = len(ys)
@@ -112,53 +201,15 @@ def _trace_pixels(skel: np.ndarray) -> Graph:
     idx[ys, xs] = np.arange(n)
     nb = idx[ys[:, None] + _NB[:, 0], xs[:, None] + _NB[:, 1]]  # (n, 8), -1 = none
     is_node = (nb >= 0).sum(axis=1) != 2
-    r = np.repeat(np.arange(n), 8)
-    c = nb.ravel()
-    ok = c >= 0
-    r, c = r[ok], c[ok]
     xy = np.column_stack([xs - 1, ys - 1]).astype(np.float64)
-
-    def components(sel: np.ndarray) -> np.ndarray:
-        adj = coo_matrix((np.ones(int(sel.sum())), (r[sel], c[sel])), shape=(n, n)).tocsr()
-        return connected_components(adj, directed=False)[1]
-
-    # node clusters: one graph node each, at the cluster's centroid
-    lab_n = components(is_node[r] & is_node[c])
-    _, inv = np.unique(lab_n[is_node], return_inverse=True)
-    cnt = np.bincount(inv)
-    cx = np.bincount(inv, weights=xy[is_node, 0]) / cnt
-    cy = np.bincount(inv, weights=xy[is_node, 1]) / cnt
-    node_of = np.full(n, -1, np.int64)
+    lab, cent, walk, starts, rings = _clusters_and_chains(nb, is_node, xy)
     first = g._next_node
-    for x, y in zip(cx, cy, strict=True):
+    for x, y in cent:
         g.add_node(np.array([x, y]))
-    node_of[is_node] = inv + first
-    # chains of two-neighbour pixels: one edge each
-    chain = ~is_node[r] & ~is_node[c]
-    adj = coo_matrix((np.ones(int(chain.sum())), (r[chain], c[chain])), shape=(n, n)).tocsr()
-    lab_c = connected_components(adj, directed=False)[1]
-    chain_deg = np.diff(adj.indptr)
-    free = np.nonzero(~is_node)[0]
-    if len(free) == 0:  # nothing but ends and junction pixels (a speck): no edges
-        return g
-    order = np.argsort(lab_c[free], kind="stable")
-    free = free[order]
-    starts = np.r_[0, np.nonzero(np.diff(lab_c[free]))[0] + 1, len(free)]
-    # each chain is walked from its first end (a ring from its first pixel): one depth-first
-    # walk from an extra node joined to every chain's start visits the chains one by one
-    at = np.where(chain_deg[free] < 2, np.arange(len(free)), len(free))
-    first_end = np.minimum.reduceat(at, starts[:-1])
-    rings = first_end >= starts[1:]
-    roots = free[np.where(rings, starts[:-1], first_end)]
-    hub = np.full(len(roots), n)
-    rr, cc = np.r_[r[chain], hub, roots], np.r_[c[chain], roots, hub]
-    adj2 = coo_matrix((np.ones(len(rr)), (rr, cc)), shape=(n + 1, n + 1)).tocsr()
-    walk = depth_first_order(adj2, n, directed=False, return_predecessors=False)[1:]
-    cut = np.r_[0, np.nonzero(np.diff(lab_c[walk]))[0] + 1, len(walk)]
-    seqs = {int(lab_c[walk[a]]): walk[a:b] for a, b in zip(cut[:-1], cut[1:], strict=True)}
-    for k in range(len(starts) - 1):
-        seq, ring = seqs[int(lab_c[free[starts[k]]])], bool(rings[k])
-        if ring:
+    node_of = np.where(lab >= 0, lab + first, -1)
+    for k in range(len(rings)):
+        seq = walk[starts[k] : starts[k + 1]]
+        if rings[k]:
             if len(seq) < 3:
                 continue
             pts = xy[np.r_[seq, seq[:1]]]
