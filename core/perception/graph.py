@@ -25,9 +25,14 @@ class Edge:
 
     @property
     def length(self) -> float:
-        if len(self.pts) < 2:
-            return 0.0
-        return float(np.linalg.norm(np.diff(self.pts, axis=0), axis=1).sum())
+        """Arc length of pts (remembered until pts is replaced; pts is never edited in place)."""
+        pts = self.pts
+        known = self.__dict__.get("_length")
+        if known is not None and known[0] is pts:
+            return known[1]
+        length = 0.0 if len(pts) < 2 else float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+        self.__dict__["_length"] = (pts, length)
+        return length
 
 
 @dataclass

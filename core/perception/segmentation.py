@@ -18,64 +18,78 @@ from core.perception.errors import PerceptionError
 from core.perception.fusion import Plane, View
 
 SEGMENTERS = ("auto", "plane", "mask", "sam2")
+_K32 = np.array([1e-3, 0.25, 3.0], np.float32)  # colour-feature constants, per precision
+_K64 = np.array([1e-3, 0.25, 3.0], np.float64)
 
 
-def _chroma(rgb: np.ndarray) -> np.ndarray:
-    """Shading-robust colour features: chromaticity (r, g) and a damped brightness."""
-    s = rgb.sum(axis=-1, keepdims=True) + 1e-3
-    return np.concatenate([rgb[..., :2] / s, 0.25 * s / 3.0], axis=-1)
+@njit(cache=True, nogil=True, inline="always")
+def _chroma(r, g, b, k):
+    """Shading-robust colour features of a pixel (r, g, b in 0-1): chromaticity (r, g) and a
+    damped brightness; k: the constants (_K32 or _K64) in the precision wanted."""
+    s = r + g + b + k[0]
+    return r / s, g / s, k[1] * s / k[2]
 
 
 @njit(cache=True, nogil=True)
-def _classify(depth, rgb, row, col, off, h_low, h_min, h_max, t_med, r_med, out) -> None:
-    """Rope pixels of one view, in one pass: standing between `h_low` and `h_max` off the table
-    and closer in colour to the rope than to the table (within `h_min`: much closer)."""
+def _scan_view(depth, rgb, row, col, off, h_low, h_max, h_table, h_rope):
+    """One pass over a view: the pixels standing between `h_low` and `h_max` off the table
+    (flat indices, heights), and colour samples (`_chroma`) of the table (every 4th pixel of
+    a 4 px grid within `h_table` of the plane; float32) and of the rope (a 2 px grid, between
+    h_rope and h_max; float64)."""
     H, W = depth.shape
+    idx = np.empty(H * W, np.int64)
+    hgt = np.empty(H * W, np.float32)
+    tab = np.empty(((H // 4 + 1) * (W // 4 + 1) // 4 + 1, 3), np.float32)
+    rope = np.empty(((H // 2 + 1) * (W // 2 + 1), 3), np.float64)
+    n = n_t = n_r = seen_t = 0
     hs = np.empty(W, np.float32)
     for y in range(H):
-        # heights of the row first (a branch-free loop the compiler vectorises), then the
-        # colour test for the few pixels that stand off the table
         ry = row[y]
-        for x in range(W):
+        for x in range(W):  # branch-free: vectorised
             hs[x] = depth[y, x] * (ry + col[x]) + off
-            out[y, x] = False
         for x in range(W):
             h = hs[x]
-            if not (h > h_low and h < h_max) or depth[y, x] <= 0:
+            if depth[y, x] <= 0:
                 continue
-            r = np.float32(rgb[y, x, 0]) / np.float32(255.0)
-            g = np.float32(rgb[y, x, 1]) / np.float32(255.0)
-            b = np.float32(rgb[y, x, 2]) / np.float32(255.0)
-            s = r + g + b + np.float32(1e-3)
-            f0, f1, f2 = r / s, g / s, np.float32(0.25) * s / np.float32(3.0)
-            d_t = (f0 - t_med[0]) ** 2 + (f1 - t_med[1]) ** 2 + (f2 - t_med[2]) ** 2
-            d_r = (f0 - r_med[0]) ** 2 + (f1 - r_med[1]) ** 2 + (f2 - r_med[2]) ** 2
-            out[y, x] = (h > h_min and d_r < d_t) or d_r < 0.25 * d_t
-
-
-@njit(cache=True, nogil=True)
-def _colour_samples(depth, rgb, row, col, off, h_table, h_rope, h_max):
-    """Colour samples (uint8 RGB rows) of one view: the table (every 4th pixel of a 4 px grid
-    within `h_table` of the plane) and the rope (a 2 px grid, between h_rope and h_max)."""
-    H, W = depth.shape
-    tab = np.empty(((H // 4 + 1) * (W // 4 + 1) // 4 + 1, 3), np.uint8)
-    rope = np.empty(((H // 2 + 1) * (W // 2 + 1), 3), np.uint8)
-    n_t = n_r = seen_t = 0
-    for y in range(0, H, 2):
-        for x in range(0, W, 2):
-            z = depth[y, x]
-            if z <= 0:
+            if h > h_low and h < h_max:
+                idx[n] = y * W + x
+                hgt[n] = h
+                n += 1
+            if y % 2 or x % 2:
                 continue
-            h = z * (row[y] + col[x]) + off
             if h > h_rope and h < h_max:
-                rope[n_r] = rgb[y, x]
+                c = _chroma(rgb[y, x, 0] / 255.0, rgb[y, x, 1] / 255.0, rgb[y, x, 2] / 255.0, _K64)
+                rope[n_r, 0], rope[n_r, 1], rope[n_r, 2] = c
                 n_r += 1
             if y % 4 == 0 and x % 4 == 0 and abs(h) < h_table:
                 if seen_t % 4 == 0:
-                    tab[n_t] = rgb[y, x]
+                    f = np.float32(255.0)
+                    c32 = _chroma(
+                        np.float32(rgb[y, x, 0]) / f,
+                        np.float32(rgb[y, x, 1]) / f,
+                        np.float32(rgb[y, x, 2]) / f,
+                        _K32,
+                    )
+                    tab[n_t, 0], tab[n_t, 1], tab[n_t, 2] = c32
                     n_t += 1
                 seen_t += 1
-    return tab[:n_t], rope[:n_r]
+    return idx[:n].copy(), hgt[:n].copy(), tab[:n_t].copy(), rope[:n_r].copy()
+
+
+@njit(cache=True, nogil=True)
+def _colour_test(idx, hgt, rgb, h_min, t_med, r_med, shape):
+    """Rope mask from the candidates of `_scan_view`: closer in colour to the rope than to the
+    table and above `h_min`, or much closer whatever the height."""
+    out = np.zeros(shape[0] * shape[1], np.bool_)
+    f = np.float32(255.0)
+    for j in range(len(idx)):
+        i = idx[j]
+        r, g, b = np.float32(rgb[i, 0]) / f, np.float32(rgb[i, 1]) / f, np.float32(rgb[i, 2]) / f
+        f0, f1, f2 = _chroma(r, g, b, _K32)
+        d_t = (f0 - t_med[0]) ** 2 + (f1 - t_med[1]) ** 2 + (f2 - t_med[2]) ** 2
+        d_r = (f0 - r_med[0]) ** 2 + (f1 - r_med[1]) ** 2 + (f2 - r_med[2]) ** 2
+        out[i] = (hgt[j] > h_min and d_r < d_t) or d_r < 0.25 * d_t
+    return out.reshape(shape)
 
 
 @dataclass
@@ -93,23 +107,24 @@ class PlaneSegmenter:
         if not self.use_colour:
             return self._by_height(views, plane, h_min)
         # colour models: table from points on the plane, rope from points clearly above it
-        tab, rope = [], []
+        scans = []
         for v in views:
             row, col, off = v.height_terms(plane.normal, plane.d)
-            t_px, r_px = _colour_samples(
-                v.depth,
-                v.rgb,
-                row,
-                col,
-                off,
-                np.float32(1.5 * plane.noise),
-                np.float32(2 * h_min),
-                np.float32(self.h_max),
+            scans.append(
+                _scan_view(
+                    v.depth,
+                    v.rgb,
+                    row,
+                    col,
+                    off,
+                    np.float32(2.0 * plane.noise),
+                    np.float32(self.h_max),
+                    np.float32(1.5 * plane.noise),
+                    np.float32(2 * h_min),
+                )
             )
-            tab.append(t_px)
-            rope.append(r_px)
-        tab_c = _chroma(np.concatenate(tab).astype(np.float32) / 255.0)
-        rope_c = _chroma(np.concatenate(rope) / 255.0)
+        tab_c = np.concatenate([sc[2] for sc in scans])
+        rope_c = np.concatenate([sc[3] for sc in scans])
         if len(tab_c) < 50 or len(rope_c) < 50:
             return self._by_height(views, plane, h_min)
         t_med, r_med = np.median(tab_c, axis=0), np.median(rope_c, axis=0)
@@ -122,23 +137,10 @@ class PlaneSegmenter:
             )
             return self._by_height(views, plane, h_min)
         out = {}
-        for v in views:
-            row, col, off = v.height_terms(plane.normal, plane.d)
-            m = np.empty(v.depth.shape, bool)
-            _classify(
-                v.depth,
-                v.rgb,
-                row,
-                col,
-                off,
-                np.float32(2.0 * plane.noise),
-                np.float32(h_min),
-                np.float32(self.h_max),
-                t_med.astype(np.float64),
-                r_med.astype(np.float64),
-                m,
-            )
-            out[v.name] = m
+        for v, (idx, hgt, _, _) in zip(views, scans, strict=True):
+            rgb = v.rgb.reshape(-1, 3)
+            t64, r64 = t_med.astype(np.float64), r_med.astype(np.float64)
+            out[v.name] = _colour_test(idx, hgt, rgb, np.float32(h_min), t64, r64, v.depth.shape)
         return out
 
     def _by_height(self, views: list[View], plane: Plane, h_min: float) -> dict[str, np.ndarray]:
