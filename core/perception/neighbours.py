@@ -115,37 +115,42 @@ def _knn_kernel(Ps, keys, lo, dims, starts, k, cell) -> np.ndarray:
     most = 0
     for c in range(len(starts) - 1):
         most = max(most, starts[c + 1] - starts[c])
-    buf = np.empty((27 * most, 3), np.float64)
-    ids = np.empty(27 * most, np.int64)
+    bx = np.empty(27 * most, np.float64)  # the gathered points, one array per axis
+    by = np.empty(27 * most, np.float64)
+    bz = np.empty(27 * most, np.float64)
+    d2 = np.empty(27 * most, np.float64)
     i = 0
     while i < n:
         cx, cy, cz = keys[i, 0], keys[i, 1], keys[i, 2]
         m = 0
+        own_at = 0
         for o in range(27):  # nearest cells first: the k best fill early, fewer insertions
             ix, iy, iz = cx + _NEAR[o, 0], cy + _NEAR[o, 1], cz + _NEAR[o, 2]
             if not (0 <= ix < dims[0] and 0 <= iy < dims[1] and 0 <= iz < dims[2]):
                 continue
             c = (ix * dims[1] + iy) * dims[2] + iz
             for s in range(starts[c], starts[c + 1]):
-                buf[m, 0], buf[m, 1], buf[m, 2] = Ps[s, 0], Ps[s, 1], Ps[s, 2]
-                ids[m] = s
+                bx[m], by[m], bz[m] = Ps[s, 0], Ps[s, 1], Ps[s, 2]
                 m += 1
-        own = (cx * dims[1] + cy) * dims[2] + cz
+        own = (cx * dims[1] + cy) * dims[2] + cz  # gathered first: its points lead the buffer
         for q in range(starts[own], starts[own + 1]):
-            best[:] = np.inf
             px, py, pz = Ps[q, 0], Ps[q, 1], Ps[q, 2]
+            for t in range(m):  # branch-free: vectorised
+                dx = px - bx[t]
+                dy = py - by[t]
+                dz = pz - bz[t]
+                d2[t] = dx * dx + dy * dy + dz * dz
+            d2[q - starts[own] + own_at] = np.inf  # the point itself
+            best[:] = np.inf
             for t in range(m):
-                dx = px - buf[t, 0]
-                dy = py - buf[t, 1]
-                dz = pz - buf[t, 2]
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 >= best[k - 1] or ids[t] == q:
+                v = d2[t]
+                if v >= best[k - 1]:
                     continue
                 j = k - 1
-                while j > 0 and best[j - 1] > d2:
+                while j > 0 and best[j - 1] > v:
                     best[j] = best[j - 1]
                     j -= 1
-                best[j] = d2
+                best[j] = v
             if best[k - 1] > cell * cell:
                 _widen(Ps, q, keys, lo, dims, starts, cell, 2, best)
             for j in range(k):
