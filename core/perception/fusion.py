@@ -231,6 +231,26 @@ def fit_table_plane(
 
 
 @njit(cache=True, nogil=True)
+def _voxel_keys(P, voxel):
+    """Each point's voxel as one integer, in (x, y, z) grid order."""
+    n = len(P)
+    keys = np.empty((n, 3), np.int64)
+    lo = np.full(3, np.iinfo(np.int64).max)
+    hi = np.full(3, np.iinfo(np.int64).min)
+    for i in range(n):
+        for k in range(3):
+            v = np.int64(np.floor(P[i, k] / voxel))
+            keys[i, k] = v
+            lo[k] = min(lo[k], v)
+            hi[k] = max(hi[k], v)
+    d1, d2 = hi[1] - lo[1] + 1, hi[2] - lo[2] + 1
+    flat = np.empty(n, np.int64)
+    for i in range(n):
+        flat[i] = ((keys[i, 0] - lo[0]) * d1 + keys[i, 1] - lo[1]) * d2 + keys[i, 2] - lo[2]
+    return flat
+
+
+@njit(cache=True, nogil=True)
 def _voxel_means(inv, n, P, C, F):
     """Per voxel (`inv`: each point's voxel, of n): mean point and colour, smallest footprint;
     sums run in point order (what numpy's bincount gives)."""
@@ -257,16 +277,13 @@ def voxel_downsample(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Average points and colours per voxel; keep the smallest pixel footprint of each voxel.
     Voxels come out in the order of their (x, y, z) grid index."""
-    keys = np.floor(P / voxel).astype(np.int64)
-    keys -= keys.min(axis=0)
-    dims = keys.max(axis=0) + 1
-    flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
+    P, C, F = (np.ascontiguousarray(X, dtype=np.float64) for X in (P, C, F))
+    flat = _voxel_keys(P, float(voxel))
     order = np.argsort(flat, kind="stable")
     fs = flat[order]
     new = np.r_[True, fs[1:] != fs[:-1]]
     inv = np.empty(len(flat), np.int64)
     inv[order] = np.cumsum(new) - 1
-    P, C, F = (np.ascontiguousarray(X, dtype=np.float64) for X in (P, C, F))
     return _voxel_means(inv, int(new.sum()), P, C, F)
 
 

@@ -24,6 +24,32 @@ _NEAR = np.array(
 
 
 @njit(cache=True, nogil=True)
+def _bounds(P):
+    """Per-axis minimum and maximum of the points (n, 3)."""
+    lo = P[0].copy()
+    hi = P[0].copy()
+    for i in range(1, len(P)):
+        for k in range(3):
+            lo[k] = min(lo[k], P[i, k])
+            hi[k] = max(hi[k], P[i, k])
+    return lo, hi
+
+
+@njit(cache=True, nogil=True)
+def _grid_keys(P, lo, cell):
+    """Each point's grid cell (n, 3), the grid's size and each point's cell as one integer."""
+    n = len(P)
+    keys = np.empty((n, 3), np.int64)
+    dims = np.ones(3, np.int64)
+    for i in range(n):
+        for k in range(3):
+            keys[i, k] = np.int64(np.floor((P[i, k] - lo[k]) / cell))
+            dims[k] = max(dims[k], keys[i, k] + 1)
+    flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
+    return keys, dims, flat
+
+
+@njit(cache=True, nogil=True)
 def _cell_table(flat: np.ndarray, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
     """Points grouped by cell (a counting sort): `order` lists point indices cell by cell, the
     points of cell c are order[starts[c]:starts[c + 1]]."""
@@ -171,14 +197,11 @@ def knn_distances(P: np.ndarray, k: int, cell: float) -> np.ndarray:
         return np.zeros((len(P), max(k, 0)))
     if not np.isfinite(P).all():
         raise ValueError("knn_distances got non-finite points")
-    lo = P.min(axis=0)
-    span = P.max(axis=0) - lo
+    lo, hi = _bounds(P)
     cell = float(cell)
-    while np.prod(np.floor(span / cell) + 1) > _MAX_CELLS:
+    while np.prod(np.floor((hi - lo) / cell) + 1) > _MAX_CELLS:
         cell *= 2.0  # a cloud spread far apart: coarser cells keep the table small (still exact)
-    keys = np.floor((P - lo) / cell).astype(np.int64)
-    dims = keys.max(axis=0) + 1
-    flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
+    keys, dims, flat = _grid_keys(P, lo, cell)
     order, starts = _cell_table(flat, int(np.prod(dims)))
     out = np.empty((len(P), k))
     out[order] = _knn_kernel(P[order], keys[order], lo, dims, starts, int(k), cell)
