@@ -212,6 +212,24 @@ class Raster:
 
 
 @njit(cache=True, nogil=True)
+def _mean_height(x, y, hz, h, w):
+    """Mean of the heights hz of the samples in each cell (NaN where none; summed in sample
+    order) and which cells have any."""
+    total = np.zeros((h, w))
+    count = np.zeros((h, w))
+    for i in range(len(x)):
+        total[y[i], x[i]] += hz[i]
+        count[y[i], x[i]] += 1.0
+    height = np.full((h, w), np.nan)
+    occ = count > 0
+    for r in range(h):
+        for c in range(w):
+            if occ[r, c]:
+                height[r, c] = total[r, c] / count[r, c]
+    return height, occ
+
+
+@njit(cache=True, nogil=True)
 def _splat(occ, x, y, k):
     """Occupancy with a disc of radius k[i] cells drawn at each sample (x[i], y[i]) whose 5x5
     neighbourhood is sparse (fewer than 45 % of its cells occupied, read before drawing)."""
@@ -252,8 +270,8 @@ def rasterise(
         raise PerceptionError("centerline", "no rope points to rasterise")
     u0 = float(uvh[:, 0].min()) - margin_cells * cell
     v0 = float(uvh[:, 1].min()) - margin_cells * cell
-    x = np.floor((uvh[:, 0] - u0) / cell).astype(int)
-    y = np.floor((uvh[:, 1] - v0) / cell).astype(int)
+    x = np.floor((uvh[:, 0] - u0) / cell).astype(np.int64)
+    y = np.floor((uvh[:, 1] - v0) / cell).astype(np.int64)
     w = int(x.max()) + margin_cells + 1
     h = int(y.max()) + margin_cells + 1
     if w * h > 4000 * 4000:
@@ -262,15 +280,11 @@ def rasterise(
             f"rope points span {w * cell:.2f} x {h * cell:.2f} m: far too large for one rope "
             "(segmentation picked up more than the rope?)",
         )
-    flat = y * w + x
-    total = np.bincount(flat, weights=uvh[:, 2], minlength=h * w).reshape(h, w)
-    count = np.bincount(flat, minlength=h * w).reshape(h, w).astype(np.float64)
-    occ = count > 0
-    height = np.where(occ, total / np.maximum(count, 1), np.nan)
+    height, occ = _mean_height(x, y, np.ascontiguousarray(uvh[:, 2], np.float64), h, w)
     if footprint is not None:
         # splat only where the samples are sparse: dense areas keep the gaps between strands
         k = np.clip(np.rint(0.5 * np.asarray(footprint) / cell - 0.5), 0, 3).astype(np.int64)
-        occ = _splat(occ, x.astype(np.int64), y.astype(np.int64), k)
+        occ = _splat(occ, x, y, k)
     # close the gaps between sparse samples (about one voxel) without merging separate strands
     padded = np.pad(occ, 2).view(np.uint8)
     occ = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, _K3, borderValue=0)[2:-2, 2:-2] > 0
