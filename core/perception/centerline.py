@@ -193,12 +193,7 @@ class Raster:
 
     def height_at(self, xy: np.ndarray, radius: int = 1) -> np.ndarray:
         """Top height near raster points (max over a (2r+1)^2 window; NaN where nothing seen)."""
-        hm = self.height_max(radius)
-        xy = np.rint(np.asarray(xy, float)).astype(int)
-        h, w = hm.shape
-        x = np.clip(xy[:, 0], 0, w - 1)
-        y = np.clip(xy[:, 1], 0, h - 1)
-        return hm[y, x]
+        return _sample(self.height_max(radius), np.asarray(xy, dtype=np.float64))
 
     def height_max(self, radius: int = 1) -> np.ndarray:
         key = ("_hm", radius)
@@ -209,6 +204,18 @@ class Raster:
             hm = cv2.dilate(filled, k, borderType=cv2.BORDER_REPLICATE).astype(np.float64)
             cache[key] = np.where(np.isfinite(hm), hm, np.nan)
         return cache[key]
+
+
+@njit(cache=True, nogil=True)
+def _sample(grid, xy):
+    """grid at the cells nearest to points (x, y) (rounded half to even), clamped inside."""
+    h, w = grid.shape
+    out = np.empty(len(xy), grid.dtype)
+    for i in range(len(xy)):
+        x = min(max(np.int64(np.rint(xy[i, 0])), 0), w - 1)
+        y = min(max(np.int64(np.rint(xy[i, 1])), 0), h - 1)
+        out[i] = grid[y, x]
+    return out
 
 
 @njit(cache=True, nogil=True)

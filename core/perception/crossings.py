@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 from itertools import combinations
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
-from core.data.polyline import cumulative_arc_length, points_at
 from core.perception.graph import Graph
 
 
@@ -384,20 +384,40 @@ def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None
     return merges
 
 
+@njit(cache=True, nogil=True)
+def _direction_between(pts, t0, t1):
+    """(unit vector from the point at arc length min(t0, 0.3 L) to the one at min(t1, L),
+    L) along the polyline pts (K, >= 2) of length L, read as `points_at` reads it."""
+    n = len(pts)
+    s = np.zeros(n)
+    for i in range(1, n):
+        seg = 0.0
+        for k in range(pts.shape[1]):
+            dk = pts[i, k] - pts[i - 1, k]
+            seg += dk * dk
+        s[i] = s[i - 1] + np.sqrt(seg)
+    L = s[-1]
+    out = np.zeros(3)
+    out[2] = L
+    if L <= 0:
+        return out
+    a, b = min(t0, 0.3 * L), min(t1, L)
+    vx = np.interp(b, s, pts[:, 0]) - np.interp(a, s, pts[:, 0])
+    vy = np.interp(b, s, pts[:, 1]) - np.interp(a, s, pts[:, 1])
+    norm = np.sqrt(vx * vx + vy * vy)
+    if norm > 0:
+        out[0], out[1] = vx / norm, vy / norm
+    return out
+
+
 def branch_direction(pts: np.ndarray, width: float) -> np.ndarray:
     """Unit direction of a branch leaving its junction, read between 0.5 and 2.5 rope widths."""
-    head = pts[: int(2.5 * width) + 3]  # points are about a pixel apart: enough, mostly
-    s = cumulative_arc_length(head)
-    if s[-1] < 2.5 * width and len(head) < len(pts):
-        head, s = pts, cumulative_arc_length(pts)
-    L = s[-1]
-    if L <= 0:
-        return np.zeros(2)
-    t0, t1 = min(0.5 * width, 0.3 * L), min(2.5 * width, L)
-    p0, p1 = points_at(head[:, :2], np.array([t0, t1]), s)
-    v = p1 - p0
-    n = np.linalg.norm(v)
-    return v / n if n > 0 else np.zeros(2)
+    t0, t1 = 0.5 * width, 2.5 * width
+    head = pts[: int(t1) + 3]  # points are about a pixel apart: enough, mostly
+    d = _direction_between(np.ascontiguousarray(head, dtype=np.float64), t0, t1)
+    if d[2] < t1 and len(head) < len(pts):
+        d = _direction_between(np.ascontiguousarray(pts, dtype=np.float64), t0, t1)
+    return d[:2]
 
 
 def matchings(items: list[int]) -> list[list[tuple[int, int]]]:

@@ -295,9 +295,10 @@ def _junctions(fp: _Footprint, cell: float, run: _Run) -> tuple[dict, list]:
 
     def branch_height(pts: np.ndarray) -> float:
         seg = pts[int(0.8 * width) : int(3 * width) + 1]
-        h = raster.height_at(seg)
-        h = h[np.isfinite(h)]
-        return float(np.median(h)) if len(h) else float("nan")
+        h = np.sort(raster.height_at(seg))
+        h = h[: np.searchsorted(h, np.inf, side="right")]  # NaN sorts last
+        k = len(h)
+        return float(h[k // 2] if k % 2 else (h[k // 2 - 1] + h[k // 2]) / 2) if k else np.nan
 
     def arm_top(pts: np.ndarray) -> float:
         """Highest top just off a junction (0.3-1.2 widths): a strand climbing onto another."""
