@@ -127,7 +127,9 @@ class PlaneSegmenter:
         rope_c = np.concatenate([sc[3] for sc in scans])
         if len(tab_c) < 50 or len(rope_c) < 50:
             return self._by_height(views, plane, h_min)
-        t_med, r_med = np.median(tab_c, axis=0), np.median(rope_c, axis=0)
+        # per feature, on contiguous columns (the same medians as along axis 0, faster)
+        t_med = np.array([np.median(c) for c in tab_c.T.copy()], tab_c.dtype)
+        r_med = np.array([np.median(c) for c in rope_c.T.copy()], rope_c.dtype)
         t_spread = np.median(np.linalg.norm(tab_c - t_med, axis=1)) + 1e-4
         sep = float(np.linalg.norm(t_med - r_med))
         if sep < 3.0 * t_spread:
