@@ -385,8 +385,8 @@ def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None
 
 
 @njit(cache=True, nogil=True)
-def _direction_between(pts, t0, t1):
-    """(unit vector from the point at arc length min(t0, 0.3 L) to the one at min(t1, L),
+def _direction_between(pts, t0, t1, frac0):
+    """(unit vector from the point at arc length min(t0, frac0 L) to the one at min(t1, L),
     L) along the polyline pts (K, >= 2) of length L, read as `points_at` reads it."""
     n = len(pts)
     s = np.zeros(n)
@@ -401,7 +401,7 @@ def _direction_between(pts, t0, t1):
     out[2] = L
     if L <= 0:
         return out
-    a, b = min(t0, 0.3 * L), min(t1, L)
+    a, b = min(t0, frac0 * L), min(t1, L)
     vx = np.interp(b, s, pts[:, 0]) - np.interp(a, s, pts[:, 0])
     vy = np.interp(b, s, pts[:, 1]) - np.interp(a, s, pts[:, 1])
     norm = np.sqrt(vx * vx + vy * vy)
@@ -410,14 +410,22 @@ def _direction_between(pts, t0, t1):
     return out
 
 
+def direction_along(pts: np.ndarray, t0: float, t1: float, frac0: float = 0.0) -> np.ndarray:
+    """Unit xy direction along a polyline (K, D) of length L, from the point at arc length
+    min(t0, frac0 L) to the one at min(t1, L); zeros when L is 0. Reads only the first
+    ~t1 points when they reach that far (pixel paths: points about a pixel apart)."""
+    if len(pts) < 2:
+        return np.zeros(2)
+    head = pts[: int(t1) + 3]
+    d = _direction_between(np.ascontiguousarray(head, dtype=np.float64), t0, t1, frac0)
+    if d[2] < t1 and len(head) < len(pts):
+        d = _direction_between(np.ascontiguousarray(pts, dtype=np.float64), t0, t1, frac0)
+    return d[:2]
+
+
 def branch_direction(pts: np.ndarray, width: float) -> np.ndarray:
     """Unit direction of a branch leaving its junction, read between 0.5 and 2.5 rope widths."""
-    t0, t1 = 0.5 * width, 2.5 * width
-    head = pts[: int(t1) + 3]  # points are about a pixel apart: enough, mostly
-    d = _direction_between(np.ascontiguousarray(head, dtype=np.float64), t0, t1)
-    if d[2] < t1 and len(head) < len(pts):
-        d = _direction_between(np.ascontiguousarray(pts, dtype=np.float64), t0, t1)
-    return d[:2]
+    return direction_along(pts, 0.5 * width, 2.5 * width, 0.3)
 
 
 def matchings(items: list[int]) -> list[list[tuple[int, int]]]:

@@ -32,10 +32,12 @@ def upper_blobs(
 
     `height_max`: top height per cell (m, NaN where unseen); `diameter_m`: the resting rope's
     top height (about one diameter). Blobs smaller than a quarter rope width squared are noise."""
-    h = np.nan_to_num(height_max, nan=0.0)
     import cv2
 
-    raw = (mask & (h > thr * diameter_m)).view(np.uint8)
+    t = thr * diameter_m
+    # an unseen cell (NaN) counts as a 0 m top: above t only when t < 0
+    h = height_max if t >= 0 else np.nan_to_num(height_max, nan=0.0)
+    raw = (mask & (h > t)).view(np.uint8)
     top = cv2.morphologyEx(raw, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8), borderValue=0)
     lab = cv2.connectedComponents(top, connectivity=8)[1]
     out: list[UpperBlob] = []

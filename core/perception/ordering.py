@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from core.data.polyline import cumulative_arc_length, points_at, segment_pairs, within
-from core.perception.crossings import Junction
+from core.perception.crossings import Junction, direction_along
 from core.perception.graph import Graph
 
 
@@ -67,14 +67,10 @@ def _trim(pts: np.ndarray, t_start: float, t_end: float) -> np.ndarray:
 
 def end_tangent(pts: np.ndarray, at_end: bool, span: float) -> np.ndarray:
     """Unit xy direction leaving the path at its start (or end), read over `span` of arc length."""
-    p = pts[::-1] if at_end else pts
-    s = cumulative_arc_length(p)
-    if len(p) < 2 or s[-1] == 0:
-        return np.zeros(2)
-    q = points_at(p[:, :2], min(span, s[-1]), s)
-    v = p[0] - q if at_end else q - p[0]
-    n = np.linalg.norm(v)
-    return v / n if n > 0 else np.zeros(2)
+    if not at_end:
+        return direction_along(pts, 0.0, span)
+    d = direction_along(pts[::-1], 0.0, span)
+    return -d if d.any() else d
 
 
 def hermite(

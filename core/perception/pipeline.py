@@ -73,19 +73,18 @@ def _extend_end(
     p0 = xy[-1] if at_end else xy[0]
     direction = t if at_end else -t
     H, W = mask.shape
-    steps = []
-    k = 1
-    while k * 0.5 <= max_len:
-        q = p0 + (k * 0.5) * direction
-        x, y = int(round(q[0])), int(round(q[1]))
-        if not (0 <= x < W and 0 <= y < H) or not mask[y, x]:
-            break
-        steps.append(q)
-        k += 1
+    # half-pixel steps along the tangent while they stay on the footprint
+    q = p0[None, :2] + (0.5 * np.arange(1, int(2 * max_len) + 1))[:, None] * direction[None]
+    c = np.rint(q).astype(np.int64)
+    inside = (c[:, 0] >= 0) & (c[:, 0] < W) & (c[:, 1] >= 0) & (c[:, 1] < H)
+    on = inside.copy()
+    on[inside] = mask[c[inside, 1], c[inside, 0]]
+    stop = int(np.argmin(on)) if not on.all() else len(on)
+    steps = q[:stop]
     steps = steps[1::2] if len(steps) > 2 else steps
-    if not steps:
+    if not len(steps):
         return xy
-    ext = np.array(steps)
+    ext = steps
     return np.concatenate([xy, ext]) if at_end else np.concatenate([ext[::-1], xy])
 
 
