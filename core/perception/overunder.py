@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from core.data.polyline import cumulative_arc_length
 from core.perception.centerline import Raster
@@ -24,6 +25,25 @@ class OverUnder:
     confidence: float
     height_a: float
     height_b: float
+
+
+@njit(cache=True, nogil=True)
+def _nearest(A, B):
+    """Distance from each point of A (K, D) to the nearest point of B (L, D), float64."""
+    out = np.empty(len(A))
+    for i in range(len(A)):
+        best = np.inf
+        for j in range(len(B)):
+            d2 = 0.0
+            for k in range(A.shape[1]):
+                d2 += (A[i, k] - B[j, k]) ** 2
+            best = min(best, d2)
+        out[i] = np.sqrt(best)
+    return out
+
+
+def _min_dist(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    return _nearest(np.ascontiguousarray(A, np.float64), np.ascontiguousarray(B, np.float64))
 
 
 def _arc(pts: np.ndarray) -> np.ndarray:
@@ -46,7 +66,7 @@ def strand_height(
     near = _window(pts, s, idx, 3.0 * width)
     if len(near) == 0 or len(other) == 0:
         return float("nan"), near
-    d = np.min(np.linalg.norm(pts[near, None, :] - other[None, :, :], axis=2), axis=1)
+    d = _min_dist(pts[near], other)
     outside = near[d > 0.5 * width + 2.0]
     if len(outside) == 0:
         return float("nan"), outside
@@ -77,5 +97,5 @@ def hidden_indices(pts: np.ndarray, ib: int, over_pts: np.ndarray, width: float)
     near = _window(pts, s, ib, 4.0 * width)
     if len(near) == 0 or len(over_pts) == 0:
         return near[:0]
-    d = np.min(np.linalg.norm(pts[near, None, :] - over_pts[None, :, :], axis=2), axis=1)
+    d = _min_dist(pts[near], over_pts)
     return near[d <= 0.75 * width + 3.0]

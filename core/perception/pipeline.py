@@ -157,8 +157,8 @@ def perceive(
     run = _Run(str(getattr(snap, "path", "")))
     views = _load(snap, run)
     plane = _table_plane(snap, views, run)
-    masks = _segment(snap, views, plane, segmenter, sam2_checkpoint, run)
-    P, C, F = _fuse(views, masks, plane, cell, run)
+    sel = _segment(snap, views, plane, segmenter, sam2_checkpoint, run)
+    P, C, F = _fuse(views, sel, plane, cell, run)
     fp = _footprint(P, F, plane, cell, run)
     junctions, blobs = _junctions(fp, cell, run)
     path = _order(fp, junctions, blobs, cell, max_gap, run)
@@ -203,14 +203,16 @@ def _table_plane(snap, views: list, run: _Run):
 
 
 def _segment(snap, views: list, plane, segmenter: str, sam2_checkpoint, run: _Run) -> dict:
-    """Rope masks per view; PerceptionError when no view shows any rope."""
+    """Rope pixels per view (flat indices); PerceptionError when no view shows any rope."""
     from core.perception.segmentation import make_segmenter
 
     seg = make_segmenter(segmenter, snap, sam2_checkpoint)
     masks = seg.segment(snap, views, plane)
     run.warnings += seg.warnings
     run.info["segmenter"] = seg.name
-    n_px = {v.name: int(masks[v.name].sum()) for v in views}
+    # flat indices of each view's rope pixels (every segmenter marks only pixels with depth)
+    sel = {v.name: np.flatnonzero(masks[v.name]) for v in views}
+    n_px = {name: len(idx) for name, idx in sel.items()}
     run.info["rope_pixels"] = n_px
     if sum(n_px.values()) == 0:
         raise PerceptionError(
@@ -222,17 +224,14 @@ def _segment(snap, views: list, plane, segmenter: str, sam2_checkpoint, run: _Ru
         if k == 0:
             run.warnings.append(f"camera {name}: no rope pixel segmented")
     run.timer.lap("segmentation")
-    return masks
+    return sel
 
 
-def _fuse(views: list, masks: dict, plane, cell: float, run: _Run):
+def _fuse(views: list, sel: dict, plane, cell: float, run: _Run):
     """The rope points of every view fused into one cloud: (points, colours, footprints)."""
     from core.perception.fusion import fuse_points
 
-    # every segmenter marks only pixels with depth (their height is known)
-    pts, cols, fps = zip(
-        *(v.samples(np.flatnonzero(masks[v.name]), plane.normal) for v in views), strict=True
-    )
+    pts, cols, fps = zip(*(v.samples(sel[v.name], plane.normal) for v in views), strict=True)
     P, C, F = fuse_points(list(pts), list(cols), list(fps), voxel=cell * 1.5)
     if len(P) < 50:
         raise PerceptionError(
