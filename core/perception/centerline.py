@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 
 from core.perception.errors import PerceptionError
 from core.perception.graph import Graph, skeleton_graph
@@ -192,12 +193,7 @@ class Raster:
 
     def height_at(self, xy: np.ndarray, radius: int = 1) -> np.ndarray:
         """Top height near raster points (max over a (2r+1)^2 window; NaN where nothing seen)."""
-        hm = self.height_max(radius)
-        xy = np.rint(np.asarray(xy, float)).astype(int)
-        h, w = hm.shape
-        x = np.clip(xy[:, 0], 0, w - 1)
-        y = np.clip(xy[:, 1], 0, h - 1)
-        return hm[y, x]
+        return _sample(self.height_max(radius), np.asarray(xy, dtype=np.float64))
 
     def height_max(self, radius: int = 1) -> np.ndarray:
         key = ("_hm", radius)
@@ -208,6 +204,64 @@ class Raster:
             hm = cv2.dilate(filled, k, borderType=cv2.BORDER_REPLICATE).astype(np.float64)
             cache[key] = np.where(np.isfinite(hm), hm, np.nan)
         return cache[key]
+
+
+@njit(cache=True, nogil=True)
+def _sample(grid, xy):
+    """grid at the cells nearest to points (x, y) (rounded half to even), clamped inside."""
+    h, w = grid.shape
+    out = np.empty(len(xy), grid.dtype)
+    for i in range(len(xy)):
+        x = min(max(np.int64(np.rint(xy[i, 0])), 0), w - 1)
+        y = min(max(np.int64(np.rint(xy[i, 1])), 0), h - 1)
+        out[i] = grid[y, x]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _mean_height(x, y, hz, h, w):
+    """Mean of the heights hz of the samples in each cell (NaN where none; summed in sample
+    order) and which cells have any."""
+    total = np.zeros((h, w))
+    count = np.zeros((h, w))
+    for i in range(len(x)):
+        total[y[i], x[i]] += hz[i]
+        count[y[i], x[i]] += 1.0
+    height = np.full((h, w), np.nan)
+    occ = count > 0
+    for r in range(h):
+        for c in range(w):
+            if occ[r, c]:
+                height[r, c] = total[r, c] / count[r, c]
+    return height, occ
+
+
+@njit(cache=True, nogil=True)
+def _splat(occ, x, y, k):
+    """Occupancy with a disc of radius k[i] cells drawn at each sample (x[i], y[i]) whose 5x5
+    neighbourhood is sparse (fewer than 45 % of its cells occupied, read before drawing)."""
+    h, w = occ.shape
+    out = occ.copy()
+    for i in range(len(x)):
+        r = k[i]
+        if r <= 0:
+            continue
+        n = 0
+        for dy in range(-2, 3):
+            for dx in range(-2, 3):
+                # reflected at the border, as a box filter would (the margin keeps it inside)
+                yy, xx = y[i] + dy, x[i] + dx
+                yy = -yy - 1 if yy < 0 else (2 * h - yy - 1 if yy >= h else yy)
+                xx = -xx - 1 if xx < 0 else (2 * w - xx - 1 if xx >= w else xx)
+                n += occ[yy, xx]
+        if n >= 11.25:  # 0.45 x 25
+            continue
+        for dy in range(-r, r + 1):
+            for dx in range(-r, r + 1):
+                yy, xx = y[i] + dy, x[i] + dx
+                if dx * dx + dy * dy <= r * r and 0 <= yy < h and 0 <= xx < w:
+                    out[yy, xx] = True
+    return out
 
 
 def rasterise(
@@ -223,8 +277,8 @@ def rasterise(
         raise PerceptionError("centerline", "no rope points to rasterise")
     u0 = float(uvh[:, 0].min()) - margin_cells * cell
     v0 = float(uvh[:, 1].min()) - margin_cells * cell
-    x = np.floor((uvh[:, 0] - u0) / cell).astype(int)
-    y = np.floor((uvh[:, 1] - v0) / cell).astype(int)
+    x = np.floor((uvh[:, 0] - u0) / cell).astype(np.int64)
+    y = np.floor((uvh[:, 1] - v0) / cell).astype(np.int64)
     w = int(x.max()) + margin_cells + 1
     h = int(y.max()) + margin_cells + 1
     if w * h > 4000 * 4000:
@@ -233,25 +287,11 @@ def rasterise(
             f"rope points span {w * cell:.2f} x {h * cell:.2f} m: far too large for one rope "
             "(segmentation picked up more than the rope?)",
         )
-    flat = y * w + x
-    total = np.bincount(flat, weights=uvh[:, 2], minlength=h * w).reshape(h, w)
-    count = np.bincount(flat, minlength=h * w).reshape(h, w).astype(np.float64)
-    occ = count > 0
-    height = np.where(occ, total / np.maximum(count, 1), np.nan)
+    height, occ = _mean_height(x, y, np.ascontiguousarray(uvh[:, 2], np.float64), h, w)
     if footprint is not None:
         # splat only where the samples are sparse: dense areas keep the gaps between strands
-        box = cv2.blur(occ.astype(np.float32), (5, 5), borderType=cv2.BORDER_REFLECT)
-        sparse = box[y, x] < 0.45
-        k = np.clip(np.rint(0.5 * np.asarray(footprint) / cell - 0.5), 0, 3).astype(int)
-        for r in range(1, 4):
-            sel = (k == r) & sparse
-            if not np.any(sel):
-                continue
-            layer = np.zeros((h, w), bool)
-            layer[y[sel], x[sel]] = True
-            yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
-            disc = ((xx * xx + yy * yy) <= r * r).astype(np.uint8)
-            occ |= cv2.dilate(layer.view(np.uint8), disc, borderValue=0) > 0
+        k = np.clip(np.rint(0.5 * np.asarray(footprint) / cell - 0.5), 0, 3).astype(np.int64)
+        occ = _splat(occ, x, y, k)
     # close the gaps between sparse samples (about one voxel) without merging separate strands
     padded = np.pad(occ, 2).view(np.uint8)
     occ = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, _K3, borderValue=0)[2:-2, 2:-2] > 0

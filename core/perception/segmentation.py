@@ -12,17 +12,84 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from core.perception.errors import PerceptionError
 from core.perception.fusion import Plane, View
 
 SEGMENTERS = ("auto", "plane", "mask", "sam2")
+_K32 = np.array([1e-3, 0.25, 3.0], np.float32)  # colour-feature constants, per precision
+_K64 = np.array([1e-3, 0.25, 3.0], np.float64)
 
 
-def _chroma(rgb: np.ndarray) -> np.ndarray:
-    """Shading-robust colour features: chromaticity (r, g) and a damped brightness."""
-    s = rgb.sum(axis=-1, keepdims=True) + 1e-3
-    return np.concatenate([rgb[..., :2] / s, 0.25 * s / 3.0], axis=-1)
+@njit(cache=True, nogil=True, inline="always")
+def _chroma(r, g, b, k):
+    """Shading-robust colour features of a pixel (r, g, b in 0-1): chromaticity (r, g) and a
+    damped brightness; k: the constants (_K32 or _K64) in the precision wanted."""
+    s = r + g + b + k[0]
+    return r / s, g / s, k[1] * s / k[2]
+
+
+@njit(cache=True, nogil=True)
+def _scan_view(depth, rgb, row, col, off, h_low, h_max, h_table, h_rope):
+    """One pass over a view: the pixels standing between `h_low` and `h_max` off the table
+    (flat indices, heights), and colour samples (`_chroma`) of the table (every 4th pixel of
+    a 4 px grid within `h_table` of the plane; float32) and of the rope (a 2 px grid, between
+    h_rope and h_max; float64)."""
+    H, W = depth.shape
+    idx = np.empty(H * W, np.int64)
+    hgt = np.empty(H * W, np.float32)
+    tab = np.empty(((H // 4 + 1) * (W // 4 + 1) // 4 + 1, 3), np.float32)
+    rope = np.empty(((H // 2 + 1) * (W // 2 + 1), 3), np.float64)
+    n = n_t = n_r = seen_t = 0
+    hs = np.empty(W, np.float32)
+    for y in range(H):
+        ry = row[y]
+        for x in range(W):  # branch-free: vectorised
+            hs[x] = depth[y, x] * (ry + col[x]) + off
+        for x in range(W):
+            h = hs[x]
+            if depth[y, x] <= 0:
+                continue
+            if h > h_low and h < h_max:
+                idx[n] = y * W + x
+                hgt[n] = h
+                n += 1
+            if y % 2 or x % 2:
+                continue
+            if h > h_rope and h < h_max:
+                c = _chroma(rgb[y, x, 0] / 255.0, rgb[y, x, 1] / 255.0, rgb[y, x, 2] / 255.0, _K64)
+                rope[n_r, 0], rope[n_r, 1], rope[n_r, 2] = c
+                n_r += 1
+            if y % 4 == 0 and x % 4 == 0 and abs(h) < h_table:
+                if seen_t % 4 == 0:
+                    f = np.float32(255.0)
+                    c32 = _chroma(
+                        np.float32(rgb[y, x, 0]) / f,
+                        np.float32(rgb[y, x, 1]) / f,
+                        np.float32(rgb[y, x, 2]) / f,
+                        _K32,
+                    )
+                    tab[n_t, 0], tab[n_t, 1], tab[n_t, 2] = c32
+                    n_t += 1
+                seen_t += 1
+    return idx[:n].copy(), hgt[:n].copy(), tab[:n_t].copy(), rope[:n_r].copy()
+
+
+@njit(cache=True, nogil=True)
+def _colour_test(idx, hgt, rgb, h_min, t_med, r_med, shape):
+    """Rope mask from the candidates of `_scan_view`: closer in colour to the rope than to the
+    table and above `h_min`, or much closer whatever the height."""
+    out = np.zeros(shape[0] * shape[1], np.bool_)
+    f = np.float32(255.0)
+    for j in range(len(idx)):
+        i = idx[j]
+        r, g, b = np.float32(rgb[i, 0]) / f, np.float32(rgb[i, 1]) / f, np.float32(rgb[i, 2]) / f
+        f0, f1, f2 = _chroma(r, g, b, _K32)
+        d_t = (f0 - t_med[0]) ** 2 + (f1 - t_med[1]) ** 2 + (f2 - t_med[2]) ** 2
+        d_r = (f0 - r_med[0]) ** 2 + (f1 - r_med[1]) ** 2 + (f2 - r_med[2]) ** 2
+        out[i] = (hgt[j] > h_min and d_r < d_t) or d_r < 0.25 * d_t
+    return out.reshape(shape)
 
 
 @dataclass
@@ -37,23 +104,32 @@ class PlaneSegmenter:
 
     def segment(self, snap, views: list[View], plane: Plane) -> dict[str, np.ndarray]:
         h_min = self.h_min if self.h_min is not None else max(3.0 * plane.noise, 0.0015)
-        heights = {v.name: v.heights(plane.normal, plane.d) for v in views}
-        cand = {n: (h > h_min) & (h < self.h_max) for n, h in heights.items()}
         if not self.use_colour:
-            return cand
+            return self._by_height(views, plane, h_min)
         # colour models: table from points on the plane, rope from points clearly above it
-        tab, rope = [], []
+        scans = []
         for v in views:
-            h = heights[v.name][::4, ::4]
-            rgb = v.rgb[::4, ::4].astype(np.float32) / 255.0
-            tab.append(rgb[np.abs(h) < 1.5 * plane.noise][::4])
-            h2 = heights[v.name][::2, ::2]
-            rope.append(v.rgb[::2, ::2][(h2 > 2 * h_min) & (h2 < self.h_max)] / 255.0)
-        tab_c = _chroma(np.concatenate(tab)) if tab else np.zeros((0, 3))
-        rope_c = _chroma(np.concatenate(rope)) if rope else np.zeros((0, 3))
+            row, col, off = v.height_terms(plane.normal, plane.d)
+            scans.append(
+                _scan_view(
+                    v.depth,
+                    v.rgb,
+                    row,
+                    col,
+                    off,
+                    np.float32(2.0 * plane.noise),
+                    np.float32(self.h_max),
+                    np.float32(1.5 * plane.noise),
+                    np.float32(2 * h_min),
+                )
+            )
+        tab_c = np.concatenate([sc[2] for sc in scans])
+        rope_c = np.concatenate([sc[3] for sc in scans])
         if len(tab_c) < 50 or len(rope_c) < 50:
-            return cand
-        t_med, r_med = np.median(tab_c, axis=0), np.median(rope_c, axis=0)
+            return self._by_height(views, plane, h_min)
+        # per feature, on contiguous columns (the same medians as along axis 0, faster)
+        t_med = np.array([np.median(c) for c in tab_c.T.copy()], tab_c.dtype)
+        r_med = np.array([np.median(c) for c in rope_c.T.copy()], rope_c.dtype)
         t_spread = np.median(np.linalg.norm(tab_c - t_med, axis=1)) + 1e-4
         sep = float(np.linalg.norm(t_med - r_med))
         if sep < 3.0 * t_spread:
@@ -61,19 +137,20 @@ class PlaneSegmenter:
                 f"rope colour is close to the table colour (separation {sep / t_spread:.1f} x "
                 "table spread): segmented by height only"
             )
-            return cand
+            return self._by_height(views, plane, h_min)
+        out = {}
+        for v, (idx, hgt, _, _) in zip(views, scans, strict=True):
+            rgb = v.rgb.reshape(-1, 3)
+            t64, r64 = t_med.astype(np.float64), r_med.astype(np.float64)
+            out[v.name] = _colour_test(idx, hgt, rgb, np.float32(h_min), t64, r64, v.depth.shape)
+        return out
+
+    def _by_height(self, views: list[View], plane: Plane, h_min: float) -> dict[str, np.ndarray]:
+        """Rope = pixels between h_min and h_max off the table, whatever their colour."""
         out = {}
         for v in views:
-            h = heights[v.name]
-            low = (h > 2.0 * plane.noise) & (h < self.h_max)
-            idx = np.flatnonzero(low)
-            feat = _chroma(v.rgb.reshape(-1, 3)[idx].astype(np.float32) / 255.0)
-            d_t = np.linalg.norm(feat - t_med, axis=-1)
-            d_r = np.linalg.norm(feat - r_med, axis=-1)
-            keep = (cand[v.name].reshape(-1)[idx] & (d_r < d_t)) | (d_r < 0.5 * d_t)
-            m = np.zeros(h.size, bool)
-            m[idx[keep]] = True
-            out[v.name] = m.reshape(h.shape)
+            h = v.heights(plane.normal, plane.d)
+            out[v.name] = (h > h_min) & (h < self.h_max)
         return out
 
 
