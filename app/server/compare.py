@@ -1,135 +1,18 @@
 """Policy comparison for the inspector: chunks at every frame, L1 at the end of the chunk,
 open-loop rollouts, and training the small sample policies when a dataset has none.
 
-Everything model-related goes through core.policy's small API (`load_run`, `predict_chunk`,
-`train_from_source`); the rollout through core.sim's `RopeSim`.
+Everything model-related goes through core.policy's small API (`load_run`, the chunk series of
+core.policy.series and its store, `train_from_source`); the rollout through core.sim's playback.
 """
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from app.server.jobs import ProgressFn
-from core.data.conventions import actions_from_poses
-
-
-@dataclass
-class ChunkSeries:
-    """One run's predictions on one demo: chunks (T, k, 16), L1 at chunk end (T,), timings.
-
-    While it is being computed, only frames [0, n_done) hold values (the rest are zeros):
-    the Compare tab shows those at once instead of waiting for the whole demo.
-    """
-
-    run: str
-    variant: str
-    chunks: np.ndarray
-    l1_end: np.ndarray
-    infer_ms: np.ndarray
-    n_done: int | None = None  # None: every frame is computed
-
-    @property
-    def done(self) -> int:
-        """How many frames (from frame 0) are computed."""
-        return len(self.chunks) if self.n_done is None else self.n_done
-
-    @property
-    def chunk_size(self) -> int:
-        """k: the run's own chunk length (its ACTConfig.chunk_size)."""
-        return int(self.chunks.shape[1])
-
-    @property
-    def complete(self) -> bool:
-        return self.done == len(self.chunks)
-
-    def chunk_at(self, t: int) -> np.ndarray | None:
-        """The (k, 16) chunk predicted at frame t, or None while it is not computed yet."""
-        t = min(t, len(self.chunks) - 1)
-        return self.chunks[t] if 0 <= t < self.done else None
-
-    def numbers(self) -> dict[str, float]:
-        """The demo's numbers (so far): L1 at k from the initial state (x1e-3), inference ms."""
-        d = max(self.done, 1)
-        return {
-            "l1_k_initial_e3": float(self.l1_end[0] * 1e3),
-            "l1_k_mean_e3": float(np.mean(self.l1_end[:d]) * 1e3),
-            "infer_ms_mean": float(np.mean(self.infer_ms[:d])),
-            "infer_ms_std": float(np.std(self.infer_ms[:d])),
-        }
-
-
-def human_chunk(poses: np.ndarray, t: int, k: int) -> np.ndarray:
-    """The human's (k, 16) chunk from frame t: actions[t : t+k] (core.data.conventions'
-    action shift), padded with the last action past the end of the demo."""
-    actions = actions_from_poses(poses)
-    return actions[np.minimum(np.arange(t, t + k), len(actions) - 1)]
-
-
-def l1_end_of_chunk(chunk: np.ndarray, poses: np.ndarray, t: int) -> float:
-    """Mean absolute error over the 16 values between the chunk's last action and the human's
-    (the last action of the human's chunk from t of the same length)."""
-    target = human_chunk(poses, t, len(chunk))[-1]
-    return float(np.mean(np.abs(np.asarray(chunk[-1], dtype=np.float64) - target)))
-
-
-def compute_series(
-    run_obj: Any,
-    run_name: str,
-    demo: Any,
-    progress: ProgressFn | None = None,
-    batch_size: int | None = None,
-    on_partial: Callable[[ChunkSeries], None] | None = None,
-    partial_every_s: float = 1.0,
-) -> ChunkSeries:
-    """The chunk at every frame of the demo (the policy sees that frame's observation),
-    `batch_size` frames per forward pass; `ms` is each frame's share of its batch's time.
-    `on_partial` gets the series so far after the first batch, then every `partial_every_s`.
-
-    Default batch: 16 frames for particle policies (1.9x faster on CPU), 1 for vision ones
-    (their ResNet on 640x480 images is no faster batched on CPU: benchmarks/chunk_series_bench.py).
-    """
-    from core.policy.run import predict_chunks
-
-    if batch_size is None:
-        batch_size = 16 if _variant(run_obj) == "particles" else 1
-    poses = demo.poses()
-    n = len(poses)
-    variant = _variant(run_obj)
-    predict_chunks(run_obj, demo, [0], batch_size=1)  # warm-up (first call builds caches)
-    all_chunks: np.ndarray | None = None
-    l1, ms = np.zeros(n), np.zeros(n)
-    last_partial = -np.inf
-    for b in range(0, n, batch_size):
-        frames = list(range(b, min(n, b + batch_size)))
-        t0 = time.perf_counter()
-        got = np.asarray(predict_chunks(run_obj, demo, frames, batch_size), np.float64)
-        ms[frames] = (time.perf_counter() - t0) * 1e3 / len(frames)
-        if all_chunks is None:
-            all_chunks = np.zeros((n, *got.shape[1:]))
-        all_chunks[frames] = got
-        for t in frames:
-            l1[t] = l1_end_of_chunk(all_chunks[t], poses, t)
-        done = frames[-1] + 1
-        if progress is not None:
-            progress(done / n, f"chunk {done}/{n}")
-        now = time.monotonic()
-        if on_partial is not None and done < n and now - last_partial >= partial_every_s:
-            last_partial = now
-            snap = (all_chunks.copy(), l1.copy(), ms.copy())
-            on_partial(ChunkSeries(run_name, variant, *snap, n_done=done))
-    if all_chunks is None:
-        raise ValueError(f"{getattr(demo, 'path', demo)}: the demo has no frames")
-    return ChunkSeries(run_name, variant, all_chunks, l1, ms)
-
-
-def _variant(run_obj: Any) -> str:
-    cfg = getattr(run_obj, "config", None)
-    return str(getattr(cfg, "variant", getattr(run_obj, "variant", "?")))
+from core.policy.series import ChunkSeries, compute_series, human_chunk, l1_end_of_chunk
 
 
 def rollout(
@@ -233,3 +116,13 @@ def _last_step(csv_path: Any) -> int:
         return int(float(lines[-1].split(",")[0]))
     except ValueError:
         return 0
+
+
+__all__ = [
+    "ChunkSeries",
+    "compute_series",
+    "human_chunk",
+    "l1_end_of_chunk",
+    "rollout",
+    "train_sample_policies",
+]

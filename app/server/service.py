@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from cachetools import LRUCache
 
 from app.server.jobs import Job, JobRunner, ProgressFn
 from app.server.live import LiveSim
@@ -31,6 +32,9 @@ from core.sim.derived import read_playback
 from core.sim.playback import playback
 
 REVIEW_STATES = ("unreviewed", "reviewed", "rejected")
+SERIES_CACHE_BYTES = 256 * 2**20
+"""Memory for chunk series kept in the service: a 1,800-frame demo's series is ~2.3 MB (k=20),
+a 150-frame one ~0.2 MB, so about 100 long or 1,000 short (run, demo, inputs) series."""
 RAW = -1  # "revision" number that means the raw perception result
 
 
@@ -84,6 +88,10 @@ def _rev_number(rev: Any) -> int:
     return int(rev.number)
 
 
+def _series_bytes(series: Any) -> int:
+    return max(int(getattr(series, "nbytes", 1)), 1)
+
+
 class InspectorService:
     """Thread-safe operations on one dataset folder, with change events and background jobs."""
 
@@ -98,8 +106,9 @@ class InspectorService:
         self._demo_locks: dict[str, threading.Lock] = {}
         self._playbacks: dict[tuple[str, int | None], Any] = {}
         self._summaries: dict[str, dict[str, Any]] = {}
-        self._runs: dict[str, tuple[int, Any]] = {}  # name -> (weights version, PolicyRun)
-        self.series_cache: dict[tuple, Any] = {}  # (run, version, demo, revision) -> ChunkSeries
+        self._runs: dict[str, tuple[str, Any]] = {}  # name -> (weights key, PolicyRun)
+        # (run, weights key, demo, inputs key) -> ChunkSeries, least recently used out first
+        self.series_cache: LRUCache = LRUCache(SERIES_CACHE_BYTES, getsizeof=_series_bytes)
 
     # ------------------------------------------------------------------ events
     def add_listener(self, fn: Callable[[Event], None]) -> None:
@@ -436,13 +445,10 @@ class InspectorService:
         return out
 
     def load_run(self, name: str) -> Any:
+        """A run's PolicyRun, loaded once per set of weights (reloaded when retrained)."""
         from core.policy.run import load_run
 
-        if not is_valid_name(name):
-            raise BadRequestError(f"invalid run name {name!r}")
-        path = self.runs_dir() / name
-        if not path.is_dir():
-            raise NotFoundError(f"no run {name!r} in {self.runs_dir()}")
+        path = self.run_dir(name)
         version = self.run_version(name)
         with self._lock:
             cached = self._runs.get(name)
@@ -450,12 +456,24 @@ class InspectorService:
                 cached = self._runs[name] = (version, load_run(path))
             return cached[1]
 
-    def run_version(self, name: str) -> int:
-        """Which weights a run folder holds now (mtime of model.safetensors; 0 if none)."""
+    def run_dir(self, name: str) -> Path:
+        """The folder of run `name` (a valid name of an existing run), else Bad/NotFound."""
+        if not is_valid_name(name):
+            raise BadRequestError(f"invalid run name {name!r}")
+        path = self.runs_dir() / name
+        if not path.is_dir():
+            raise NotFoundError(f"no run {name!r} in {self.runs_dir()}")
+        return path
+
+    def run_version(self, name: str) -> str:
+        """Which weights a run folder holds now: core.policy.series_store's content key of
+        its config.json + model.safetensors ("" if it has none)."""
+        from core.policy.series_store import weights_key
+
         try:
-            return (self.runs_dir() / name / "model.safetensors").stat().st_mtime_ns
-        except OSError:
-            return 0
+            return weights_key(self.run_dir(name))
+        except FileNotFoundError:
+            return ""
 
     def run_chunk_size(self, name: str) -> int:
         """A run's own chunk length k (its config.json's ACTConfig.chunk_size; no weights read)."""
@@ -465,29 +483,88 @@ class InspectorService:
             raise BadRequestError(f"invalid run name {name!r}")
         return int(ACTConfig.load(self.runs_dir() / name / "config.json").chunk_size)
 
-    def chunk_series(self, run: str, demo_id: str, revision: int | None) -> Job:
-        """A run's chunk at every frame of a demo (its `partial` shows the frames so far);
-        cached per run weights, demo and revision, so a retrained run is recomputed."""
-        from app.server.compare import ChunkSeries, compute_series
+    def chunk_series(
+        self,
+        run: str,
+        demo_id: str,
+        revision: int | None,
+        focus: int | Callable[[], int] = 0,
+    ) -> Job:
+        """A run's chunk at every frame of a demo: from memory, else from the run folder's
+        stored series (core.policy.series_store, computed when the run was trained or by
+        `ropetwin series`), else computed here on the CPU from the frame `focus` outwards (a
+        frame, or a callable giving the frame being viewed now), the job's `partial` holding
+        the frames so far. Valid while the run's weights and the demo's inputs are unchanged
+        (content keys), so a retrained run or a new revision's playback is recomputed."""
+        key = f"chunks:{run}:{demo_id}:{revision}"
+        return self.start_job(
+            "chunks", key, lambda p: self._series(run, demo_id, revision, focus, p)
+        )
 
-        key = (run, self.run_version(run), demo_id, revision)
-        cache = self.series_cache
+    def _series(self, run: str, demo_id: str, revision: int | None, focus: Any, progress) -> Any:
+        from core.policy.configuration_act import ACTConfig
+        from core.policy.series import compute_series
+        from core.policy.series_store import SeriesStore
 
-        def work(progress: ProgressFn) -> ChunkSeries:
-            if key in cache:
-                return cache[key]
+        progress(0.0, f"run {run}: looking for its stored series")
+        store = SeriesStore(self.run_dir(run))
+        weights = store.weights_key()
+        cfg = ACTConfig.load(store.run_dir / "config.json")
+        inputs = self._series_inputs(cfg, demo_id, revision, progress)
+        key = (run, weights, demo_id, inputs.key)
+        with self._lock:
+            cached = self.series_cache.get(key)
+        if cached is None:
+            cached = store.load(demo_id, inputs.key, weights)
+        if cached is None:
             progress(0.0, f"loading run {run}")
             run_obj = self.load_run(run)
-            demo = self.demo(demo_id)
 
-            def partial(p: ChunkSeries) -> None:
+            def partial(p: Any) -> None:
                 progress(p.done / len(p.chunks), f"chunk {p.done}/{len(p.chunks)}", partial=p)
 
-            s = compute_series(run_obj, run, demo, progress, on_partial=partial)
-            cache[key] = s
-            return s
+            cached = compute_series(run_obj, run, inputs, progress, on_partial=partial, focus=focus)
+            self._store_series(store, cached, inputs, demo_id, revision, weights)
+        with self._lock:
+            self.series_cache[key] = cached
+        return cached
 
-        return self.start_job("chunks", f"chunks:{run}:{demo_id}:{revision}", work)
+    def _series_inputs(self, cfg: Any, demo_id: str, revision: int | None, progress) -> Any:
+        """What the run reads of the demo: for a particle policy, the revision's playback
+        (waiting for its rebuild when one is under way); for a vision one, the wrist videos."""
+        from core.policy.series import inputs_from_demo
+
+        demo = self.demo(demo_id)
+        if cfg.variant != "particles":
+            return inputs_from_demo(cfg, demo)
+        pb = self.playback(demo_id, revision)
+        if pb is None:
+            progress(0.0, "waiting for the revision's playback")
+            rev = self.latest_revision_number(demo_id) if revision is None else revision
+            job = self.jobs.active(f"playback:{demo_id}:latest") or self.rebuild_playback(
+                demo_id, None if rev == self.latest_revision_number(demo_id) else rev
+            )
+            job.wait()
+            pb = self.playback(demo_id, revision)
+            if pb is None:
+                raise ValueError(f"demo {demo_id!r}: no playback of revision {rev} ({job.error})")
+        inputs = inputs_from_demo(cfg, demo, particles=pb.particles)
+        inputs.revision = self.latest_revision_number(demo_id) if revision is None else revision
+        return inputs
+
+    def _store_series(
+        self, store: Any, series: Any, inputs: Any, demo_id: str, revision: Any, weights: str
+    ) -> None:
+        """Keep a series computed here with the run when it is the demo's current state (an
+        older revision's stays in memory only); a read-only run folder is not an error."""
+        if revision is not None and revision != self.latest_revision_number(demo_id):
+            return
+        try:
+            store.save(series, inputs, device="cpu", weights=weights)
+        except OSError as exc:
+            import warnings
+
+            warnings.warn(f"{store.dir}: chunk series not stored ({exc})", stacklevel=2)
 
     def rollout(
         self, demo_id: str, particles: np.ndarray, pose_now: np.ndarray, chunk: np.ndarray, tag: str

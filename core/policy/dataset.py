@@ -58,6 +58,12 @@ def chunk_indices(n_frames: int, t: int, chunk_size: int) -> tuple[np.ndarray, n
     return np.minimum(steps, n_frames - 1), steps >= n_frames
 
 
+def all_chunk_indices(n_frames: int, chunk_size: int) -> tuple[np.ndarray, np.ndarray]:
+    """`chunk_indices` for every t at once: (T, k) indices into actions and (T, k) padding."""
+    steps = np.arange(n_frames)[:, None] + np.arange(chunk_size)[None, :]
+    return np.minimum(steps, n_frames - 1), steps >= n_frames
+
+
 def resize_frames(frames: np.ndarray, height: int, width: int) -> np.ndarray:
     """(T, H, W, 3) frames resized to (height, width) with area interpolation (as is if equal)."""
     if frames.shape[1:3] == (height, width):
@@ -214,11 +220,16 @@ def read_npz_meta(path: str | Path) -> dict:
 
 
 def load_npz(
-    path: str | Path, splits: Sequence[str] | None = None, cameras: Sequence[str] | None = None
+    path: str | Path,
+    splits: Sequence[str] | None = None,
+    cameras: Sequence[str] | None = None,
+    keep_videos: bool = False,
 ) -> list[DemoArrays]:
     """Read demos written by `save_npz`, optionally only those of `splits`.
 
-    Encoded wrist videos are decoded for `cameras` (None = every camera, () = none).
+    Encoded wrist videos are decoded for `cameras` (None = every camera, () = none); with
+    `keep_videos` their MP4 bytes stay in `DemoArrays.videos` too (what a chunk series'
+    fingerprint reads, core.policy.series).
     """
     p = Path(path)
     if not p.is_file():
@@ -250,6 +261,8 @@ def load_npz(
                 {cam: f[a:b] for cam, f in frames.items()},
             )
             for cam, data in videos.get(i, {}).items():
+                if keep_videos:
+                    d.videos[cam] = data
                 if cam not in d.frames and (cameras is None or cam in cameras):
                     d.frames[cam] = _decode_mp4(data, f"{p} (video_{cam}_{i})")
                     if d.frames[cam].shape[0] != d.n_frames:
@@ -327,18 +340,13 @@ class ChunkDataset(torch.utils.data.Dataset):
         device = torch.device(device)
         lengths = [d.n_frames for d in demos]
         offsets = np.concatenate(([0], np.cumsum(lengths)[:-1]))
-        frame_idx, act_idx, pad = [], [], []
-        for off, n in zip(offsets, lengths, strict=True):
-            for t in range(n):
-                idx, is_pad = chunk_indices(n, t, chunk_size)
-                frame_idx.append(off + t)
-                act_idx.append(off + idx)
-                pad.append(is_pad)
+        act_idx, pad = zip(*(all_chunk_indices(n, chunk_size) for n in lengths), strict=True)
         self.offsets = offsets
         self.lengths = np.asarray(lengths)
-        self.frame_idx = torch.as_tensor(np.asarray(frame_idx), device=device)
-        self.action_idx = torch.as_tensor(np.stack(act_idx), device=device)
-        self.is_pad = torch.as_tensor(np.stack(pad), device=device)
+        self.frame_idx = torch.as_tensor(np.arange(int(np.sum(lengths))), device=device)
+        demo_off = np.repeat(offsets, lengths)[:, None]
+        self.action_idx = torch.as_tensor(demo_off + np.concatenate(act_idx), device=device)
+        self.is_pad = torch.as_tensor(np.concatenate(pad), device=device)
         self.poses = torch.as_tensor(np.concatenate([d.poses for d in demos]), device=device)
         self.actions = torch.as_tensor(np.concatenate([d.actions() for d in demos]), device=device)
         self.particles = None

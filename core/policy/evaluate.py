@@ -92,7 +92,8 @@ def accuracy_metrics(
     if all_timesteps:
         which = [(i, t) for i, d in enumerate(demos) for t in range(d.n_frames - k + 1)]
         pred = predict_many(policy, demos, which, device)
-        gt = np.stack([demos[i].actions()[t : t + k] for i, t in which])
+        actions = [d.actions() for d in demos]  # once per demo, not once per frame
+        gt = np.stack([actions[i][t : t + k] for i, t in which])
         per_step = chunk_l1(pred, gt)
         per_t_end = per_step[:, -1]
         by_t: dict[int, list[float]] = {}

@@ -116,6 +116,8 @@ class ComparePanel:
             run = ser.run
             if not ser.complete:
                 run += f" (computing: {ser.done}/{len(ser.chunks)} frames)"
+            elif getattr(ser, "origin", "") == "stored":
+                run += " (stored with the run)"
             lines.append(
                 f"| {variant} | {run} | {n['l1_k_initial_e3']:.2f} | {n['l1_k_mean_e3']:.2f} "
                 f"| {n['infer_ms_mean']:.1f} ± {n['infer_ms_std']:.1f} |"

@@ -23,7 +23,10 @@ class CompareActions:
                 self._emit("series")
                 self.show_frame(self.frame)
                 return
-            job = self.service.chunk_series(run, self.demo_id, self.view_revision)
+            # computed (where not stored) from the frame on screen outwards, following it
+            job = self.service.chunk_series(
+                run, self.demo_id, self.view_revision, focus=lambda: self.frame
+            )
             demo_id = self.demo_id
 
             def show(series: Any) -> None:
