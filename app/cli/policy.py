@@ -1,4 +1,4 @@
-"""`ropetwin` subcommands for core.policy: train, eval, rollout, policy-arrays."""
+"""`ropetwin` subcommands for core.policy: train, eval, series, rollout, policy-arrays."""
 
 from __future__ import annotations
 
@@ -89,6 +89,12 @@ def register(app: typer.Typer) -> None:
         lr: float | None = typer.Option(
             None, "--lr", help=f"Override the learning rate (default {_ACT.lr:g}, backbone too)."
         ),
+        series: bool = typer.Option(
+            _TRAIN.series,
+            "--series/--no-series",
+            help="Afterwards compute the chunk series of every demo of DATASET on --device and "
+            "store them in the run folder (the inspector's Compare tab reads them at once).",
+        ),
     ) -> None:
         """Train an ACT policy (particles or wrist-camera pixels) on the train split."""
         from core.policy.train import build_config, train_from_source
@@ -109,6 +115,7 @@ def register(app: typer.Typer) -> None:
                 amp=amp,
                 backbone_weights=str(backbone_weights) if backbone_weights else None,
                 resume=resume,
+                series=series,
             )
             run = _run_dir(dataset if dataset.is_dir() else dataset.parent, out)
             res = train_from_source(dataset, config, run, opts)
@@ -127,13 +134,24 @@ def register(app: typer.Typer) -> None:
         device: str = typer.Option("cpu", "--device", help="cpu | cuda"),
         timing: bool = typer.Option(True, "--timing/--no-timing", help="Measure inference time."),
         iters: int = typer.Option(200, "--iters", help="Timed inference steps (after warm-up)."),
+        series: bool = typer.Option(
+            True,
+            "--series/--no-series",
+            help="Also store the chunk series of every demo of DATASET the run folder lacks.",
+        ),
     ) -> None:
         """The paper's metric: L1 at the end of the k-step chunk from each demo's initial state."""
         from core.policy.evaluate import evaluate_run
 
         try:
             m = evaluate_run(
-                run, dataset, split, device, timing_modes=None if timing else [], n_iters=iters
+                run,
+                dataset,
+                split,
+                device,
+                timing_modes=None if timing else [],
+                n_iters=iters,
+                series=series,
             )
         except (ValueError, FileNotFoundError) as exc:
             _fail(exc)
@@ -152,6 +170,37 @@ def register(app: typer.Typer) -> None:
                 f"{t['mean_ms']:.3f} ± {t['std_ms']:.3f} ms/step{peak}"
             )
         typer.echo(f"  written {run / 'metrics.json'}")
+
+    @app.command("series")
+    def series_cmd(
+        run: Path = typer.Argument(..., help="Run folder written by `ropetwin train`."),
+        dataset: Path = typer.Argument(
+            ..., help="Dataset folder, or an NPZ from policy-arrays (every split is used)."
+        ),
+        device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N"),
+        demos: str = typer.Option(
+            "", "--demos", help="Comma-separated demo ids (default: every demo)."
+        ),
+        force: bool = typer.Option(
+            False, "--force", help="Recompute every series, also those still valid."
+        ),
+    ) -> None:
+        """(Re)compute the run's chunk series that are missing or stale and store them in
+        RUN/series/ (one .npz per demo + index.json), keyed on the weights and each demo's
+        inputs; the inspector's Compare tab then shows them without computing."""
+        from core.policy.series_store import store_run_series
+
+        ids = [d for d in demos.split(",") if d] or None
+        try:
+            rep = store_run_series(run, dataset, device=device, demo_ids=ids, force=force)
+        except (ValueError, FileNotFoundError) as exc:
+            _fail(exc)
+        typer.echo(
+            f"{run}/series: {len(rep.computed)} computed, {len(rep.kept)} already stored, "
+            f"{len(rep.skipped)} skipped in {rep.seconds:.1f} s"
+        )
+        for demo_id, why in rep.skipped.items():
+            typer.echo(f"  skipped {demo_id}: {why}")
 
     @app.command("rollout")
     def rollout_cmd(

@@ -26,6 +26,9 @@ class TrainOptions:
     backbone_weights: str | None = None
     resume: bool = False
     progress: bool = True
+    series: bool = (
+        True  # then store the run's chunk series for every demo (core.policy.series_store)
+    )
 
 
 AMP_MODES = ("none", "bf16")

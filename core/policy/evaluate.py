@@ -226,8 +226,10 @@ def evaluate_run(
     n_iters: int = 200,
     all_timesteps: bool = True,
     write: bool = True,
+    series: bool = True,
 ) -> dict[str, Any]:
-    """Accuracy + timing of a run on a split; writes metrics.json into the run folder."""
+    """Accuracy + timing of a run on a split; writes metrics.json into the run folder and (with
+    `series`) stores the chunk series of every demo of `source` it does not hold yet."""
     from core.data.atomic import atomic_write_json
     from core.policy.dataset import load_split
     from core.policy.run import load_policy
@@ -258,4 +260,8 @@ def evaluate_run(
     ]
     if write:
         atomic_write_json(run / "metrics.json", metrics)
+    if series:
+        from core.policy.series_store import store_run_series
+
+        store_run_series(run, source, device=device, progress=False)
     return metrics

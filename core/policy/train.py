@@ -430,7 +430,12 @@ def train_from_source(
     )
     train_demos = load_split(source, [train_split], **kw)
     val_demos = load_split(source, [val_split], **kw)
-    return train(config, train_demos, val_demos, out_dir, opts)
+    result = train(config, train_demos, val_demos, out_dir, opts)
+    if opts.series and int(os.environ.get("RANK", "0")) == 0:
+        from core.policy.series_store import store_run_series
+
+        store_run_series(out_dir, source, device=opts.device, progress=opts.progress)
+    return result
 
 
 def parse_args(argv: Sequence[str] | None = None) -> tuple[str, str, ACTConfig, TrainOptions]:
@@ -455,6 +460,9 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[str, str, ACTConfig, 
     ap.add_argument("--image-size", default=None, help="HxW for the vision variant, e.g. 240x320")
     ap.add_argument("--lr", type=float, default=None, help=f"learning rate (default {c.lr:g})")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument(
+        "--no-series", action="store_true", help="do not store the chunk series of every demo"
+    )
     a = ap.parse_args(argv)
     config = build_config(a.variant, a.tiny, a.image_size, a.backbone_weights, a.lr)
     opts = TrainOptions(
@@ -468,6 +476,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[str, str, ACTConfig, 
         backbone_weights=a.backbone_weights,
         resume=a.resume,
         progress=not a.no_progress,
+        series=not a.no_series,
     )
     return a.source, a.out, config, opts
 
