@@ -117,26 +117,31 @@ def test_series_job_publishes_partials_to_listeners(with_run: Path) -> None:
 def test_a_retrained_run_is_reloaded_and_its_series_recomputed(
     with_run: Path, tmp_path: Path
 ) -> None:
-    import os
+    from safetensors.numpy import load_file, save_file
 
     ds = tmp_path / "ds"
     shutil.copytree(with_run, ds)
     service = InspectorService(ds)
     first = service.chunk_series("tiny-particles", "demo_000", None)
     assert first.wait(120) and first.state == "done", first.error
+    assert first.result.origin == "stored"  # training stored it with the run
     run_before = service.load_run("tiny-particles")
     again = service.chunk_series("tiny-particles", "demo_000", None)
-    assert again.wait(60) and again.result is first.result  # cached
-    weights = ds / "runs" / "tiny-particles" / "model.safetensors"
-    st = weights.stat()
-    os.utime(weights, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))  # retrained
+    assert again.wait(60) and again.result is first.result  # cached in memory
+    weights_file = ds / "runs" / "tiny-particles" / "model.safetensors"
+    weights = load_file(weights_file)
+    name = next(k for k in weights if "action_head" in k)
+    weights[name] = weights[name] + 0.05
+    save_file(weights, weights_file)  # retrained under the same name
     assert service.load_run("tiny-particles") is not run_before
     fresh = service.chunk_series("tiny-particles", "demo_000", None)
     assert fresh.wait(120) and fresh.state == "done"
-    assert fresh.result is not first.result
-    other = InspectorService(ds)  # another service (a server per dataset) has its own cache
+    assert fresh.result.origin == "computed" and fresh.result is not first.result
+    assert not np.allclose(fresh.result.chunks, first.result.chunks)
+    other = InspectorService(ds)  # another server reads what this one stored
     mine = other.chunk_series("tiny-particles", "demo_000", None)
-    assert mine.wait(120) and mine.state == "done" and mine.result is not fresh.result
+    assert mine.wait(120) and mine.state == "done" and mine.result.origin == "stored"
+    np.testing.assert_array_equal(mine.result.chunks, fresh.result.chunks)
 
 
 def test_train_sample_policies_reports_progress(
