@@ -477,18 +477,22 @@ def test_compare_shows_a_series_while_it_is_computed(
     compare_template: Path, launched, browser, tmp_path, monkeypatch
 ) -> None:
     """A slow policy (each forward pass held back 0.15 s, as a big vision model on CPU) shows
-    its first frames' chunks and '(computing: i/n frames)' long before the series ends."""
-    import core.policy.run as policy_run
+    its first frames' chunks and '(computing: i/n frames)' long before the series ends (the
+    run's stored series removed, so the tab computes it)."""
+    import core.policy.series as series
 
-    real = policy_run.predict_chunks
+    real = series.predict_frames
 
     def slow(*args, **kwargs):
         time.sleep(0.15)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(policy_run, "predict_chunks", slow)
+    monkeypatch.setattr(series, "predict_frames", slow)
     dataset = tmp_path / "ds"
-    with _serve_tab(launched, browser, compare_template, dataset) as (running, page, session):
+    template = tmp_path / "template"
+    shutil.copytree(compare_template, template)
+    shutil.rmtree(template / "runs" / "tiny-vision" / "series")
+    with _serve_tab(launched, browser, template, dataset) as (running, page, session):
         _tab(page, "Compare")
         _pick(page, "Vision run", "tiny-vision")
         page.get_by_text("(computing:").first.wait_for(timeout=30_000)
