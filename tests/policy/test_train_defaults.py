@@ -22,6 +22,7 @@ CLI_FIELDS = {
     "time_limit": "time_limit_s",
     "amp": "amp",
     "resume": "resume",
+    "series": "series",
 }
 
 
