@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from core.policy.dataset import DemoArrays, chunk_indices
+from core.policy.dataset import DemoArrays, all_chunk_indices, chunk_indices
 from core.policy.modeling_act import ACTPolicy
 
 POSITION_DIMS = (0, 1, 2, 8, 9, 10)
@@ -92,8 +92,10 @@ def accuracy_metrics(
     if all_timesteps:
         which = [(i, t) for i, d in enumerate(demos) for t in range(d.n_frames - k + 1)]
         pred = predict_many(policy, demos, which, device)
-        actions = [d.actions() for d in demos]  # once per demo, not once per frame
-        gt = np.stack([actions[i][t : t + k] for i, t in which])
+        # each demo's actions built once, all its unpadded chunks gathered in one indexing
+        gt = np.concatenate(
+            [d.actions()[all_chunk_indices(d.n_frames, k)[0][: d.n_frames - k + 1]] for d in demos]
+        )
         per_step = chunk_l1(pred, gt)
         per_t_end = per_step[:, -1]
         by_t: dict[int, list[float]] = {}
