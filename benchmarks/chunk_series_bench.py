@@ -81,6 +81,7 @@ def build_demo(root: Path, n: int, hw: tuple[int, int]) -> Path:
         openness=np.ones((n, 2), np.float32),
         grasped=np.zeros((n, 2), bool),
     ).save(demo.derived_dir / "playback.npz")
+    demo.record_provenance("playback", revision=None)  # the playback is current
     return root
 
 
@@ -172,6 +173,7 @@ def bench_inspector(dataset: Path, demo_id: str, view_frame: int, vision_frames:
         else:
             row["missing_full_s"] = round(total, 3)
             row["missing_ms_per_frame"] = round(1e3 * total / n, 1)
+        print(json.dumps(row), flush=True)
         # -- stored: the run folder holds the demo's series (a zero series of the right shape
         # for vision when its real one was not computed above: the read path does not
         # depend on the values)
