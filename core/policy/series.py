@@ -67,10 +67,11 @@ class ChunkSeries:
         return self.chunks[t] if self.has(t) else None
 
     def numbers(self) -> dict[str, float]:
-        """The demo's numbers (so far): L1 at k from the initial state (x1e-3), inference ms."""
+        """The demo's numbers (so far): L1 at k from the initial state (x1e-3; NaN until frame
+        0 is computed), its mean over the computed frames, inference ms."""
         sel = slice(None) if self.have is None or not self.have.any() else self.have
         return {
-            "l1_k_initial_e3": float(self.l1_end[0] * 1e3),
+            "l1_k_initial_e3": float(self.l1_end[0] * 1e3) if self.has(0) else float("nan"),
             "l1_k_mean_e3": float(np.mean(self.l1_end[sel]) * 1e3),
             "infer_ms_mean": float(np.mean(self.infer_ms[sel])),
             "infer_ms_std": float(np.std(self.infer_ms[sel])),
