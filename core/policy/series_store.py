@@ -35,6 +35,9 @@ FORMAT = "ropetwin-series"
 VERSION = 1
 
 
+WEIGHTS_KEY_FILE = "weights_key.json"
+
+
 @functools.lru_cache(maxsize=64)
 def _hash_files(paths: tuple[str, ...], stamps: tuple[tuple[int, int], ...]) -> str:
     h = hashlib.sha256()
@@ -45,15 +48,32 @@ def _hash_files(paths: tuple[str, ...], stamps: tuple[tuple[int, int], ...]) -> 
 
 
 def weights_key(run_dir: str | Path) -> str:
-    """Content hash of a run's config.json + model.safetensors (memoised per mtime and size,
-    so it is computed once per set of weights in a process)."""
+    """Content hash of a run's config.json + model.safetensors.
+
+    Hashing a full-size run's weights (277 MB for the particle policy) takes seconds, so the
+    key is remembered per (mtime, size) of the two files, in this process and in
+    series/weights_key.json: a run folder copied from another machine (new mtimes) is hashed
+    once, then looked up; retrained weights get new stamps and are hashed again."""
     run = Path(run_dir)
     paths = tuple(str(run / n) for n in ("config.json", "model.safetensors"))
     try:
         stamps = tuple((st.st_mtime_ns, st.st_size) for st in map(os.stat, paths))
     except FileNotFoundError as exc:
         raise FileNotFoundError(f"{run}: not a policy run ({exc.filename} missing)") from None
-    return _hash_files(paths, stamps)
+    side = run / SERIES_DIR / WEIGHTS_KEY_FILE
+    try:
+        doc = json.loads(side.read_text())
+        if [list(s) for s in stamps] == doc["stamps"] and isinstance(doc["key"], str):
+            return doc["key"]
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    key = _hash_files(paths, stamps)
+    try:
+        side.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(side, {"key": key, "stamps": [list(s) for s in stamps]})
+    except OSError:  # a read-only run folder: hashed again by the next process
+        pass
+    return key
 
 
 @dataclass

@@ -251,3 +251,20 @@ def test_an_unreadable_stored_file_is_recomputed_not_trusted(ds):
     (store.dir / "demo2.npz").write_bytes(b"not an npz")
     rep = store_run_series(store.run_dir, ds, progress=False)
     assert rep.computed == ["demo2"]
+
+
+def test_the_weights_key_is_remembered_per_file_stamps(ds):
+    """Hashing full-size weights takes seconds: the key is kept in series/weights_key.json
+    for the files' (mtime, size) and used while they match; new stamps are hashed again."""
+    from core.policy import series_store
+
+    run_dir = ds / "runs" / "vision"
+    real = weights_key(run_dir)
+    side = run_dir / "series" / series_store.WEIGHTS_KEY_FILE
+    doc = json.loads(side.read_text())
+    side.write_text(json.dumps({**doc, "key": "remembered"}))
+    series_store._hash_files.cache_clear()
+    assert weights_key(run_dir) == "remembered"  # read, not hashed
+    (run_dir / "model.safetensors").touch()
+    assert weights_key(run_dir) == real
+    assert json.loads(side.read_text())["key"] == real
