@@ -128,11 +128,51 @@ class _Enough(Exception):
     """Stops a series computation once enough frames are timed."""
 
 
-def bench_inspector(dataset: Path, demo_id: str, view_frame: int, vision_frames: int) -> list:
+def _time_missing(run, run_dir: Path, inputs, row: dict, view_frame: int, vision_frames: int):
+    """Compute the series here from the viewed frame outwards (as the tab does): time to the
+    first chunks and to the whole series (vision: extrapolated from `vision_frames`)."""
+    from core.policy.series import compute_series
+
+    n, variant = inputs.n_frames, inputs.variant
+    t0 = time.perf_counter()
+    marks: list[tuple[int, float]] = []
+    limit = n if variant == "particles" else min(vision_frames, n)
+
+    def partial(p, t0=t0, marks=marks, limit=limit):
+        marks.append((p.done, time.perf_counter() - t0))
+        if p.done >= limit:
+            raise _Enough
+
+    try:
+        s = compute_series(
+            run, run_dir.name, inputs, on_partial=partial, partial_every_s=0, focus=view_frame
+        )
+        total = time.perf_counter() - t0
+    except _Enough:
+        s, total = None, None
+    first_done, first_s = marks[0]
+    row["missing_first_chunks_s"] = round(first_s, 3)
+    row["missing_first_chunks_frames"] = first_done
+    if total is None:  # extrapolate from the frames timed after the first
+        done, t_last = marks[-1]
+        per = (t_last - first_s) / max(done - first_done, 1)
+        row["missing_ms_per_frame"] = round(1e3 * per, 1)
+        row["missing_full_s_extrapolated"] = round(first_s + per * (n - first_done), 1)
+        row["missing_frames_timed"] = done
+    else:
+        row["missing_full_s"] = round(total, 3)
+        row["missing_ms_per_frame"] = round(1e3 * total / n, 1)
+    print(json.dumps(row), flush=True)
+    return s
+
+
+def bench_inspector(
+    dataset: Path, demo_id: str, view_frame: int, vision_frames: int, stored_only: bool
+) -> list:
     from app.server.service import InspectorService
     from core.policy import series_store
     from core.policy.run import load_run
-    from core.policy.series import compute_series, inputs_from_demo
+    from core.policy.series import inputs_from_demo
     from core.policy.series_store import SeriesStore
 
     rows = []
@@ -144,39 +184,11 @@ def bench_inspector(dataset: Path, demo_id: str, view_frame: int, vision_frames:
         run = load_run(run_dir)
         inputs = inputs_from_demo(run.config, demo)
         row: dict = {"variant": variant, "demo_frames": n, "view_frame": view_frame}
-        # -- missing: computed here from the viewed frame outwards (as the tab does)
-        t0 = time.perf_counter()
-        marks: list[tuple[int, float]] = []
-        limit = n if variant == "particles" else min(vision_frames, n)
-
-        def partial(p, t0=t0, marks=marks, limit=limit):
-            marks.append((p.done, time.perf_counter() - t0))
-            if p.done >= limit:
-                raise _Enough
-
-        try:
-            s = compute_series(
-                run, run_dir.name, inputs, on_partial=partial, partial_every_s=0, focus=view_frame
-            )
-            total = time.perf_counter() - t0
-        except _Enough:
-            s, total = None, None
-        first_done, first_s = marks[0]
-        row["missing_first_chunks_s"] = round(first_s, 3)
-        row["missing_first_chunks_frames"] = first_done
-        if total is None:  # extrapolate from the frames timed after the first
-            done, t_last = marks[-1]
-            per = (t_last - first_s) / max(done - first_done, 1)
-            row["missing_ms_per_frame"] = round(1e3 * per, 1)
-            row["missing_full_s_extrapolated"] = round(first_s + per * (n - first_done), 1)
-            row["missing_frames_timed"] = done
-        else:
-            row["missing_full_s"] = round(total, 3)
-            row["missing_ms_per_frame"] = round(1e3 * total / n, 1)
-        print(json.dumps(row), flush=True)
-        # -- stored: the run folder holds the demo's series (a zero series of the right shape
-        # for vision when its real one was not computed above: the read path does not
-        # depend on the values)
+        s = None
+        if not stored_only:
+            s = _time_missing(run, run_dir, inputs, row, view_frame, vision_frames)
+        # stored: the run folder holds the demo's series (a zero series of the right shape
+        # where the real one was not computed above: the read path does not depend on values)
         if s is None:
             from core.policy.series import ChunkSeries
 
@@ -185,16 +197,17 @@ def bench_inspector(dataset: Path, demo_id: str, view_frame: int, vision_frames:
                 run_dir.name, variant, np.zeros((n, k, 16), np.float32), np.zeros(n), np.zeros(n)
             )
         SeriesStore(run_dir).save(s, inputs)
-        series_store._hash_files.cache_clear()  # as in a freshly started server
-        service = InspectorService(dataset)
-        t0 = time.perf_counter()
-        job = service.chunk_series(run_dir.name, demo_id, None, focus=view_frame)
-        job.wait()
-        row["stored_pick_s"] = round(time.perf_counter() - t0, 4)
-        row["stored_origin"] = job.result.origin
-        t0 = time.perf_counter()
-        series_store.weights_key(run_dir)
-        row["stored_weights_key_cached_s"] = round(time.perf_counter() - t0, 5)
+        side = run_dir / "series" / series_store.WEIGHTS_KEY_FILE
+        for label in ("stored_pick_first_s", "stored_pick_s"):
+            if label == "stored_pick_first_s":  # the run folder just arrived: weights hashed
+                side.unlink(missing_ok=True)
+            series_store._hash_files.cache_clear()  # as in a freshly started server
+            service = InspectorService(dataset)
+            t0 = time.perf_counter()
+            job = service.chunk_series(run_dir.name, demo_id, None, focus=view_frame)
+            job.wait()
+            row[label] = round(time.perf_counter() - t0, 4)
+            row["stored_origin"] = job.result.origin if job.result is not None else job.error
         row["weights_mb"] = round((run_dir / "model.safetensors").stat().st_size / 2**20, 1)
         rows.append(row)
         print(json.dumps(row), flush=True)
@@ -213,6 +226,9 @@ def main() -> None:
     ap.add_argument("--batch-size", type=int, default=16, help="batch mode: frames per pass")
     ap.add_argument("--view-frame", type=int, default=70, help="inspector: the frame on screen")
     ap.add_argument("--vision-frames", type=int, default=6, help="inspector: vision frames timed")
+    ap.add_argument(
+        "--stored-only", action="store_true", help="inspector: time only the stored pick"
+    )
     ap.add_argument("--out", type=Path, default=Path("chunk_series_bench.json"), help="JSON out")
     args = ap.parse_args()
     torch.manual_seed(0)
@@ -229,7 +245,9 @@ def main() -> None:
         if args.mode == "batch":
             res["rows"] = bench_batch(dataset, demo_id, args.frames, args.batch_size)
         else:
-            res["rows"] = bench_inspector(dataset, demo_id, args.view_frame, args.vision_frames)
+            res["rows"] = bench_inspector(
+                dataset, demo_id, args.view_frame, args.vision_frames, args.stored_only
+            )
     res["load_average_end"] = os.getloadavg()
     args.out.write_text(json.dumps(res, indent=2) + "\n")
     print(f"wrote {args.out}")
