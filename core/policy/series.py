@@ -267,10 +267,14 @@ def predict_frames(run: Any, inputs: SeriesInputs, frames: np.ndarray) -> np.nda
         return run.policy.predict(**inp).float().cpu().numpy()
 
 
-def default_batch_size(variant: str) -> int:
-    """16 frames a pass for particle policies (1.9x faster on CPU), 1 for vision ones (their
-    ResNet on 640x480 images is no faster batched on CPU: benchmarks/chunk_series_bench.py)."""
-    return 16 if variant == "particles" else 1
+def default_batch_size(config: Any, device: Any = "cpu") -> int:
+    """Frames per forward pass: 64 on a GPU; on the CPU 16, except 1 for a vision policy on
+    large images (its ResNet on 640x480 images is no faster batched on CPU:
+    benchmarks/chunk_series_bench.py; small images, as the tiny sample runs', are)."""
+    if str(device).startswith("cuda"):
+        return 64
+    large = config.variant != "particles" and config.image_height * config.image_width >= 240 * 320
+    return 1 if large else 16
 
 
 def next_frames(have: np.ndarray, focus: int, n: int) -> np.ndarray:
@@ -301,7 +305,7 @@ def compute_series(
     if not isinstance(inputs, SeriesInputs):
         inputs = inputs_from_demo(run.config, inputs)
     variant = inputs.variant
-    batch_size = batch_size or default_batch_size(variant)
+    batch_size = batch_size or default_batch_size(run.config, run.device)
     n = inputs.n_frames
     if n == 0:
         raise ValueError(f"demo {inputs.demo_id}: the demo has no frames")

@@ -476,7 +476,7 @@ def test_compare_two_policies_side_by_side(
 def test_compare_shows_a_series_while_it_is_computed(
     compare_template: Path, launched, browser, tmp_path, monkeypatch
 ) -> None:
-    """A slow policy (each forward pass held back 0.15 s, as a big vision model on CPU) shows
+    """A slow policy (each forward pass held back 1 s, as a big vision model on CPU) shows
     its first frames' chunks and '(computing: i/n frames)' long before the series ends (the
     run's stored series removed, so the tab computes it)."""
     import core.policy.series as series
@@ -484,7 +484,7 @@ def test_compare_shows_a_series_while_it_is_computed(
     real = series.predict_frames
 
     def slow(*args, **kwargs):
-        time.sleep(0.15)
+        time.sleep(1.0)
         return real(*args, **kwargs)
 
     monkeypatch.setattr(series, "predict_frames", slow)

@@ -61,7 +61,7 @@ def test_a_missing_series_is_computed_from_the_viewed_frame(
     tmp_path,
     monkeypatch,
 ) -> None:
-    """No stored series and a slow policy (each forward pass held back 0.15 s, as a big vision
+    """No stored series and a slow policy (each forward pass held back 1 s, as a big vision
     model on CPU): with the tab at frame 20, the first chunks shown are around frame 20, the
     table says '(computing: i/n frames)', and the finished series is then stored."""
     import core.policy.series as series
@@ -69,7 +69,7 @@ def test_a_missing_series_is_computed_from_the_viewed_frame(
     real = series.predict_frames
 
     def slow(*args, **kwargs):
-        time.sleep(0.15)
+        time.sleep(1.0)
         return real(*args, **kwargs)
 
     monkeypatch.setattr(series, "predict_frames", slow)
