@@ -10,6 +10,7 @@ derived readers of core.perception and core.sim, core.export, core.policy `load_
 
 from __future__ import annotations
 
+import contextlib
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -525,7 +526,7 @@ class InspectorService:
 
             cached = compute_series(run_obj, run, inputs, progress, on_partial=partial, focus=focus)
             self._store_series(store, cached, inputs, demo_id, revision, weights)
-        with self._lock:
+        with self._lock, contextlib.suppress(ValueError):  # larger than the whole cache
             self.series_cache[key] = cached
         return cached
 
