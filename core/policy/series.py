@@ -138,6 +138,10 @@ class SeriesInputs:
             self._frames = self.load_frames()
         return self._frames
 
+    def release(self) -> None:
+        """Drop the decoded frames (a long demo's are gigabytes); `frames()` decodes again."""
+        self._frames = None
+
 
 def _digest(*parts: bytes | str) -> str:
     h = hashlib.sha256()

@@ -256,6 +256,7 @@ def store_run_series(
                 report.kept.append(demo_id)
                 continue
             series = compute_series(run, run.path.name, inputs)
+            inputs.release()  # one demo's decoded frames in memory at a time
             store.save(series, inputs, device=device, weights=weights)
             report.computed.append(demo_id)
     report.seconds = time.perf_counter() - t_start
