@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from core.policy.dataset import DemoArrays, chunk_indices
+from core.policy.dataset import DemoArrays, all_chunk_indices, chunk_indices
 from core.policy.modeling_act import ACTPolicy
 
 POSITION_DIMS = (0, 1, 2, 8, 9, 10)
@@ -96,7 +96,10 @@ def accuracy_metrics(
     if all_timesteps:
         which = [(i, t) for i, d in enumerate(demos) for t in range(d.n_frames - k + 1)]
         pred = predict_many(policy, demos, which, device)
-        gt = np.stack([demos[i].actions()[t : t + k] for i, t in which])
+        # each demo's actions built once, all its unpadded chunks gathered in one indexing
+        gt = np.concatenate(
+            [d.actions()[all_chunk_indices(d.n_frames, k)[0][: d.n_frames - k + 1]] for d in demos]
+        )
         per_step = chunk_l1(pred, gt)
         per_t_end = per_step[:, -1]
         by_t: dict[int, list[float]] = {}
@@ -229,8 +232,10 @@ def evaluate_run(
     n_iters: int = 200,
     all_timesteps: bool = True,
     write: bool = True,
+    series: bool = True,
 ) -> dict[str, Any]:
-    """Accuracy + timing of a run on a split; writes metrics.json into the run folder."""
+    """Accuracy + timing of a run on a split; writes metrics.json into the run folder and (with
+    `series`) stores the chunk series of every demo of `source` it does not hold yet."""
     from core.data.atomic import atomic_write_json
     from core.policy.dataset import load_split, observation_kwargs
     from core.policy.run import load_policy
@@ -254,4 +259,8 @@ def evaluate_run(
     ]
     if write:
         atomic_write_json(run / "metrics.json", metrics)
+    if series:
+        from core.policy.series_store import store_run_series
+
+        store_run_series(run, source, device=device, progress=False)
     return metrics
