@@ -124,8 +124,10 @@ class SeriesInputs:
     key: str
     particles: np.ndarray | None = None  # (T, N, 3) float32, the particle variant
     load_frames: Callable[[], Mapping[str, np.ndarray]] | None = None  # cam -> (T, H, W, 3)
+    load_depth: Callable[[], Mapping[str, np.ndarray]] | None = None  # cam -> (T, H, W) mm
     revision: int | None = None  # the revision the inputs come from, where known
     _frames: Mapping[str, np.ndarray] | None = field(default=None, repr=False)
+    _depth: Mapping[str, np.ndarray] | None = field(default=None, repr=False)
 
     @property
     def n_frames(self) -> int:
@@ -138,9 +140,17 @@ class SeriesInputs:
             self._frames = self.load_frames()
         return self._frames
 
+    def depth(self) -> Mapping[str, np.ndarray]:
+        if self._depth is None:
+            if self.load_depth is None:
+                raise ValueError(f"demo {self.demo_id}: no wrist depth for an rgbd policy")
+            self._depth = self.load_depth()
+        return self._depth
+
     def release(self) -> None:
         """Drop the decoded frames (a long demo's are gigabytes); `frames()` decodes again."""
         self._frames = None
+        self._depth = None
 
 
 def _digest(*parts: bytes | str) -> str:
@@ -159,13 +169,23 @@ def particles_key(poses: np.ndarray, particles: np.ndarray) -> str:
     return _digest("particles", str(p.shape), p.tobytes(), str(r.shape), r.tobytes())
 
 
-def vision_key(poses: np.ndarray, videos: Mapping[str, bytes]) -> str:
-    """Fingerprint of a vision policy's inputs: float32 poses and each camera's MP4 bytes."""
+def vision_key(
+    poses: np.ndarray, videos: Mapping[str, bytes], depth: Mapping[str, bytes] | None = None
+) -> str:
+    """Fingerprint of a vision policy's inputs: float32 poses and each camera's MP4 bytes (and,
+    for an rgbd policy, each camera's depth bytes)."""
     p = np.ascontiguousarray(poses, np.float32)
     parts: list[bytes | str] = ["vision", str(p.shape), p.tobytes()]
     for cam in sorted(videos):
         parts += [cam, hashlib.sha256(videos[cam]).hexdigest()]
+    for cam in sorted(depth or {}):
+        parts += [f"depth:{cam}", hashlib.sha256(depth[cam]).hexdigest()]
     return _digest(*parts)
+
+
+def _depth_file_bytes(folder: Any) -> bytes:
+    """Every depth frame file of a folder, in order (what the depth key reads)."""
+    return b"".join(f.read_bytes() for f in sorted(folder.glob("*.png")))
 
 
 def inputs_from_demo(config: Any, demo: Any, particles: np.ndarray | None = None) -> SeriesInputs:
@@ -199,13 +219,29 @@ def inputs_from_demo(config: Any, demo: Any, particles: np.ndarray | None = None
     missing = [c for c in cams if not demo.wrist_path(c).is_file()]
     if missing:
         raise ValueError(f"{demo.path}: no wrist video for camera(s) {missing}")
-    key = vision_key(poses, {c: demo.wrist_path(c).read_bytes() for c in cams})
+    depth = None
+    if config.uses_depth:
+        depth = {c: _depth_file_bytes(demo.wrist_depth_path(c)) for c in cams}
+    key = vision_key(poses, {c: demo.wrist_path(c).read_bytes() for c in cams}, depth)
+    h, w = config.image_height, config.image_width
 
     def load() -> dict[str, np.ndarray]:
-        h, w = config.image_height, config.image_width
         return {c: resize_frames(np.asarray(demo.wrist_frames(c), np.uint8), h, w) for c in cams}
 
-    return SeriesInputs(demo_id, "vision", poses, key, load_frames=load, revision=latest)
+    def load_depth() -> dict[str, np.ndarray]:
+        from core.policy.dataset import resize_depth
+
+        return {c: resize_depth(demo.wrist_depth(c), h, w) for c in cams}
+
+    return SeriesInputs(
+        demo_id,
+        config.variant,
+        poses,
+        key,
+        load_frames=load,
+        load_depth=load_depth if config.uses_depth else None,
+        revision=latest,
+    )
 
 
 def inputs_from_arrays(config: Any, arrays: Any) -> SeriesInputs:
@@ -230,14 +266,21 @@ def inputs_from_arrays(config: Any, arrays: Any) -> SeriesInputs:
     missing = [c for c in cams if c not in arrays.frames and c not in arrays.videos]
     if missing:
         raise ValueError(f"demo {arrays.demo_id}: no wrist frames for camera(s) {missing}")
+    depth_bytes = None
+    if config.uses_depth:
+        lacking = [c for c in cams if c not in arrays.depth]
+        if lacking:
+            raise ValueError(f"demo {arrays.demo_id}: no wrist depth for camera(s) {lacking}")
+        depth_bytes = {c: np.ascontiguousarray(arrays.depth[c]).tobytes() for c in cams}
     if all(c in arrays.videos for c in cams):
-        key = vision_key(poses, {c: arrays.videos[c] for c in cams})
+        key = vision_key(poses, {c: arrays.videos[c] for c in cams}, depth_bytes)
     else:
         frames = {c: np.ascontiguousarray(arrays.frames[c]) for c in cams}
         key = _digest(
             "vision-frames",
             poses.astype(np.float32).tobytes(),
             *(frames[c].tobytes() for c in cams),
+            *(depth_bytes[c] for c in sorted(depth_bytes or {})),
         )
 
     def load() -> dict[str, np.ndarray]:
@@ -252,7 +295,20 @@ def inputs_from_arrays(config: Any, arrays: Any) -> SeriesInputs:
             out[c] = resize_frames(np.asarray(f, np.uint8), h, w)
         return out
 
-    return SeriesInputs(arrays.demo_id, "vision", poses, key, load_frames=load)
+    def load_depth() -> dict[str, np.ndarray]:
+        from core.policy.dataset import resize_depth
+
+        h, w = config.image_height, config.image_width
+        return {c: resize_depth(np.asarray(arrays.depth[c]), h, w) for c in cams}
+
+    return SeriesInputs(
+        arrays.demo_id,
+        config.variant,
+        poses,
+        key,
+        load_frames=load,
+        load_depth=load_depth if config.uses_depth else None,
+    )
 
 
 def predict_frames(run: Any, inputs: SeriesInputs, frames: np.ndarray) -> np.ndarray:
@@ -267,6 +323,10 @@ def predict_frames(run: Any, inputs: SeriesInputs, frames: np.ndarray) -> np.nda
         fr = inputs.frames()
         cams = [fr[c][frames] for c in run.config.cameras]
         inp["images"] = torch.as_tensor(np.stack(cams, axis=1), device=dev)
+        if run.config.uses_depth:
+            dp = inputs.depth()
+            d = np.stack([dp[c][frames] for c in run.config.cameras], axis=1)
+            inp["depth"] = torch.as_tensor(d.astype(np.float32), device=dev)
     with torch.no_grad():
         return run.policy.predict(**inp).float().cpu().numpy()
 

@@ -42,7 +42,8 @@ def _save_playback(demo, particles: np.ndarray, revision=None) -> None:
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    """A 4-demo store (26 frames, 32x32 wrist MP4s) with a tiny particle and vision run,
+    """A 4-demo store (26 frames, 32x32 wrist MP4s and depth) with a tiny particle, vision and
+    rgbd run,
     each trained 2 steps by `train_from_source` (which stores their series)."""
     from core.policy.train import TrainOptions, build_config, train_from_source
 
@@ -58,10 +59,11 @@ def trained(tmp_path_factory):
             "synthetic",
             d.poses.astype(np.float64),
             wrist={"left": fr, "right": fr[:, ::-1].copy()},
+            wrist_depth={"left": _depth(26, i), "right": _depth(26, i + 7)},
         )
         _save_playback(demo, d.particles)
     opts = TrainOptions(steps=2, device="cpu", eval_every=2, progress=False)
-    for variant, size in (("particles", None), ("vision", "32x32")):
+    for variant, size in (("particles", None), ("vision", "32x32"), ("rgbd", "32x32")):
         cfg = build_config(variant, tiny=True, image_size=size, backbone_weights=None)
         train_from_source(root, cfg, root / "runs" / variant, opts)
     return root
@@ -74,11 +76,17 @@ def ds(trained, tmp_path):
     return out
 
 
+def _depth(n: int, seed: int) -> np.ndarray:
+    """(n, 32, 32) uint16 wrist depth in mm, different per frame (the rgbd run reads it)."""
+    rng = np.random.default_rng(100 + seed)
+    return rng.integers(200, 900, size=(n, 32, 32)).astype(np.uint16)
+
+
 def _stamps(store: SeriesStore) -> dict[str, int]:
     return {p.name: p.stat().st_mtime_ns for p in sorted(store.dir.glob("*.npz"))}
 
 
-@pytest.mark.parametrize("variant", ["particles", "vision"])
+@pytest.mark.parametrize("variant", ["particles", "vision", "rgbd"])
 def test_training_stores_every_demos_series_equal_to_the_policys_chunks(trained, variant):
     run_dir = trained / "runs" / variant
     store = SeriesStore(run_dir)
