@@ -16,6 +16,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from core.data import rope_versions as versions
 from core.data.atomic import atomic_write_bytes, atomic_write_json, make_temp_dir
 from core.data.conventions import FPS, is_valid_name, validate_demo_id
 from core.data.demo import Demo, DemoInfo
@@ -55,6 +56,9 @@ class DatasetDoc(BaseModel):
     ropes: dict[str, RopeParams] = Field({}, description="rope id -> RopeParams")
     splits: Annotated[dict[str, list[str]], Field(strict=True)] = Field(
         {}, description="split name -> demo ids"
+    )
+    rope_versions: Annotated[dict[str, Annotated[int, Field(ge=0)]], Field(strict=True)] = Field(
+        {}, description="rope id -> its current parameter version (absent: 0, the nominal one)"
     )
 
 
@@ -147,6 +151,10 @@ class Dataset:
         return dict(self._doc["ropes"])
 
     @property
+    def created(self) -> str:
+        return str(self._doc.get("created", ""))
+
+    @property
     def splits(self) -> dict[str, list[str]]:
         """split name -> demo ids, as recorded in dataset.json."""
         return {k: list(v) for k, v in self._doc["splits"].items()}
@@ -159,11 +167,62 @@ class Dataset:
     def runs_dir(self) -> Path:
         return self.path / "runs"
 
-    def rope_params(self, rope_id: str) -> RopeParams:
-        """The rope's RopeParams."""
+    def rope_params(self, rope_id: str, version: int | None = None) -> RopeParams:
+        """The rope's RopeParams: its current version (`version` None), the nominal one (0) or
+        any stored version (core.data.rope_versions)."""
+        self._check_rope(rope_id)
+        version = self.rope_version(rope_id) if version is None else version
+        if version == versions.NOMINAL:
+            return RopeParams.from_dict(self._doc["ropes"][rope_id])
+        return versions.read_version(self.path, rope_id, version).params
+
+    def rope_version(self, rope_id: str) -> int:
+        """The number of the rope's current parameter version (0: the nominal parameters)."""
+        self._check_rope(rope_id)
+        return int(self._doc.get("rope_versions", {}).get(rope_id, versions.NOMINAL))
+
+    def rope_versions(self, rope_id: str) -> list[versions.RopeVersion]:
+        """Every version of the rope's parameters, the nominal one (0) first."""
+        nominal = versions.RopeVersion(0, self.rope_params(rope_id, 0), self.created)
+        return [nominal] + [
+            versions.read_version(self.path, rope_id, n)
+            for n in versions.version_numbers(self.path, rope_id)
+        ]
+
+    def add_rope_version(
+        self,
+        rope_id: str,
+        params: RopeParams,
+        source: str = "fit-rope",
+        info: dict[str, Any] | None = None,
+        make_current: bool = True,
+    ) -> versions.RopeVersion:
+        """Append a new version of the rope's parameters (checked against the physical range)
+        and, by default, make it current; earlier versions are never changed."""
+        self._check_rope(rope_id)
+        if not isinstance(params, RopeParams):
+            raise TypeError(f"params must be RopeParams, got {type(params).__name__}")
+        ver = versions.append_version(
+            self.path, rope_id, params, self.rope_version(rope_id), source, info
+        )
+        if make_current:
+            self.set_rope_version(rope_id, ver.number)
+        return ver
+
+    def set_rope_version(self, rope_id: str, number: int) -> None:
+        """Make version `number` of the rope current (it must exist)."""
+        self._check_rope(rope_id)
+        if number != versions.NOMINAL:
+            versions.read_version(self.path, rope_id, int(number))  # exists and reads
+        with self._locked_doc() as doc:
+            doc.setdefault("rope_versions", {})[rope_id] = int(number)
+
+    def _check_rope(self, rope_id: str) -> None:
         if rope_id not in self._doc["ropes"]:
-            raise KeyError(f"{self.path / 'dataset.json'}: unknown rope id {rope_id!r}")
-        return RopeParams.from_dict(self._doc["ropes"][rope_id])
+            known = ", ".join(sorted(self._doc["ropes"])) or "none"
+            raise KeyError(
+                f"{self.path / 'dataset.json'}: unknown rope id {rope_id!r} (ropes: {known})"
+            )
 
     def set_rope(self, rope_id: str, params: Any) -> None:
         """Add or replace a rope's parameters in dataset.json."""

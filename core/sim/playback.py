@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import io
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +16,8 @@ import numpy as np
 from core.data.atomic import atomic_write_bytes
 from core.data.rope_params import RopeParams
 from core.sim.validation import validate_particles, validate_poses
+
+REGROUND_SETTLE = 0.2  # [s] a re-seeded rope comes to rest (grippers still) before its frame
 
 
 @dataclass
@@ -78,6 +80,26 @@ def _check_trajectory(poses: np.ndarray, what: str) -> np.ndarray:
     return validate_poses(arr, what)
 
 
+def _check_reground(
+    reground: Sequence[Mapping[int, np.ndarray] | None] | None, n: int, lengths: list[int]
+) -> dict[int, dict[int, np.ndarray]]:
+    """{frame: {world: rope (M, 3)}} from one {frame: rope} per world; frames in [1, T)."""
+    if reground is None:
+        return {}
+    if len(reground) != n:
+        raise ValueError(f"{len(reground)} reground maps for {n} ropes")
+    seeds: dict[int, dict[int, np.ndarray]] = {}
+    for w, frames in enumerate(reground):
+        for f, rope in (frames or {}).items():
+            if not 1 <= int(f) < lengths[w]:
+                raise ValueError(
+                    f"reground frame {f} of rope {w} outside [1, {lengths[w]}) (frame 0 is the "
+                    "start: pass the rope as particles0)"
+                )
+            seeds.setdefault(int(f), {})[w] = validate_particles(rope, f"reground[{w}][{f}]")
+    return seeds
+
+
 def playback(
     particles0: np.ndarray,
     poses: np.ndarray,
@@ -85,9 +107,16 @@ def playback(
     device: str = "cpu",
     settle_seconds: float = 0.5,
     progress: Callable[[int, int], None] | None = None,
+    reground: Mapping[int, np.ndarray] | None = None,
+    reground_settle: float = REGROUND_SETTLE,
     **sim_options,
 ) -> PlaybackResult:
-    """Play `poses` (T, 16) at 30 Hz on the rope `particles0` (N, 3); deterministic on CPU."""
+    """Play `poses` (T, 16) at 30 Hz on the rope `particles0` (N, 3); deterministic on CPU.
+
+    `reground` {frame: rope (M, 3)} re-seeds the twin at each such frame from an observed rope
+    (e.g. a later snapshot's), grasps kept, and lets it settle `reground_settle` seconds with
+    the grippers still before that frame is recorded (core.sim.reground).
+    """
     res = batch_playback(
         [particles0],
         [poses],
@@ -95,6 +124,8 @@ def playback(
         device=device,
         settle_seconds=settle_seconds,
         progress=progress,
+        reground=[reground] if reground else None,
+        reground_settle=reground_settle,
         **sim_options,
     )
     return res[0]
@@ -107,12 +138,16 @@ def batch_playback(
     device: str = "cuda",
     settle_seconds: float = 0.5,
     progress: Callable[[int, int], None] | None = None,
+    reground: Sequence[Mapping[int, np.ndarray] | None] | None = None,
+    reground_settle: float = REGROUND_SETTLE,
     **sim_options,
 ) -> list[PlaybackResult]:
     """Play many trajectories at once, one rope per Newton world (use a GPU for many).
 
     All ropes must have the same particle count; trajectories shorter than the longest hold
-    their last frame (their results are cut back to their own length).
+    their last frame (their results are cut back to their own length). `reground` has one
+    {frame: rope} (or None) per rope, as in `playback`; the settle after a re-seed pauses every
+    world of the batch, so batch together only ropes re-grounded at the same frames.
     """
     from core.sim.rope import RopeSim
 
@@ -132,6 +167,7 @@ def batch_playback(
     t_max = max(lengths)
     padded = np.stack([np.concatenate([t, np.repeat(t[-1:], t_max - len(t), 0)]) for t in trajs])
 
+    seeds = _check_reground(reground, len(starts), lengths)
     sim = RopeSim(np.stack(starts), plist, device=device, **sim_options)
     w = len(starts)
     out_p = np.empty((t_max, w, n, 3), dtype=np.float32)
@@ -167,6 +203,9 @@ def batch_playback(
     record(0)
     for t in range(1, t_max):
         sim.step(padded[:, t])
+        if t in seeds:
+            sim.reground(seeds[t])
+            sim.settle(reground_settle)
         record(t)
         if progress is not None:
             progress(t, t_max)

@@ -37,10 +37,11 @@ from core.sim.model import (
     ModelBuilding,
     default_segments,
 )
+from core.sim.reground import Regrounding
 from core.sim.validation import validate_particles, validate_poses
 
 
-class RopeSim(ModelBuilding, Grasping):
+class RopeSim(ModelBuilding, Grasping, Regrounding):
     """One rope (or W ropes in parallel Newton worlds) with two kinematic grippers.
 
     particles0: (N, 3) ordered points (any N >= 3; `particles()` returns the same N), or

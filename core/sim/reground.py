@@ -1,0 +1,82 @@
+"""Re-grounding the rope twin: re-seed a world's rope from an observed rope in the middle of a
+playback (e.g. the rope perceived in a later snapshot), keeping its grasps.
+
+The observed points are prepared as a start is (rest length, above the table, crossings apart),
+ordered the way the twin's rope runs now (perception may trace it from the other end) and put
+at rest; a gripper that held the rope holds the segments of the new rope nearest its TCP. A part
+of RopeSim (a mixin over its state and joint arrays).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core.data.polyline import resample_polyline
+from core.sim import quat as Q
+from core.sim.geometry import prepare_initial, segment_frames
+from core.sim.gripper import pick_segments, segment_point_distance
+from core.sim.model import GRASP_JOINTS_PER_GRIPPER
+from core.sim.validation import validate_particles
+
+
+def same_direction(current: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """`new` (M, 3), reversed where its far end lies where `current` (N, 3) starts."""
+    a = resample_polyline(np.asarray(current, np.float64), 50)
+    b = resample_polyline(np.asarray(new, np.float64), 50)
+    fwd = np.linalg.norm(a - b, axis=1).mean()
+    back = np.linalg.norm(a - b[::-1], axis=1).mean()
+    return new[::-1].copy() if back < fwd else new
+
+
+class Regrounding:
+    """RopeSim's `reground`: replace world ropes by observed ones, grasps kept."""
+
+    def reground(self, ropes: dict[int, np.ndarray]) -> None:
+        """Re-seed world w's rope at `ropes[w]` (M, 3) for each w, at rest, grippers unchanged;
+        every gripper that holds the rope holds it again (nearest segments to its TCP, within
+        the capture radius when any lies there, else the single nearest one)."""
+        if not ropes:
+            return
+        current = self.particles_all()
+        body_q = self.state_0.body_q.numpy().astype(np.float64)
+        body_qd = self.state_0.body_qd.numpy()
+        for w, pts in ropes.items():
+            if not 0 <= w < self.n_worlds:
+                raise ValueError(f"reground: no world {w} (the sim has {self.n_worlds})")
+            pts = same_direction(current[w], validate_particles(pts, f"reground rope {w}"))
+            start = prepare_initial(pts, self.params[w], self.n_seg + 1)
+            centres, quats = segment_frames(start)
+            base = w * self.bodies_per_world
+            body_q[base : base + self.n_seg, :3] = centres
+            body_q[base : base + self.n_seg, 3:7] = quats
+            body_qd[base : base + self.n_seg] = 0.0
+        for state in (self.state_0, self.state_1):
+            state.body_q.assign(body_q.astype(np.float32))
+            state.body_qd.assign(body_qd)
+        for w in ropes:
+            self._regrasp(w, body_q)
+        self._push_joints()
+
+    def _regrasp(self, w: int, body_q: np.ndarray) -> None:
+        """Gripper grasps of world w on its new rope: the held ones hold again."""
+        base = w * self.bodies_per_world
+        caps = body_q[base : base + self.n_seg]
+        axis = Q.rotate(caps[:, 3:7], Q.Z_AXIS)
+        seg_a = caps[:, :3] - self._half[w] * axis
+        seg_b = caps[:, :3] + self._half[w] * axis
+        held = [bool(self._grasp_segments[w][g]) for g in range(2)]
+        for g in range(2):
+            self._grasp_segments[w][g] = []
+        for g in range(2):
+            if not held[g]:
+                continue
+            tcp = body_q[self._gripper_body[w, g], :3]
+            taken = self._grasp_segments[w][1 - g]
+            picked = pick_segments(
+                tcp, seg_a, seg_b, self.capture_radius, GRASP_JOINTS_PER_GRIPPER, taken
+            )
+            if not picked:  # the observed rope lies off the gripper: hold its nearest segment
+                d = segment_point_distance(seg_a, seg_b, tcp)
+                d[list(taken)] = np.inf
+                picked = [int(np.argmin(d))]
+            self._hold(w, g, picked, body_q)

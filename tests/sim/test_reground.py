@@ -1,0 +1,62 @@
+"""Re-grounding a playback: the twin re-seeded from an observed rope mid-way, grasps kept."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.sim.geometry import prepare_initial
+from core.sim.playback import batch_playback, playback
+from core.sim.scenes import PARK_RIGHT, pose16, straight_layout
+
+
+def _lift_end(pts: np.ndarray, frames: int = 24) -> np.ndarray:
+    """The left gripper closes on the rope's first end at frame 2 and lifts it."""
+    a = pts[0]
+    return np.array(
+        [
+            pose16(a + np.array([0.0, 0.0, 0.004 * t]), 0.0 if t >= 2 else 1.0, PARK_RIGHT, 1.0)
+            for t in range(frames)
+        ]
+    )
+
+
+def test_reground_reseeds_the_rope_and_keeps_the_grasp(warm_sim, rope_a):
+    pts = straight_layout(rope_a, 40)
+    traj = _lift_end(pts)
+    plain = playback(pts, traj, rope_a, settle_seconds=0.1)
+    f = 10
+    seen = plain.particles[f].astype(np.float64) + np.array([0.0, 0.015, 0.0])  # 15 mm aside
+    res = playback(pts, traj, rope_a, settle_seconds=0.1, reground={f: seen[::-1]})
+    np.testing.assert_array_equal(res.particles[:f], plain.particles[:f])
+    # the twin at f is the given rope after its settle, in the twin's own order (the given rope
+    # is 0.5 % longer than rest: the re-seed keeps the rest length, centred)
+    err = np.linalg.norm(res.particles[f] - seen, axis=1)
+    assert err.mean() < 2.5e-3, err.mean()
+    assert np.linalg.norm(plain.particles[f] - seen, axis=1).mean() > 0.014
+    # without the settle the twin's state is exactly the given rope as a start is prepared
+    exact = playback(pts, traj, rope_a, settle_seconds=0.1, reground={f: seen}, reground_settle=0)
+    start = prepare_initial(seen, rope_a, len(seen))
+    np.testing.assert_allclose(exact.particles[f], start, atol=2e-4)
+    # every grasp is kept: the left gripper holds the rope from frame 2 to the end, and the
+    # held end rises with it after the re-seed
+    assert res.grasped[:, 0].tolist() == plain.grasped[:, 0].tolist()
+    assert res.grasped[f:, 0].all() and not res.grasped[:, 1].any()
+    assert res.particles[-1, 0, 2] - res.particles[f, 0, 2] > 0.03
+    tcp = res.gripper_poses[-1, 0, :3]
+    assert np.linalg.norm(res.particles[-1, :3] - tcp, axis=1).min() < 0.02
+
+
+def test_reground_bad_input(warm_sim, rope_a):
+    pts = straight_layout(rope_a, 40)
+    traj = _lift_end(pts, 6)
+    with pytest.raises(ValueError, match="outside"):
+        playback(pts, traj, rope_a, reground={6: pts})
+    with pytest.raises(ValueError, match="outside"):
+        playback(pts, traj, rope_a, reground={0: pts})
+    bad = pts.copy()
+    bad[3, 0] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        playback(pts, traj, rope_a, reground={3: bad})
+    with pytest.raises(ValueError, match="reground maps"):
+        batch_playback([pts, pts], [traj, traj], rope_a, device="cpu", reground=[{3: pts}])
