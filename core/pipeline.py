@@ -55,12 +55,26 @@ def start_state(demo: Demo) -> tuple[np.ndarray, int | None]:
     return initial_particles(demo), None
 
 
-def playback_is_current(demo: Demo, latest: int | None | EllipsisType = ...) -> bool:
-    """Whether derived/playback.npz exists and was made from the latest revision's particles.
+def rope_version_of(demo: Demo, rope_version: int | None = None) -> int:
+    """The rope parameter version a playback of `demo` uses: `rope_version`, else the current
+    version of its rope (dataset.json)."""
+    return demo.dataset.rope_version(demo.meta.rope_id) if rope_version is None else rope_version
+
+
+def playback_is_current(
+    demo: Demo,
+    latest: int | None | EllipsisType = ...,
+    rope_version: int | None = None,
+    reground: bool | None = None,
+) -> bool:
+    """Whether derived/playback.npz exists and was made from the latest revision's particles
+    with the rope's current parameter version (or `rope_version`); with `reground` given, also
+    whether it was (True) or was not (False) re-grounded at the later snapshots.
 
     `latest` is the latest revision number when the caller has just read it (so the answer is
     about that revision); by default it is read here. A playback whose provenance does not name
-    its revision is not current (it is rebuilt).
+    its revision is not current (it is rebuilt); one that names no rope version used the
+    nominal parameters (version 0).
     """
     if not playback_path(demo).exists():
         return False
@@ -69,7 +83,21 @@ def playback_is_current(demo: Demo, latest: int | None | EllipsisType = ...) -> 
         return False
     if latest is ...:
         latest = demo.revisions().latest_number()
+    params = stage.get("params") or {}
+    if params.get("rope_version", 0) != rope_version_of(demo, rope_version):
+        return False
+    if reground is not None and bool(params.get("reground")) != reground:
+        return False
     return stage.get("revision") == latest
+
+
+def reground_ropes(demo: Demo, segmenter: str = "auto") -> dict[int, np.ndarray]:
+    """{frame: rope (N, 3)}: the rope perceived in each later snapshot (frames >= 1), what a
+    re-grounded playback re-seeds the twin from. Snapshots perception rejects are skipped."""
+    from core.fidelity.observations import load_snapshots
+
+    snaps, _ = load_snapshots(demo, segmenter)
+    return {s.frame: np.asarray(s.particles, np.float64) for s in snaps if s.frame >= 1}
 
 
 def rebuild_playback(
@@ -81,29 +109,42 @@ def rebuild_playback(
     n_particles: int = 100,
     segmenter: str = "auto",
     progress: Callable[[int, int], None] | None = None,
+    rope_version: int | None = None,
+    reground: bool = False,
 ) -> PlaybackResult:
     """Play the demo's teleop back and write derived/playback.npz + provenance; return it.
 
     `particles0` is the start (N, 3) and `revision` the revision it belongs to (recorded in the
     provenance); by default both are the demo's current state (`start_state`). A demo without a
-    perception result is perceived first (`n_particles`, `segmenter`).
+    perception result is perceived first (`n_particles`, `segmenter`). The rope's parameters
+    are its current version in the dataset, or version `rope_version`; `reground` re-seeds the
+    twin at each later snapshot from the rope perceived there (`reground_ropes`).
     """
     if not perception_path(demo).exists():
         perceive_demo(demo, n_particles=n_particles, segmenter=segmenter)
     if particles0 is None:
         particles0, revision = start_state(demo)
+    version = rope_version_of(demo, rope_version)
+    seeds = reground_ropes(demo, segmenter) if reground else {}
+    seeds = {f: p for f, p in seeds.items() if f < demo.meta.n_frames}
     result = playback(
         particles0,
         demo.poses(),
-        demo.rope_params(),
+        demo.dataset.rope_params(demo.meta.rope_id, version),
         device=device,
         settle_seconds=settle_seconds,
         progress=progress,
+        reground=seeds or None,
     )
     write_playback(demo, result)
     demo.record_provenance(
         "playback",
-        params={"device": device, "settle_seconds": settle_seconds},
+        params={
+            "device": device,
+            "settle_seconds": settle_seconds,
+            "rope_version": version,
+            "reground": sorted(seeds) if reground else False,
+        },
         revision=revision,
         n_frames=len(result),
     )
@@ -118,9 +159,14 @@ def process_demo(
     segmenter: str = "auto",
     progress: Callable[[int, int], None] | None = None,
     with_drift: bool = True,
+    rope_version: int | None = None,
+    reground: bool = False,
 ) -> ProcessSummary:
     """Perceive (when no result exists or `force`) and play back (when stale or `force`), then
-    measure the twin's drift against the demo's observations (when stale, `with_drift`)."""
+    measure the twin's drift against the demo's observations (when stale, `with_drift`).
+
+    The playback uses the rope's current parameter version (or `rope_version`) and, with
+    `reground`, re-seeds the twin at each later snapshot; a playback made otherwise is stale."""
     warnings: list[str] = []
     perceived = False
     if force or not perception_path(demo).exists():
@@ -128,9 +174,17 @@ def process_demo(
         perceived = True
     played = False
     revision = demo.revisions().latest_number()
-    if force or perceived or not playback_is_current(demo, revision):
+    if force or perceived or not playback_is_current(demo, revision, rope_version, reground):
         particles0, revision = start_state(demo)
-        rebuild_playback(demo, particles0, revision, device=device, progress=progress)
+        rebuild_playback(
+            demo,
+            particles0,
+            revision,
+            device=device,
+            progress=progress,
+            rope_version=rope_version,
+            reground=reground,
+        )
         played = True
     drift = None
     if with_drift:
@@ -159,8 +213,12 @@ def measure_demo_drift(demo: Demo, force: bool = False) -> dict[str, Any] | None
     return drift_demo(demo)["summary"]
 
 
-def _process_for_driver(demo: Demo, force: bool, device: str) -> dict[str, Any]:
-    return process_demo(demo, force=force, device=device).to_dict()
+def _process_for_driver(
+    demo: Demo, force: bool, device: str, rope_version: int | None, reground: bool
+) -> dict[str, Any]:
+    return process_demo(
+        demo, force=force, device=device, rope_version=rope_version, reground=reground
+    ).to_dict()
 
 
 def process_dataset(
@@ -171,12 +229,28 @@ def process_dataset(
     workers: int | None = 1,
     address: str | None = None,
     progress: bool = True,
+    rope_version: int | None = None,
+    reground: bool = False,
 ):
-    """Process every (or the named) demo through core.data.driver; returns {id: DemoOutcome}."""
+    """Process every (or the named) demo through core.data.driver; returns {id: DemoOutcome}.
+
+    `rope_version` picks a stored parameter version for every demo (it must exist for each
+    demo's rope; default: each rope's current one); `reground` as in `process_demo`."""
     ds = path if isinstance(path, Dataset) else Dataset.open(Path(path))
+    if rope_version is not None:
+        for rope_id in {
+            info.rope_id for info in ds.list_demos() if demo_ids is None or info.id in demo_ids
+        }:
+            ds.rope_params(rope_id, rope_version)  # RopeVersionError before any work
     return run_over_demos(
         ds,
-        partial(_process_for_driver, force=force, device=device),
+        partial(
+            _process_for_driver,
+            force=force,
+            device=device,
+            rope_version=rope_version,
+            reground=reground,
+        ),
         demo_ids=demo_ids,
         workers=workers,
         address=address,

@@ -26,6 +26,18 @@ def register(app: typer.Typer) -> None:
         address: str = typer.Option(
             None, help="Join an existing Ray cluster at this address instead (e.g. 'auto')."
         ),
+        rope_version: int = typer.Option(
+            None,
+            "--rope-version",
+            help="Play back with this stored version of the rope parameters (0 = nominal; see "
+            "`ropetwin rope-versions`); default: each rope's current version.",
+        ),
+        reground: bool = typer.Option(
+            False,
+            "--reground",
+            help="Re-seed the twin at each later snapshot from the rope perceived there "
+            "(grasps kept), so the playback never drifts further than one macro action.",
+        ),
     ) -> None:
         """Perceive each demo's snapshot and replay its teleop in the rope twin (derived/)."""
         from core.data.driver import summarize
@@ -38,6 +50,8 @@ def register(app: typer.Typer) -> None:
             device=device,
             workers=workers,
             address=address,
+            rope_version=rope_version,
+            reground=reground,
         )
         typer.echo(summarize(outcomes))
         if any(not o.ok for o in outcomes.values()):

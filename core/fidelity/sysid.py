@@ -1,0 +1,228 @@
+"""System identification: fit a rope's twin parameters to what its demos observed.
+
+The search is CMA-ES (the `cma` package) over the log of each fitted parameter relative to its
+current value, within the physical range of core.data.rope_versions. Each generation is one
+`batch_playback`: every candidate parameter set x every chosen demo is one Newton world (CPU
+here, `device="cuda"` for GPU worlds). A candidate's objective is the mean over the demos of the
+drift measures a rig has (`core.fidelity.drift.measure_drift`): the later snapshots' perceived
+rope vs the twin (per centimetre) and the wrist cameras' rope pixels vs the twin projected
+into them (chamfer per 5 px, and 1 - IoU). World truth is never used by the fit.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from core.data.rope_params import RopeParams
+from core.data.rope_versions import PHYSICAL_RANGE
+from core.fidelity.drift import measure_drift
+from core.fidelity.observations import Observations
+
+FIT_KEYS = ("bend_stiffness", "twist_stiffness", "damping", "friction", "mass_per_m")
+# how far from the starting value the search may go (factor), within PHYSICAL_RANGE
+SEARCH_FACTOR = {
+    "bend_stiffness": 10.0,
+    "twist_stiffness": 10.0,
+    "damping": 10.0,
+    "friction": 3.0,
+    "mass_per_m": 2.0,
+}
+
+
+class FitError(ValueError):
+    """A fit that cannot run: no demos, no observations, a demo of another rope..."""
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """How the search runs and what it scores."""
+
+    budget: int = 48  # candidate parameter sets evaluated (the nominal start included)
+    popsize: int = 8  # candidates per generation (one batch_playback of popsize x demos)
+    sigma0: float = 0.6  # initial step in natural-log units (x1.8)
+    seed: int = 1
+    keys: tuple[str, ...] = FIT_KEYS
+    frame_step: int = 3  # wrist frames compared: every k-th
+    w_snapshot: float = 1.0  # per cm of mean particle distance at the later snapshots
+    w_chamfer: float = 1.0  # per 5 px of wrist chamfer
+    w_iou: float = 1.0  # per unit of (1 - wrist IoU)
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        unknown = sorted(set(self.keys) - set(FIT_KEYS))
+        if unknown or not self.keys:
+            raise FitError(f"fitted parameters must be among {FIT_KEYS}, got {self.keys}")
+        if self.budget < 2 or self.popsize < 2:
+            raise FitError(f"budget ({self.budget}) and popsize ({self.popsize}) must be >= 2")
+
+
+@dataclass
+class FitDemo:
+    """One demo as the fit uses it: its start, its trajectory and what it observed."""
+
+    demo_id: str
+    start: np.ndarray  # (N, 3)
+    poses: np.ndarray  # (T, 16)
+    obs: Observations
+
+    @classmethod
+    def of(cls, demo: Any) -> FitDemo:
+        """The demo's current start (latest revision, else perception) and observations."""
+        from core.data.errors import DemoFormatError
+        from core.fidelity.drift import load_observations_for
+        from core.perception.derived import initial_particles
+
+        try:
+            start = initial_particles(demo)
+        except (DemoFormatError, FileNotFoundError, ValueError) as exc:
+            raise FitError(f"{demo.path}: no start state ({exc}); run `ropetwin process`") from None
+        return cls(
+            demo.id, np.asarray(start, np.float64), demo.poses(), load_observations_for(demo)
+        )
+
+    @property
+    def observed(self) -> bool:
+        """Whether the demo observed anything a rig records (wrist pixels, later snapshots)."""
+        return bool(self.obs.wrist or self.obs.snapshots)
+
+
+# ----------------------------------------------------------------------------- objective
+
+
+def score(drift: dict[str, Any], cfg: FitConfig) -> float:
+    """One demo's objective from its measure_drift output (lower is better)."""
+    s = drift["summary"]
+    terms = []
+    if s["snapshot_mean_m"] is not None:
+        terms.append(cfg.w_snapshot * s["snapshot_mean_m"] / 0.01)
+    if s["wrist_chamfer_px"] is not None:
+        terms.append(cfg.w_chamfer * s["wrist_chamfer_px"] / 5.0)
+    if s["wrist_iou"] is not None:
+        terms.append(cfg.w_iou * (1.0 - s["wrist_iou"]))
+    return float(sum(terms)) if terms else math.nan
+
+
+def play(
+    demos: Sequence[FitDemo],
+    params: Sequence[RopeParams],
+    device: str = "cpu",
+    reground: Sequence[dict | None] | None = None,
+) -> list[list[Any]]:
+    """PlaybackResults [candidate][demo] of every parameter set on every demo, one batch."""
+    from core.sim.playback import batch_playback
+
+    starts = [d.start for _ in params for d in demos]
+    poses = [d.poses for _ in params for d in demos]
+    plist = [p for p in params for _ in demos]
+    seeds = None if reground is None else [r for _ in params for r in reground]
+    flat = batch_playback(starts, poses, plist, device=device, reground=seeds)
+    n = len(demos)
+    return [flat[k * n : (k + 1) * n] for k in range(len(params))]
+
+
+def evaluate(
+    demos: Sequence[FitDemo], params: Sequence[RopeParams], cfg: FitConfig
+) -> tuple[np.ndarray, list[list[dict]]]:
+    """Objective per candidate (mean over demos) and every drift measure [candidate][demo]."""
+    results = play(demos, params, cfg.device)
+    drifts = [
+        [
+            measure_drift(d.obs, r.particles, r.gripper_poses, r.openness, cfg.frame_step)
+            for d, r in zip(demos, row, strict=True)
+        ]
+        for row in results
+    ]
+    scores = np.array([np.nanmean([score(x, cfg) for x in row]) for row in drifts])
+    return np.where(np.isfinite(scores), scores, 1e9), drifts
+
+
+# -------------------------------------------------------------------------------- search
+
+
+@dataclass
+class FitTrace:
+    """What the search did: every candidate and its objective, per generation."""
+
+    keys: tuple[str, ...]
+    start: dict[str, float]
+    generations: list[dict[str, Any]] = field(default_factory=list)  # {x, f, seconds}
+    best: dict[str, float] | None = None
+    best_f: float = math.inf
+    start_f: float = math.nan
+    seconds: float = 0.0
+    cpu_seconds: float = 0.0
+    evaluations: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _bounds(start: RopeParams, keys: Sequence[str]) -> tuple[list[float], list[float]]:
+    lo, hi = [], []
+    for k in keys:
+        v = float(getattr(start, k))
+        plo, phi = PHYSICAL_RANGE[k]
+        lo.append(math.log(max(plo, v / SEARCH_FACTOR[k]) / v))
+        hi.append(math.log(min(phi, v * SEARCH_FACTOR[k]) / v))
+    return lo, hi
+
+
+def candidate(start: RopeParams, keys: Sequence[str], x: Sequence[float]) -> RopeParams:
+    """The parameters at search point x (log factors of `start`'s values)."""
+    changes = {k: float(getattr(start, k)) * math.exp(v) for k, v in zip(keys, x, strict=True)}
+    return start.with_(**changes)
+
+
+def search(
+    demos: Sequence[FitDemo],
+    start: RopeParams,
+    cfg: FitConfig = FitConfig(),
+    progress: Callable[[int, int, FitTrace], None] | None = None,
+) -> FitTrace:
+    """CMA-ES from `start` over `cfg.keys`; the start itself is scored first (generation 0)."""
+    import cma
+
+    if not demos:
+        raise FitError("no demos to fit")
+    keys = tuple(cfg.keys)
+    trace = FitTrace(keys, {k: float(getattr(start, k)) for k in keys})
+    t0, c0 = time.perf_counter(), time.process_time()
+    lo, hi = _bounds(start, keys)
+    opts = {
+        "bounds": [lo, hi],
+        "popsize": cfg.popsize,
+        "seed": cfg.seed,
+        "verbose": -9,
+        "maxfevals": max(cfg.budget - 1, cfg.popsize),
+    }
+    es = cma.CMAEvolutionStrategy([0.0] * len(keys), cfg.sigma0, opts)
+
+    def record(xs: list[list[float]], fs: np.ndarray, t: float) -> None:
+        trace.generations.append({"x": xs, "f": fs.tolist(), "seconds": time.perf_counter() - t})
+        trace.evaluations += len(xs)
+        k = int(np.argmin(fs))
+        if fs[k] < trace.best_f:
+            trace.best_f = float(fs[k])
+            trace.best = {n: float(getattr(candidate(start, keys, xs[k]), n)) for n in keys}
+        if progress is not None:
+            progress(trace.evaluations, cfg.budget, trace)
+
+    t = time.perf_counter()
+    f0, _ = evaluate(demos, [start], cfg)
+    trace.start_f = float(f0[0])
+    record([[0.0] * len(keys)], f0, t)
+    while not es.stop() and trace.evaluations + cfg.popsize <= cfg.budget:
+        t = time.perf_counter()
+        xs = [list(map(float, x)) for x in es.ask()]
+        fs, _ = evaluate(demos, [candidate(start, keys, x) for x in xs], cfg)
+        es.tell(xs, fs.tolist())
+        record(xs, fs, t)
+    trace.seconds = time.perf_counter() - t0
+    trace.cpu_seconds = time.process_time() - c0
+    return trace
