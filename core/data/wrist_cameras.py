@@ -24,7 +24,7 @@ import numpy as np
 
 from core.data.atomic import atomic_write_json
 from core.data.errors import DemoFormatError
-from core.data.snapshot import CameraInfo, SnapshotError, _matrix
+from core.data.snapshot import CameraInfo, SnapshotError
 
 WRIST_DIR = "wrist"
 CAMERAS_FILE = "cameras.json"
@@ -82,9 +82,8 @@ def _parse(entry: Any, file: Path, index: int) -> WristCamera:
             raise DemoFormatError(file, f"{where} is missing key {key!r}")
     if entry["arm"] not in ARMS:
         raise DemoFormatError(file, f"{where}: arm must be one of {ARMS}, got {entry['arm']!r}")
-    T = _matrix(entry["T_gripper_cam"], (4, 4), str(file), f"{where}: T_gripper_cam")
-    try:  # name, size and K are checked as the snapshot cameras are (same rules)
-        info = CameraInfo.from_dict({**entry, "T_world_cam": T.tolist()}, file)
+    try:  # name, size, K and the rigid pose are checked as the snapshot cameras are (same rules)
+        info = CameraInfo.from_dict({**entry, "T_world_cam": entry["T_gripper_cam"]}, file)
     except SnapshotError as exc:
         raise DemoFormatError(file, exc.reason.replace("T_world_cam", "T_gripper_cam")) from None
     return WristCamera(info.name, entry["arm"], info.width, info.height, info.K, info.T_world_cam)
