@@ -93,11 +93,18 @@ def playback_is_current(
 
 def reground_ropes(demo: Demo, segmenter: str = "auto") -> dict[int, np.ndarray]:
     """{frame: rope (N, 3)}: the rope perceived in each later snapshot (frames >= 1), what a
-    re-grounded playback re-seeds the twin from. Snapshots perception rejects are skipped."""
+    re-grounded playback re-seeds the twin from. Snapshots perception rejects, and ropes seen
+    only in part (`core.sim.reground.reground_problem`), are skipped."""
     from core.fidelity.observations import load_snapshots
+    from core.sim.reground import reground_problem
 
     snaps, _ = load_snapshots(demo, segmenter)
-    return {s.frame: np.asarray(s.particles, np.float64) for s in snaps if s.frame >= 1}
+    length = demo.rope_params().length
+    return {
+        s.frame: np.asarray(s.particles, np.float64)
+        for s in snaps
+        if s.frame >= 1 and reground_problem(s.particles, length) is None
+    }
 
 
 def rebuild_playback(

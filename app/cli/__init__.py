@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import typer
 
-from app.cli import data, fidelity, perception, pipeline, policy, serve, sim, synth
+from app.cli import data, fidelity, perception, pipeline, policy, rope, serve, sim, synth
 
 app = typer.Typer(
     name="ropetwin",
@@ -17,7 +17,7 @@ app = typer.Typer(
     add_completion=False,
 )
 
-for _module in (sim, data, synth, perception, pipeline, fidelity, policy, serve):
+for _module in (sim, data, synth, perception, pipeline, fidelity, rope, policy, serve):
     _module.register(app)
 
 

@@ -130,10 +130,17 @@ def demo_scores(demo: FitDemo, result: Any, frame_step: int) -> dict[str, Any]:
     return out
 
 
-def reground_seeds(demo: FitDemo) -> dict[int, np.ndarray]:
-    """{frame: perceived rope} of the demo's later snapshots (frames inside the trajectory)."""
+def reground_seeds(demo: FitDemo, length: float) -> dict[int, np.ndarray]:
+    """{frame: perceived rope} of the demo's later snapshots inside the trajectory whose rope
+    was perceived whole (`core.sim.reground.reground_problem`)."""
+    from core.sim.reground import reground_problem
+
     n = len(demo.poses)
-    return {o.frame: o.particles for o in demo.obs.snapshots if 1 <= o.frame < n}
+    return {
+        o.frame: o.particles
+        for o in demo.obs.snapshots
+        if 1 <= o.frame < n and reground_problem(o.particles, length) is None
+    }
 
 
 def evaluate_held_out(
@@ -151,7 +158,7 @@ def evaluate_held_out(
         for k, d in enumerate(demos)
     }
     for d in demos:  # a re-seed pauses every world of a batch: one demo at a time
-        seeds = reground_seeds(d)
+        seeds = reground_seeds(d, fitted.length)
         if seeds:
             res = play([d], [fitted], cfg.device, reground=[seeds])[0][0]
             out[d.demo_id]["reground"] = demo_scores(d, res, cfg.frame_step)

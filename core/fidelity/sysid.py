@@ -43,8 +43,8 @@ class FitError(ValueError):
 class FitConfig:
     """How the search runs and what it scores."""
 
-    budget: int = 48  # candidate parameter sets evaluated (the nominal start included)
-    popsize: int = 8  # candidates per generation (one batch_playback of popsize x demos)
+    budget: int = 37  # candidate parameter sets evaluated (the nominal start included)
+    popsize: int = 6  # candidates per generation (one batch_playback of popsize x demos)
     sigma0: float = 0.6  # initial step in natural-log units (x1.8)
     seed: int = 1
     keys: tuple[str, ...] = FIT_KEYS

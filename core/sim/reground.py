@@ -18,6 +18,18 @@ from core.sim.gripper import pick_segments, segment_point_distance
 from core.sim.model import GRASP_JOINTS_PER_GRIPPER
 from core.sim.validation import validate_particles
 
+LENGTH_TOLERANCE = 0.1  # an observed rope this much shorter/longer than rest is not used
+
+
+def reground_problem(points: np.ndarray, length: float, tol: float = LENGTH_TOLERANCE):
+    """Why an observed rope cannot re-seed the twin (None when it can): a rope perceived only
+    in part (a piece dropped, an end hidden) would be stretched to the rest length."""
+    pts = validate_particles(points, "observed rope")
+    seen = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    if abs(seen - length) > tol * length:
+        return f"the observed rope is {seen:.3f} m long, the rope {length:.3f} m"
+    return None
+
 
 def same_direction(current: np.ndarray, new: np.ndarray) -> np.ndarray:
     """`new` (M, 3), reversed where its far end lies where `current` (N, 3) starts."""
