@@ -1,0 +1,115 @@
+"""System identification on a constructed world (tests/fidelity/sysid_world.py): a small-budget
+fit halves the drift on a demo outside the fit, stores an append-only version with its report,
+and the pipeline plays back with it; bad input is a clear error and changes nothing."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sysid_world import NOMINAL, WORLD, build_world_dataset
+from typer.testing import CliRunner
+
+from app.cli import app
+from core.data.rope_versions import RopeVersionError
+from core.data.store import Dataset
+from core.fidelity.rope_fit import fit_rope
+from core.fidelity.sysid import FitConfig, FitError
+
+CFG = FitConfig(budget=25, popsize=4, keys=("bend_stiffness", "friction"), sigma0=0.8, seed=3)
+
+
+@pytest.fixture(scope="module")
+def template(tmp_path_factory) -> Path:
+    return build_world_dataset(tmp_path_factory.mktemp("sysid") / "world").path
+
+
+@pytest.fixture
+def ds(template: Path, tmp_path: Path) -> Dataset:
+    shutil.copytree(template, tmp_path / "ds")
+    return Dataset.open(tmp_path / "ds")
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(root)): p.read_bytes()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.name != ".lock"
+    }
+
+
+def test_a_small_fit_halves_the_drift_outside_the_fit(ds: Dataset) -> None:
+    from core.pipeline import playback_is_current, rebuild_playback
+
+    out = fit_rope(ds, "rope_t", cfg=CFG)
+    rep = out.report
+    assert rep["fit_demos"] == ["fit_0", "fit_1"] and rep["held_out_demos"] == ["held_0"]
+    assert rep["objective_after"] < 0.5 * rep["objective_before"]
+    held = rep["held_out"]["held_0"]
+    nominal, fitted = held["nominal"]["truth_mean_m"], held["fitted"]["truth_mean_m"]
+    assert nominal > 3e-3, nominal  # the world differs clearly from the nominal twin
+    assert fitted <= 0.5 * nominal, (nominal, fitted, rep["params_after"])
+    # fitted parameters move towards the world's
+    after = rep["params_after"]
+    assert after["bend_stiffness"] > 2 * NOMINAL.bend_stiffness
+    assert abs(np.log(after["friction"] / WORLD.friction)) < abs(
+        np.log(NOMINAL.friction / WORLD.friction)
+    )
+    # PhysTwin's three scores on the held-out demo, and the re-grounded twin beside them
+    for key in ("chamfer_m", "tracking_m"):
+        assert held["fitted"][key] is not None
+    assert held["reground"]["snapshot_mean_m"] < held["fitted"]["snapshot_mean_m"]
+    # a new current version, the nominal kept, the report (JSON + PNG) beside it
+    back = Dataset.open(ds.path)
+    assert out.version == 1 and back.rope_version("rope_t") == 1
+    assert back.rope_params("rope_t", 0) == NOMINAL
+    assert back.rope_params("rope_t").bend_stiffness == pytest.approx(after["bend_stiffness"])
+    assert out.report_path.exists() and out.report_path.with_suffix(".png").stat().st_size > 5000
+    assert json.loads(out.report_path.read_text())["version"] == 1
+    # playback uses the current version and records it; another version makes it stale
+    demo = back.demo("held_0")
+    pb = rebuild_playback(demo)
+    assert demo.provenance()["playback"]["params"]["rope_version"] == 1
+    assert playback_is_current(demo)
+    truth = demo.ground_truth("world_particles")
+    assert np.linalg.norm(pb.particles - truth, axis=-1).mean() <= 0.5 * nominal + 1e-3
+    back.set_rope_version("rope_t", 0)
+    assert not playback_is_current(back.demo("held_0"))
+    assert playback_is_current(back.demo("held_0"), rope_version=1)
+
+
+def test_bad_input_is_a_clear_error_and_changes_nothing(ds: Dataset) -> None:
+    before = _files(ds.path)
+    with pytest.raises(KeyError, match="unknown rope id 'rope_z'"):
+        fit_rope(ds, "rope_z", cfg=CFG)
+    with pytest.raises(FitError, match=r"none of the demos \[.plain.\] has observations to fit to"):
+        fit_rope(ds, "rope_u", cfg=CFG)
+    with pytest.raises(FitError, match="demo of another rope"):
+        fit_rope(ds, "rope_t", ["plain"], cfg=CFG)
+    assert _files(ds.path) == before
+    ds.set_rope("rope_t", NOMINAL.with_(friction=5.0))
+    before = _files(ds.path)
+    with pytest.raises(RopeVersionError, match=r"friction = 5 outside"):
+        fit_rope(ds, "rope_t", cfg=CFG)
+    assert _files(ds.path) == before
+    res = CliRunner().invoke(app, ["fit-rope", str(ds.path), "--rope", "rope_z"])
+    assert res.exit_code == 1 and "unknown rope id 'rope_z'" in res.output
+    res = CliRunner().invoke(app, ["fit-rope", str(ds.path), "--rope", "rope_u"])
+    assert res.exit_code == 1 and "has observations to fit to" in res.output
+    assert _files(ds.path) == before
+
+
+def test_rope_versions_cli_lists_and_switches(ds: Dataset) -> None:
+    ds.add_rope_version("rope_t", NOMINAL.with_(friction=0.3), source="manual")
+    res = CliRunner().invoke(app, ["rope-versions", str(ds.path), "--rope", "rope_t"])
+    assert res.exit_code == 0, res.output
+    lines = res.output.splitlines()
+    assert lines[0].startswith("  rope_t v0 nominal") and lines[1].startswith("* rope_t v1 manual")
+    res = CliRunner().invoke(app, ["rope-versions", str(ds.path), "--rope", "rope_t", "--set", "0"])
+    assert res.exit_code == 0 and res.output.startswith("* rope_t v0")
+    res = CliRunner().invoke(app, ["rope-versions", str(ds.path), "--rope", "rope_t", "--set", "4"])
+    assert res.exit_code == 1 and "has no version 4" in res.output
+    assert Dataset.open(ds.path).rope_version("rope_t") == 0
