@@ -219,9 +219,10 @@ def search(
     record([[0.0] * len(keys)], f0, t)
     while not es.stop() and trace.evaluations + cfg.popsize <= cfg.budget:
         t = time.perf_counter()
-        xs = [list(map(float, x)) for x in es.ask()]
+        sols = es.ask()
+        xs = [list(map(float, x)) for x in sols]
         fs, _ = evaluate(demos, [candidate(start, keys, x) for x in xs], cfg)
-        es.tell(xs, fs.tolist())
+        es.tell(sols, fs.tolist())
         record(xs, fs, t)
     trace.seconds = time.perf_counter() - t0
     trace.cpu_seconds = time.process_time() - c0
