@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from app.server.fidelity import FidelityService
 from app.server.jobs import Job, JobRunner, ProgressFn
 from app.server.live import LiveSim
 from core.annotate.apply import apply_edits
@@ -44,7 +45,8 @@ class BadRequestError(ValueError):
 
 @dataclass
 class Event:
-    """Something changed: kind in revision | review | playback | runs; the demo it concerns."""
+    """Something changed: kind in revision | review | playback | runs | rope; the demo it
+    concerns (None for a rope's parameters)."""
 
     kind: str
     demo_id: str | None = None
@@ -84,7 +86,7 @@ def _rev_number(rev: Any) -> int:
     return int(rev.number)
 
 
-class InspectorService:
+class InspectorService(FidelityService):
     """Thread-safe operations on one dataset folder, with change events and background jobs."""
 
     def __init__(self, dataset_path: str | Path, jobs: JobRunner | None = None) -> None:

@@ -1,5 +1,6 @@
 """The inspector's panels (viser GUI) for one tab, one module per concern: the demo header,
-the job progress bar, the Fix, Scrub, Compare, Export and Layers tabs, and the hotkeys.
+the job progress bar, the Fix, Scrub, Compare, Rope, Drift, Export and Layers tabs, and the
+hotkeys.
 
 Each panel gets the tab as `TabActions` (callbacks for its widgets) and `TabView` (what it
 draws), and redraws on the topics it watches; the widgets are created in the order shown.
@@ -11,12 +12,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from app.ui.panels.compare import ComparePanel
+from app.ui.panels.drift import DriftPanel
 from app.ui.panels.export import ExportPanel
 from app.ui.panels.fix import FixPanel
 from app.ui.panels.header import DemoHeader
 from app.ui.panels.hotkeys import add_hotkeys
 from app.ui.panels.layers import LayersPanel
 from app.ui.panels.progress import ProgressPanel
+from app.ui.panels.rope import RopePanel
 from app.ui.panels.scrub import ScrubPanel
 
 
@@ -31,6 +34,8 @@ class Panels:
     compare: ComparePanel
     export: ExportPanel
     layers: LayersPanel
+    rope: RopePanel
+    drift: DriftPanel
 
 
 def build_panels(gui: Any, tab: Any) -> Panels:
@@ -47,10 +52,14 @@ def build_panels(gui: Any, tab: Any) -> Panels:
         scrub = ScrubPanel(gui, tab, tab)
     with tabs.add_tab("Compare"):
         compare = ComparePanel(gui, tab, tab)
+    with tabs.add_tab("Rope"):
+        rope = RopePanel(gui, tab, tab)
+    with tabs.add_tab("Drift"):
+        drift = DriftPanel(gui, tab, tab)
     with tabs.add_tab("Export"):
         export = ExportPanel(gui, tab, tab)
     with tabs.add_tab("Layers"):
         layers = LayersPanel(gui, tab, tab)
     add_hotkeys(gui, tab, tab)
     header.refresh_list()
-    return Panels(header, progress, fix, scrub, compare, export, layers)
+    return Panels(header, progress, fix, scrub, compare, export, layers, rope, drift)

@@ -28,6 +28,7 @@ from app.ui.scene import SceneLayers
 from app.ui.tab.comparing import CompareActions
 from app.ui.tab.editing import EditingActions
 from app.ui.tab.exporting import ExportActions
+from app.ui.tab.fidelity import FidelityActions
 from app.ui.tab.playing import PlayingActions
 from core.annotate.edit import EditableSkeleton
 from core.data.conventions import DEFAULT_CHUNK_SIZE
@@ -43,10 +44,13 @@ TOPICS = (
     "rollout",  # (message): a rollout finished
     "export",  # (out): an export started
     "progress",  # (job, label, jobs left): a watched job moved or ended
+    "rope",  # the open demo's rope parameters: a version was switched or fitted
+    "drift",  # nominal vs fitted vs re-grounded drift of the open demo arrived
+    "wrist",  # (view | None, error): the Drift view's wrist image at a frame arrived
 )
 
 
-class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
+class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, FidelityActions):
     """State machine behind one tab's panels; all public methods are safe from any thread."""
 
     def __init__(self, service: InspectorActions, client: Any, token: str | None = None) -> None:
@@ -85,6 +89,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
         self.run_k: dict[str, int | None] = {"particles": None, "vision": None}  # their k
         self.series: dict[str, Any] = {"particles": None, "vision": None}
         self.ghost: np.ndarray | None = None
+        self.drift_variants: dict[str, Any] | None = None  # nominal / fitted / re-grounded
         self.closed = False
         self.jobs = JobWatch(self._job_progress, lambda t, m: self.notify(t, m, error=True))
         self.panels = build_panels(client.gui, self)
@@ -199,6 +204,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
             self.ghost = None
             self.series = {"particles": None, "vision": None}
             self.live_sim = None
+            self._drift_demo_opened()
             params = demo.rope_params()
             self.poses = demo.poses()
             self.n_frames = len(self.poses)
