@@ -1,0 +1,126 @@
+"""The Rope and Drift tabs in headless Chromium, on a tiny synthetic demo that has everything a
+rig observes (wrist cameras with calibration, a later snapshot, world truth), processed.
+
+What a person sees: the wrist camera's frame with the twin drawn over it follows the timeline,
+the drift numbers and the demos-by-drift table, the later snapshot's rope in the scene; the
+Rope tab lists the parameter versions, fits a new one (progress, objective plot) and switches.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_browser import ARGS, CHROMIUM, VIEW, _pick, _tab, _wait
+
+pytestmark = pytest.mark.browser
+
+TINY = dict(
+    snapshot_size=(320, 240), n_views=3, wrist_size=(64, 64), duration_scale=0.45,
+    settle_seconds=0.3,
+)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def observed(tmp_path_factory) -> Path:
+    from core.pipeline import process_dataset
+    from core.synth.generate import generate_dataset
+
+    out = tmp_path_factory.mktemp("fidelity-ui") / "tiny"
+    ds = generate_dataset(out, "sample", n_demos=1, progress=False, **TINY)
+    (outcome,) = process_dataset(ds, progress=False).values()
+    assert outcome.ok, outcome.traceback
+    return out
+
+
+@pytest.fixture(scope="module")
+def page_and_session(observed: Path, launched, tmp_path_factory):
+    if not Path(CHROMIUM).exists():
+        pytest.skip("Debian's chromium is not installed")
+    from playwright.sync_api import sync_playwright
+
+    dataset = tmp_path_factory.mktemp("fidelity-serve") / "ds"
+    shutil.copytree(observed, dataset)
+    with sync_playwright() as p, launched(dataset) as running:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        page = browser.new_page(viewport=VIEW)
+        page.goto(running.viser_url)
+        (session,) = running.viewer.wait_for_tabs(1, timeout=60)
+        _wait(lambda: session.demo_id is not None and session.playback is not None, 120, "demo")
+        page.get_by_text("ropetwin inspector").wait_for(timeout=60_000)
+        yield page, session, dataset
+        browser.close()
+
+
+def _colour_pixels(png: bytes, rgb: tuple[int, int, int], tol: int = 40) -> int:
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    return int((np.abs(img - np.array(rgb)).max(axis=-1) < tol).sum())
+
+
+def test_drift_view_shows_the_wrist_camera_with_the_twin_over_it(page_and_session) -> None:
+    page, session, _ = page_and_session
+    _tab(page, "Drift")
+    page.get_by_text("wrist left at frame 0").wait_for(timeout=60_000)
+    img = page.locator("img").first
+    img.wait_for(timeout=30_000)
+    shot = img.screenshot()
+    # the twin's rope (red) or where it agrees with the seen rope (yellow) is drawn over it
+    assert _colour_pixels(shot, (235, 40, 40)) + _colour_pixels(shot, (250, 220, 40)) > 20
+    assert page.get_by_text("twin vs truth").first.is_visible()
+    # the image follows the timeline
+    t = session.n_frames // 2
+    session.show_frame(t)
+    page.get_by_text(f"wrist left at frame {t}").wait_for(timeout=60_000)
+    page.get_by_text(f"frame {t} · twin vs truth").wait_for(timeout=30_000)
+    # the demos sorted by drift list this demo with its truth drift
+    assert (
+        page.get_by_text(f"{session.demo_id} ·").first.is_visible()
+        or page.get_by_text(session.demo_id).first.is_visible()
+    )
+
+
+def test_later_snapshot_rope_is_drawn_beside_the_twin_at_its_frame(page_and_session) -> None:
+    page, session, _ = page_and_session
+    from core.data.later_snapshots import later_snapshot_frames
+
+    frames = later_snapshot_frames(session.service.demo(session.demo_id).path)
+    assert frames
+    f = min(frames[0], session.n_frames - 1)
+    time.sleep(0.3)  # the cursor redraws at most 5 times a second
+    session.show_frame(f)
+    page.get_by_text(f"later snapshot at frame {frames[0]} (green points)").wait_for(timeout=30_000)
+
+
+def test_rope_tab_fits_and_switches_versions(page_and_session) -> None:
+    page, session, dataset = page_and_session
+    _tab(page, "Rope")
+    page.get_by_text("version 0 is current").wait_for(timeout=30_000)
+    row = '//label[text()="Fit budget"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
+    budget = page.locator(f"xpath={row}//input").first
+    budget.fill("7")
+    budget.press("Tab")
+    _wait(lambda: int(session.panels.rope.budget.value) == 7, 30, "the budget to reach the server")
+    page.get_by_role("button", name="Fit rope parameters").click()
+    page.get_by_text("fitted: version 1 current").wait_for(timeout=600_000)
+    doc = json.loads((dataset / "dataset.json").read_text())
+    assert doc["rope_versions"] == {"rope_a": 1}
+    page.get_by_text("version 1 is current").wait_for(timeout=30_000)
+    assert session.panels.rope.plot.visible  # the objective plot
+    assert (dataset / "ropes" / "rope_a" / "000001.json").exists()
+    # switch back to the nominal parameters from the version dropdown
+    session.panels.rope.refresh()
+    label = next(k for k, n in session.panels.rope._labels.items() if n == 0)
+    _pick(page, "Version", label)
+    _wait(
+        lambda: json.loads((dataset / "dataset.json").read_text())["rope_versions"]["rope_a"] == 0,
+        30,
+        "version 0 current",
+    )
+    page.get_by_text("version 0 is current").wait_for(timeout=30_000)
