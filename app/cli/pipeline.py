@@ -41,18 +41,24 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Perceive each demo's snapshot and replay its teleop in the rope twin (derived/)."""
         from core.data.driver import summarize
+        from core.data.errors import DemoFormatError
         from core.pipeline import process_dataset
 
-        outcomes = process_dataset(
-            dataset,
-            demo_ids=demo or None,
-            force=force,
-            device=device,
-            workers=workers,
-            address=address,
-            rope_version=rope_version,
-            reground=reground,
-        )
+        try:
+            outcomes = process_dataset(
+                dataset,
+                demo_ids=demo or None,
+                force=force,
+                device=device,
+                workers=workers,
+                address=address,
+                rope_version=rope_version,
+                reground=reground,
+            )
+        except (DemoFormatError, KeyError, ValueError) as exc:  # e.g. no such rope version
+            msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+            typer.secho(f"error: {msg}", fg=typer.colors.RED, err=True)
+            raise typer.Exit(code=1) from None
         typer.echo(summarize(outcomes))
         if any(not o.ok for o in outcomes.values()):
             raise typer.Exit(code=1)

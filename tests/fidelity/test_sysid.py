@@ -113,3 +113,30 @@ def test_rope_versions_cli_lists_and_switches(ds: Dataset) -> None:
     res = CliRunner().invoke(app, ["rope-versions", str(ds.path), "--rope", "rope_t", "--set", "4"])
     assert res.exit_code == 1 and "has no version 4" in res.output
     assert Dataset.open(ds.path).rope_version("rope_t") == 0
+
+
+def test_a_regrounded_playback_is_what_policies_train_on(ds: Dataset, tmp_path: Path) -> None:
+    from core.export.exporter import export_dataset
+    from core.pipeline import process_demo
+    from core.sim.derived import read_playback
+
+    res = CliRunner().invoke(app, ["process", str(ds.path), "--demo", "held_0", "--reground"])
+    assert res.exit_code == 0, res.output
+    demo = ds.demo("held_0")
+    params = demo.provenance()["playback"]["params"]
+    assert params["reground"] == [15, 30, 44] and params["rope_version"] == 0
+    pb = read_playback(demo)
+    truth = demo.ground_truth("world_particles")
+    for f in (15, 30, 44):  # re-seeded at the (here exact) perceived rope, then settled
+        assert np.linalg.norm(pb.particles[f] - truth[f], axis=1).mean() < 3e-3
+    assert pb.grasped[15:, 0].all()  # the drag's grasp is kept through every re-seed
+    assert not process_demo(demo, reground=True, with_drift=False).played_back  # current
+    out = export_dataset(ds, tmp_path / "npz", "npz", progress=False)
+    with np.load(tmp_path / "npz" / "episodes" / "held_0.npz") as z:
+        np.testing.assert_array_equal(z["particles"], pb.particles)
+    assert [e["id"] for e in out.episodes] == ["held_0"]
+    # a plain `process` replays without re-grounding (the re-grounded one is stale for it)
+    assert process_demo(demo, with_drift=False).played_back
+    assert demo.provenance()["playback"]["params"]["reground"] is False
+    res = CliRunner().invoke(app, ["process", str(ds.path), "--rope-version", "3"])
+    assert res.exit_code == 1 and "has no version 3" in res.output
