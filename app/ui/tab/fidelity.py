@@ -37,6 +37,7 @@ class FidelityActions:
     drift_camera: str | None = None
     drift_variants: dict[str, Any] | None = None
     _snap_ropes: dict[int, np.ndarray] | None = None
+    _snap_shown: int | None = -1  # the later snapshot whose rope the scene shows (-1: unknown)
     _wrist_req: tuple[str, int, str | None] | None = None
     _wrist_thread: threading.Thread | None = None
 
@@ -124,11 +125,14 @@ class FidelityActions:
         if self._snap_ropes is None:
             self._snap_ropes = self.service.later_snapshot_ropes(self.demo_id)
         near = [f for f in self._snap_ropes if abs(f - t) <= SNAPSHOT_WINDOW]
+        f = min(near, key=lambda x: abs(x - t)) if near else None
+        if f == self._snap_shown:
+            return f
+        self._snap_shown = f
         scene = self.client.scene
-        if not near:
+        if f is None:
             scene.add_point_cloud(SNAPSHOT_NODE, np.zeros((0, 3)), np.zeros((0, 3)), visible=False)
             return None
-        f = min(near, key=lambda x: abs(x - t))
         pts = np.asarray(self._snap_ropes[f], np.float32)
         colours = np.tile(np.array([[40, 200, 60]], np.uint8), (len(pts), 1))
         scene.add_point_cloud(
@@ -152,4 +156,5 @@ class FidelityActions:
 
     def _drift_demo_opened(self) -> None:
         self._snap_ropes = None
+        self._snap_shown = -1
         self.drift_variants = None
