@@ -52,7 +52,7 @@ def page_and_session(observed: Path, launched, tmp_path_factory):
         page.goto(running.viser_url)
         (session,) = running.viewer.wait_for_tabs(1, timeout=60)
         _wait(lambda: session.demo_id is not None and session.playback is not None, 120, "demo")
-        page.get_by_text("ropetwin inspector").wait_for(timeout=60_000)
+        page.get_by_text("ropetwin inspector").wait_for(timeout=240_000)  # software WebGL
         yield page, session, dataset
         browser.close()
 
@@ -67,9 +67,9 @@ def _colour_pixels(png: bytes, rgb: tuple[int, int, int], tol: int = 40) -> int:
 def test_drift_view_shows_the_wrist_camera_with_the_twin_over_it(page_and_session) -> None:
     page, session, _ = page_and_session
     _tab(page, "Drift")
-    page.get_by_text("wrist left at frame 0").wait_for(timeout=60_000)
+    page.get_by_text("wrist left at frame 0").wait_for(timeout=120_000)
     img = page.locator("img").first
-    img.wait_for(timeout=30_000)
+    img.wait_for(timeout=90_000)
     shot = img.screenshot()
     # the twin's rope (red) or where it agrees with the seen rope (yellow) is drawn over it
     assert _colour_pixels(shot, (235, 40, 40)) + _colour_pixels(shot, (250, 220, 40)) > 20
@@ -77,8 +77,8 @@ def test_drift_view_shows_the_wrist_camera_with_the_twin_over_it(page_and_sessio
     # the image follows the timeline
     t = session.n_frames // 2
     session.show_frame(t)
-    page.get_by_text(f"wrist left at frame {t}").wait_for(timeout=60_000)
-    page.get_by_text(f"frame {t} · twin vs truth").wait_for(timeout=30_000)
+    page.get_by_text(f"wrist left at frame {t}").wait_for(timeout=120_000)
+    page.get_by_text(f"frame {t} · twin vs truth").wait_for(timeout=90_000)
     # the demos sorted by drift list this demo with its truth drift
     assert (
         page.get_by_text(f"{session.demo_id} ·").first.is_visible()
@@ -95,13 +95,13 @@ def test_later_snapshot_rope_is_drawn_beside_the_twin_at_its_frame(page_and_sess
     f = min(frames[0], session.n_frames - 1)
     time.sleep(0.3)  # the cursor redraws at most 5 times a second
     session.show_frame(f)
-    page.get_by_text(f"later snapshot at frame {frames[0]} (green points)").wait_for(timeout=30_000)
+    page.get_by_text(f"later snapshot at frame {frames[0]} (green points)").wait_for(timeout=90_000)
 
 
 def test_rope_tab_fits_and_switches_versions(page_and_session) -> None:
     page, session, dataset = page_and_session
     _tab(page, "Rope")
-    page.get_by_text("version 0 is current").wait_for(timeout=30_000)
+    page.get_by_text("version 0 is current").wait_for(timeout=90_000)
     row = '//label[text()="Fit budget"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
     budget = page.locator(f"xpath={row}//input").first
     budget.fill("7")
@@ -111,7 +111,7 @@ def test_rope_tab_fits_and_switches_versions(page_and_session) -> None:
     page.get_by_text("fitted: version 1 current").wait_for(timeout=600_000)
     doc = json.loads((dataset / "dataset.json").read_text())
     assert doc["rope_versions"] == {"rope_a": 1}
-    page.get_by_text("version 1 is current").wait_for(timeout=30_000)
+    page.get_by_text("version 1 is current").wait_for(timeout=90_000)
     assert session.panels.rope.plot.visible  # the objective plot
     assert (dataset / "ropes" / "rope_a" / "000001.json").exists()
     # switch back to the nominal parameters from the version dropdown
@@ -123,4 +123,4 @@ def test_rope_tab_fits_and_switches_versions(page_and_session) -> None:
         30,
         "version 0 current",
     )
-    page.get_by_text("version 0 is current").wait_for(timeout=30_000)
+    page.get_by_text("version 0 is current").wait_for(timeout=90_000)

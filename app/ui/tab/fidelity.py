@@ -37,6 +37,7 @@ class FidelityActions:
     drift_camera: str | None = None
     drift_variants: dict[str, Any] | None = None
     _snap_ropes: dict[int, np.ndarray] | None = None
+    _snap_handle: Any = None
     _snap_shown: int | None = -1  # the later snapshot whose rope the scene shows (-1: unknown)
     _wrist_req: tuple[str, int, str | None] | None = None
     _wrist_thread: threading.Thread | None = None
@@ -129,13 +130,13 @@ class FidelityActions:
         if f == self._snap_shown:
             return f
         self._snap_shown = f
-        scene = self.client.scene
         if f is None:
-            scene.add_point_cloud(SNAPSHOT_NODE, np.zeros((0, 3)), np.zeros((0, 3)), visible=False)
+            if self._snap_handle is not None:
+                self._snap_handle.visible = False
             return None
         pts = np.asarray(self._snap_ropes[f], np.float32)
         colours = np.tile(np.array([[40, 200, 60]], np.uint8), (len(pts), 1))
-        scene.add_point_cloud(
+        self._snap_handle = self.client.scene.add_point_cloud(
             SNAPSHOT_NODE, pts, colours, point_size=0.008, precision="float32", visible=True
         )
         return f
@@ -157,4 +158,6 @@ class FidelityActions:
     def _drift_demo_opened(self) -> None:
         self._snap_ropes = None
         self._snap_shown = -1
+        if self._snap_handle is not None:
+            self._snap_handle.visible = False
         self.drift_variants = None
