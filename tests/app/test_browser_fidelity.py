@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_browser import ARGS, CHROMIUM, VIEW, _pick, _tab, _wait
+from test_browser import ARGS, CHROMIUM, VIEW, _pick, _wait
 
 pytestmark = pytest.mark.browser
 
@@ -55,6 +55,18 @@ def page_and_session(observed: Path, launched, tmp_path_factory):
         page.get_by_text("ropetwin inspector").wait_for(timeout=240_000)  # software WebGL
         yield page, session, dataset
         browser.close()
+
+
+def _tab(page, name: str) -> None:
+    """Open a panel tab (the software-rendered page can be slow to take a click under load)."""
+    for attempt in range(3):
+        try:
+            page.get_by_role("tab", name=name).first.click(no_wait_after=True, timeout=60_000)
+            time.sleep(0.5)
+            return
+        except Exception:
+            if attempt == 2:
+                raise
 
 
 def _colour_pixels(png: bytes, rgb: tuple[int, int, int], tol: int = 40) -> int:
