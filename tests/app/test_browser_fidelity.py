@@ -69,6 +69,16 @@ def _tab(page, name: str) -> None:
                 raise
 
 
+def _wrist_img(imgs):
+    """The first visible raster image of the Drift tab (the wrist camera), or None yet."""
+    for k in range(imgs.count()):
+        img = imgs.nth(k)
+        src = img.get_attribute("src") or ""
+        if not src.startswith("data:image/svg"):
+            return img
+    return None
+
+
 def _colour_pixels(png: bytes, rgb: tuple[int, int, int], tol: int = 40) -> int:
     from PIL import Image
 
@@ -80,9 +90,9 @@ def test_drift_view_shows_the_wrist_camera_with_the_twin_over_it(page_and_sessio
     page, session, _ = page_and_session
     _tab(page, "Drift")
     page.get_by_text("wrist left at frame 0").wait_for(timeout=120_000)
-    img = page.locator("img").first
-    img.wait_for(timeout=90_000)
-    shot = img.screenshot()
+    imgs = page.locator("img:visible")  # the panel's images (viser's logo is hidden)
+    _wait(lambda: _wrist_img(imgs) is not None, 120, "the wrist image in the Drift tab")
+    shot = _wrist_img(imgs).screenshot()
     # the twin's rope (red) or where it agrees with the seen rope (yellow) is drawn over it
     assert _colour_pixels(shot, (235, 40, 40)) + _colour_pixels(shot, (250, 220, 40)) > 20
     assert page.get_by_text("twin vs truth").first.is_visible()
