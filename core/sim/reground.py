@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.data.polyline import resample_polyline
 from core.sim import quat as Q
 from core.sim.geometry import prepare_initial, segment_frames
 from core.sim.gripper import pick_segments, segment_point_distance
@@ -32,11 +31,15 @@ def reground_problem(points: np.ndarray, length: float, tol: float = LENGTH_TOLE
 
 
 def same_direction(current: np.ndarray, new: np.ndarray) -> np.ndarray:
-    """`new` (M, 3), reversed where its far end lies where `current` (N, 3) starts."""
-    a = resample_polyline(np.asarray(current, np.float64), 50)
-    b = resample_polyline(np.asarray(new, np.float64), 50)
-    fwd = np.linalg.norm(a - b, axis=1).mean()
-    back = np.linalg.norm(a - b[::-1], axis=1).mean()
+    """`new` (M, 3), reversed where its ends lie nearer the other ends of `current` (N, 3).
+
+    The ends decide (not the whole length): a twin that drifted far can lie closer to the
+    observed rope reversed over its middle, while its ends stay where the grippers put them.
+    """
+    a = np.asarray(current, np.float64)
+    b = np.asarray(new, np.float64)
+    fwd = np.linalg.norm(a[0] - b[0]) + np.linalg.norm(a[-1] - b[-1])
+    back = np.linalg.norm(a[0] - b[-1]) + np.linalg.norm(a[-1] - b[0])
     return new[::-1].copy() if back < fwd else new
 
 
