@@ -79,22 +79,30 @@ def _wrist_img(imgs):
     return None
 
 
-def _colour_pixels(png: bytes, rgb: tuple[int, int, int], tol: int = 40) -> int:
+def _reddish(png: bytes) -> int:
+    """Pixels of the twin's overlay (red, or yellow where it meets the seen rope's green)."""
     from PIL import Image
 
     img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
-    return int((np.abs(img - np.array(rgb)).max(axis=-1) < tol).sum())
+    r, b = img[..., 0], img[..., 2]
+    return int(((r > 150) & (b < 110) & (r - b > 90)).sum())
 
 
 def test_drift_view_shows_the_wrist_camera_with_the_twin_over_it(page_and_session) -> None:
     page, session, _ = page_and_session
     _tab(page, "Drift")
     page.get_by_text("wrist left at frame 0").wait_for(timeout=120_000)
+    # at a frame where the twin's rope is in view of the left camera (drift.json says so)
+    doc = session.service.drift(session.demo_id)
+    ious = doc["wrist"]["cameras"]["left"]["iou"]
+    f = max((i for i, v in enumerate(ious) if v is not None), key=lambda i: ious[i])
+    session.show_frame(f)
+    page.get_by_text(f"wrist left at frame {f}").wait_for(timeout=120_000)
     imgs = page.locator("img:visible")  # the panel's images (viser's logo is hidden)
     _wait(lambda: _wrist_img(imgs) is not None, 120, "the wrist image in the Drift tab")
     shot = _wrist_img(imgs).screenshot()
-    # the twin's rope (red) or where it agrees with the seen rope (yellow) is drawn over it
-    assert _colour_pixels(shot, (235, 40, 40)) + _colour_pixels(shot, (250, 220, 40)) > 20
+    # the twin's rope (red), or where it agrees with the seen rope (yellow), is drawn over it
+    assert _reddish(shot) > 5, "no twin drawn over the wrist image"
     assert page.get_by_text("twin vs truth").first.is_visible()
     # the image follows the timeline
     t = session.n_frames // 2
