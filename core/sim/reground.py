@@ -1,7 +1,8 @@
 """Re-grounding the rope twin: re-seed a world's rope from an observed rope in the middle of a
 playback (e.g. the rope perceived in a later snapshot), keeping its grasps.
 
-The observed points are prepared as a start is (rest length, above the table, crossings apart),
+The observed points are prepared much as a start is (rest length, above the table, crossings
+pulled apart, but only a little: `reseed_points`),
 ordered the way the twin's rope runs now (perception may trace it from the other end) and put
 at rest; a gripper that held the rope holds the segments of the new rope nearest its TCP. A part
 of RopeSim (a mixin over its state and joint arrays).
@@ -12,12 +13,24 @@ from __future__ import annotations
 import numpy as np
 
 from core.sim import quat as Q
-from core.sim.geometry import prepare_initial, segment_frames
+from core.sim.geometry import resample_to_rest, segment_frames, separate_crossings
 from core.sim.gripper import pick_segments, segment_point_distance
 from core.sim.model import GRASP_JOINTS_PER_GRIPPER
 from core.sim.validation import validate_particles
 
 LENGTH_TOLERANCE = 0.1  # an observed rope this much shorter/longer than rest is not used
+# A start's crossing separation (30 rounds) lifts a tight knot resampled to the twin's coarser
+# capsules by up to 15 cm (measured on the world rope at later snapshots: 17-59 mm mean off);
+# two rounds keep it within 3 mm and leave the rest to the sim's contacts.
+SEPARATION_ROUNDS = 2
+
+
+def reseed_points(points: np.ndarray, params, n: int) -> np.ndarray:
+    """An observed rope as the twin's new state: n points at rest length, above the table,
+    crossing strands pulled apart by at most SEPARATION_ROUNDS rounds."""
+    pts = resample_to_rest(validate_particles(points, "observed rope"), n, params.length)
+    pts[:, 2] = np.maximum(pts[:, 2], params.radius + 2e-4)
+    return separate_crossings(pts, params.radius, iterations=SEPARATION_ROUNDS)
 
 
 def reground_problem(points: np.ndarray, length: float, tol: float = LENGTH_TOLERANCE):
@@ -59,7 +72,7 @@ class Regrounding:
             if not 0 <= w < self.n_worlds:
                 raise ValueError(f"reground: no world {w} (the sim has {self.n_worlds})")
             pts = same_direction(current[w], validate_particles(pts, f"reground rope {w}"))
-            start = prepare_initial(pts, self.params[w], self.n_seg + 1)
+            start = reseed_points(pts, self.params[w], self.n_seg + 1)
             centres, quats = segment_frames(start)
             base = w * self.bodies_per_world
             body_q[base : base + self.n_seg, :3] = centres

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.sim.geometry import prepare_initial
 from core.sim.playback import batch_playback, playback
+from core.sim.reground import reseed_points
 from core.sim.scenes import PARK_RIGHT, pose16, straight_layout
 
 
@@ -34,9 +34,9 @@ def test_reground_reseeds_the_rope_and_keeps_the_grasp(warm_sim, rope_a):
     err = np.linalg.norm(res.particles[f] - seen, axis=1)
     assert err.mean() < 2.5e-3, err.mean()
     assert np.linalg.norm(plain.particles[f] - seen, axis=1).mean() > 0.014
-    # without the settle the twin's state is exactly the given rope as a start is prepared
+    # without the settle the twin's state is exactly the given rope as re-seeded
     exact = playback(pts, traj, rope_a, settle_seconds=0.1, reground={f: seen}, reground_settle=0)
-    start = prepare_initial(seen, rope_a, len(seen))
+    start = reseed_points(seen, rope_a, len(seen))
     np.testing.assert_allclose(exact.particles[f], start, atol=2e-4)
     # every grasp is kept: the left gripper holds the rope from frame 2 to the end, and the
     # held end rises with it after the re-seed
