@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from app.server.events import BadRequestError, Event, NotFoundError
 from app.server.jobs import Job, ProgressFn
 
 PARAM_KEYS = ("bend_stiffness", "twist_stiffness", "damping", "friction", "mass_per_m")
@@ -33,8 +34,6 @@ class FidelityService:
 
     def rope_info(self, rope_id: str) -> dict[str, Any]:
         """The rope's current version and every version (params, source, time, fit summary)."""
-        from app.server.service import NotFoundError
-
         try:
             current = self.dataset.rope_version(rope_id)
             versions = self.dataset.rope_versions(rope_id)
@@ -57,8 +56,6 @@ class FidelityService:
 
     def set_rope_version(self, rope_id: str, number: int) -> dict[str, Any]:
         """Make a stored version current; the rope's demos' playbacks are rebuilt with it."""
-        from app.server.service import BadRequestError, Event
-
         try:
             self.dataset.set_rope_version(rope_id, int(number))
         except (KeyError, ValueError) as exc:
@@ -68,8 +65,6 @@ class FidelityService:
         return self.rope_info(rope_id)
 
     def _rope_changed(self, rope_id: str) -> None:
-        from app.server.service import Event
-
         ids = [i.id for i in self.dataset.list_demos() if i.rope_id == rope_id]
         with self._lock:
             for key in [k for k in self._playbacks if k[0] in ids]:
@@ -105,8 +100,6 @@ class FidelityService:
 
             out = fit_rope(self.dataset, rope_id, cfg=cfg, progress=cb)
             self._rope_changed(rope_id)
-            from app.server.service import Event
-
             self.publish(Event("rope", None, {"rope_id": rope_id, "version": out.version}))
             progress(1.0, f"version {out.version} current")
             return {

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from app.server.events import BadRequestError, Event, NotFoundError
 from app.server.fidelity import FidelityService
 from app.server.jobs import Job, JobRunner, ProgressFn
 from app.server.live import LiveSim
@@ -33,24 +34,6 @@ from core.sim.playback import playback
 
 REVIEW_STATES = ("unreviewed", "reviewed", "rejected")
 RAW = -1  # "revision" number that means the raw perception result
-
-
-class NotFoundError(LookupError):
-    """A demo, revision or run that does not exist (REST -> 404)."""
-
-
-class BadRequestError(ValueError):
-    """A request that is malformed (REST -> 400/422)."""
-
-
-@dataclass
-class Event:
-    """Something changed: kind in revision | review | playback | runs | rope; the demo it
-    concerns (None for a rope's parameters)."""
-
-    kind: str
-    demo_id: str | None = None
-    data: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
