@@ -131,7 +131,7 @@ def test_later_snapshot_rope_is_drawn_beside_the_twin_at_its_frame(page_and_sess
 def test_rope_tab_fits_and_switches_versions(page_and_session) -> None:
     page, session, dataset = page_and_session
     _tab(page, "Rope")
-    page.get_by_text("version 0 is current").wait_for(timeout=90_000)
+    page.get_by_text("rope rope_a: version 0 is current").first.wait_for(timeout=90_000)
     row = '//label[text()="Fit budget"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
     budget = page.locator(f"xpath={row}//input").first
     budget.fill("7")
@@ -141,7 +141,7 @@ def test_rope_tab_fits_and_switches_versions(page_and_session) -> None:
     page.get_by_text("fitted: version 1 current").wait_for(timeout=600_000)
     doc = json.loads((dataset / "dataset.json").read_text())
     assert doc["rope_versions"] == {"rope_a": 1}
-    page.get_by_text("version 1 is current").wait_for(timeout=90_000)
+    page.get_by_text("rope rope_a: version 1 is current").first.wait_for(timeout=90_000)
     assert session.panels.rope.plot.visible  # the objective plot
     assert (dataset / "ropes" / "rope_a" / "000001.json").exists()
     # switch back to the nominal parameters from the version dropdown
@@ -153,4 +153,4 @@ def test_rope_tab_fits_and_switches_versions(page_and_session) -> None:
         30,
         "version 0 current",
     )
-    page.get_by_text("version 0 is current").wait_for(timeout=90_000)
+    page.get_by_text("rope rope_a: version 0 is current").first.wait_for(timeout=90_000)
