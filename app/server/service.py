@@ -13,13 +13,15 @@ from __future__ import annotations
 import contextlib
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from cachetools import LRUCache
 
+from app.server.events import BadRequestError, Event, NotFoundError
+from app.server.fidelity import FidelityService
 from app.server.jobs import Job, JobRunner, ProgressFn
 from app.server.live import LiveSim
 from core.annotate.apply import apply_edits
@@ -37,23 +39,6 @@ SERIES_CACHE_BYTES = 256 * 2**20
 """Memory for chunk series kept in the service: a 1,800-frame demo's series is ~2.3 MB (k=20),
 a 150-frame one ~0.2 MB, so about 100 long or 1,000 short (run, demo, inputs) series."""
 RAW = -1  # "revision" number that means the raw perception result
-
-
-class NotFoundError(LookupError):
-    """A demo, revision or run that does not exist (REST -> 404)."""
-
-
-class BadRequestError(ValueError):
-    """A request that is malformed (REST -> 400/422)."""
-
-
-@dataclass
-class Event:
-    """Something changed: kind in revision | review | playback | runs; the demo it concerns."""
-
-    kind: str
-    demo_id: str | None = None
-    data: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -93,7 +78,7 @@ def _series_bytes(series: Any) -> int:
     return max(int(getattr(series, "nbytes", 1)), 1)
 
 
-class InspectorService:
+class InspectorService(FidelityService):
     """Thread-safe operations on one dataset folder, with change events and background jobs."""
 
     def __init__(self, dataset_path: str | Path, jobs: JobRunner | None = None) -> None:

@@ -1,0 +1,110 @@
+"""Re-grounding the rope twin: re-seed a world's rope from an observed rope in the middle of a
+playback (e.g. the rope perceived in a later snapshot), keeping its grasps.
+
+The observed points are prepared much as a start is (rest length, above the table, crossings
+pulled apart, but only a little: `reseed_points`),
+ordered the way the twin's rope runs now (perception may trace it from the other end) and put
+at rest; a gripper that held the rope holds the segments of the new rope nearest its TCP. A part
+of RopeSim (a mixin over its state and joint arrays).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core.sim import quat as Q
+from core.sim.geometry import resample_to_rest, segment_frames, separate_crossings
+from core.sim.gripper import pick_segments, segment_point_distance
+from core.sim.model import GRASP_JOINTS_PER_GRIPPER
+from core.sim.validation import validate_particles
+
+LENGTH_TOLERANCE = 0.1  # an observed rope this much shorter/longer than rest is not used
+# A start's crossing separation (30 rounds) lifts a tight knot resampled to the twin's coarser
+# capsules by up to 15 cm (measured on the world rope at later snapshots: 17-59 mm mean off);
+# two rounds keep it within 3 mm and leave the rest to the sim's contacts.
+SEPARATION_ROUNDS = 2
+
+
+def reseed_points(points: np.ndarray, params, n: int) -> np.ndarray:
+    """An observed rope as the twin's new state: n points at rest length, above the table,
+    crossing strands pulled apart by at most SEPARATION_ROUNDS rounds."""
+    pts = resample_to_rest(validate_particles(points, "observed rope"), n, params.length)
+    pts[:, 2] = np.maximum(pts[:, 2], params.radius + 2e-4)
+    return separate_crossings(pts, params.radius, iterations=SEPARATION_ROUNDS)
+
+
+def reground_problem(points: np.ndarray, length: float, tol: float = LENGTH_TOLERANCE):
+    """Why an observed rope cannot re-seed the twin (None when it can): a rope perceived only
+    in part (a piece dropped, an end hidden) would be stretched to the rest length."""
+    pts = validate_particles(points, "observed rope")
+    seen = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    if abs(seen - length) > tol * length:
+        return f"the observed rope is {seen:.3f} m long, the rope {length:.3f} m"
+    return None
+
+
+def same_direction(current: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """`new` (M, 3), reversed where its ends lie nearer the other ends of `current` (N, 3).
+
+    The ends decide (not the whole length): a twin that drifted far can lie closer to the
+    observed rope reversed over its middle, while its ends stay where the grippers put them.
+    """
+    a = np.asarray(current, np.float64)
+    b = np.asarray(new, np.float64)
+    fwd = np.linalg.norm(a[0] - b[0]) + np.linalg.norm(a[-1] - b[-1])
+    back = np.linalg.norm(a[0] - b[-1]) + np.linalg.norm(a[-1] - b[0])
+    return new[::-1].copy() if back < fwd else new
+
+
+class Regrounding:
+    """RopeSim's `reground`: replace world ropes by observed ones, grasps kept."""
+
+    def reground(self, ropes: dict[int, np.ndarray]) -> None:
+        """Re-seed world w's rope at `ropes[w]` (M, 3) for each w, at rest, grippers unchanged;
+        every gripper that holds the rope holds it again (nearest segments to its TCP, within
+        the capture radius when any lies there, else the single nearest one)."""
+        if not ropes:
+            return
+        current = self.particles_all()
+        body_q = self.state_0.body_q.numpy().astype(np.float64)
+        body_qd = self.state_0.body_qd.numpy()
+        for w, pts in ropes.items():
+            if not 0 <= w < self.n_worlds:
+                raise ValueError(f"reground: no world {w} (the sim has {self.n_worlds})")
+            pts = same_direction(current[w], validate_particles(pts, f"reground rope {w}"))
+            start = reseed_points(pts, self.params[w], self.n_seg + 1)
+            centres, quats = segment_frames(start)
+            base = w * self.bodies_per_world
+            body_q[base : base + self.n_seg, :3] = centres
+            body_q[base : base + self.n_seg, 3:7] = quats
+            body_qd[base : base + self.n_seg] = 0.0
+        for state in (self.state_0, self.state_1):
+            state.body_q.assign(body_q.astype(np.float32))
+            state.body_qd.assign(body_qd)
+        for w in ropes:
+            self._regrasp(w, body_q)
+        self._push_joints()
+
+    def _regrasp(self, w: int, body_q: np.ndarray) -> None:
+        """Gripper grasps of world w on its new rope: the held ones hold again."""
+        base = w * self.bodies_per_world
+        caps = body_q[base : base + self.n_seg]
+        axis = Q.rotate(caps[:, 3:7], Q.Z_AXIS)
+        seg_a = caps[:, :3] - self._half[w] * axis
+        seg_b = caps[:, :3] + self._half[w] * axis
+        held = [bool(self._grasp_segments[w][g]) for g in range(2)]
+        for g in range(2):
+            self._grasp_segments[w][g] = []
+        for g in range(2):
+            if not held[g]:
+                continue
+            tcp = body_q[self._gripper_body[w, g], :3]
+            taken = self._grasp_segments[w][1 - g]
+            picked = pick_segments(
+                tcp, seg_a, seg_b, self.capture_radius, GRASP_JOINTS_PER_GRIPPER, taken
+            )
+            if not picked:  # the observed rope lies off the gripper: hold its nearest segment
+                d = segment_point_distance(seg_a, seg_b, tcp)
+                d[list(taken)] = np.inf
+                picked = [int(np.argmin(d))]
+            self._hold(w, g, picked, body_q)
