@@ -460,33 +460,56 @@ def _lift(xy, path, hidden, resting, fp: _Footprint, diameter: float, run: _Run)
     return nodes, shift
 
 
+def crossings_in_direction(
+    nodes: np.ndarray, decisions: list, stacked: list[bool], shift: int = 0
+) -> tuple[np.ndarray, list[Crossing], list[str], bool]:
+    """Crossings as arc-length fractions along the rope in its canonical direction (from the
+    end with the smaller world x, then y), and the warnings about doubtful ones.
+
+    The warnings are written after the direction is fixed, so the fractions they name are the
+    ones the crossings (and the inspector's labels) carry. `decisions` are (junction, i_over,
+    i_under, OverUnder) with point indices before `shift` points were added at the start;
+    `stacked[i]` says decision i comes from strands lying on each other. Returns (nodes,
+    crossings, warnings, flipped).
+    """
+    s = cumulative_arc_length(np.asarray(nodes, dtype=np.float64))
+    frac = s / s[-1] if s[-1] > 0 else s
+    flipped = bool((nodes[-1][0], nodes[-1][1]) < (nodes[0][0], nodes[0][1]))
+    if flipped:
+        frac = 1.0 - frac  # indexed as the points were found; fractions from the other end
+    found = []
+    for (_, i_over, i_under, ou), on_top in zip(decisions, stacked, strict=True):
+        io, iu = i_over + shift, i_under + shift
+        pos = 0.5 * (nodes[io] + nodes[iu])
+        found.append((Crossing(float(frac[io]), float(frac[iu]), pos, ou.confidence), ou, on_top))
+    if flipped:
+        nodes = nodes[::-1].copy()
+    found.sort(key=lambda x: min(x[0].s_over, x[0].s_under))
+    warnings = []
+    for i, (c, ou, on_top) in enumerate(found):
+        if ou.confidence >= 0.5:
+            continue
+        where = f"ambiguous over/under at C{i} (s = {c.s_over:.2f} over / {c.s_under:.2f} under)"
+        if on_top:
+            warnings.append(
+                f"{where}: strands lie on each other there and their tops just off the stacked "
+                "stretch are alike"
+            )
+        else:
+            warnings.append(
+                f"{where}: heights {1000 * ou.height_a:.1f} vs {1000 * ou.height_b:.1f} mm"
+            )
+    return nodes, [c for c, _, _ in found], warnings, flipped
+
+
 def _result(nodes, shift, decisions, path, junctions, views, cloud, n_particles, run: _Run):
     """Crossings as arc-length fractions, the canonical direction, end warnings, particles."""
     warnings = run.warnings
     s = cumulative_arc_length(np.asarray(nodes, dtype=np.float64))
-    frac = s / s[-1] if s[-1] > 0 else s
-    crossings: list[Crossing] = []
-    for jn, i_over, i_under, ou in decisions:
-        io, iu = i_over + shift, i_under + shift
-        pos = 0.5 * (nodes[io] + nodes[iu])
-        crossings.append(Crossing(float(frac[io]), float(frac[iu]), pos, ou.confidence))
-        if ou.confidence < 0.5 and junctions[jn].upper is not None:
-            warnings.append(
-                f"ambiguous over/under at s = {frac[io]:.2f} / {frac[iu]:.2f}: strands lie on "
-                "each other there and their tops just off the stacked stretch are alike"
-            )
-        elif ou.confidence < 0.5:
-            warnings.append(
-                f"ambiguous over/under at s = {frac[io]:.2f} / {frac[iu]:.2f}: heights "
-                f"{1000 * ou.height_a:.1f} vs {1000 * ou.height_b:.1f} mm"
-            )
-    crossings.sort(key=lambda c: min(c.s_over, c.s_under))
-    # canonical direction: start at the end with the smaller world x (then y)
-    if (nodes[-1][0], nodes[-1][1]) < (nodes[0][0], nodes[0][1]):
-        nodes = nodes[::-1].copy()
-        for c in crossings:
-            c.s_over, c.s_under = 1.0 - c.s_over, 1.0 - c.s_under
-        crossings.sort(key=lambda c: min(c.s_over, c.s_under))
+    stacked = [junctions[jn].upper is not None for jn, *_ in decisions]
+    nodes, crossings, w, flipped = crossings_in_direction(nodes, decisions, stacked, shift)
+    warnings += w
+    if flipped:
         path = path.reversed()
     for k, (end, kind) in enumerate(((nodes[0], path.start_kind), (nodes[-1], path.end_kind))):
         if not _end_visible(views, end):
