@@ -202,7 +202,9 @@ class InspectorService:
             summary = None
             warnings.append(f"perception unreadable: {exc}")
         if summary is None and not warnings:
-            warnings.append("no perception result (run `ropetwin process`)")
+            warnings.append(
+                f"no perception result (run `ropetwin process {self.path} --demo {demo_id}`)"
+            )
         if summary is not None:
             warnings.extend(summary.warnings)
             n_cross, min_conf = summary.n_crossings, summary.min_confidence

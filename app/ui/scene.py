@@ -61,6 +61,24 @@ class SceneLayers:
     def set_visible(self, layer: str, visible: bool) -> None:
         self.roots[layer].visible = bool(visible)
 
+    def clear_demo(self) -> None:
+        """Nothing of the previous demo stays: no skeleton or crossings to click, no cloud,
+        rope, grippers, chunks or ghost (a demo that cannot be shown leaves an empty scene)."""
+        for h in self._skeleton_extra:
+            h.remove()
+        self._skeleton_extra = []
+        for name in ("_nodes", "_crossing_nodes"):
+            if getattr(self, name) is not None:
+                getattr(self, name).remove()
+                setattr(self, name, None)
+        self.set_gizmo(None, None)
+        self.set_cloud(np.zeros((0, 3)), np.zeros((0, 3)))
+        shown = [self._rope, self._ghost, self._particles, *self._grippers.values()]
+        shown += [h for handles in self._chunks.values() for h in handles.values()]
+        for h in shown:
+            if h is not None:
+                h.visible = False
+
     # ------------------------------------------------------------------ static per demo
     def set_cloud(self, points: np.ndarray, colours: np.ndarray) -> None:
         """Fused cloud in its RGB colours, float32 positions (mm accuracy)."""
@@ -281,6 +299,9 @@ class SceneLayers:
         if self._rope is None or len(p) != self._rope_n:
             self.set_rope_geometry(len(p), self.radius, (0.85, 0.2, 0.15))
         self._rope.vertices = tube_vertices(p, self.radius, TUBE_SIDES)
+        for h in (self._rope, self._particles, *self._grippers.values()):
+            if not h.visible:  # hidden by clear_demo
+                h.visible = True
         if self.roots["particles"].visible:
             self._particles.batched_positions = p.astype(np.float32)
         if gripper_poses is not None and self._grippers:

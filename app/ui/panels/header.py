@@ -24,6 +24,9 @@ class DemoHeader:
 
         self.demo_dd = gui.add_dropdown("Demo", ["(none)"], hint="warnings first, worst first")
         self.demo_info = gui.add_markdown("")
+        self.problem = gui.add_markdown("", visible=False)
+        self.process_btn = gui.add_button("Process again", color="red", visible=False)
+        self.process_btn.on_click(lambda _: act.guarded(act.process_demo))
 
         def open_choice(label: str) -> None:
             demo_id = self._demo_ids.get(label)
@@ -35,6 +38,7 @@ class DemoHeader:
         view.watch("demo", self.refresh_list)
         view.watch("demo", self.refresh_info)
         view.watch("fix", self.refresh_info)
+        view.watch("problem", self.refresh_problem)
 
     def refresh_list(self) -> None:
         ids: dict[str, str] = {}
@@ -56,10 +60,34 @@ class DemoHeader:
         if d is None:
             return
         w = d["warnings"]
-        warn = "none" if not w else f"{len(w)}: " + "; ".join(x[:60] for x in w[:2])
-        warn += " ..." if len(w) > 2 else ""
+        warn = "none" if not w else f"{len(w)}" + "".join(f"\n- {x}" for x in w)  # whole
         self.demo_info.content = (
             f"`{d['id']}` rope **{d['rope']}** · split {d['split']} · {d['n_frames']} frames  \n"
             f"review: **{d['review']['state']}** · latest revision: {d['revision']}  \n"
             f"perception warnings: {warn}"
+        )
+
+    def refresh_problem(self) -> None:
+        """Why the open demo shows nothing, and the step that fixes it (kept until it shows)."""
+        p, v = self.view.problem, self.view
+        self.problem.visible = p is not None
+        self.process_btn.visible = p is not None and p["state"] == "failed" and not p.get("force")
+        if p is None:
+            return
+        if p["state"] == "processing":
+            self.problem.content = (
+                f"**`{v.demo_id}` has no perception result yet**: perceiving its snapshot and "
+                "playing it back (the bar above shows how far) ..."
+            )
+            return
+        cmd = f"ropetwin process {v.dataset_path} --demo {v.demo_id}"
+        if p.get("force"):  # a broken derived file: perceive again from the snapshot
+            step = f"run `{cmd} --force` (perceives again from the snapshot), then reopen it."
+        else:
+            step = (
+                "repair or replace the file named above (from the capture), then press "
+                f"**Process again**, or run `{cmd}`."
+            )
+        self.problem.content = (
+            f"**`{v.demo_id}` cannot be shown.** {p['error']}  \nTo fix it: {step}"
         )

@@ -31,6 +31,7 @@ from app.ui.tab.exporting import ExportActions
 from app.ui.tab.playing import PlayingActions
 from core.annotate.edit import EditableSkeleton
 from core.data.conventions import DEFAULT_CHUNK_SIZE
+from core.data.errors import DemoFormatError
 
 TOPICS = (
     "demos",  # the demo list changed (a review or a revision somewhere)
@@ -43,6 +44,7 @@ TOPICS = (
     "rollout",  # (message): a rollout finished
     "export",  # (out): an export started
     "progress",  # (job, label, jobs left): a watched job moved or ended
+    "problem",  # the open demo cannot be shown (or can again): see `Tab.problem`
 )
 
 
@@ -61,6 +63,9 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
         self.author = "anonymous"
         self.crossing_op = "flip"  # what a click on a crossing marker adds
         self.demo_id: str | None = None
+        # Why the open demo cannot be shown: {"state": "processing" | "failed", "error": str
+        # | None}; None once it shows. The header keeps it (a toast closes after 6 s).
+        self.problem: dict[str, Any] | None = None
         self.follow_latest = True
         self.view_revision: int | None = None  # revision the skeleton came from
         self.view_raw = False  # showing the raw perception although revisions exist
@@ -143,6 +148,10 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
     def run_rows(self) -> list[dict[str, Any]]:
         return self.service.list_runs()
 
+    @property
+    def dataset_path(self) -> Path:
+        return self.service.path
+
     def export_defaults(self) -> tuple[list[str], Path]:
         """The dataset's splits and the default output folder (beside the dataset)."""
         path = self.service.path
@@ -202,8 +211,25 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
             params = demo.rope_params()
             self.poses = demo.poses()
             self.n_frames = len(self.poses)
-            centre = self._draw_demo(self.service.perception(demo_id), params)
+            self.playback = None
+            self.problem = None
+            try:
+                res = self.service.perception(demo_id)
+            except DemoFormatError as exc:  # a broken derived file: say so, show nothing
+                self.base_skel, self.view_revision = None, None
+                self.layers.clear_demo()
+                self.problem = {"state": "failed", "error": str(exc), "force": True}
+                self._emit("demo")
+                self._emit("problem")
+                return
+            centre = self._draw_demo(res, params)
             self._load_skeleton(revision)
+            if self.base_skel is None:  # nothing to show yet: an empty scene, and why
+                self.layers.clear_demo()
+                self._emit("demo")
+                self.process_demo()
+                return
+            self._emit("problem")
             self._load_playback()
             self.frame = 0
             self._emit("demo")
@@ -252,8 +278,9 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
         except NotFoundError as exc:
             self.base_skel = None
             self.view_revision = None
-            self.notify("No skeleton", str(exc), error=True)
-            self.redraw_skeleton()
+            self.layers.clear_demo()
+            self.problem = {"state": "failed", "error": str(exc)}
+            self._emit("problem")
             return
         self.base_skel = view.skeleton
         self.view_revision = view.revision
@@ -270,6 +297,24 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
             self.jobs.watch(job, "playback")
         else:
             self.n_frames = min(len(pb.particles), len(self.poses))
+
+    def process_demo(self) -> None:
+        """Perceive the open demo and play it back in the background (core.pipeline): what
+        shows a demo without results, and the step after its broken input file is replaced.
+        On success the playback event opens the demo; on failure `problem` keeps the error."""
+        demo_id = self.demo_id
+        if demo_id is None:
+            return
+        self.problem = {"state": "processing", "error": None}
+        self._emit("problem")
+        job = self.service.rebuild_playback(demo_id)
+
+        def done(j: Any) -> None:
+            if j.state == "failed" and self.demo_id == demo_id and self.base_skel is None:
+                self.problem = {"state": "failed", "error": j.error}
+                self._emit("problem")
+
+        self.jobs.watch(job, f"processing {demo_id}", on_done=done)
 
     def view_revision_choice(self, choice: int | None) -> None:
         """Switch the viewed revision (None = follow the latest)."""
@@ -347,6 +392,8 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
     def show_frame(self, t: int) -> float:
         """Update rope, grippers, chunks and plot cursor together; returns server ms."""
         if self.demo_id is None or self.poses is None:
+            return 0.0
+        if self.base_skel is None and self.playback is None:  # nothing of this demo to show
             return 0.0
         t0 = time.perf_counter()
         with self.lock:
