@@ -70,3 +70,19 @@ def polyline_segments(points: np.ndarray) -> np.ndarray:
     """(N, 3) polyline -> (N-1, 2, 3) segments for viser's add_line_segments."""
     p = np.asarray(points, dtype=np.float32)
     return np.stack([p[:-1], p[1:]], axis=1)
+
+
+def label_positions(
+    anchors: np.ndarray, width: float = 0.11, height: float = 0.022, lift: float = 0.01
+) -> np.ndarray:
+    """Where to put one text label per anchor (n, 3) so that no two overlap: each label sits
+    `lift` above its anchor, moved up in +y by whole label heights until its box (width x
+    height in x, y, about a crossing label at the default view) is clear of those placed."""
+    anchors = np.asarray(anchors, dtype=np.float64).reshape(-1, 3)
+    placed: list[np.ndarray] = []
+    for a in anchors:
+        p = a + np.array([0.0, 0.0, lift])
+        while any(abs(p[0] - q[0]) < width and abs(p[1] - q[1]) < height for q in placed):
+            p = p + np.array([0.0, height, 0.0])
+        placed.append(p)
+    return np.array(placed).reshape(-1, 3)

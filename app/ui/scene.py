@@ -14,7 +14,14 @@ from typing import Any
 import numpy as np
 
 from app.ui import style
-from app.ui.geometry import polyline_segments, sphere, tube_faces, tube_vertices, xyzw_to_wxyz
+from app.ui.geometry import (
+    label_positions,
+    polyline_segments,
+    sphere,
+    tube_faces,
+    tube_vertices,
+    xyzw_to_wxyz,
+)
 
 LAYERS = {
     "cloud": "fused point cloud",
@@ -47,7 +54,8 @@ class SceneLayers:
         self._rope_n = 0
         self._ghost: Any = None
         self._particles: Any = None
-        self._grippers: dict[str, Any] = {}
+        self._grippers: dict[str, Any] = {}  # a frame per arm: its pose
+        self._gripper_fingers: dict[str, Any] = {}
         self._gripper_level: dict[str, int] = {}
         self._gripper_meshes: list[np.ndarray] | None = None
         self._gripper_faces: np.ndarray | None = None
@@ -81,7 +89,8 @@ class SceneLayers:
 
     # ------------------------------------------------------------------ static per demo
     def set_cloud(self, points: np.ndarray, colours: np.ndarray) -> None:
-        """Fused cloud in its RGB colours, float32 positions (mm accuracy)."""
+        """Fused cloud in its RGB colours drawn faint (`style.faint_cloud`: the skeleton and
+        the rope stay in front of it), float32 positions (mm accuracy)."""
         pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
         cols = np.asarray(colours, dtype=np.float64).reshape(-1, 3)
         if cols.size and cols.max() <= 1.0:
@@ -92,8 +101,8 @@ class SceneLayers:
         self.scene.add_point_cloud(
             "/cloud/points",
             pts,
-            cols.astype(np.uint8),
-            point_size=0.0025,
+            style.faint_cloud(cols.astype(np.uint8)),
+            point_size=0.0018,
             point_shape="circle",
             precision="float32",
         )
@@ -203,11 +212,11 @@ class SceneLayers:
             thickness=0.005,
         )
         self._skeleton_extra.append(h)
-        for i, c in enumerate(crossings):
+        for i, (c, at) in enumerate(zip(crossings, label_positions(pos_up), strict=True)):
             label = self.scene.add_label(
                 f"/skeleton/crossing_labels/{i}",
                 f"C{i} over@{c['s_over']:.2f} conf {c['confidence']:.2f}",
-                position=tuple(pos_up[i] + np.array([0, 0, 0.01], np.float32)),
+                position=tuple(float(v) for v in at),
                 font_screen_scale=0.7,
             )
             self._skeleton_extra.append(label)
@@ -272,18 +281,39 @@ class SceneLayers:
             lod="off",
         )
 
-    def set_gripper_meshes(self, mesh_fn: Callable[[float], Any]) -> None:
-        """Cache gripper meshes at OPENNESS_LEVELS openings (same topology, moved fingers)."""
-        meshes = [mesh_fn(o) for o in np.linspace(0.0, 1.0, OPENNESS_LEVELS)]
+    def set_gripper_meshes(self, boxes_fn: Callable[[float], list]) -> None:
+        """Each gripper as its two fingers (solid; meshes cached at OPENNESS_LEVELS openings)
+        and its palm as a wire outline, casting no shadow: the rope under a gripper stays in
+        sight during playback. `boxes_fn(openness)` -> [(centre, extents)], palm first
+        (core.sim.gripper's `gripper_boxes`)."""
+        import trimesh
+
+        def fingers(openness: float) -> Any:
+            parts = [trimesh.creation.box(extents=e) for _, e in boxes_fn(openness)[1:]]
+            for part, (c, _) in zip(parts, boxes_fn(openness)[1:], strict=True):
+                part.apply_translation(c)
+            return trimesh.util.concatenate(parts)
+
+        meshes = [fingers(o) for o in np.linspace(0.0, 1.0, OPENNESS_LEVELS)]
         self._gripper_meshes = [np.asarray(m.vertices, np.float32) for m in meshes]
         self._gripper_faces = np.asarray(meshes[0].faces, np.uint32)
+        palm_centre, palm_size = boxes_fn(1.0)[0]
         for arm, colour in (("left", style.GRIPPER_LEFT), ("right", style.GRIPPER_RIGHT)):
-            self._grippers[arm] = self.scene.add_mesh_simple(
-                f"/grippers/{arm}",
+            self._grippers[arm] = self.scene.add_frame(f"/grippers/{arm}", show_axes=False)
+            self._gripper_fingers[arm] = self.scene.add_mesh_simple(
+                f"/grippers/{arm}/fingers",
                 self._gripper_meshes[-1],
                 self._gripper_faces,
                 color=colour,
-                opacity=0.55,  # see the rope through the gripper
+                cast_shadow=False,
+            )
+            self.scene.add_box(
+                f"/grippers/{arm}/palm",
+                color=colour,
+                dimensions=tuple(float(v) for v in palm_size),
+                wireframe=True,
+                cast_shadow=False,
+                position=tuple(float(v) for v in palm_centre),
             )
             self._gripper_level[arm] = OPENNESS_LEVELS - 1
 
@@ -312,7 +342,7 @@ class SceneLayers:
                 if openness is not None:
                     level = int(round(float(np.clip(openness[i], 0, 1)) * (OPENNESS_LEVELS - 1)))
                     if level != self._gripper_level[arm]:
-                        h.vertices = self._gripper_meshes[level]
+                        self._gripper_fingers[arm].vertices = self._gripper_meshes[level]
                         self._gripper_level[arm] = level
         for name, chunk in chunks.items():
             self.set_chunk(name, chunk)

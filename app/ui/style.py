@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from core.data.conventions import DEFAULT_CHUNK_SIZE
 
 # RGB 0-255. Human = black, particle policy = orange, vision policy = purple everywhere
@@ -36,18 +38,46 @@ def confidence_colour(conf: float) -> tuple[int, int, int]:
     return (int(230 - 380 * (c - 0.5)), 220, 60)
 
 
+CLOUD_FADE = 0.7  # the fused cloud is drawn this far towards CLOUD_GREY (faint by default)
+CLOUD_GREY = (235, 235, 235)
+SWATCH_BORDER = "#555555"  # every swatch is outlined, so white and pale ones show
+
+
+def faint_cloud(colours_u8: np.ndarray, fade: float = CLOUD_FADE) -> np.ndarray:
+    """The fused cloud's colours drawn faint: a context of pale points that never hides the
+    skeleton or the rope (a rope's own points are the rope's colour)."""
+    c = np.asarray(colours_u8, dtype=np.float64)
+    return np.clip((1.0 - fade) * c + fade * np.asarray(CLOUD_GREY), 0, 255).astype(np.uint8)
+
+
+def swatch(rgb: tuple[int, int, int]) -> str:
+    """A filled, outlined colour square for the legend (markdown with inline HTML)."""
+    return (
+        '<span class="legend-swatch" style="display:inline-block;width:0.8em;height:0.8em;'
+        f"margin-right:2px;vertical-align:-0.1em;background-color:{hex_colour(rgb)};"
+        f'border:1px solid {SWATCH_BORDER}"></span>'
+    )
+
+
+def skeleton_ends() -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+    """The skeleton's segment colours at its start and its end (core.annotate's ramp)."""
+    from core.annotate.colours import arclength_colours
+
+    start, end = arclength_colours(np.array([0.0, 1.0]))
+    return tuple(int(v) for v in start), tuple(int(v) for v in end)
+
+
 def legend_markdown(
     rope_rgb: tuple[int, int, int] = (217, 51, 38), k: int = DEFAULT_CHUNK_SIZE
 ) -> str:
     """The legend panel: every layer with its colour swatch (k: the chunks' length)."""
 
-    def sw(rgb: tuple[int, int, int]) -> str:
-        return f'<span style="color:{hex_colour(rgb)}">&#9632;</span>'
-
+    sw = swatch
+    start, end = skeleton_ends()
     rows = [
         (sw(rope_rgb), "simulated rope (tube)"),
         (sw(PARTICLES), "100 particles"),
-        ("<span>&#9632;&#9632;</span>", "skeleton segments: purple (start) → yellow (end)"),
+        (sw(start) + sw(end), "skeleton segments: purple (start) → yellow (end)"),
         (sw(SELECTED), "selected node"),
         (sw(CROSSING_OVER) + sw(CROSSING_UNDER), "crossing: white bar = over strand, dark = under"),
         (sw((230, 60, 40)) + sw((90, 220, 60)), "crossing marker: low → high confidence"),

@@ -79,8 +79,21 @@ class ComparePanel:
                 series,
                 title="L1 at end of chunk (x1e-3) vs frame",
                 aspect=1.6,
-                scales={"x": {"time": False}},
+                scales=self._scales(),
             )
+
+    def _y_top(self) -> float:
+        """The L1 axis' top (x1e-3): a round number above the shown series, 1 with none (an
+        empty plot gets a plain 0-1 axis, not uPlot's guess from zeros)."""
+        tops = [
+            float(np.max(s.l1_end[: max(s.done, 1)])) * 1e3
+            for v in VARIANTS
+            if (s := self.view.series.get(v)) is not None
+        ]
+        return nice_ceiling(max(tops, default=0.0) * 1.05)
+
+    def _scales(self) -> dict[str, Any]:
+        return {"x": {"time": False}, "y": {"auto": False, "range": (0.0, self._y_top())}}
 
     def _plot_data(self, t: int) -> tuple[np.ndarray, list[np.ndarray]]:
         n = max(self.view.n_frames, 1)
@@ -91,8 +104,7 @@ class ComparePanel:
             ys.append(
                 np.zeros(n) if ser is None else np.resize(ser.l1_end * 1e3, n).astype(np.float64)
             )
-        top = max(float(max(y.max() for y in ys)), 1e-3)
-        cursor = np.where(np.abs(x - t) < 0.5, top, 0.0)
+        cursor = np.where(np.abs(x - t) < 0.5, self._y_top(), 0.0)
         return x, [*ys, cursor]
 
     def _update_cursor(self, t: int) -> None:
@@ -104,6 +116,8 @@ class ComparePanel:
 
     def _on_series(self) -> None:
         self._last_plot_t = -1
+        if self.l1_plot is not None:
+            self.l1_plot.scales = self._scales()
         self._update_cursor(self.view.frame)
         shown = {v: s for v in VARIANTS if (s := self.view.series.get(v)) is not None}
         ks = "/".join(sorted({str(s.chunk_size) for s in shown.values()})) or "k"
@@ -124,3 +138,14 @@ class ComparePanel:
 
     def _on_rollout(self, message: str) -> None:
         self.numbers.content = (self.numbers.content or "") + f"\n\n{message}"
+
+
+def nice_ceiling(value: float) -> float:
+    """The smallest of 1, 2, 5 x 10^k at or above `value` (1.0 for nothing to show)."""
+    if not np.isfinite(value) or value <= 0:
+        return 1.0
+    k = np.floor(np.log10(value))
+    for m in (1.0, 2.0, 5.0, 10.0):
+        if m * 10**k >= value * (1 - 1e-12):
+            return float(m * 10**k)
+    return float(10 ** (k + 1))

@@ -88,6 +88,5 @@ class DemoHeader:
                 "repair or replace the file named above (from the capture), then press "
                 f"**Process again**, or run `{cmd}`."
             )
-        self.problem.content = (
-            f"**`{v.demo_id}` cannot be shown.** {p['error']}  \nTo fix it: {step}"
-        )
+        error = str(p["error"]).replace("/", "/\u200b")  # long paths wrap in the panel
+        self.problem.content = f"**`{v.demo_id}` cannot be shown.** {error}  \nTo fix it: {step}"

@@ -1,4 +1,11 @@
-"""Keyboard shortcuts of a tab (viser commands; Ctrl/Cmd+K lists them)."""
+"""Keyboard shortcuts of a tab (viser commands; Ctrl/Cmd+K lists them).
+
+viser's camera controls also turn the view while an arrow key is held (they listen on the
+document and go by `event.code`), so the step keys would step the frame and turn the camera.
+`KEEP_CAMERA_JS` runs in the tab once: below the control panel, ArrowLeft/ArrowRight keydowns
+lose their `code` before they reach the document, so the camera ignores them while the
+hotkeys (Mantine's, matched by `event.key`) still step. A focused slider steps by itself.
+"""
 
 from __future__ import annotations
 
@@ -26,3 +33,32 @@ def add_hotkeys(gui: Any, act: TabActions, view: TabView) -> None:
         except Exception:
             continue
         cmd.on_trigger(lambda _, fn=fn: act.guarded(fn))
+    keep_camera_on_step_keys(gui)
+
+
+KEEP_CAMERA_JS = """
+if (!window.__ropetwinStepKeys) {
+  window.__ropetwinStepKeys = true;
+  const codes = new Set(["ArrowLeft", "ArrowRight"]);
+  document.body.addEventListener("keydown", (event) => {
+    if (!codes.has(event.code)) return;
+    const t = event.target;
+    if (t && t.closest && t.closest('[role="slider"]')) {
+      event.stopPropagation();  // the slider has stepped (its own handler ran first)
+      return;
+    }
+    Object.defineProperty(event, "code", { value: "" });
+  });
+}
+"""
+
+
+def keep_camera_on_step_keys(gui: Any) -> None:
+    """Send KEEP_CAMERA_JS to the tab (viser's RunJavascriptMessage, as its Plotly support
+    does); a viser without it keeps its camera keys."""
+    try:
+        from viser._messages import RunJavascriptMessage
+
+        gui._websock_interface.queue_message(RunJavascriptMessage(source=KEEP_CAMERA_JS))
+    except (ImportError, AttributeError):
+        pass

@@ -241,7 +241,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
 
     def _draw_demo(self, res: Any, params: Any) -> np.ndarray:
         """The demo's static scene (cloud, table, rope and gripper meshes); returns its centre."""
-        from core.sim.gripper import gripper_mesh
+        from core.sim.gripper import gripper_boxes
 
         with self.client.atomic():
             if res is not None and len(res.cloud.points):
@@ -252,7 +252,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
                 centre = self.poses[0, :3]
             self.layers.set_table(centre, 1.2)
             self.layers.set_rope_geometry(params.n_particles, params.radius, params.colour)
-            self.layers.set_gripper_meshes(gripper_mesh)
+            self.layers.set_gripper_meshes(gripper_boxes)
             self.layers.set_ghost(None)
         return centre
 
