@@ -78,18 +78,19 @@ def launch(
     """Start viser + FastAPI on one dataset; a non-loopback bind needs a write token
     (ValueError before anything binds without one).
 
-    REST exports may only write inside `export_root` (default: `exports/` beside the dataset).
+    Exports (REST's and the Export panel's) may only write inside `export_root` (default:
+    `exports/` beside the dataset).
     """
     import uvicorn
 
     from app.server.rest import create_api
 
     token = write_token(host, token)
-    service = InspectorService(dataset)
-    viewer = Viewer(service, host=host, port=port, token=token)
     if export_root is None:
         export_root = Path(dataset).resolve().parent / "exports"
-    api = create_api(service, token=token, export_root=export_root)
+    service = InspectorService(dataset, export_root=export_root)
+    viewer = Viewer(service, host=host, port=port, token=token)
+    api = create_api(service, token=token)
     try:
         sock = _bind(host, api_port)
     except OSError:

@@ -49,7 +49,9 @@ def register(app: typer.Typer) -> None:
             "token'). Required off loopback; 'generate' makes a random one and prints it.",
         ),
         export_root: Path = typer.Option(
-            None, help="Folder REST exports may write into (default: exports/ beside DATASET)."
+            None,
+            help="Folder exports (REST and the Export panel alike) may write into; an export is "
+            "named relative to it (default: exports/ beside DATASET).",
         ),
     ) -> None:
         """Open the inspector in the browser: fix skeletons, scrub playback, compare, export."""

@@ -20,8 +20,10 @@ from pydantic import BaseModel, ConfigDict, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.server.service import (
+    BadExportPathError,
     BadRequestError,
     EditError,
+    ExportExistsError,
     InspectorService,
     NotFoundError,
     validate_demo_id,
@@ -108,24 +110,7 @@ class ExportBody(BaseModel):
     )
     splits: list[str] | None = None
     reviewed_only: bool = False
-
-
-def _inside_root(out: str, root: str | Path) -> str:
-    """`out` taken relative to `root`; ApiError 400 when it resolves outside `root`."""
-    base = Path(root).expanduser().resolve()
-    if not out or "\x00" in out:
-        raise ApiError(400, "bad_path", "'out' must name a folder inside the export root")
-    if any(len(part.encode()) > 200 for part in Path(out).parts):  # + the temp-folder suffix
-        raise ApiError(400, "bad_path", "'out' has a folder name longer than 200 bytes")
-    try:
-        target = (base / out).resolve()  # an absolute `out` replaces base; symlinks followed
-    except (OSError, RuntimeError) as exc:  # a symlink loop, a name too long
-        raise ApiError(400, "bad_path", f"'out' cannot be resolved: {exc}") from None
-    if target == base or not target.is_relative_to(base):
-        raise ApiError(
-            400, "bad_path", f"'out' must be a folder inside the export root {base}, got {out!r}"
-        )
-    return str(target)
+    overwrite: bool = Field(default=False, description="replace the folder if it exists")
 
 
 class ErrorBody(BaseModel):
@@ -207,8 +192,9 @@ def create_api(
 ) -> FastAPI:
     """Build the FastAPI app over one service; `token` (if set) guards every write.
 
-    `export_root` (if set) is the only folder POST /api/export may write into: `out` is taken
-    relative to it, and anything resolving outside it (`..`, absolute paths, symlinks) is a 400.
+    `export_root` (if set) becomes the service's export root, the only folder exports (REST's
+    and the Export panel's alike) may write into: `out` is taken relative to it, and anything
+    resolving outside it (`..`, absolute paths, symlinks) is a 400 (`service.export_target`).
     """
     import errno
 
@@ -216,6 +202,8 @@ def create_api(
     from core.data.revisions import StaleRevisionError
     from core.export.exporter import ExportError
 
+    if export_root is not None:
+        service.export_root = Path(export_root)
     api = FastAPI(
         title="ropetwin inspector",
         version="1",
@@ -262,6 +250,8 @@ def create_api(
     # Specific classes go through Starlette's ExceptionMiddleware (answered, not re-raised).
     api.add_exception_handler(StaleRevisionError, _mapped(409, "stale_revision"))
     api.add_exception_handler(NotFoundError, _mapped(404, "not_found"))
+    api.add_exception_handler(ExportExistsError, _mapped(409, "export_exists"))
+    api.add_exception_handler(BadExportPathError, _mapped(400, "bad_path"))
     api.add_exception_handler(BadRequestError, _mapped(400, "bad_request"))
     # An edit that passed the schema but does not fit this skeleton (index past the end,
     # deleting below 3 nodes) conflicts with the current state of the demo: 409.
@@ -351,7 +341,7 @@ def create_api(
     @api.post("/api/export", dependencies=[Depends(require_token)])
     def post_export(body: ExportBody) -> dict[str, Any]:
         """Export the latest revision of each selected demo (same as `ropetwin export`)."""
-        out = body.out if export_root is None else _inside_root(body.out, export_root)
+        out = service.export_target(body.out)  # the one path policy (400 outside the root)
         unknown = sorted(set(body.splits or []) - set(service.dataset.splits))
         if unknown:  # a split the dataset does not have: nothing by that name to export
             raise ApiError(
@@ -359,8 +349,8 @@ def create_api(
                 "not_found",
                 f"unknown split(s) {unknown}; the dataset has {sorted(service.dataset.splits)}",
             )
-        if Path(out).exists():
-            raise ApiError(409, "export_exists", f"{out}: already exists; choose another folder")
-        return service.export(body.format, out, body.splits, body.reviewed_only)
+        return service.export(
+            body.format, out, body.splits, body.reviewed_only, overwrite=body.overwrite
+        )
 
     return api

@@ -42,6 +42,14 @@ class BadRequestError(ValueError):
     """A request that is malformed (REST -> 400/422)."""
 
 
+class BadExportPathError(BadRequestError):
+    """An export folder outside the export root, or no folder at all (REST -> 400 bad_path)."""
+
+
+class ExportExistsError(BadRequestError):
+    """The export folder exists and overwriting it was not asked for (REST -> 409)."""
+
+
 @dataclass
 class Event:
     """Something changed: kind in revision | review | playback | runs; the demo it concerns."""
@@ -87,10 +95,18 @@ def _rev_number(rev: Any) -> int:
 class InspectorService:
     """Thread-safe operations on one dataset folder, with change events and background jobs."""
 
-    def __init__(self, dataset_path: str | Path, jobs: JobRunner | None = None) -> None:
+    def __init__(
+        self,
+        dataset_path: str | Path,
+        jobs: JobRunner | None = None,
+        export_root: str | Path | None = None,
+    ) -> None:
         from core.data.store import Dataset
 
         self.path = Path(dataset_path)
+        # Exports (the Export panel's and REST's alike) may only be written inside this folder;
+        # None: anywhere (a script's service). app.launch sets `exports/` beside the dataset.
+        self.export_root = None if export_root is None else Path(export_root)
         self.dataset = Dataset.open(self.path)
         self.jobs = jobs or JobRunner()
         self._listeners: list[Callable[[Event], None]] = []
@@ -521,6 +537,47 @@ class InspectorService:
         return LiveSim(particles, demo.poses(), demo.rope_params())
 
     # ------------------------------------------------------------------ export
+    def export_target(self, out: str | Path) -> Path:
+        """Where an export named `out` goes: inside `export_root` (taken relative to it; `..`,
+        absolute paths and symlinks that lead out of it are refused), anywhere without one."""
+        text = str(out)
+        if not text.strip() or "\x00" in text:
+            raise BadExportPathError("name the folder to export into")
+        if self.export_root is None:
+            target = Path(text).expanduser()
+            return target if target.is_absolute() else (Path.cwd() / target).resolve()
+        base = self.export_root.expanduser().resolve()
+        if any(len(part.encode()) > 200 for part in Path(text).parts):  # + a temp suffix
+            raise BadExportPathError(f"{text!r}: a folder name is longer than 200 bytes")
+        try:
+            target = (base / text).resolve()  # an absolute `out` replaces base; links followed
+        except (OSError, RuntimeError) as exc:  # a symlink loop, a name too long
+            raise BadExportPathError(f"{text!r} cannot be resolved: {exc}") from None
+        if target == base or not target.is_relative_to(base):
+            raise BadExportPathError(
+                f"exports go into a folder inside the export root {base}; {text!r} is outside "
+                f"it (give a folder name such as {self.path.name}-npz)"
+            )
+        return target
+
+    def _export_checked(
+        self, fmt: str, out: str | Path, splits: list[str] | None, overwrite: bool
+    ) -> Path:
+        """The export's folder once the request is known to be good (else why not)."""
+        if fmt not in ("lerobot", "act-hdf5", "npz"):
+            raise BadRequestError(f"format must be lerobot, act-hdf5 or npz, got {fmt!r}")
+        target = self.export_target(out)
+        known = set(self.dataset.splits)
+        bad = [sp for sp in (splits or []) if sp not in known]
+        if bad:
+            raise BadRequestError(f"unknown split(s) {bad}; the dataset has {sorted(known)}")
+        if target.exists() and not overwrite:
+            raise ExportExistsError(
+                f"{target} already exists: choose another folder, or overwrite it (the Export "
+                'panel\'s "Overwrite" box; REST: "overwrite": true)'
+            )
+        return target
+
     def export(
         self,
         fmt: str,
@@ -528,29 +585,32 @@ class InspectorService:
         splits: list[str] | None = None,
         reviewed_only: bool = False,
         progress: ProgressFn | None = None,
+        overwrite: bool = False,
     ) -> dict[str, Any]:
-        """core.data's export of the latest revision of each selected demo."""
+        """core.export's export of the latest revision of each selected demo into
+        `export_target(out)`; an existing folder only with `overwrite`."""
         from core.export.exporter import export_dataset
 
-        if fmt not in ("lerobot", "act-hdf5", "npz"):
-            raise BadRequestError(f"format must be lerobot, act-hdf5 or npz, got {fmt!r}")
-        if not str(out).strip():
-            raise BadRequestError("'out' must name an output folder")
-        out = Path(out).expanduser()
-        if not out.is_absolute():
-            out = (Path.cwd() / out).resolve()
-        known = set(self.dataset.splits)
-        bad = [sp for sp in (splits or []) if sp not in known]
-        if bad:
-            raise BadRequestError(f"unknown split(s) {bad}; the dataset has {sorted(known)}")
+        target = self._export_checked(fmt, out, splits, overwrite)
 
         def cb(done: int, total: int) -> None:
             if progress is not None:
                 progress(done / total if total else 1.0, f"demo {done}/{total}")
 
-        result = export_dataset(
-            self.dataset, out, fmt, splits=splits or None, reviewed_only=reviewed_only, progress=cb
-        )
+        try:
+            result = export_dataset(
+                self.dataset,
+                target,
+                fmt,
+                splits=splits or None,
+                reviewed_only=reviewed_only,
+                progress=cb,
+                overwrite=overwrite,
+            )
+        except OSError as exc:  # name the export, not the temp folder it was built in
+            raise OSError(
+                exc.errno, f"{exc.strerror or exc} while writing the export", str(target)
+            ) from exc
         return {
             "format": fmt,
             "out": str(result.path),
@@ -561,18 +621,27 @@ class InspectorService:
         }
 
     def export_job(
-        self, fmt: str, out: str | Path, splits: list[str] | None = None, reviewed_only=False
+        self,
+        fmt: str,
+        out: str | Path,
+        splits: list[str] | None = None,
+        reviewed_only: bool = False,
+        overwrite: bool = False,
     ) -> Job:
-        """`export` in the background (progress per demo on the job)."""
+        """`export` in the background (progress per demo on the job); a bad path or an
+        existing folder is refused before the job starts."""
+        target = self._export_checked(fmt, out, splits, overwrite)
 
         def work(progress: ProgressFn) -> dict[str, Any]:
-            return self.export(fmt, out, splits, reviewed_only, progress=progress)
+            return self.export(fmt, out, splits, reviewed_only, progress, overwrite)
 
-        return self.start_job("export", f"export:{out}", work)
+        return self.start_job("export", f"export:{target}", work)
 
 
 __all__ = [
+    "BadExportPathError",
     "BadRequestError",
+    "ExportExistsError",
     "EditError",
     "Event",
     "InspectorService",

@@ -152,10 +152,11 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions):
     def dataset_path(self) -> Path:
         return self.service.path
 
-    def export_defaults(self) -> tuple[list[str], Path]:
-        """The dataset's splits and the default output folder (beside the dataset)."""
+    def export_defaults(self) -> tuple[list[str], str, Path | None]:
+        """The dataset's splits, the default output folder's name and the export root it is
+        taken in (None: any folder)."""
         path = self.service.path
-        return self.service.splits() or ["train"], path.parent / "exports" / f"{path.name}-npz"
+        return self.service.splits() or ["train"], f"{path.name}-npz", self.service.export_root
 
     # ------------------------------------------------------------------ helpers
     def notify(self, title: str, body: str = "", error: bool = False) -> None:

@@ -11,11 +11,15 @@ from app.ui.recording import record_demo
 class ExportActions:
     """Both run as service jobs; the Export panel and the download follow them."""
 
-    def export(self, fmt: str, out: str, splits: list[str], reviewed_only: bool) -> None:
-        """Export the dataset in the background (the Export panel follows the job)."""
+    def export(
+        self, fmt: str, out: str, splits: list[str], reviewed_only: bool, overwrite: bool = False
+    ) -> None:
+        """Export the dataset in the background into the export root (the Export panel
+        follows the job); a bad folder or an existing one (without `overwrite`) raises why."""
         self.require_write()
-        self._emit("export", out)
-        self.jobs.watch(self.service.export_job(fmt, out, splits, reviewed_only), "export")
+        job = self.service.export_job(fmt, out, splits, reviewed_only, overwrite)
+        self._emit("export", str(self.service.export_target(out)))
+        self.jobs.watch(job, "export")
 
     def record(self) -> None:
         """Write the demo's Rerun recording in the background and download it in this tab."""
