@@ -1,4 +1,5 @@
-"""The inspector's REST API (FastAPI; OpenAPI at /openapi.json, docs at /docs).
+"""The inspector's REST API (FastAPI; OpenAPI at /openapi.json, docs at /docs and /redoc,
+served offline).
 
 Every route goes through `InspectorService`, so a correction posted here reaches open browser
 tabs through the service's events. Errors are JSON `{"error": ..., "message": ...}`; writes
@@ -204,7 +205,11 @@ def create_api(
 
     if export_root is not None:
         service.export_root = Path(export_root)
-    api = FastAPI(
+    from fastapi_offline import FastAPIOffline
+
+    # /docs (Swagger UI) and /redoc load their scripts from this server, not a CDN: lab
+    # machines are often offline, and the pages were blank there.
+    api = FastAPIOffline(
         title="ropetwin inspector",
         version="1",
         description="Demos, skeleton corrections (append-only revisions), review and export.",

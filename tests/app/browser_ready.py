@@ -54,13 +54,35 @@ def camera_reported(session) -> bool:
     return True
 
 
+CANVAS_SHOWN_JS = """() => {
+  let e = document.querySelector("canvas");
+  if (!e) return false;
+  for (; e; e = e.parentElement) {
+    if (parseFloat(getComputedStyle(e).opacity) < 1) return false;
+  }
+  return true;
+}"""
+
+
+def canvas_shown(page) -> bool:
+    """The 3D view is on the page and has faded in (viser fades the canvas in; a screenshot
+    taken during the fade sees a washed-out scene, and back-to-back screenshots can hold the
+    fade, so the pixel checks start after it)."""
+    try:
+        return bool(page.evaluate(CANVAS_SHOWN_JS))
+    except Exception:  # the page is navigating
+        return False
+
+
 def wait_tab_ready(running, page, timeout: float | None = None):
-    """Open the inspector in `page` and wait until its tab has a demo and the browser has
-    reported its camera; returns the tab. The deadline is `ready_deadline()` by default."""
+    """Open the inspector in `page` and wait until its tab has a demo, the browser has
+    reported its camera and the 3D view has faded in; returns the tab. The deadline is
+    `ready_deadline()` by default."""
     timeout = ready_deadline() if timeout is None else timeout
     end = time.monotonic() + timeout
     page.goto(running.viser_url)
     (session,) = running.viewer.wait_for_tabs(1, timeout=max(end - time.monotonic(), 1))
     wait_for(lambda: session.demo_id is not None, end - time.monotonic(), "the first demo")
     wait_for(lambda: camera_reported(session), end - time.monotonic(), "the client's camera")
+    wait_for(lambda: canvas_shown(page), end - time.monotonic(), "the 3D view", poll=0.5)
     return session

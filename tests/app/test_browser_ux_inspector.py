@@ -94,7 +94,6 @@ def _pick(page, label: str, option: str) -> None:
             return
         except Exception:
             if attempt == 2:
-                page.screenshot(path="/tmp/ux/fail.png")
                 raise
             page.keyboard.press("Escape")
 
@@ -114,7 +113,6 @@ def _screenshot(page) -> np.ndarray:
     from PIL import Image
 
     png = page.screenshot(timeout=180_000)
-    Path("/tmp/ux/last.png").write_bytes(png)
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
 
 
@@ -132,7 +130,7 @@ def test_a_demo_that_fails_to_load_clears_the_scene_and_keeps_the_fix(app) -> No
         wait_for(lambda: session.problem and session.problem["state"] == "failed", 120, "failure")
     _open(page, session, "demo_000")
     wait_for(lambda: session.layers._crossing_nodes is not None, 60, "demo_000's crossing")
-    wait_for(lambda: _red_pixels(page) > 150, 60, "demo_000's rope on the page")
+    wait_for(lambda: _red_pixels(page) > 150, 60, "demo_000's rope on the page", poll=2.0)
     _open(page, session, BROKEN)
     wait_for(
         lambda: session.problem is not None and session.problem["state"] == "failed",
@@ -147,7 +145,7 @@ def test_a_demo_that_fails_to_load_clears_the_scene_and_keeps_the_fix(app) -> No
     # Nothing of demo_000 is left to see or click.
     assert session.layers._nodes is None and session.layers._crossing_nodes is None
     assert not session.layers._rope.visible and not session.layers._skeleton_extra
-    wait_for(lambda: _red_pixels(page) < 20, 30, "the old rope and cloud to leave the page")
+    wait_for(lambda: _red_pixels(page) < 20, 60, "the old rope and cloud to go", poll=2.0)
     time.sleep(6.5)  # longer than a toast stays
     assert page.get_by_text("cannot be shown").first.is_visible()
     # The step works: put the good file back and press "Process again".
@@ -158,7 +156,7 @@ def test_a_demo_that_fails_to_load_clears_the_scene_and_keeps_the_fix(app) -> No
     assert (dataset / "demos" / BROKEN / "derived" / "perception.json").is_file()
     assert page.get_by_text("cannot be shown").count() == 0
     assert session.layers._rope.visible and session.layers._crossing_nodes is not None
-    wait_for(lambda: _red_pixels(page) > 150, 60, "the processed demo's rope on the page")
+    wait_for(lambda: _red_pixels(page) > 150, 60, "the processed demo's rope", poll=2.0)
 
 
 def test_perception_warnings_read_whole(app) -> None:
