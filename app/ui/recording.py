@@ -2,7 +2,9 @@
 
 Logged on a 30 Hz `frame` timeline: the fused point cloud and skeleton (static), the simulated
 rope and both grippers, the human's next-k chunk (k: the recorded runs' chunk length, else the
-default) and any predicted chunks, in the colours of the inspector's scene.
+default) and any predicted chunks, in the colours of the inspector's scene. Each entity's
+frames go in one `send_columns` call (the archetypes' `.columns(...)`), not a log call per
+frame: a 1,800-frame demo records in a fraction of the time (docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -12,9 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from app.server.compare import human_chunk
 from app.ui import style
-from core.data.conventions import DEFAULT_CHUNK_SIZE, FPS
+from core.data.conventions import DEFAULT_CHUNK_SIZE, FPS, actions_from_poses
 from core.perception.derived import read_perception
 from core.sim.derived import read_playback
 
@@ -58,35 +59,55 @@ def record_demo(
     k = shown[0].chunk_size if shown else DEFAULT_CHUNK_SIZE
     pb = read_playback(demo)
     n = len(poses) if pb is None else min(len(poses), len(pb.particles))
-    for t in range(n):
-        rec.set_time("frame", sequence=t)
-        rec.set_time("time", duration=t / FPS)
-        if pb is not None:
-            rec.log(
-                "world/rope",
-                rr.LineStrips3D([pb.particles[t]], colors=[rope_rgb], radii=params.radius),
+    frames = np.arange(n)
+
+    def send(entity: str, keep: np.ndarray, columns: Any) -> None:
+        """One call for every frame of an entity (`keep`: the frames it has a value at)."""
+        rec.send_columns(
+            entity,
+            indexes=[
+                rr.TimeColumn("frame", sequence=frames[keep]),
+                rr.TimeColumn("time", duration=frames[keep] / FPS),
+            ],
+            columns=columns,
+        )
+
+    every = np.ones(n, bool)
+    if pb is not None:
+        rope = np.asarray(pb.particles[:n], np.float32)
+        send(
+            "world/rope",
+            every,
+            rr.LineStrips3D.columns(strips=rope, colors=[rope_rgb] * n, radii=[params.radius] * n),
+        )
+        for i, arm in enumerate(("left", "right")):
+            g = np.asarray(pb.gripper_poses[:n, i], np.float64)
+            send(
+                f"world/gripper/{arm}",
+                every,
+                rr.Transform3D.columns(translation=g[:, :3], quaternion=g[:, 3:7]),
             )
-            for i, arm in enumerate(("left", "right")):
-                g = pb.gripper_poses[t, i]
-                rec.log(
-                    f"world/gripper/{arm}",
-                    rr.Transform3D(translation=g[:3], quaternion=rr.Quaternion(xyzw=g[3:7])),
-                )
-                rec.log(f"world/gripper/{arm}/openness", rr.Scalars(float(pb.openness[t, i])))
-        chunks = {"human": human_chunk(poses, t, k)}
-        for variant, s in (series or {}).items():
-            c = None if s is None else s.chunk_at(t)
-            if c is not None:
-                chunks[variant] = c
-        for name, c in chunks.items():
-            rec.log(
-                f"world/chunks/{name}",
-                rr.LineStrips3D(
-                    [c[:, 0:3], c[:, 8:11]], colors=[style.CHUNK_COLOURS[name]] * 2, radii=0.002
-                ),
-            )
-        if progress is not None and t % 10 == 0:
-            progress((t + 1) / n, f"frame {t + 1}/{n}")
+            openness = np.asarray(pb.openness[:n, i], np.float64)
+            send(f"world/gripper/{arm}/openness", every, rr.Scalars.columns(scalars=openness))
+    actions = actions_from_poses(poses)  # human_chunk(poses, t, k) for every t at once
+    human = actions[np.minimum(frames[:, None] + np.arange(k)[None], len(actions) - 1)]
+    chunks = {"human": (every, human)}
+    for variant, s in (series or {}).items():
+        got = [None if s is None else s.chunk_at(t) for t in range(n)]
+        keep = np.array([c is not None for c in got], bool)
+        if keep.any():
+            chunks[variant] = (keep, np.stack([c for c in got if c is not None]))
+    for name, (keep, c) in chunks.items():
+        arms = np.stack([c[:, :, 0:3], c[:, :, 8:11]], axis=1).reshape(-1, c.shape[1], 3)
+        m = len(c)
+        columns = rr.LineStrips3D.columns(
+            strips=arms.astype(np.float32),
+            colors=[style.CHUNK_COLOURS[name]] * (2 * m),
+            radii=[0.002] * (2 * m),
+        ).partition([2] * m)
+        send(f"world/chunks/{name}", keep, columns)
+    if progress is not None:
+        progress(1.0, f"{n} frames")
     rec.flush()
     rec.disconnect()
     tmp.replace(out)

@@ -85,27 +85,11 @@ def app(template_dataset: Path, launched, browser, tmp_path_factory):
             page.close()
 
 
-def _pick(page, label: str, option: str) -> None:
-    row = f'//label[text()="{label}"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
-    for attempt in range(3):  # the software-rendered page can miss a click while busy
-        page.locator(f"xpath={row}//input").first.click(no_wait_after=True)
-        try:
-            page.get_by_role("option", name=option).click(no_wait_after=True, timeout=10_000)
-            return
-        except Exception:
-            if attempt == 2:
-                raise
-            page.keyboard.press("Escape")
-
-
-def _option(session, demo_id: str) -> str:
-    return next(k for k, v in session.panels.header._demo_ids.items() if v == demo_id)
-
-
-def _open(page, session, demo_id: str) -> None:
-    if session.demo_id == demo_id:
-        return
-    _pick(page, "Demo", _option(session, demo_id))
+def _open(session, demo_id: str) -> None:
+    """Open a demo as the Demo picker does (its action; picking in the dropdown itself is
+    covered by test_browser.py, and clicks on a busy software-rendered page miss)."""
+    if session.demo_id != demo_id:
+        session.guarded(session.open_demo, demo_id)
     wait_for(lambda: session.demo_id == demo_id, ready_deadline(), f"{demo_id} to open")
 
 
@@ -128,10 +112,10 @@ def test_a_demo_that_fails_to_load_clears_the_scene_and_keeps_the_fix(app) -> No
     # The broken demo is listed first (it has a warning); show the good one, then go back.
     if session.demo_id == BROKEN:
         wait_for(lambda: session.problem and session.problem["state"] == "failed", 120, "failure")
-    _open(page, session, "demo_000")
+    _open(session, "demo_000")
     wait_for(lambda: session.layers._crossing_nodes is not None, 60, "demo_000's crossing")
     wait_for(lambda: _red_pixels(page) > 150, 60, "demo_000's rope on the page", poll=2.0)
-    _open(page, session, BROKEN)
+    _open(session, BROKEN)
     wait_for(
         lambda: session.problem is not None and session.problem["state"] == "failed",
         ready_deadline(),
@@ -150,7 +134,7 @@ def test_a_demo_that_fails_to_load_clears_the_scene_and_keeps_the_fix(app) -> No
     assert page.get_by_text("cannot be shown").first.is_visible()
     # The step works: put the good file back and press "Process again".
     shutil.copy(dataset.parent / "good_depth.png", dataset / "demos" / BROKEN / "snapshot/cam1")
-    page.get_by_role("button", name="Process again").click()
+    page.get_by_role("button", name="Process again").click(timeout=120_000)
     wait_for(lambda: session.base_skel is not None, 3 * ready_deadline(), "the demo to show")
     wait_for(lambda: session.problem is None, 30, "the problem to go")
     assert (dataset / "demos" / BROKEN / "derived" / "perception.json").is_file()
@@ -161,14 +145,14 @@ def test_a_demo_that_fails_to_load_clears_the_scene_and_keeps_the_fix(app) -> No
 
 def test_perception_warnings_read_whole(app) -> None:
     running, page, session, _ = app
-    _open(page, session, "demo_000")
+    _open(session, "demo_000")
     page.get_by_text(LONG_WARNING).first.wait_for(timeout=30_000)
     assert LONG_WARNING in page.locator("body").inner_text()
 
 
 def test_step_keys_do_not_turn_the_camera(app) -> None:
     running, page, session, _ = app
-    _open(page, session, "demo_000")
+    _open(session, "demo_000")
     wait_for(lambda: camera_reported(session), 60, "the camera")
     session.panels.scrub.set_frame(0)
     time.sleep(1.0)
