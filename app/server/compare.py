@@ -156,7 +156,6 @@ def rollout(
 
 
 SAMPLE_STEPS = {"particles": 300, "vision": 40}  # a few minutes on 2 CPU cores
-PROGRESS_POLL_S = 1.0  # how often training progress is read from the run's curves.csv
 
 
 def train_sample_policies(
@@ -168,7 +167,6 @@ def train_sample_policies(
 
     `steps` per variant (default SAMPLE_STEPS: the vision ResNet is far dearer per step).
     """
-    import threading
     from pathlib import Path
 
     from core.pipeline import process_dataset
@@ -194,42 +192,21 @@ def train_sample_policies(
         n_steps = per_variant[variant]
         out = Path(dataset_path) / "runs" / f"sample-{variant}"
         cfg = build_config(variant, tiny=True, image_size=None, backbone_weights=None)
+
+        def on_step(step: int, n: int, vi: int = vi, variant: str = variant) -> None:
+            if progress is not None:  # every step: a vision step takes seconds on a CPU
+                progress((vi + min(step / n, 1.0)) / len(variants), f"{variant}: step {step}/{n}")
+
         opts = TrainOptions(
             steps=n_steps,
             device="cpu",
             eval_every=max(n_steps // 4, 1),
             max_val_samples=64,
             progress=False,
+            on_step=on_step,
         )
-        stop = threading.Event()
-
-        def watch(
-            vi: int = vi, out: Path = out, variant: str = variant, n: int = n_steps, stop=stop
-        ) -> None:
-            while not stop.wait(PROGRESS_POLL_S):
-                step = _last_step(out / "curves.csv")
-                if progress is not None:
-                    frac = (vi + min(step / n, 1.0)) / len(variants)
-                    progress(frac, f"{variant}: step {step}/{n}")
-
-        th = threading.Thread(target=watch, daemon=True)
-        th.start()
-        try:
-            train_from_source(dataset_path, cfg, out, opts)
-        finally:
-            stop.set()
+        if progress is not None:
+            progress(vi / len(variants), f"{variant}: loading the demos")
+        train_from_source(dataset_path, cfg, out, opts)
         out_names.append(out.name)
     return out_names
-
-
-def _last_step(csv_path: Any) -> int:
-    try:
-        lines = [ln for ln in open(csv_path, encoding="utf-8").read().splitlines() if ln.strip()]
-    except OSError:
-        return 0
-    if len(lines) < 2:
-        return 0
-    try:
-        return int(float(lines[-1].split(",")[0]))
-    except ValueError:
-        return 0

@@ -7,7 +7,8 @@ build its options at start-up.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
 
 
 @dataclass
@@ -26,6 +27,13 @@ class TrainOptions:
     backbone_weights: str | None = None
     resume: bool = False
     progress: bool = True
+    # called as on_step(step, steps) after every optimiser step (the inspector's progress bar;
+    # curves.csv only grows at each evaluation); not saved with the run
+    on_step: Callable[[int, int], None] | None = field(default=None, repr=False, compare=False)
+
+    def to_dict(self) -> dict:
+        """The options as saved in train.json (without the `on_step` callback)."""
+        return {k: v for k, v in asdict(self).items() if k != "on_step"}
 
 
 AMP_MODES = ("none", "bf16")

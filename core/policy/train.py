@@ -14,7 +14,7 @@ import math
 import os
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -328,6 +328,8 @@ class _Trainer:
             out_of_time = self.dist.any_true(out_of_time, device)
             if pbar is not None:
                 pbar.update(1)
+            if opts.on_step is not None and self.dist.main:
+                opts.on_step(self.step, opts.steps)
             if self.step % opts.eval_every == 0 or self.step >= opts.steps or out_of_time:
                 self._validate(elapsed, running, n_running, pbar)
                 running = {k: zero.clone() for k in running}
@@ -400,7 +402,7 @@ class _Trainer:
                 "n_train_demos": n_train_demos,
                 "n_val_demos": n_val_demos,
                 "n_parameters": sum(p.numel() for p in model.parameters()),
-                "options": asdict(self.opts),
+                "options": self.opts.to_dict(),
             }
             atomic_write_json(self.out / "train.json", summary)
         self.dist.barrier()

@@ -146,8 +146,7 @@ def test_train_sample_policies_reports_progress(
     runs/sample-*, listed by the service, progress reported per step (default steps: None)."""
     ds = tmp_path / "ds"
     shutil.copytree(compare_template, ds, ignore=shutil.ignore_patterns("runs"))
-    monkeypatch.setattr(compare, "SAMPLE_STEPS", {"particles": 40, "vision": 4})
-    monkeypatch.setattr(compare, "PROGRESS_POLL_S", 0.01)
+    monkeypatch.setattr(compare, "SAMPLE_STEPS", {"particles": 40, "vision": 8})
     seen: list[tuple[float, str]] = []
     names = compare.train_sample_policies(ds, progress=lambda f, m="": seen.append((f, m)))
     assert names == ["sample-particles", "sample-vision"]
@@ -156,6 +155,11 @@ def test_train_sample_policies_reports_progress(
     steps = [m for _, m in seen if "step" in m]
     assert any(m.startswith("particles: step") and m.endswith("/40") for m in steps), seen[-5:]
     assert all(0.0 <= f <= 1.0 for f, _ in seen)
+    # every step moves the bar, not only the evaluations (every 2nd step here): a vision
+    # step takes seconds on a CPU, and the bar sat still between evaluations (issue 14 item 8)
+    assert [f"vision: step {i}/8" for i in range(1, 9)] == [m for m in steps if "vision" in m]
+    fracs = [f for _, m in seen]
+    assert fracs == sorted(fracs)
 
 
 def test_chunks_follow_the_runs_own_chunk_size(template_dataset: Path, tmp_path: Path) -> None:

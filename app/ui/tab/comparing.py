@@ -94,8 +94,13 @@ class CompareActions:
         job = self.service.train_sample_policies()
 
         def done(j: Any) -> None:
-            if j.state == "done":
-                self._emit("runs")
-                self.notify("Sample policies trained", ", ".join(j.result))
+            if j.state != "done":
+                return
+            variants = {r["name"]: r["variant"] for r in self.service.list_runs()}
+            for name in j.result:  # show the new runs at once: what the person asked for
+                if variants.get(name) in self.runs:
+                    self.select_run(variants[name], name)
+            self._emit("runs")
+            self.notify("Sample policies trained", ", ".join(j.result))
 
         self.jobs.watch(job, "training sample policies", on_done=done)
