@@ -17,6 +17,7 @@ import numpy as np
 
 BASE_S = 60.0  # a quiet machine with a warm cache needs a few seconds
 COLD_CACHE_S = 180.0  # Warp compiles its kernel modules once per machine
+MAX_S = 600.0  # below pytest's own per-test timeout (900 s), so a wait fails with its reason
 
 
 def warp_cache_is_cold() -> bool:
@@ -30,9 +31,11 @@ def warp_cache_is_cold() -> bool:
 
 def ready_deadline(base: float = BASE_S) -> float:
     """Seconds to wait for a tab to become ready: `base`, times the load per core when the
-    machine is busier than its cores, plus COLD_CACHE_S while Warp's cache is cold."""
+    machine is busier than its cores, plus COLD_CACHE_S while Warp's cache is cold (at most
+    MAX_S)."""
     load = os.getloadavg()[0] / max(os.cpu_count() or 1, 1)
-    return base * max(1.0, load) + (COLD_CACHE_S if warp_cache_is_cold() else 0.0)
+    wait = base * max(1.0, load) + (COLD_CACHE_S if warp_cache_is_cold() else 0.0)
+    return min(wait, MAX_S)
 
 
 def wait_for(cond: Callable[[], bool], timeout: float, what: str, poll: float = 0.1) -> None:

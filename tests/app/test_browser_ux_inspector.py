@@ -29,6 +29,7 @@ ARGS = [
 ]
 VIEW = {"width": 1280, "height": 800}
 BROKEN = "demo_001"
+SPOILT = "snapshot/cam1/depth.png"  # the file of BROKEN that cannot be read
 LONG_WARNING = (
     "ambiguous strand pairing at a crossing near (u, v) = (0.123, 0.456) m where two strands "
     "run side by side for a long stretch and the end of this sentence must stay readable"
@@ -61,8 +62,8 @@ def _broken_copy(template: Path, out: Path) -> Path:
     lay = make_layout("loop", 0.8, 0.005, np.random.default_rng(1))
     cams = default_wrist_cameras(4)
     render_snapshot(demo / "snapshot", lay.centerline, lay.radius, (0.8, 0.2, 0.15), cams)
-    shutil.copy(demo / "snapshot" / "cam1" / "depth.png", out.parent / "good_depth.png")
-    (demo / "snapshot" / "cam1" / "depth.png").write_bytes(b"\x89PNG\r\n\x1a\n not an image")
+    shutil.copy(demo / SPOILT, out.parent / "good_depth.png")
+    (demo / SPOILT).write_bytes(b"\x89PNG\r\n\x1a\n not an image")
     shutil.rmtree(demo / "derived")
     perception = out / "demos" / "demo_000" / "derived" / "perception.json"
     doc = json.loads(perception.read_text())
@@ -133,9 +134,9 @@ def test_a_demo_that_fails_to_load_clears_the_scene_and_keeps_the_fix(app) -> No
     time.sleep(6.5)  # longer than a toast stays
     assert page.get_by_text("cannot be shown").first.is_visible()
     # The step works: put the good file back and press "Process again".
-    shutil.copy(dataset.parent / "good_depth.png", dataset / "demos" / BROKEN / "snapshot/cam1")
+    shutil.copy(dataset.parent / "good_depth.png", dataset / "demos" / BROKEN / SPOILT)
     page.get_by_role("button", name="Process again").click(timeout=120_000)
-    wait_for(lambda: session.base_skel is not None, 3 * ready_deadline(), "the demo to show")
+    wait_for(lambda: session.base_skel is not None, ready_deadline(), "the demo to show")
     wait_for(lambda: session.problem is None, 30, "the problem to go")
     assert (dataset / "demos" / BROKEN / "derived" / "perception.json").is_file()
     assert page.get_by_text("cannot be shown").count() == 0

@@ -158,7 +158,7 @@ def test_train_sample_policies_reports_progress(
     # every step moves the bar, not only the evaluations (every 2nd step here): a vision
     # step takes seconds on a CPU, and the bar sat still between evaluations (issue 14 item 8)
     assert [f"vision: step {i}/8" for i in range(1, 9)] == [m for m in steps if "vision" in m]
-    fracs = [f for _, m in seen]
+    fracs = [f for f, _ in seen]
     assert fracs == sorted(fracs)
 
 

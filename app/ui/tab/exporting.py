@@ -25,6 +25,8 @@ class ExportActions:
         """Write the demo's Rerun recording in the background and download it in this tab."""
         self.require_write()
         demo_id = self.demo_id
+        if demo_id is None:
+            raise ValueError("no demo is open yet: pick one under 'Demo' first")
         out = self.service.path / "recordings" / f"{demo_id}.rrd"
         series = {k: v for k, v in self.series.items() if v is not None}
 
