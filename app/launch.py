@@ -48,6 +48,8 @@ class Running:
     token: str | None
 
     def stop(self) -> None:
+        """Stop the background jobs (waiting for their threads), then REST, then viser."""
+        self.service.jobs.shutdown()
         self.uvicorn_server.should_exit = True
         self.api_thread.join(timeout=10)
         self.viewer.stop()

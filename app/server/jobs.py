@@ -3,6 +3,11 @@
 A job runs in its own daemon thread; it reports `progress` in [0, 1] and a message through the
 callback it is given, and listeners (the viser panels) hear every change. Failures are kept
 on the job (never raised into the server) so a bad request never stops it.
+
+`shutdown` ends the running jobs at their next progress report and waits for their threads:
+the server stops with no job thread left inside native code (torch, Warp) when the interpreter
+finalises (a vision series still running at SIGTERM ended in `terminate called without an
+active exception`, the process aborting).
 """
 
 from __future__ import annotations
@@ -14,6 +19,11 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
+
+
+class JobCancelled(RuntimeError):
+    """Raised from a job's `progress` call once the runner is shutting down."""
+
 
 ProgressFn = Callable[..., None]
 """`progress(fraction, message="", partial=None)`: `partial` is the result so far, for jobs whose
@@ -62,6 +72,8 @@ class JobRunner:
         self._jobs: dict[int, Job] = {}
         self._active: dict[str, Job] = {}
         self._listeners: list[Callable[[Job], None]] = []
+        self._threads: dict[int, threading.Thread] = {}
+        self._stopping = threading.Event()
 
     def add_listener(self, fn: Callable[[Job], None]) -> None:
         with self._lock:
@@ -87,6 +99,8 @@ class JobRunner:
         With `rerun`, a submit while that job runs makes it run `fn` once more when it ends
         (so a rebuild always sees the newest input; many requests coalesce into few runs).
         """
+        if self._stopping.is_set():
+            raise JobCancelled("the server is stopping: no new jobs")
         with self._lock:
             running = self._active.get(key)
             if running is not None:
@@ -97,8 +111,21 @@ class JobRunner:
             self._jobs[job.id] = job
             self._active[key] = job
         thread = threading.Thread(target=self._run, args=(job, fn), name=f"job-{kind}", daemon=True)
+        with self._lock:
+            self._threads[job.id] = thread
         thread.start()
         return job
+
+    def shutdown(self, timeout: float = 20.0) -> bool:
+        """Refuse new jobs, end the running ones at their next progress report and wait for
+        their threads (at most `timeout` s in all); True when none is left running."""
+        self._stopping.set()
+        end = time.monotonic() + timeout
+        with self._lock:
+            threads = list(self._threads.values())
+        for th in threads:
+            th.join(max(end - time.monotonic(), 0.0))
+        return not any(th.is_alive() for th in threads)
 
     def _notify(self, job: Job) -> None:
         with self._lock:
@@ -113,6 +140,8 @@ class JobRunner:
         last = [0.0]
 
         def progress(fraction: float, message: str = "", partial: Any = None) -> None:
+            if self._stopping.is_set():
+                raise JobCancelled("the server is stopping")
             job.progress = float(min(max(fraction, 0.0), 1.0))
             if message:
                 job.message = message
@@ -134,9 +163,10 @@ class JobRunner:
             except Exception as exc:
                 job.state = "failed"
                 job.error = f"{type(exc).__name__}: {exc}"
-                traceback.print_exc()
+                if not isinstance(exc, JobCancelled):
+                    traceback.print_exc()
             with self._lock:
-                if job.rerun:
+                if job.rerun and not self._stopping.is_set():
                     job.rerun = False
                     job.state = "running"
                     continue
@@ -146,3 +176,5 @@ class JobRunner:
             break
         job.done_event.set()
         self._notify(job)
+        with self._lock:
+            self._threads.pop(job.id, None)

@@ -102,7 +102,9 @@ def _screenshot(page) -> np.ndarray:
 
 
 def _red_pixels(page) -> int:
-    """Pixels of the rope's red (its tube and its points in the cloud) left of the panel."""
+    """Pixels of the rope's red (its tube and its points in the cloud) left of the panel.
+    Polled 10 s apart: back-to-back screenshots of the software-rendered page can hold viser's
+    fade-in of the scene (a washed-out view)."""
     img = _screenshot(page)[:, :900]
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     return int(np.sum((r > 140) & (g < 110) & (b < 100) & (r - g > 70)))
@@ -115,7 +117,7 @@ def test_a_demo_that_fails_to_load_clears_the_scene_and_keeps_the_fix(app) -> No
         wait_for(lambda: session.problem and session.problem["state"] == "failed", 120, "failure")
     _open(session, "demo_000")
     wait_for(lambda: session.layers._crossing_nodes is not None, 60, "demo_000's crossing")
-    wait_for(lambda: _red_pixels(page) > 150, 60, "demo_000's rope on the page", poll=2.0)
+    wait_for(lambda: _red_pixels(page) > 150, 120, "demo_000's rope on the page", poll=10.0)
     _open(session, BROKEN)
     wait_for(
         lambda: session.problem is not None and session.problem["state"] == "failed",
@@ -130,7 +132,7 @@ def test_a_demo_that_fails_to_load_clears_the_scene_and_keeps_the_fix(app) -> No
     # Nothing of demo_000 is left to see or click.
     assert session.layers._nodes is None and session.layers._crossing_nodes is None
     assert not session.layers._rope.visible and not session.layers._skeleton_extra
-    wait_for(lambda: _red_pixels(page) < 20, 60, "the old rope and cloud to go", poll=2.0)
+    wait_for(lambda: _red_pixels(page) < 20, 120, "the old rope and cloud to go", poll=10.0)
     time.sleep(6.5)  # longer than a toast stays
     assert page.get_by_text("cannot be shown").first.is_visible()
     # The step works: put the good file back and press "Process again".
@@ -141,7 +143,7 @@ def test_a_demo_that_fails_to_load_clears_the_scene_and_keeps_the_fix(app) -> No
     assert (dataset / "demos" / BROKEN / "derived" / "perception.json").is_file()
     assert page.get_by_text("cannot be shown").count() == 0
     assert session.layers._rope.visible and session.layers._crossing_nodes is not None
-    wait_for(lambda: _red_pixels(page) > 150, 60, "the processed demo's rope", poll=2.0)
+    wait_for(lambda: _red_pixels(page) > 150, 120, "the processed demo's rope", poll=10.0)
 
 
 def test_perception_warnings_read_whole(app) -> None:
