@@ -17,6 +17,9 @@ from app.server.service import InspectorService
 from app.ui.viewer import Viewer
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
+# A job ends at its next progress report; one inside a long native step (Warp's settle on a
+# busy machine) can take this long to get there.
+JOBS_STOP_S = 40.0
 GENERATE_TOKEN = "generate"
 
 
@@ -47,12 +50,14 @@ class Running:
     api_url: str
     token: str | None
 
-    def stop(self) -> None:
-        """Stop the background jobs (waiting for their threads), then REST, then viser."""
-        self.service.jobs.shutdown()
+    def stop(self, jobs_timeout: float = JOBS_STOP_S) -> None:
+        """Tell the background jobs to stop, stop REST and viser meanwhile, then wait for the
+        jobs' threads: none may still be inside torch or Warp when the interpreter exits."""
+        self.service.jobs.shutdown(timeout=0.0)  # refuse new jobs, end running ones
         self.uvicorn_server.should_exit = True
         self.api_thread.join(timeout=10)
         self.viewer.stop()
+        self.service.jobs.shutdown(timeout=jobs_timeout)
 
 
 def _bind(host: str, port: int) -> socket.socket:

@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 DEFAULT_DATASET = Path("sessions/sample")
-STOP_GRACE_S = 25.0  # after Ctrl-C: longer than this and the stacks are printed, exit 1
+STOP_GRACE_S = 60.0  # after Ctrl-C: longer than this and the stacks are printed, exit 1
 
 
 def ensure_sample(path: Path) -> None:
@@ -100,7 +100,8 @@ def register(app: typer.Typer) -> None:
                 pass
         finally:
             typer.echo("stopping ...")
-            # Stopping is bounded (uvicorn 10 s, viser ~6 s); should it or the interpreter's exit
+            # Stopping is bounded (jobs 40 s, meanwhile uvicorn 10 s, viser ~6 s); should it or
+            # the interpreter's exit
             # ever hang, print every thread's stack and exit with 1 instead of hanging.
             faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
             running.stop()
