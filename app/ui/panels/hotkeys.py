@@ -2,9 +2,11 @@
 
 viser's camera controls also turn the view while an arrow key is held (they listen on the
 document and go by `event.code`), so the step keys would step the frame and turn the camera.
-`KEEP_CAMERA_JS` runs in the tab once: below the control panel, ArrowLeft/ArrowRight keydowns
-lose their `code` before they reach the document, so the camera ignores them while the
-hotkeys (Mantine's, matched by `event.key`) still step. A focused slider steps by itself.
+`KEEP_CAMERA_JS` runs in the tab once: on their way up through the page body, ArrowLeft /
+ArrowRight keydowns lose their `code` before they reach the document, so the camera ignores
+them while the hotkeys (Mantine's, matched by `event.key`) still step; ArrowUp/ArrowDown still
+orbit. A focused slider steps by itself (its keydown goes no further). This relies on viser
+1.1's RunJavascriptMessage and its camera keys going by `code` (viser is pinned).
 """
 
 from __future__ import annotations
