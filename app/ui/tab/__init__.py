@@ -32,6 +32,7 @@ from app.ui.tab.fidelity import FidelityActions
 from app.ui.tab.playing import PlayingActions
 from core.annotate.edit import EditableSkeleton
 from core.data.conventions import DEFAULT_CHUNK_SIZE
+from core.data.errors import DemoFormatError
 from core.policy.configuration_act import VARIANTS
 
 TOPICS = (
@@ -48,6 +49,7 @@ TOPICS = (
     "rope",  # the open demo's rope parameters: a version was switched or fitted
     "drift",  # nominal vs fitted vs re-grounded drift of the open demo arrived
     "wrist",  # (view | None, error): the Drift view's wrist image at a frame arrived
+    "problem",  # the open demo cannot be shown (or can again): see `Tab.problem`
 )
 
 
@@ -66,6 +68,9 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
         self.author = "anonymous"
         self.crossing_op = "flip"  # what a click on a crossing marker adds
         self.demo_id: str | None = None
+        # Why the open demo cannot be shown: {"state": "processing" | "failed", "error": str
+        # | None}; None once it shows. The header keeps it (a toast closes after 6 s).
+        self.problem: dict[str, Any] | None = None
         self.follow_latest = True
         self.view_revision: int | None = None  # revision the skeleton came from
         self.view_raw = False  # showing the raw perception although revisions exist
@@ -149,10 +154,15 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
     def run_rows(self) -> list[dict[str, Any]]:
         return self.service.list_runs()
 
-    def export_defaults(self) -> tuple[list[str], Path]:
-        """The dataset's splits and the default output folder (beside the dataset)."""
+    @property
+    def dataset_path(self) -> Path:
+        return self.service.path
+
+    def export_defaults(self) -> tuple[list[str], str, Path | None]:
+        """The dataset's splits, the default output folder's name and the export root it is
+        taken in (None: any folder)."""
         path = self.service.path
-        return self.service.splits() or ["train"], path.parent / "exports" / f"{path.name}-npz"
+        return self.service.splits() or ["train"], f"{path.name}-npz", self.service.export_root
 
     # ------------------------------------------------------------------ helpers
     def notify(self, title: str, body: str = "", error: bool = False) -> None:
@@ -209,8 +219,25 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
             params = demo.rope_params()
             self.poses = demo.poses()
             self.n_frames = len(self.poses)
-            centre = self._draw_demo(self.service.perception(demo_id), params)
+            self.playback = None
+            self.problem = None
+            try:
+                res = self.service.perception(demo_id)
+            except DemoFormatError as exc:  # a broken derived file: say so, show nothing
+                self.base_skel, self.view_revision = None, None
+                self.layers.clear_demo()
+                self.problem = {"state": "failed", "error": str(exc), "force": True}
+                self._emit("demo")
+                self._emit("problem")
+                return
+            centre = self._draw_demo(res, params)
             self._load_skeleton(revision)
+            if self.base_skel is None:  # nothing to show yet: an empty scene, and why
+                self.layers.clear_demo()
+                self._emit("demo")
+                self.process_demo()
+                return
+            self._emit("problem")
             self._load_playback()
             self.frame = 0
             self._emit("demo")
@@ -222,7 +249,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
 
     def _draw_demo(self, res: Any, params: Any) -> np.ndarray:
         """The demo's static scene (cloud, table, rope and gripper meshes); returns its centre."""
-        from core.sim.gripper import gripper_mesh
+        from core.sim.gripper import gripper_boxes
 
         with self.client.atomic():
             if res is not None and len(res.cloud.points):
@@ -233,7 +260,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
                 centre = self.poses[0, :3]
             self.layers.set_table(centre, 1.2)
             self.layers.set_rope_geometry(params.n_particles, params.radius, params.colour)
-            self.layers.set_gripper_meshes(gripper_mesh)
+            self.layers.set_gripper_meshes(gripper_boxes)
             self.layers.set_ghost(None)
         return centre
 
@@ -259,8 +286,9 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
         except NotFoundError as exc:
             self.base_skel = None
             self.view_revision = None
-            self.notify("No skeleton", str(exc), error=True)
-            self.redraw_skeleton()
+            self.layers.clear_demo()
+            self.problem = {"state": "failed", "error": str(exc)}
+            self._emit("problem")
             return
         self.base_skel = view.skeleton
         self.view_revision = view.revision
@@ -277,6 +305,24 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
             self.jobs.watch(job, "playback")
         else:
             self.n_frames = min(len(pb.particles), len(self.poses))
+
+    def process_demo(self) -> None:
+        """Perceive the open demo and play it back in the background (core.pipeline): what
+        shows a demo without results, and the step after its broken input file is replaced.
+        On success the playback event opens the demo; on failure `problem` keeps the error."""
+        demo_id = self.demo_id
+        if demo_id is None:
+            return
+        self.problem = {"state": "processing", "error": None}
+        self._emit("problem")
+        job = self.service.rebuild_playback(demo_id)
+
+        def done(j: Any) -> None:
+            if j.state == "failed" and self.demo_id == demo_id and self.base_skel is None:
+                self.problem = {"state": "failed", "error": j.error}
+                self._emit("problem")
+
+        self.jobs.watch(job, f"processing {demo_id}", on_done=done)
 
     def view_revision_choice(self, choice: int | None) -> None:
         """Switch the viewed revision (None = follow the latest)."""
@@ -354,6 +400,8 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
     def show_frame(self, t: int) -> float:
         """Update rope, grippers, chunks and plot cursor together; returns server ms."""
         if self.demo_id is None or self.poses is None:
+            return 0.0
+        if self.base_skel is None and self.playback is None:  # nothing of this demo to show
             return 0.0
         t0 = time.perf_counter()
         with self.lock:

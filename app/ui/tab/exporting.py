@@ -11,16 +11,22 @@ from app.ui.recording import record_demo
 class ExportActions:
     """Both run as service jobs; the Export panel and the download follow them."""
 
-    def export(self, fmt: str, out: str, splits: list[str], reviewed_only: bool) -> None:
-        """Export the dataset in the background (the Export panel follows the job)."""
+    def export(
+        self, fmt: str, out: str, splits: list[str], reviewed_only: bool, overwrite: bool = False
+    ) -> None:
+        """Export the dataset in the background into the export root (the Export panel
+        follows the job); a bad folder or an existing one (without `overwrite`) raises why."""
         self.require_write()
-        self._emit("export", out)
-        self.jobs.watch(self.service.export_job(fmt, out, splits, reviewed_only), "export")
+        job = self.service.export_job(fmt, out, splits, reviewed_only, overwrite)
+        self._emit("export", str(self.service.export_target(out)))
+        self.jobs.watch(job, "export")
 
     def record(self) -> None:
         """Write the demo's Rerun recording in the background and download it in this tab."""
         self.require_write()
         demo_id = self.demo_id
+        if demo_id is None:
+            raise ValueError("no demo is open yet: pick one under 'Demo' first")
         out = self.service.path / "recordings" / f"{demo_id}.rrd"
         series = {k: v for k, v in self.series.items() if v is not None}
 
