@@ -10,7 +10,7 @@ from functools import cache
 
 @cache
 def kernels():
-    """(set_gripper_poses, rope_points, chain_project, slide_grasps), compiled once."""
+    """(set_gripper_poses, rope_points, rod_solve, slide_grasps), compiled once."""
     import warp as wp
 
     # Per-module "load took N ms" lines drown the CLI's output; ROPETWIN_WARP_VERBOSE=1 keeps them.
@@ -57,73 +57,185 @@ def kernels():
         u = arc - (float(i) + 0.5) * sl
         out[tid] = wp.transform_point(body_q[w * bodies_per_world + i], wp.vec3(0.0, 0.0, u))
 
+    @wp.func
+    def inv_inertia_world(q: wp.quat, inv_I: wp.mat33):
+        r = wp.quat_to_matrix(q)
+        return r * inv_I * wp.transpose(r)
+
+    @wp.func
+    def bend_twist(qa: wp.quat, qb: wp.quat):
+        # rotation vector of qa^-1 qb in a's frame: (bend x, bend y, twist z); 0 when straight
+        qr = wp.quat_inverse(qa) * qb
+        v = wp.vec3(qr[0], qr[1], qr[2])
+        w = qr[3]
+        if w < 0.0:
+            v = -v
+            w = -w
+        s = wp.length(v)
+        if s < 1.0e-9:
+            return 2.0 * v
+        return v * (2.0 * wp.atan2(s, w) / s)
+
+    @wp.func
+    def eliminate(
+        j: int,
+        base: int,
+        d: wp.mat33,
+        u: wp.mat33,
+        y: wp.vec3,
+        s_inv: wp.array(dtype=wp.mat33),
+        upper: wp.array(dtype=wp.mat33),
+        rhs: wp.array(dtype=wp.vec3),
+    ):
+        # one forward step of the block Thomas algorithm (row j of a block tridiagonal system)
+        if j > 0:
+            g = wp.transpose(upper[base + j - 1]) * s_inv[base + j - 1]
+            d = d - g * upper[base + j - 1]
+            y = y - g * rhs[base + j - 1]
+        s_inv[base + j] = wp.inverse(d)
+        upper[base + j] = u
+        rhs[base + j] = y
+
+    @wp.func
+    def back_substitute(
+        nj: int,
+        base: int,
+        s_inv: wp.array(dtype=wp.mat33),
+        upper: wp.array(dtype=wp.mat33),
+        rhs: wp.array(dtype=wp.vec3),
+        lam: wp.array(dtype=wp.vec3),
+    ):
+        nxt = wp.vec3(0.0)
+        for k in range(nj):
+            j = nj - 1 - k
+            nxt = s_inv[base + j] * (rhs[base + j] - upper[base + j] * nxt)
+            lam[base + j] = nxt
+
+    @wp.func
+    def move_body(
+        body_q: wp.array(dtype=wp.transform),
+        body_qd: wp.array(dtype=wp.spatial_vector),
+        b: int,
+        dx: wp.vec3,
+        dw: wp.vec3,
+        inv_dt: float,
+    ):
+        q = body_q[b]
+        rot = wp.transform_get_rotation(q)
+        rot = wp.normalize(rot + 0.5 * wp.quat(dw[0], dw[1], dw[2], 0.0) * rot)
+        body_q[b] = wp.transform(wp.transform_get_translation(q) + dx, rot)
+        body_qd[b] = body_qd[b] + wp.spatial_vector(dx * inv_dt, dw * inv_dt)
+
     @wp.kernel
-    def chain_project(
+    def rod_solve(
         body_q: wp.array(dtype=wp.transform),
         body_qd: wp.array(dtype=wp.spatial_vector),
         inv_m: wp.array(dtype=float),
         inv_I: wp.array(dtype=wp.mat33),
         pinned: wp.array(dtype=int),
         seg: wp.array(dtype=float),
+        rod: wp.array(dtype=wp.vec3),
         n_seg: int,
         bodies_per_world: int,
-        sweeps: int,
-        inv_dt: float,
+        passes: int,
+        dt: float,
+        s_inv: wp.array(dtype=wp.mat33),
+        upper: wp.array(dtype=wp.mat33),
+        rhs: wp.array(dtype=wp.vec3),
+        lam: wp.array(dtype=wp.vec3),
     ):
-        # Gauss-Seidel sweeps (forward, backward) of the joint point constraints along the chain:
-        # XPBD's parallel joint solve propagates tension slowly through a long light chain.
+        # The rope's joints, solved directly along the chain (one thread per rope): first the
+        # compliant, damped bend/twist of each joint, then its zero-stretch point constraint.
+        # Each linearised system (J W J^T + compliance) lambda = -C is block tridiagonal (3x3
+        # blocks) and eliminated end to end, so tension reaches the whole rope in one pass; held
+        # (pinned) capsules do not move. Compliance and damping follow XPBD (Macklin et al.
+        # 2016) as Newton's joint drives do.
         w = wp.tid()
         base = w * bodies_per_world
+        sb = w * n_seg
         h = 0.5 * seg[w]
-        for sweep in range(sweeps):
-            for k in range(n_seg - 1):
-                i = k
-                if sweep % 2 == 1:
-                    i = n_seg - 2 - k
-                ia = base + i
+        nj = n_seg - 1
+        inv_dt = 1.0 / dt
+        eye = wp.identity(n=3, dtype=float)
+        k = rod[w]  # (compliance of bend, of twist [rad / N m], damping time [s])
+        scale = 1.0 + k[2] * inv_dt
+        a_bend = k[0] * inv_dt * inv_dt
+        a_twist = k[1] * inv_dt * inv_dt
+        for _ in range(passes):
+            for j in range(nj):  # bend and twist
+                ia = base + j
                 ib = ia + 1
-                qa = body_q[ia]
-                qb = body_q[ib]
-                rota = wp.transform_get_rotation(qa)
-                rotb = wp.transform_get_rotation(qb)
-                xa = wp.transform_get_translation(qa)
-                xb = wp.transform_get_translation(qb)
-                ra = wp.quat_rotate(rota, wp.vec3(0.0, 0.0, h))
-                rb = wp.quat_rotate(rotb, wp.vec3(0.0, 0.0, -h))
-                d = (xb + rb) - (xa + ra)
-                c = wp.length(d)
-                if c > 1.0e-9:
-                    n = d / c
-                    wa = 0.0
-                    wb = 0.0
-                    Ra = wp.quat_to_matrix(rota)
-                    Rb = wp.quat_to_matrix(rotb)
-                    Ia = Ra * inv_I[ia] * wp.transpose(Ra)
-                    Ib = Rb * inv_I[ib] * wp.transpose(Rb)
-                    if pinned[ia] == 0:
-                        rna = wp.cross(ra, n)
-                        wa = inv_m[ia] + wp.dot(rna, Ia * rna)
-                    if pinned[ib] == 0:
-                        rnb = wp.cross(rb, n)
-                        wb = inv_m[ib] + wp.dot(rnb, Ib * rnb)
-                    if wa + wb > 0.0:
-                        p = n * (c / (wa + wb))
-                        if pinned[ia] == 0:
-                            dxa = p * inv_m[ia]
-                            dwa = Ia * wp.cross(ra, p)
-                            qn = rota + 0.5 * wp.quat(dwa[0], dwa[1], dwa[2], 0.0) * rota
-                            body_q[ia] = wp.transform(xa + dxa, wp.normalize(qn))
-                            body_qd[ia] = body_qd[ia] + wp.spatial_vector(
-                                dxa * inv_dt, dwa * inv_dt
-                            )
-                        if pinned[ib] == 0:
-                            dxb = -p * inv_m[ib]
-                            dwb = -(Ib * wp.cross(rb, p))
-                            qn = rotb + 0.5 * wp.quat(dwb[0], dwb[1], dwb[2], 0.0) * rotb
-                            body_q[ib] = wp.transform(xb + dxb, wp.normalize(qn))
-                            body_qd[ib] = body_qd[ib] + wp.spatial_vector(
-                                dxb * inv_dt, dwb * inv_dt
-                            )
+                rota = wp.transform_get_rotation(body_q[ia])
+                rotb = wp.transform_get_rotation(body_q[ib])
+                ra = wp.quat_to_matrix(rota)
+                c = ra * bend_twist(rota, rotb)
+                dc = wp.spatial_bottom(body_qd[ib]) - wp.spatial_bottom(body_qd[ia])
+                d = ra * wp.diag(wp.vec3(a_bend, a_bend, a_twist)) * wp.transpose(ra)
+                u = wp.mat33(0.0)
+                y = -(c + k[2] * dc)
+                if pinned[ia] == 0:
+                    d = d + scale * inv_inertia_world(rota, inv_I[ia])
+                if pinned[ib] == 0:
+                    iw_b = inv_inertia_world(rotb, inv_I[ib])
+                    d = d + scale * iw_b
+                    if j + 1 < nj:
+                        u = -scale * iw_b
+                elif pinned[ia] != 0:
+                    y = wp.vec3(0.0)  # both held: nothing moves
+                eliminate(j, sb, d, u, y, s_inv, upper, rhs)
+            back_substitute(nj, sb, s_inv, upper, rhs, lam)
+            for i in range(n_seg):
+                if pinned[base + i] == 0:
+                    ang = wp.vec3(0.0)
+                    if i > 0:
+                        ang = ang + lam[sb + i - 1]
+                    if i < nj:
+                        ang = ang - lam[sb + i]
+                    rot = wp.transform_get_rotation(body_q[base + i])
+                    dw = inv_inertia_world(rot, inv_I[base + i]) * ang
+                    move_body(body_q, body_qd, base + i, wp.vec3(0.0), dw, inv_dt)
+            for j in range(nj):  # zero stretch at the joint points
+                ia = base + j
+                ib = ia + 1
+                rota = wp.transform_get_rotation(body_q[ia])
+                rotb = wp.transform_get_rotation(body_q[ib])
+                arm_a = wp.quat_rotate(rota, wp.vec3(0.0, 0.0, h))
+                arm_b = wp.quat_rotate(rotb, wp.vec3(0.0, 0.0, -h))
+                xa = wp.transform_get_translation(body_q[ia])
+                xb = wp.transform_get_translation(body_q[ib])
+                d = wp.mat33(0.0)
+                u = wp.mat33(0.0)
+                y = -((xb + arm_b) - (xa + arm_a))
+                if pinned[ia] == 0:
+                    sa = wp.skew(arm_a)
+                    d = inv_m[ia] * eye + sa * inv_inertia_world(rota, inv_I[ia]) * wp.transpose(sa)
+                if pinned[ib] == 0:
+                    sk = wp.skew(arm_b)
+                    iw_b = inv_inertia_world(rotb, inv_I[ib])
+                    d = d + inv_m[ib] * eye + sk * iw_b * wp.transpose(sk)
+                    if j + 1 < nj:
+                        next_a = wp.skew(wp.quat_rotate(rotb, wp.vec3(0.0, 0.0, h)))
+                        u = -inv_m[ib] * eye - sk * iw_b * wp.transpose(next_a)
+                elif pinned[ia] != 0:
+                    d = eye  # both held: nothing moves
+                    y = wp.vec3(0.0)
+                eliminate(j, sb, d, u, y, s_inv, upper, rhs)
+            back_substitute(nj, sb, s_inv, upper, rhs, lam)
+            for i in range(n_seg):
+                if pinned[base + i] == 0:
+                    rot = wp.transform_get_rotation(body_q[base + i])
+                    lin = wp.vec3(0.0)
+                    ang = wp.vec3(0.0)
+                    if i > 0:
+                        lp = lam[sb + i - 1]
+                        lin = lin + lp
+                        ang = ang + wp.cross(wp.quat_rotate(rot, wp.vec3(0.0, 0.0, -h)), lp)
+                    if i < nj:
+                        ln = lam[sb + i]
+                        lin = lin - ln
+                        ang = ang - wp.cross(wp.quat_rotate(rot, wp.vec3(0.0, 0.0, h)), ln)
+                    dw = inv_inertia_world(rot, inv_I[base + i]) * ang
+                    move_body(body_q, body_qd, base + i, inv_m[base + i] * lin, dw, inv_dt)
 
     @wp.kernel
     def slide_grasps(
@@ -141,7 +253,7 @@ def kernels():
             a + (b - a) * alpha, wp.transform_get_rotation(xp_b[tid])
         )
 
-    return set_gripper_poses, rope_points, chain_project, slide_grasps
+    return set_gripper_poses, rope_points, rod_solve, slide_grasps
 
 
 # Warp's CPU graph capture is process-wide: kernels launched by any thread while one RopeSim

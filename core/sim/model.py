@@ -12,11 +12,11 @@ import numpy as np
 from core.data.rope_params import RopeParams
 from core.sim.geometry import segment_frames
 
-DEFAULT_SUBSTEPS = 20
+DEFAULT_SUBSTEPS = 10
 DEFAULT_ITERATIONS = 2
 DEFAULT_COLLIDE_EVERY = 2
-CONTACT_SKIN = 0.05  # contact skin per capsule, fraction of the radius (absorbs solver slop)
-DEFAULT_CHAIN_SWEEPS = 2
+CONTACT_SKIN = 0.1  # contact skin per capsule, fraction of the radius (absorbs solver slop)
+DEFAULT_ROD_PASSES = 1
 GRASP_JOINTS_PER_GRIPPER = 2
 PARKED_POSES = np.array(
     [[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0]]
@@ -48,39 +48,20 @@ class ModelBuilding:
             margin=CONTACT_SKIN * p.radius,
         )
         centres, quats = segment_frames(pts)
-        bodies, shapes, joints = [], [], []
-        kb = p.bend_stiffness / seg
-        kt = p.twist_stiffness / seg
-        for i in range(self.n_seg):
-            body = b.add_link(
+        # free capsules: the rod kernel (core.sim.kernels.rod_solve) holds them together
+        bodies = [
+            b.add_body(
                 xform=wp.transform(wp.vec3(*centres[i]), wp.quat(*quats[i])), label=f"seg{i}"
             )
-            shapes.append(b.add_shape_capsule(body, radius=p.radius, half_height=half, cfg=cfg))
-            if i == 0:
-                joints.append(b.add_joint_free(child=body))
-            else:
-                ax = newton.ModelBuilder.JointDofConfig
-                joints.append(
-                    b.add_joint_d6(
-                        bodies[-1],
-                        body,
-                        linear_axes=[],
-                        angular_axes=[
-                            ax(axis=(1, 0, 0), target_ke=kb, target_kd=kb * p.damping),
-                            ax(axis=(0, 1, 0), target_ke=kb, target_kd=kb * p.damping),
-                            ax(axis=(0, 0, 1), target_ke=kt, target_kd=kt * p.damping),
-                        ],
-                        parent_xform=wp.transform(wp.vec3(0.0, 0.0, half), wp.quat_identity()),
-                        child_xform=wp.transform(wp.vec3(0.0, 0.0, -half), wp.quat_identity()),
-                        collision_filter_parent=True,
-                    )
-                )
-            bodies.append(body)
-        b.add_articulation(joints)
+            for i in range(self.n_seg)
+        ]
+        shapes = [
+            b.add_shape_capsule(body, radius=p.radius, half_height=half, cfg=cfg) for body in bodies
+        ]
         # capsules closer along the rope than their diameter touch by construction: filter them
         reach = max(2, int(np.ceil(2.0 * p.radius / seg + 1.0 + 1e-9)))
         for i in range(self.n_seg):
-            for k in range(2, reach + 1):
+            for k in range(1, reach + 1):
                 if i + k < self.n_seg:
                     b.add_shape_collision_filter_pair(shapes[i], shapes[i + k])
         grippers = []
@@ -163,9 +144,25 @@ class ModelBuilding:
         )
         self._gripper_body = gid
         self._gripper_ids = wp.array(gid.reshape(-1), dtype=int, device=self.device)
-        self._pose_a = wp.zeros(2 * self.n_worlds, dtype=wp.transform, device=self.device)
-        self._pose_b = wp.zeros(2 * self.n_worlds, dtype=wp.transform, device=self.device)
-        self._seg_wp = wp.array(2.0 * np.array(self._half, dtype=np.float32), device=self.device)
+        # gripper poses at the frame's start (first half) and end (second half): one copy a frame
+        self._poses_wp = wp.zeros(4 * self.n_worlds, dtype=wp.transform, device=self.device)
+        self._pose_a = self._poses_wp[: 2 * self.n_worlds]
+        self._pose_b = self._poses_wp[2 * self.n_worlds :]
+        self._poses_host = (  # on the CPU a numpy view of the same memory: no copy call a frame
+            self._poses_wp.numpy().reshape(2, 2 * self.n_worlds, 7) if self.device.is_cpu else None
+        )
+        seg = 2.0 * np.array(self._half)
+        self._seg_wp = wp.array(seg.astype(np.float32), device=self.device)
+        # per rope: bend and twist compliance of one joint [rad / N m], damping time [s]
+        rod = [[s / p.bend_stiffness, s / p.twist_stiffness, p.damping] for s, p in zip(seg, self.params, strict=True)]
+        self._rod_wp = wp.array(np.array(rod, dtype=np.float32), dtype=wp.vec3, device=self.device)
+        rows = self.n_worlds * self.n_seg  # scratch of the rod kernel's block elimination
+        self._rod_scratch = [
+            wp.zeros(rows, dtype=wp.mat33, device=self.device),
+            wp.zeros(rows, dtype=wp.mat33, device=self.device),
+            wp.zeros(rows, dtype=wp.vec3, device=self.device),
+            wp.zeros(rows, dtype=wp.vec3, device=self.device),
+        ]
         self._pinned = np.zeros(self.model.body_count, dtype=np.int32)
         self._pinned_wp = wp.array(self._pinned, dtype=int, device=self.device)
         self._points = wp.zeros(self.n_worlds * self.n_points, dtype=wp.vec3, device=self.device)

@@ -29,9 +29,9 @@ from core.sim.grasp import Grasping
 from core.sim.gripper import DEFAULT_CAPTURE_RADIUS, GripperState
 from core.sim.kernels import kernels, serialized
 from core.sim.model import (
-    DEFAULT_CHAIN_SWEEPS,
     DEFAULT_COLLIDE_EVERY,
     DEFAULT_ITERATIONS,
+    DEFAULT_ROD_PASSES,
     DEFAULT_SUBSTEPS,
     PARKED_POSES,
     ModelBuilding,
@@ -68,7 +68,7 @@ class RopeSim(ModelBuilding, Grasping):
         solver_options: dict | None = None,
         segments: int | None = None,
         collide_every: int = DEFAULT_COLLIDE_EVERY,
-        chain_sweeps: int = DEFAULT_CHAIN_SWEEPS,
+        rod_passes: int = DEFAULT_ROD_PASSES,
         broad_phase: str | None = None,
     ):
         import warp as wp
@@ -89,8 +89,8 @@ class RopeSim(ModelBuilding, Grasping):
         plist = [params] * self.n_worlds if isinstance(params, RopeParams) else list(params)
         if len(plist) != self.n_worlds:
             raise ValueError(f"{len(plist)} RopeParams for {self.n_worlds} worlds")
-        if iterations < 2:
-            raise ValueError("iterations must be >= 2 (1 lets this XPBD rope diverge)")
+        if iterations < 1:
+            raise ValueError(f"iterations must be >= 1, got {iterations}")
         if substeps < 2 or substeps % 2:
             raise ValueError(f"substeps must be an even number >= 2, got {substeps}")
         self.params = plist
@@ -105,7 +105,9 @@ class RopeSim(ModelBuilding, Grasping):
             raise ValueError(f"collide_every ({collide_every}) must divide substeps ({substeps})")
         self.n_seg = int(segments)
         self.collide_every = int(collide_every)
-        self.chain_sweeps = int(chain_sweeps)
+        if rod_passes < 1:
+            raise ValueError(f"rod_passes must be >= 1, got {rod_passes}")
+        self.rod_passes = int(rod_passes)
         self.substeps = substeps
         self.iterations = iterations
         self.capture_radius = capture_radius
@@ -130,6 +132,7 @@ class RopeSim(ModelBuilding, Grasping):
         self._slip_dirty: set[int] = set()
         self._write_gripper_targets(self._gripper_cmd, self._gripper_cmd)
         self._teleport_grippers(self._gripper_cmd)
+        self._update_points()
         self.graph = None
         if use_graph:
             self._capture()
@@ -139,7 +142,7 @@ class RopeSim(ModelBuilding, Grasping):
     def _simulate_frame(self) -> None:
         import warp as wp
 
-        set_poses, _, project, slide = kernels()
+        set_poses, _, rod_solve, slide = kernels()
         dt = self.frame_dt / self.substeps
         for k in range(self.substeps):
             alpha = (k + 1) / self.substeps
@@ -164,35 +167,61 @@ class RopeSim(ModelBuilding, Grasping):
                 outputs=[self.model.joint_X_p],
                 device=self.device,
             )
+            # the rope's own joints first, then XPBD (gravity, contacts, grasps), so that
+            # contacts have the last word in every substep
+            wp.launch(
+                rod_solve,
+                dim=self.n_worlds,
+                inputs=[
+                    self.state_0.body_q,
+                    self.state_0.body_qd,
+                    self.model.body_inv_mass,
+                    self.model.body_inv_inertia,
+                    self._pinned_wp,
+                    self._seg_wp,
+                    self._rod_wp,
+                    self.n_seg,
+                    self.bodies_per_world,
+                    self.rod_passes,
+                    dt,
+                    *self._rod_scratch,
+                ],
+                device=self.device,
+            )
             self.state_0.clear_forces()
             if k % self.collide_every == 0:
                 self.pipeline.collide(self.state_0, self.contacts)
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
-            if self.chain_sweeps > 0:
-                wp.launch(
-                    project,
-                    dim=self.n_worlds,
-                    inputs=[
-                        self.state_0.body_q,
-                        self.state_0.body_qd,
-                        self.model.body_inv_mass,
-                        self.model.body_inv_inertia,
-                        self._pinned_wp,
-                        self._seg_wp,
-                        self.n_seg,
-                        self.bodies_per_world,
-                        self.chain_sweeps,
-                        1.0 / dt,
-                    ],
-                    device=self.device,
-                )
+        self._update_points()
+
+    def _update_points(self) -> None:
+        """Resample every rope's points from its capsules into `_points` (part of the frame)."""
+        import warp as wp
+
+        _, rope_points, _, _ = kernels()
+        wp.launch(
+            rope_points,
+            dim=self.n_worlds * self.n_points,
+            inputs=[
+                self.state_0.body_q,
+                self._seg_wp,
+                self.n_points,
+                self.n_seg,
+                self.bodies_per_world,
+            ],
+            outputs=[self._points],
+            device=self.device,
+        )
 
     def _write_gripper_targets(self, start: np.ndarray, end: np.ndarray) -> None:
-        a = np.concatenate([start[..., :3], start[..., 3:7]], axis=-1).reshape(-1, 7)
-        b = np.concatenate([end[..., :3], end[..., 3:7]], axis=-1).reshape(-1, 7)
-        self._pose_a.assign(a.astype(np.float32))
-        self._pose_b.assign(b.astype(np.float32))
+        """Gripper poses at the frame's start and end, (W, 2, 8) commands each, in one copy."""
+        if self._poses_host is not None:  # CPU: write into the warp array's own memory
+            self._poses_host[0] = start[..., :7].reshape(-1, 7)
+            self._poses_host[1] = end[..., :7].reshape(-1, 7)
+        else:
+            both = np.stack([start[..., :7], end[..., :7]]).reshape(-1, 7)
+            self._poses_wp.assign(both.astype(np.float32))
 
     def _teleport_grippers(self, cmd: np.ndarray) -> None:
         q = self.state_0.body_q.numpy().copy()
@@ -262,22 +291,6 @@ class RopeSim(ModelBuilding, Grasping):
     @serialized
     def particles_all(self) -> np.ndarray:
         """(W, N, 3) float32 rope points of every world (capsule endpoints, averaged at joints)."""
-        import warp as wp
-
-        _, rope_points, _, _ = kernels()
-        wp.launch(
-            rope_points,
-            dim=self.n_worlds * self.n_points,
-            inputs=[
-                self.state_0.body_q,
-                self._seg_wp,
-                self.n_points,
-                self.n_seg,
-                self.bodies_per_world,
-            ],
-            outputs=[self._points],
-            device=self.device,
-        )
         return self._points.numpy().reshape(self.n_worlds, self.n_points, 3).copy()
 
     @serialized

@@ -21,27 +21,33 @@ def validate_particles(particles: np.ndarray, what: str = "particles") -> np.nda
 
 
 def validate_poses(poses: np.ndarray, what: str = "poses") -> np.ndarray:
-    """(..., 16) finite array; quaternions normalised (with a warning when they were not)."""
+    """(..., 16) finite array; quaternions normalised (with a warning when they were not).
+
+    Called once per simulated frame, so it makes few numpy calls (all arms at once)."""
     arr = np.array(poses, dtype=np.float64)
     if arr.ndim == 0 or arr.shape[-1] != 16:
         raise ValueError(
             f"{what} must be 16 values per frame ([x,y,z,qx,qy,qz,qw,open] x 2 arms), "
             f"got shape {arr.shape}"
         )
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{what} contains non-finite values")
-    for arm in range(2):
-        q = arr[..., arm * 8 + 3 : arm * 8 + 7]
-        norm = np.linalg.norm(q, axis=-1)
-        if np.any(norm < 1e-9):
-            raise ValueError(f"{what}: arm {arm} has a zero quaternion")
-        if np.any(np.abs(norm - 1.0) > 1e-3):
-            warnings.warn(
-                f"{what}: arm {arm} quaternions are not unit length "
-                f"(norm {norm.min():.4f}..{norm.max():.4f}); normalising",
-                stacklevel=3,
-            )
-        arr[..., arm * 8 + 3 : arm * 8 + 7] = q / norm[..., None]
-    arr[..., 7] = np.clip(arr[..., 7], 0.0, 1.0)
-    arr[..., 15] = np.clip(arr[..., 15], 0.0, 1.0)
+    arms = arr.reshape(*arr.shape[:-1], 2, 8)  # a view: edits land in arr
+    q = arms[..., 3:7]
+    norm = np.sqrt(np.einsum("...i,...i->...", q, q))  # (..., 2)
+    off = np.abs(norm - 1.0) > 1e-3
+    if off.any():
+        per_arm = norm.reshape(-1, 2)
+        for arm in range(2):
+            n = per_arm[:, arm]
+            if np.any(n < 1e-9):
+                raise ValueError(f"{what}: arm {arm} has a zero quaternion")
+            if np.any(np.abs(n - 1.0) > 1e-3):
+                warnings.warn(
+                    f"{what}: arm {arm} quaternions are not unit length "
+                    f"(norm {n.min():.4f}..{n.max():.4f}); normalising",
+                    stacklevel=3,
+                )
+    q /= norm[..., None]
+    np.clip(arms[..., 7], 0.0, 1.0, out=arms[..., 7])
     return arr
