@@ -9,14 +9,14 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 import uuid
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
-from core.data.atomic import atomic_write_bytes, atomic_write_json
+from core.data.atomic import atomic_write_bytes, atomic_write_json, make_temp_dir
 from core.data.conventions import FPS, is_valid_name, validate_demo_id
 from core.data.demo import Demo, DemoInfo
 from core.data.errors import DemoFormatError
@@ -24,8 +24,10 @@ from core.data.files import npy_bytes, read_json, write_npz
 from core.data.jsonable import to_jsonable
 from core.data.locking import file_lock
 from core.data.provenance import now
+from core.data.rope_params import TEMPLATES as ROPE_TEMPLATES
 from core.data.rope_params import RopeParams
 from core.data.snapshot import Snapshot, SnapshotError, store_snapshot
+from core.data.validation import validate_doc
 
 __all__ = [
     "Dataset",
@@ -38,6 +40,36 @@ __all__ = [
 
 FORMAT_NAME = "ropetwin-dataset"
 FORMAT_VERSION = 1
+
+
+class DatasetDoc(BaseModel):
+    """dataset.json: the dataset's identity, frame rate, rope types and split lists."""
+
+    model_config = ConfigDict(extra="allow")  # strict per field: a rope is read from a dict
+
+    format: Literal["ropetwin-dataset"]
+    version: Literal[1]
+    name: Annotated[str, Field(strict=True)] = ""
+    fps: Annotated[int, Field(gt=0, strict=True)] = FPS
+    created: Annotated[str, Field(strict=True)] = ""
+    ropes: dict[str, RopeParams] = Field({}, description="rope id -> RopeParams")
+    splits: Annotated[dict[str, list[str]], Field(strict=True)] = Field(
+        {}, description="split name -> demo ids"
+    )
+
+
+DATASET_TEMPLATES = {
+    "version": "unsupported version {input!r}",
+    "ropes": "'ropes' and 'splits' must be objects",
+    "splits": "'ropes' and 'splits' must be objects",
+    "fps": "fps must be a positive integer, got {input!r}",
+    "name": "name must be a string, got {input!r}",
+    **ROPE_TEMPLATES,
+}
+
+
+def _where_rope(loc: tuple, doc: Any) -> str:
+    return f"rope {loc[1]!r}: " if len(loc) > 1 and loc[0] == "ropes" else ""
 
 
 class DemoNotFoundError(LookupError):
@@ -91,12 +123,7 @@ class Dataset:
         doc = read_json(file)
         if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
             raise DemoFormatError(file, f"not a ropetwin dataset (format != {FORMAT_NAME!r})")
-        if doc.get("version") != FORMAT_VERSION:
-            raise DemoFormatError(file, f"unsupported version {doc.get('version')!r}")
-        if not isinstance(doc.get("ropes", {}), dict) or not isinstance(
-            doc.get("splits", {}), dict
-        ):
-            raise DemoFormatError(file, "'ropes' and 'splits' must be objects")
+        validate_doc(DatasetDoc, doc, file, DATASET_TEMPLATES, _where_rope)
         doc.setdefault("ropes", {})
         doc.setdefault("splits", {})
         return cls(root, doc)
@@ -205,6 +232,8 @@ class Dataset:
         teleop_raw: str | os.PathLike[str] | None = None,
         meta: dict[str, Any] | None = None,
         overwrite: bool = False,
+        wrist_cameras: list[Any] | None = None,
+        later_snapshots: dict[int, Any] | None = None,
     ) -> Demo:
         """Write one demo atomically (all-or-nothing) and record it in the split list.
 
@@ -216,6 +245,8 @@ class Dataset:
         ground_truth: {name: ndarray -> ground_truth/<name>.npy, other -> <name>.json}.
         teleop_raw: the original teleop file, kept as teleop_raw.<ext>.
         meta: extra keys stored in meta.json.
+        wrist_cameras: core.data.wrist_cameras.WristCamera calibration -> wrist/cameras.json.
+        later_snapshots: {frame: snapshot (as `snapshot`)} -> snapshots/<frame>/.
         """
         from core.data.teleop import check_trajectory
 
@@ -235,7 +266,7 @@ class Dataset:
         n_frames = 0 if poses is None else len(poses)
 
         self.demos_dir.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{demo_id}-", dir=self.demos_dir))
+        tmp = make_temp_dir(self.demos_dir, prefix=f".tmp-{demo_id}-")
         try:
             if poses is not None:
                 write_npz(tmp / "teleop.npz", t=t, poses=poses)
@@ -257,6 +288,15 @@ class Dataset:
                             f"{len(frames)} frames but the trajectory has {n_frames}",
                         )
                     write_mp4(tmp / "wrist" / f"{cam}.mp4", frames, fps=self.fps)
+            if wrist_cameras:
+                from core.data.wrist_cameras import write_wrist_cameras
+
+                write_wrist_cameras(tmp / "wrist" / "cameras.json", wrist_cameras)
+            for frame, snap in (later_snapshots or {}).items():
+                from core.data.later_snapshots import check_frame, later_snapshot_dir
+
+                check_frame(frame, n_frames, final / "snapshots" / str(frame))
+                store_snapshot(snap, later_snapshot_dir(tmp, frame))
             for name, value in (ground_truth or {}).items():
                 if not is_valid_name(name):
                     raise ValueError(f"invalid ground-truth name {name!r}")

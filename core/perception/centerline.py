@@ -9,40 +9,75 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
-from scipy import ndimage
 
 from core.perception.errors import PerceptionError
 from core.perception.graph import Graph, skeleton_graph
 
+_K3 = np.ones((3, 3), np.uint8)
 
-def rope_width_px(mask: np.ndarray) -> float:
+
+def distance_px(mask: np.ndarray) -> np.ndarray:
+    """Distance (px, float32) of every mask pixel to the nearest background pixel or the image
+    border (OpenCV's 5x5 chamfer approximation of the Euclidean distance: within ~2 %)."""
+    m = np.pad(np.asarray(mask, np.uint8), 1)
+    return cv2.distanceTransform(m, cv2.DIST_L2, 5)[1:-1, 1:-1]
+
+
+def local_width(dt: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Footprint width (px) at points (x, y): twice their distance to the background."""
+    xy = np.rint(np.asarray(pts)).astype(int)
+    h, w = dt.shape
+    return 2.0 * dt[np.clip(xy[:, 1], 0, h - 1), np.clip(xy[:, 0], 0, w - 1)]
+
+
+def rope_width_px(mask: np.ndarray, dt: np.ndarray | None = None) -> float:
     """Typical rope width in pixels: twice the median distance to the background along the
-    medial ridge (local maxima of the distance transform)."""
+    medial ridge (local maxima of the distance transform), leaving out the ridge where strands
+    merge (more than 1.3x the lower quartile)."""
     m = np.asarray(mask, bool)
     if not m.any():
         return 0.0
-    dt = ndimage.distance_transform_edt(m)
-    ridge = m & (dt >= ndimage.maximum_filter(dt, size=3)) & (dt >= 1.0)
+    dt = distance_px(m) if dt is None else dt
+    ridge = m & (dt >= cv2.dilate(dt, _K3)) & (dt >= 1.0)
     vals = dt[ridge]
     if vals.size == 0:
         return float(2 * dt.max())
+    # ridges inside merged strands (crossings, contact) run wider: keep the single-rope mode
+    vals = vals[vals <= 1.3 * np.percentile(vals, 25)]
     return float(max(2.0 * np.median(vals) - 1.0, 1.0))
 
 
-def _holes_smaller_than(m: np.ndarray, area: float) -> np.ndarray:
-    """Background components not touching the border (holes) with fewer than `area` pixels.
+def _blobs(m: np.ndarray) -> tuple[tuple, np.ndarray]:
+    """Outer contours of the 8-connected components of m and their pixel counts (contour
+    area plus half the perimeter: exact for pixel blobs up to the corners)."""
+    cs, _ = cv2.findContours(m.view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    px = np.array([cv2.contourArea(c) + 0.5 * len(c) + 1.0 for c in cs], float)
+    return cs, px
 
-    Labelling is O(pixels); scipy's binary_fill_holes iterates dilations and is much slower."""
-    lab, n = ndimage.label(~m)
-    if n == 0:
-        return np.zeros_like(m)
-    border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
-    sizes = np.bincount(lab.ravel(), minlength=n + 1)
-    small = sizes < area
-    small[border] = False
-    small[0] = False
-    return small[lab]
+
+def _holes(m: np.ndarray) -> tuple[tuple, np.ndarray]:
+    """The holes of m (background not connected to the image border) as contours + sizes."""
+    inv = np.pad((~m).view(np.uint8), 1, constant_values=1)
+    cv2.floodFill(inv, None, (0, 0), 2, flags=4)  # the outer background, border-connected
+    return _blobs(inv[1:-1, 1:-1] == 1)
+
+
+def _fill(m: np.ndarray, contours: tuple, sel: np.ndarray, value: int) -> np.ndarray:
+    """m with the selected contours' insides set to value (returns a new array)."""
+    pick = [c for c, k in zip(contours, sel, strict=True) if k]
+    if not pick:
+        return m
+    out = m.astype(np.uint8)
+    cv2.drawContours(out, pick, -1, value, thickness=cv2.FILLED)
+    return out > 0
+
+
+def _holes_smaller_than(m: np.ndarray, area: float) -> np.ndarray:
+    """Background components not touching the border (holes) with fewer than `area` pixels."""
+    cs, px = _holes(m)
+    return _fill(np.zeros_like(m), cs, px < area, 1) & ~m
 
 
 def clean_mask(mask: np.ndarray, width: float | None = None) -> tuple[np.ndarray, float]:
@@ -50,32 +85,54 @@ def clean_mask(mask: np.ndarray, width: float | None = None) -> tuple[np.ndarray
 
     Holes smaller than about half a rope width squared are segmentation noise; larger holes are
     real loops of the rope and stay open. Gaps between ropes lying side by side are not closed.
+    Works on contours (OpenCV) rather than labelled images: cost follows the outlines.
     """
     m = np.asarray(mask) != 0
     # pinholes and single-pixel specks first, so they do not shrink the width estimate
-    m = m | _holes_smaller_than(m, 3)
-    m = ndimage.binary_opening(m, structure=np.ones((2, 2))) | (
-        m & ndimage.binary_erosion(m, np.ones((3, 3)), iterations=1)
-    )
+    holes, hole_px = _holes(m)
+    m = _fill(m, holes, hole_px < 3, 1)
+    u = m.view(np.uint8)
+    k2 = np.ones((2, 2), np.uint8)
+    opened = cv2.dilate(cv2.erode(u, k2), k2, anchor=(0, 0))
+    m = (opened > 0) | (m & (cv2.erode(u, _K3, borderValue=0) > 0))
     if width is None:
         width = rope_width_px(m)
-    m = m | _holes_smaller_than(m, max(4.0, 0.5 * width * width))
-    lab, n = ndimage.label(m, structure=np.ones((3, 3)))
-    if n:
-        sizes = ndimage.sum(m, lab, np.arange(1, n + 1))
-        keep = np.concatenate([[False], sizes >= max(4.0, 1.5 * width * width)])
-        m = keep[lab]
+    # the holes of the input (the speck opening above only makes them larger)
+    m = _fill(m, holes, hole_px < max(4.0, 0.5 * width * width), 1)
+    blobs, blob_px = _blobs(m)
+    m = _fill(m, blobs, blob_px < max(4.0, 1.5 * width * width), 0)
     if width >= 4:  # smooth ragged edges a little without bridging a gap between ropes
-        m = ndimage.binary_opening(m, structure=np.ones((3, 3)))
+        m = cv2.morphologyEx(m.view(np.uint8), cv2.MORPH_OPEN, _K3) > 0
     return m, float(width)
 
 
-def mask_graph(mask: np.ndarray, width: float) -> Graph:
-    """Medial-axis skeleton of a cleaned mask, traced into a graph with spurs pruned."""
+def mask_graph(mask: np.ndarray, width: float, dt: np.ndarray | None = None) -> Graph:
+    """Medial-axis skeleton of a cleaned mask, traced into a graph with spurs pruned.
+
+    With `dt` (the mask's `distance_px`), short edges between junctions that run through a
+    neck narrower than half a rope (two strands touching at a point) are dropped too."""
     from skimage.morphology import skeletonize
 
+    from core.perception.graph import prune_spurs
+
     sk = skeletonize(np.pad(np.asarray(mask, bool), 1))[1:-1, 1:-1]
-    return skeleton_graph(sk, spur_len=1.2 * width + 2.0, min_component=2.0 * width)
+    spur, tiny = 1.2 * width + 2.0, 2.0 * width
+    g = skeleton_graph(sk, spur_len=spur, min_component=tiny)
+    if dt is not None:
+        deg = g.degree()
+        necks = [
+            k
+            for k, e in g.edges.items()
+            if e.a != e.b
+            and min(deg[e.a], deg[e.b]) >= 3
+            and e.length < 1.5 * width
+            and np.median(local_width(dt, e.pts)) < 0.5 * width
+        ]
+        if necks:
+            for k in necks:
+                g.remove_edge(k)
+            prune_spurs(g, spur, tiny)
+    return g
 
 
 @dataclass
@@ -146,8 +203,9 @@ class Raster:
         key = ("_hm", radius)
         cache = self.__dict__.setdefault("_cache", {})
         if key not in cache:
-            filled = np.where(np.isnan(self.height), -np.inf, self.height)
-            hm = ndimage.maximum_filter(filled, size=2 * radius + 1)
+            filled = np.where(np.isnan(self.height), -np.inf, self.height).astype(np.float32)
+            k = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+            hm = cv2.dilate(filled, k, borderType=cv2.BORDER_REPLICATE).astype(np.float64)
             cache[key] = np.where(np.isfinite(hm), hm, np.nan)
         return cache[key]
 
@@ -182,7 +240,8 @@ def rasterise(
     height = np.where(occ, total / np.maximum(count, 1), np.nan)
     if footprint is not None:
         # splat only where the samples are sparse: dense areas keep the gaps between strands
-        sparse = ndimage.uniform_filter(occ.astype(np.float32), size=5)[y, x] < 0.45
+        box = cv2.blur(occ.astype(np.float32), (5, 5), borderType=cv2.BORDER_REFLECT)
+        sparse = box[y, x] < 0.45
         k = np.clip(np.rint(0.5 * np.asarray(footprint) / cell - 0.5), 0, 3).astype(int)
         for r in range(1, 4):
             sel = (k == r) & sparse
@@ -191,7 +250,9 @@ def rasterise(
             layer = np.zeros((h, w), bool)
             layer[y[sel], x[sel]] = True
             yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
-            occ |= ndimage.binary_dilation(layer, structure=(xx * xx + yy * yy) <= r * r)
+            disc = ((xx * xx + yy * yy) <= r * r).astype(np.uint8)
+            occ |= cv2.dilate(layer.view(np.uint8), disc, borderValue=0) > 0
     # close the gaps between sparse samples (about one voxel) without merging separate strands
-    occ = ndimage.binary_closing(np.pad(occ, 2), structure=np.ones((3, 3)))[2:-2, 2:-2]
+    padded = np.pad(occ, 2).view(np.uint8)
+    occ = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, _K3, borderValue=0)[2:-2, 2:-2] > 0
     return Raster(occupancy=occ, height=height, u0=u0, v0=v0, cell=cell)

@@ -27,19 +27,24 @@ def load_snapshot(path: str | os.PathLike[str]):
     return read_snapshot(path)
 
 
+# the clock of the per-stage timings: wall time (what a person waits); a benchmark may set
+# time.process_time to see the CPU each stage costs whatever else runs on the machine
+STAGE_CLOCK = time.perf_counter
+
+
 class _Timer:
     def __init__(self) -> None:
         self.ms: dict[str, float] = {}
-        self._t = time.perf_counter()
+        self._t = STAGE_CLOCK()
         self._t0 = self._t
 
     def lap(self, name: str) -> None:
-        now = time.perf_counter()
+        now = STAGE_CLOCK()
         self.ms[name] = round(1000.0 * (now - self._t), 2)
         self._t = now
 
     def total(self) -> None:
-        self.ms["total"] = round(1000.0 * (time.perf_counter() - self._t0), 2)
+        self.ms["total"] = round(1000.0 * (STAGE_CLOCK() - self._t0), 2)
 
 
 def _end_visible(views, end: np.ndarray, margin: float = 8.0) -> bool:
@@ -84,12 +89,12 @@ def _extend_end(
     return np.concatenate([xy, ext]) if at_end else np.concatenate([ext[::-1], xy])
 
 
-def _wide_stretches(mask: np.ndarray, g, width: float) -> list[np.ndarray]:
+def _wide_stretches(dt: np.ndarray, g, width: float) -> list[np.ndarray]:
     """Centres of skeleton stretches (longer than a rope width) where the footprint is much
-    wider than one rope: strands lying side by side in contact, merged into one blob."""
+    wider than one rope: strands lying side by side in contact, merged into one blob.
+    `dt`: the footprint's distance to the background (`distance_px`)."""
     from scipy import ndimage
 
-    dt = ndimage.distance_transform_edt(np.pad(mask, 1))[1:-1, 1:-1]
     out = []
     for e in g.edges.values():
         xy = np.rint(e.pts).astype(int)
@@ -125,6 +130,7 @@ class _Footprint:
     width: float  # rope width in cells
     graph: Any  # Graph of the mask's medial axis
     contact: list[np.ndarray]  # centres of stretches where strands lie side by side
+    dt: np.ndarray  # (H, W) distance to the background, in cells (`distance_px`)
 
 
 def perceive(
@@ -251,7 +257,10 @@ def _footprint(P: np.ndarray, F: np.ndarray, plane, cell: float, run: _Run) -> _
             "no rope found: only specks stand off the table (nothing rope-sized)",
             run.src,
         )
-    g = mask_graph(clean, width)
+    from core.perception.centerline import distance_px
+
+    dt = distance_px(clean)
+    g = mask_graph(clean, width, dt)
     longest = max((e.length for e in g.edges.values()), default=0.0) * cell
     if longest < 0.03:
         raise PerceptionError(
@@ -259,7 +268,7 @@ def _footprint(P: np.ndarray, F: np.ndarray, plane, cell: float, run: _Run) -> _
             f"no rope found: the longest piece standing off the table is {1000 * longest:.0f} mm",
             run.src,
         )
-    contact = _wide_stretches(clean, g, width)
+    contact = _wide_stretches(dt, g, width)
     for xy_c in contact:
         uv = raster.to_uv(xy_c[None])[0]
         run.warnings.append(
@@ -268,13 +277,14 @@ def _footprint(P: np.ndarray, F: np.ndarray, plane, cell: float, run: _Run) -> _
         )
     run.info["contact_regions"] = len(contact)
     run.timer.lap("centerline")
-    return _Footprint(frame, raster, clean, width, g, contact)
+    return _Footprint(frame, raster, clean, width, g, contact, dt)
 
 
 def _junctions(fp: _Footprint, cell: float, run: _Run) -> tuple[dict, list]:
     """Junctions of the graph (crossings, touches, ends) and the upper blobs (strands lying on
     strands). Strands keep their height through a crossing (the upper one stays up): branches
     are paired by height as well as by straightness."""
+    from core.perception.centerline import local_width
     from core.perception.crossings import find_junctions
     from core.perception.layers import stacked_fraction, upper_blobs
 
@@ -302,6 +312,7 @@ def _junctions(fp: _Footprint, cell: float, run: _Run) -> tuple[dict, list]:
         value_scale=0.25 * d0,
         stacked_cover=lambda pts: stacked_fraction(blob_labels, pts),
         arm_value=arm_top,
+        local_width=lambda pts: local_width(fp.dt, pts),
     )
     run.timer.lap("crossings")
     return junctions, blobs

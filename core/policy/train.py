@@ -222,6 +222,7 @@ class _Trainer:
         self.step, self.best_val, self.best_step, self.elapsed0 = 0, math.inf, -1, 0.0
         self.history: list[dict[str, float]] = []
         self.elapsed = 0.0
+        self._resume_noise: torch.Tensor | None = None
 
     def setup(self, train_demos: Sequence[DemoArrays], val_demos: Sequence[DemoArrays]) -> None:
         """Seeds, the model (normalised on the train demos), optimiser, data on the device."""
@@ -268,6 +269,8 @@ class _Trainer:
                 model, device_ids=[device.index] if device.type == "cuda" else None
             )
         model.train()
+        if self._resume_noise is not None:  # dropout and latent noise as the unbroken run drew
+            self._set_noise_state(self._resume_noise.to(torch.uint8))
 
     def _resume(self) -> None:
         out = self.out
@@ -279,6 +282,19 @@ class _Trainer:
         self.history = [r for r in _read_curves(out / "curves.csv") if r["step"] <= self.step]
         if f"rng_{self.dist.rank}" in extra_t:
             self.gen.set_state(extra_t[f"rng_{self.dist.rank}"].to(torch.uint8))
+        self._resume_noise = extra_t.get(f"torch_rng_{self.dist.rank}")
+
+    def _noise_state(self) -> torch.Tensor:
+        """Torch's generator state on the device (dropout and the CVAE's latent noise draw it)."""
+        if self.device.type == "cuda":
+            return torch.cuda.get_rng_state(self.device)
+        return torch.get_rng_state()
+
+    def _set_noise_state(self, state: torch.Tensor) -> None:
+        if self.device.type == "cuda":
+            torch.cuda.set_rng_state(state, self.device)
+        else:
+            torch.set_rng_state(state)
 
     def run(self) -> None:
         """Optimise until `opts.steps` (or the time limit), validating every `eval_every`."""
@@ -347,7 +363,10 @@ class _Trainer:
     def _checkpoint(self, elapsed: float) -> None:
         out = self.out
         save_weights(out / "last.safetensors", self.model, self.config)
-        rng = {f"rng_{self.dist.rank}": self.gen.get_state()}
+        rng = {
+            f"rng_{self.dist.rank}": self.gen.get_state(),
+            f"torch_rng_{self.dist.rank}": self._noise_state(),
+        }
         state = {
             "step": self.step,
             "best_val": self.best_val,

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -36,8 +36,10 @@ class SynthPreset:
     wrist_size: tuple[int, int] = (224, 224)
     duration_scale: float = 1.0  # < 1 makes the operator faster (shorter demos)
     max_duration: float | None = None  # [s] cut the recording
-    world_particles: int = 150
+    world_particles: int | None = None  # world rope nodes (default: 4x the twin's segments + 1)
     settle_seconds: float = 1.0
+    world_model: str = "vbd"  # "vbd": Newton's cable; "twin": core.sim's own model (checks)
+    world_params: str = "drawn"  # "drawn": hidden per-rope parameters; "nominal": catalogue
 
     @property
     def n_demos(self) -> int:
@@ -62,6 +64,7 @@ class DemoSpec:
     kind: str
     seed: int
     index: int
+    dataset_seed: int = 0  # the rope's hidden world parameters come from it (`rope_rng`)
 
 
 def get_preset(name: str | SynthPreset, **overrides: Any) -> SynthPreset:
@@ -92,8 +95,14 @@ def plan_dataset(preset: SynthPreset, seed: int = 0) -> list[DemoSpec]:
         j = per_rope.get(rope, 0)
         per_rope[rope] = j + 1
         kind = KINDS[(j + ROPE_IDS.index(rope)) % len(KINDS)]
-        specs.append(DemoSpec(f"synth_{i:04d}", rope, split, kind, int(ss.generate_state(1)[0]), i))
+        demo_seed = int(ss.generate_state(1)[0])
+        specs.append(DemoSpec(f"synth_{i:04d}", rope, split, kind, demo_seed, i, seed))
     return specs
+
+
+def rope_rng(dataset_seed: int, rope_id: str) -> np.random.Generator:
+    """The generator of one rope's hidden world parameters: every demo of a rope shares them."""
+    return np.random.default_rng([int(dataset_seed), 7919, ROPE_IDS.index(rope_id)])
 
 
 def _quiet_warp() -> None:
@@ -131,8 +140,15 @@ def _generate_demo(
     from core.synth.knots import KnotLayout, find_crossings, same_topology
     from core.synth.operator import script_demo
     from core.synth.render import default_wrist_cameras, snapshot_views, table_mesh
-    from core.synth.world import execute, grasp_events, make_settled_layout, world_params
-    from core.synth.wrist import gripper_meshes, render_wrist_streams
+    from core.synth.world import (
+        DemoWorld,
+        execute,
+        grasp_events,
+        later_snapshot_frames,
+        make_settled_layout,
+        world_params,
+    )
+    from core.synth.wrist import gripper_meshes, render_wrist_streams, wrist_calibration
 
     start = time.perf_counter()
     ds = Dataset.open(dataset_path)
@@ -140,7 +156,12 @@ def _generate_demo(
         return {"demo_id": spec.demo_id, "skipped": True, "seconds": 0.0}
     rng = np.random.default_rng(spec.seed)
     twin = ROPE_PRESETS[spec.rope_id]
-    pw = world_params(twin, preset.world_particles)
+    pw = world_params(
+        twin,
+        preset.world_particles,
+        rng=rope_rng(spec.dataset_seed, spec.rope_id) if preset.world_params == "drawn" else None,
+        model=preset.world_model,
+    )
     timings: dict[str, float] = {}
     tick = time.perf_counter()
 
@@ -150,9 +171,12 @@ def _generate_demo(
         timings[name] = round(timings.get(name, 0.0) + now - tick, 3)
         tick = now
 
+    world = DemoWorld(pw)  # built once per demo, reset for each layout and the playback
     redrawn = 0
     while True:  # a layout whose topology changes before frame 0 is redrawn (twice at most)
-        settled = make_settled_layout(spec.kind, pw, rng, seconds=preset.settle_seconds)
+        settled = make_settled_layout(
+            spec.kind, pw, rng, seconds=preset.settle_seconds, world=world
+        )
         lap("settle")
         seen = KnotLayout(spec.kind, settled.particles, settled.crossings, pw.radius)
         op = script_demo(
@@ -163,7 +187,7 @@ def _generate_demo(
         np.savez(raw, t=op.t, poses=op.poses)
         t30, poses30 = import_teleop(raw, fps=ds.fps)
         lap("operator")
-        res = execute(settled.particles, poses30, pw)
+        res = execute(settled.particles, poses30, pw, world=world)
         lap("world_playback")
         truth0 = np.asarray(res.particles[0], dtype=np.float64)
         crossings = find_crossings(truth0)
@@ -186,6 +210,14 @@ def _generate_demo(
     )
     lap("wrist_render")
     events = grasp_events(res.grasped, t30, res.particles, poses30)
+    later = {}  # snapshots rendered from the world after each macro action (each release)
+    for f in later_snapshot_frames(events, len(poses30)):
+        rope_f = np.asarray(res.particles[f], dtype=np.float64)
+        centre_f = np.r_[rope_f[:, :2].mean(axis=0), 0.0]
+        cams_f = default_wrist_cameras(preset.n_views, w, h, center=centre_f, rng=rng, jitter=0.01)
+        grippers_f = gripper_meshes(res.gripper_poses[f], res.openness[f])
+        later[f] = snapshot_views(rope_f, pw.radius, pw.colour, cams_f, rng, grippers_f, table)
+    lap("later_snapshots")
     ground_truth = {
         "centerline": truth0.astype(np.float32),
         "particles100": resample_polyline(truth0, twin.n_particles).astype(np.float32),
@@ -220,11 +252,15 @@ def _generate_demo(
         wrist=wrist,
         ground_truth=ground_truth,
         teleop_raw=raw,
+        wrist_cameras=wrist_calibration(ww, wh),
+        later_snapshots=later,
         meta={
             "knot": spec.kind,
             "n_crossings": len(crossings),
             "seed": spec.seed,
-            "world_particles": pw.n_particles,
+            "world_particles": int(res.particles.shape[1]),
+            "world_model": pw.model,
+            "later_snapshots": sorted(later),
             "generator": "core.synth",
         },
         overwrite=overwrite,
@@ -273,12 +309,14 @@ def generate_dataset(
     progress: bool = True,
     n_demos: int | None = None,
     on_demo: Callable[[dict[str, Any]], None] | None = None,
+    only: Collection[str] | None = None,
     **overrides: Any,
 ):
     """Generate a synthetic dataset into `out` (created if missing); returns the Dataset.
 
     Demos already present are kept unless `overwrite`. `n_demos` makes only the first n of
-    the preset's plan; `overrides` change preset fields (e.g. `wrist_size=(64, 64)`).
+    the preset's plan, `only` the demos of the plan with these ids; `overrides` change preset
+    fields (e.g. `wrist_size=(64, 64)`).
     """
     from tqdm import tqdm
 
@@ -291,6 +329,8 @@ def generate_dataset(
         if n_demos < 1:
             raise ValueError(f"n_demos must be >= 1, got {n_demos}")
         specs = specs[:n_demos]
+    if only is not None:
+        specs = [s for s in specs if s.demo_id in set(only)]
     ds = Dataset.create(
         out,
         name=Path(out).name,

@@ -1,15 +1,17 @@
-"""The generator's "world" rope: the rope's own parameters at a finer discretisation.
+"""The generator's "world": layouts settled and teleoperation executed on the world rope.
 
-Layouts are settled physically in core.sim so their over/under is what a real rope would
-hold; the topology is checked after settling (a layout whose crossings changed is discarded).
-The scripted teleoperation is then executed on the same world rope, giving the ground-truth
-rope trajectory and the grasp events. The twin (100 particles) never sees this rope directly,
-so there is a real model gap between twin and world.
+The world rope (core.synth.world_rope) is Newton's VBD cable at 4x the twin's segments with
+hidden parameters drawn around the catalogue values, so the twin (core.sim's XPBD chain with
+the catalogue parameters) differs from it in model, resolution and physics. Layouts are
+settled in the world model and their topology checked after settling (a layout whose
+crossings changed is discarded); the scripted teleoperation is then executed on it, giving
+the ground-truth rope trajectory and the grasp events. `WorldRopeParams.model == "twin"` runs
+core.sim itself instead (a world equal to the twin, to check the measures against).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -23,14 +25,52 @@ from core.synth.knots import (
     make_layout,
     same_topology,
 )
+from core.synth.world_rope import (
+    WorldRope,
+    WorldRopeParams,
+    draw_world_params,
+    twin_segments,
+    world_params_equal,
+    world_playback,
+)
 
-WORLD_PARTICLES = 150
 SETTLE_SECONDS = 1.0
+WORLD_MODELS = ("vbd", "twin")
 
 
-def world_params(params: Any, n_particles: int = WORLD_PARTICLES) -> Any:
-    """The world rope: same physical parameters as `params`, `n_particles` particles."""
-    return params.with_(n_particles=int(n_particles))
+def world_params(
+    params: Any,
+    n_particles: int | None = None,
+    rng: np.random.Generator | None = None,
+    model: str = "vbd",
+) -> WorldRopeParams:
+    """The world rope of catalogue rope `params`: hidden parameters drawn with `rng` (None:
+    the catalogue values), Newton's VBD cable (`model` "vbd") at 4x the twin's segments or
+    core.sim's model ("twin"); `n_particles` overrides the node count (small test worlds)."""
+    if model not in WORLD_MODELS:
+        raise ValueError(f"unknown world model {model!r}; expected one of {WORLD_MODELS}")
+    wp = world_params_equal(params, model) if rng is None else draw_world_params(params, rng)
+    if model == "twin":
+        wp = replace(wp, model="twin", segments=twin_segments(params))
+    if n_particles is not None:
+        wp = replace(wp, segments=int(n_particles) - 1)
+    return wp
+
+
+def world_node_count(params_world: WorldRopeParams) -> int:
+    """How many points the world rope's state has (its nodes; the twin model: particles)."""
+    return (
+        params_world.segments + 1 if params_world.model == "vbd" else _twin_particles(params_world)
+    )
+
+
+def _twin_particles(params_world: WorldRopeParams) -> int:
+    return max(100, params_world.segments + 1)
+
+
+def _twin_rope(params_world: WorldRopeParams) -> Any:
+    """core.sim RopeParams of a "twin"-model world (its true physics, core.sim's capsules)."""
+    return params_world.as_rope_params(_twin_particles(params_world))
 
 
 @dataclass
@@ -68,25 +108,51 @@ def check_settled(
     return None
 
 
-def settle_layout(
-    layout: KnotLayout, params_world: Any, seconds: float = SETTLE_SECONDS, device: str = "cpu"
-) -> np.ndarray:
-    """Drop the layout's centerline (resampled to the world rope) in core.sim and let it rest."""
-    from core.sim.rope import RopeSim
+class DemoWorld:
+    """One demo's world rope: built once (a VBD cable takes seconds to build) and reset for
+    every layout tried and for the playback, so a demo never depends on the demos before it."""
 
-    x0 = resample_polyline(layout.centerline, params_world.n_particles)
-    sim = RopeSim(x0, params_world, device=device)
+    def __init__(self, params_world: WorldRopeParams, device: str = "cpu") -> None:
+        self.params = params_world
+        self.device = device
+        self._rope: WorldRope | None = None
+
+    def rope(self, points: np.ndarray) -> WorldRope:
+        """The VBD rope posed along `points`, at rest, grippers parked."""
+        if self._rope is None:
+            self._rope = WorldRope(points, self.params, device=self.device)
+        else:
+            self._rope.reset(points)
+        return self._rope
+
+
+def settle_layout(
+    layout: KnotLayout,
+    params_world: WorldRopeParams,
+    seconds: float = SETTLE_SECONDS,
+    device: str = "cpu",
+    world: DemoWorld | None = None,
+) -> np.ndarray:
+    """Drop the layout's centerline (resampled to the world rope) in the world and let it rest."""
+    x0 = resample_polyline(layout.centerline, world_node_count(params_world))
+    if params_world.model == "twin":
+        from core.sim.rope import RopeSim
+
+        sim = RopeSim(x0, _twin_rope(params_world), device=device, segments=params_world.segments)
+    else:
+        sim = (world or DemoWorld(params_world, device)).rope(x0)
     return np.asarray(sim.settle(seconds), dtype=np.float64)
 
 
 def make_settled_layout(
     kind: str,
-    params_world: Any,
+    params_world: WorldRopeParams,
     rng: np.random.Generator,
     max_tries: int = 6,
     seconds: float = SETTLE_SECONDS,
     table_half: tuple[float, float] = (0.55, 0.4),
     device: str = "cpu",
+    world: DemoWorld | None = None,
 ) -> SettledLayout:
     """A layout of `kind` that kept its over/under structure through physical settling.
 
@@ -97,7 +163,7 @@ def make_settled_layout(
     rejected = []
     for attempt in range(1, max_tries + 1):
         layout = make_layout(kind, params_world.length, params_world.radius, rng)
-        particles = settle_layout(layout, params_world, seconds=seconds, device=device)
+        particles = settle_layout(layout, params_world, seconds, device, world)
         why = check_settled(layout, particles, params_world.radius, table_half)
         if why is None:
             return SettledLayout(layout, particles, find_crossings(particles), attempt, rejected)
@@ -110,20 +176,27 @@ def make_settled_layout(
 def execute(
     particles0: np.ndarray,
     poses30: np.ndarray,
-    params_world: Any,
+    params_world: WorldRopeParams,
     settle_seconds: float = 0.2,
     device: str = "cpu",
+    world: DemoWorld | None = None,
 ):
     """Play the 30 Hz teleoperation on the world rope; returns core.sim's PlaybackResult."""
-    from core.sim.playback import playback
+    x0 = np.asarray(particles0, dtype=np.float64)
+    poses = np.asarray(poses30, dtype=np.float64)
+    if params_world.model == "twin":
+        from core.sim.playback import playback
 
-    return playback(
-        np.asarray(particles0, dtype=np.float64),
-        np.asarray(poses30, dtype=np.float64),
-        params_world,
-        device=device,
-        settle_seconds=settle_seconds,
-    )
+        return playback(
+            x0,
+            poses,
+            _twin_rope(params_world),
+            device=device,
+            settle_seconds=settle_seconds,
+            segments=params_world.segments,
+        )
+    sim = (world or DemoWorld(params_world, device)).rope(x0)
+    return world_playback(x0, poses, params_world, settle_seconds=settle_seconds, sim=sim)
 
 
 def grasp_events(grasped: np.ndarray, t: np.ndarray, particles: np.ndarray, poses30: np.ndarray):
@@ -156,3 +229,23 @@ def grasp_events(grasped: np.ndarray, t: np.ndarray, particles: np.ndarray, pose
                 )
                 prev = bool(g[f, k])
     return sorted(events, key=lambda e: (e["frame"], e["arm"]))
+
+
+SNAPSHOT_DELAY_FRAMES = 10  # a later snapshot is taken 1/3 s after a release (grippers away)
+
+
+def later_snapshot_frames(
+    events: list[dict[str, Any]], n_frames: int, delay: int = SNAPSHOT_DELAY_FRAMES
+) -> list[int]:
+    """Frames of the snapshots taken at the end of each macro action: `delay` frames after
+    each release (releases closer together than `delay` share one), within the demo."""
+    frames: list[int] = []
+    for e in sorted(events, key=lambda e: e["frame"]):
+        if e["type"] != "release":
+            continue
+        f = min(int(e["frame"]) + delay, n_frames - 1)
+        if frames and f - frames[-1] < delay:
+            frames[-1] = f
+        else:
+            frames.append(f)
+    return frames
