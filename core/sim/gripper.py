@@ -19,9 +19,10 @@ GRASP_OPEN_ABOVE = 0.5  # openness over which a closed gripper releases
 DEFAULT_CAPTURE_RADIUS = 0.02  # [m] TCP to segment centreline distance that still grasps
 # A closed grip holds until the rope between the two grippers would stretch by more than this
 # (fraction of the free span's rest length, plus SLIP_TOLERANCE radii); beyond, the rope slides
-# through the fingers instead of the rigid holds tearing the inextensible chain apart.
-SLIP_STRETCH = 0.01
-SLIP_TOLERANCE = 0.2
+# through the fingers instead of the rigid holds tearing the inextensible chain apart. The rod
+# kernel keeps the chain inextensible, so any allowance here is slack left in a taut rope.
+SLIP_STRETCH = 0.0
+SLIP_TOLERANCE = 0.0
 
 # Mesh dimensions [m]
 _PAD_LENGTH = 0.04  # along z (fingertip pad)

@@ -1,0 +1,126 @@
+"""Physical accuracy probes of the rope twin: a rope hung between two grips (stretch, sag against
+the inextensible catenary), a rope lifted by one end (stretch), a two-hand lift of a rope with a
+crossing (stretch, self-contact margin). The physics tests assert on them and
+benchmarks/sim_bench.py tabulates them per solver setting.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from scipy.optimize import brentq
+
+from core.data.rope_params import RopeParams
+from core.sim.scenes import crossing_layout, pose16, straight_layout, two_hand_trajectory
+
+
+def rope_length(points: np.ndarray) -> float:
+    """Polyline length of (N, 3) points."""
+    return float(np.linalg.norm(np.diff(np.asarray(points, np.float64), axis=0), axis=1).sum())
+
+
+def catenary_sag(length: float, span: float) -> float:
+    """Sag of an inextensible, perfectly flexible chain of `length` hung over a level `span`."""
+    a = brentq(lambda a: 2 * a * np.sinh(span / (2 * a)) - length, 1e-4, 1e4)
+    return float(a * (np.cosh(span / (2 * a)) - 1))
+
+
+def _sim(points: np.ndarray, params: RopeParams, sim_kw: dict):
+    from core.sim.rope import RopeSim
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return RopeSim(points, params, "cpu", **sim_kw)
+
+
+def hang(
+    params: RopeParams, span: float, n: int | None = None, height: float = 0.5, **sim_kw
+) -> dict:
+    """Both ends grasped, lifted `height` and brought to `span` x rest length apart (2 s), then
+    held still (3 s). Returns the rope's mean stretch |length / rest - 1| over the last second,
+    and the sag of the free rope between the grips against the catenary of its rest length over
+    the same span (`sag_error` relative)."""
+    pts = straight_layout(params, n)
+    sim = _sim(pts, params, sim_kw)
+    a, b = pts[0].copy(), pts[-1].copy()
+    sim.set_grippers(pose16(a, 0.0, b, 0.0))
+    inward = (params.length - span * params.length) / 2
+    la, lb = a, b
+    for t in range(1, 61):
+        s = t / 60
+        s = s * s * (3 - 2 * s)
+        la = a + s * np.array([inward, 0.0, height])
+        lb = b + s * np.array([-inward, 0.0, height])
+        sim.step(pose16(la, 0.0, lb, 0.0))
+    lengths, sags = [], []
+    for t in range(90):
+        sim.step(pose16(la, 0.0, lb, 0.0))
+        if t >= 60:
+            p = sim.particles().astype(np.float64)
+            lengths.append(rope_length(p))
+            sags.append(p[:, 2].min())
+    held = sim.grasped_segments()
+    if not (held[0] and held[1]):
+        raise RuntimeError(f"hang at span {span}: a grip let go ({held})")
+    starts, ends = sim.segment_axes()
+    lo, hi = max(held[0]), min(held[1])
+    left, right = ends[lo], starts[hi]  # where the rope leaves the grips
+    free_rest = (hi - lo - 1) * 2.0 * sim._half[0]
+    free_span = float(np.linalg.norm((right - left)[:2]))
+    sag = 0.5 * (left[2] + right[2]) - float(np.mean(sags))
+    expect = catenary_sag(free_rest, free_span)
+    return {
+        "span": span,
+        "stretch": abs(float(np.mean(lengths)) / params.length - 1.0),
+        "sag": sag,
+        "catenary_sag": expect,
+        "sag_error": (sag - expect) / expect,
+    }
+
+
+def lift(params: RopeParams, n: int | None = None, height: float = 1.0, **sim_kw) -> dict:
+    """One end grasped and lifted `height` (2 s) so the rope hangs straight down, held (3 s):
+    mean stretch over the last second, and the rope's lowest point above the table."""
+    pts = straight_layout(params, n)
+    sim = _sim(pts, params, sim_kw)
+    a = pts[0].copy()
+    park = np.array([0.6, -0.3, 0.4])
+    sim.set_grippers(pose16(a, 0.0, park, 1.0))
+    top = a
+    for t in range(1, 61):
+        s = t / 60
+        s = s * s * (3 - 2 * s)
+        top = a + s * np.array([0.0, 0.0, height])
+        sim.step(pose16(top, 0.0, park, 1.0))
+    lengths = []
+    for t in range(90):
+        sim.step(pose16(top, 0.0, park, 1.0))
+        if t >= 60:
+            lengths.append(rope_length(sim.particles()))
+    p = sim.particles()
+    return {
+        "stretch": abs(float(np.mean(lengths)) / params.length - 1.0),
+        "lowest": float(p[:, 2].min()),
+        "held": bool(sim.grasped_all()[0, 0]),
+    }
+
+
+def two_hand_lift(params: RopeParams, n: int | None = None, frames: int = 120, **sim_kw) -> dict:
+    """A rope laid with one crossing, both ends grasped, lifted 12 cm and wobbled: the worst
+    stretch over the run and the closest approach of non-neighbouring capsules (in radii; 2.0 =
+    touching)."""
+    pts = crossing_layout(params, n)
+    traj = two_hand_trajectory(pts, frames=frames, lift=0.12)
+    sim = _sim(pts, params, sim_kw)
+    sim.set_grippers(traj[0])
+    stretch, margin = 0.0, np.inf
+    for t in range(1, frames):
+        sim.step(traj[t])
+        stretch = max(stretch, abs(rope_length(sim.particles()) / params.length - 1.0))
+        margin = min(margin, sim.min_strand_distance() / params.radius)
+    return {
+        "max_stretch": stretch,
+        "min_margin_r": float(margin),
+        "finite": bool(np.isfinite(sim.particles()).all()),
+    }
