@@ -138,6 +138,7 @@ def kernels():
         n_seg: int,
         bodies_per_world: int,
         passes: int,
+        axial_stiffness: float,
         dt: float,
         s_inv: wp.array(dtype=wp.mat33),
         upper: wp.array(dtype=wp.mat33),
@@ -149,7 +150,8 @@ def kernels():
         # Each linearised system (J W J^T + compliance) lambda = -C is block tridiagonal (3x3
         # blocks) and eliminated end to end, so tension reaches the whole rope in one pass; held
         # (pinned) capsules do not move. Compliance and damping follow XPBD (Macklin et al.
-        # 2016) as Newton's joint drives do.
+        # 2016) as Newton's joint drives do; the stretch compliance (an axial stiffness EA)
+        # keeps the system regular where two grips hold the rope straight and taut.
         w = wp.tid()
         base = w * bodies_per_world
         sb = w * n_seg
@@ -161,6 +163,7 @@ def kernels():
         scale = 1.0 + k[2] * inv_dt
         a_bend = k[0] * inv_dt * inv_dt
         a_twist = k[1] * inv_dt * inv_dt
+        a_stretch = seg[w] / axial_stiffness * inv_dt * inv_dt  # XPBD compliance of a joint
         for _ in range(passes):
             for j in range(nj):  # bend and twist
                 ia = base + j
@@ -203,12 +206,12 @@ def kernels():
                 arm_b = wp.quat_rotate(rotb, wp.vec3(0.0, 0.0, -h))
                 xa = wp.transform_get_translation(body_q[ia])
                 xb = wp.transform_get_translation(body_q[ib])
-                d = wp.mat33(0.0)
+                d = a_stretch * eye
                 u = wp.mat33(0.0)
                 y = -((xb + arm_b) - (xa + arm_a))
                 if pinned[ia] == 0:
                     sa = wp.skew(arm_a)
-                    d = inv_m[ia] * eye + sa * inv_inertia_world(rota, inv_I[ia]) * wp.transpose(sa)
+                    d = d + inv_m[ia] * eye + sa * inv_inertia_world(rota, inv_I[ia]) * wp.transpose(sa)
                 if pinned[ib] == 0:
                     sk = wp.skew(arm_b)
                     iw_b = inv_inertia_world(rotb, inv_I[ib])

@@ -12,20 +12,26 @@ import numpy as np
 from core.data.rope_params import RopeParams
 from core.sim.geometry import segment_frames
 
-DEFAULT_SUBSTEPS = 10
+DEFAULT_SUBSTEPS = 6
 DEFAULT_ITERATIONS = 2
 DEFAULT_COLLIDE_EVERY = 2
 CONTACT_SKIN = 0.1  # contact skin per capsule, fraction of the radius (absorbs solver slop)
-DEFAULT_ROD_PASSES = 1
+DEFAULT_ROD_PASSES = 2
+# [N] axial stiffness EA of the rod kernel's joints: 0.06 % stretch under a 0.3 N hanging rope's
+# weight, and a regular linear system where two grips hold a straight rope taut
+ROD_AXIAL_STIFFNESS = 500.0
 GRASP_JOINTS_PER_GRIPPER = 2
 PARKED_POSES = np.array(
     [[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0]]
 )
 
 
+SEGMENT_RADII = 5.0  # capsule length in radii (docs/benchmarks.md "Simulation": 3 cost 1.7x)
+
+
 def default_segments(n_points: int, params: RopeParams) -> int:
-    """Capsule count: about three radii per capsule (at most one per particle interval)."""
-    return int(min(n_points - 1, max(8, round(params.length / (3.0 * params.radius)))))
+    """Capsule count: about SEGMENT_RADII radii per capsule (at most one per particle interval)."""
+    return int(min(n_points - 1, max(8, round(params.length / (SEGMENT_RADII * params.radius)))))
 
 
 class ModelBuilding:

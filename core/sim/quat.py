@@ -15,12 +15,29 @@ def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def conjugate(q: np.ndarray) -> np.ndarray:
-    """Inverse of unit quaternion(s)."""
-    return Rotation.from_quat(q).inv().as_quat()
+    """Inverse of unit quaternion(s) (normalised, as `Rotation.inv` gives it)."""
+    q = np.asarray(q, dtype=np.float64)
+    return q * np.array([-1.0, -1.0, -1.0, 1.0]) / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Vector(s) v rotated by quaternion(s) q (broadcast as `Rotation.apply`)."""
+    """Vector(s) v rotated by quaternion(s) q (broadcast as `Rotation.apply`).
+
+    One unit quaternion and one vector (the grip-slip check, every frame) take the closed form
+    v + 2 w (u x v) + 2 u x (u x v): building a `Rotation` costs ~30x more than the sum."""
+    q = np.asarray(q, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    if q.shape == (4,) and v.shape == (3,):
+        x, y, z, w = (q / np.sqrt(q @ q)).tolist()
+        a, b, c = v.tolist()
+        tx, ty, tz = 2.0 * (y * c - z * b), 2.0 * (z * a - x * c), 2.0 * (x * b - y * a)
+        return np.array(
+            [
+                a + w * tx + (y * tz - z * ty),
+                b + w * ty + (z * tx - x * tz),
+                c + w * tz + (x * ty - y * tx),
+            ]
+        )
     return Rotation.from_quat(q).apply(v)
 
 

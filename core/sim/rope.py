@@ -34,6 +34,7 @@ from core.sim.model import (
     DEFAULT_ROD_PASSES,
     DEFAULT_SUBSTEPS,
     PARKED_POSES,
+    ROD_AXIAL_STIFFNESS,
     ModelBuilding,
     default_segments,
 )
@@ -183,6 +184,7 @@ class RopeSim(ModelBuilding, Grasping):
                     self.n_seg,
                     self.bodies_per_world,
                     self.rod_passes,
+                    ROD_AXIAL_STIFFNESS,
                     dt,
                     *self._rod_scratch,
                 ],

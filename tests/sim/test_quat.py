@@ -55,3 +55,13 @@ def test_capsule_frames_follow_the_rope_without_twist() -> None:
     rotvec = step.as_rotvec()
     np.testing.assert_allclose(np.sum(rotvec * d[1:], axis=1), 0.0, atol=1e-12)
     np.testing.assert_allclose(np.sum(rotvec * d[:-1], axis=1), 0.0, atol=1e-12)
+
+
+def test_single_rotation_fast_path_equals_scipy() -> None:
+    """rotate() of one quaternion and one vector (closed form) equals scipy's apply."""
+    rng = np.random.default_rng(4)
+    for q in Rotation.random(20, random_state=5).as_quat():
+        v = rng.normal(size=3)
+        np.testing.assert_allclose(Q.rotate(q, v), Rotation.from_quat(q).apply(v), atol=1e-12)
+        np.testing.assert_allclose(Q.rotate(3.0 * q, v), Rotation.from_quat(q).apply(v), atol=1e-12)
+        np.testing.assert_allclose(Q.conjugate(2.0 * q), Rotation.from_quat(q).inv().as_quat())
