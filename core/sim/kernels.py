@@ -211,7 +211,11 @@ def kernels():
                 y = -((xb + arm_b) - (xa + arm_a))
                 if pinned[ia] == 0:
                     sa = wp.skew(arm_a)
-                    d = d + inv_m[ia] * eye + sa * inv_inertia_world(rota, inv_I[ia]) * wp.transpose(sa)
+                    d = (
+                        d
+                        + inv_m[ia] * eye
+                        + sa * inv_inertia_world(rota, inv_I[ia]) * wp.transpose(sa)
+                    )
                 if pinned[ib] == 0:
                     sk = wp.skew(arm_b)
                     iw_b = inv_inertia_world(rotb, inv_I[ib])

@@ -160,7 +160,10 @@ class ModelBuilding:
         seg = 2.0 * np.array(self._half)
         self._seg_wp = wp.array(seg.astype(np.float32), device=self.device)
         # per rope: bend and twist compliance of one joint [rad / N m], damping time [s]
-        rod = [[s / p.bend_stiffness, s / p.twist_stiffness, p.damping] for s, p in zip(seg, self.params, strict=True)]
+        rod = [
+            [s / p.bend_stiffness, s / p.twist_stiffness, p.damping]
+            for s, p in zip(seg, self.params, strict=True)
+        ]
         self._rod_wp = wp.array(np.array(rod, dtype=np.float32), dtype=wp.vec3, device=self.device)
         rows = self.n_worlds * self.n_seg  # scratch of the rod kernel's block elimination
         self._rod_scratch = [
