@@ -20,20 +20,33 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core.data.rope_params import ROPE_PRESETS  # noqa: E402
-from core.sim.model import DEFAULT_CHAIN_SWEEPS, DEFAULT_ITERATIONS, DEFAULT_SUBSTEPS  # noqa: E402
+from core.sim.model import (  # noqa: E402
+    DEFAULT_COLLIDE_EVERY,
+    DEFAULT_ITERATIONS,
+    DEFAULT_ROD_PASSES,
+    DEFAULT_SUBSTEPS,
+)
 
 CHOSEN = {
     "substeps": DEFAULT_SUBSTEPS,
     "iterations": DEFAULT_ITERATIONS,
-    "chain_sweeps": DEFAULT_CHAIN_SWEEPS,
+    "rod_passes": DEFAULT_ROD_PASSES,
+    "collide_every": DEFAULT_COLLIDE_EVERY,
 }
-CHEAPER = {"substeps": 10, "iterations": 2, "chain_sweeps": 4}
-DEARER = {"substeps": 40, "iterations": 4, "chain_sweeps": 8}
+PREVIOUS = {"substeps": 10, "iterations": 2, "rod_passes": 1, "segments": 53}  # 3-radius capsules
+CHEAPER = {"substeps": 4, "iterations": 2, "rod_passes": 2}
+DEARER = {"substeps": 10, "iterations": 2, "rod_passes": 2, "segments": 53}
 
 
 def _setting(s: str) -> dict:
-    sub, it, sw = (int(v) for v in s.split("x"))
-    return {"substeps": sub, "iterations": it, "chain_sweeps": sw}
+    """SUBSTEPSxITERATIONSxRODPASSES[xSEGMENTS[xCOLLIDE_EVERY]] (segments 0: the default)."""
+    v = [int(x) for x in s.split("x")]
+    out = {"substeps": v[0], "iterations": v[1], "rod_passes": v[2]}
+    if len(v) > 3 and v[3]:
+        out["segments"] = v[3]
+    if len(v) > 4:
+        out["collide_every"] = v[4]
+    return out
 
 
 def _scene(n: int = 100):
@@ -45,7 +58,8 @@ def _scene(n: int = 100):
 
 
 def bench_cpu(frames: int, setting: dict) -> dict:
-    """Wall seconds per simulated second, one 100-particle rope, self-contact, two grippers."""
+    """Seconds per simulated second (wall and this process's CPU), one 100-particle rope,
+    self-contact, two grippers."""
     from core.sim.rope import RopeSim
 
     params, pts, traj = _scene()
@@ -71,34 +85,29 @@ def bench_cpu(frames: int, setting: dict) -> dict:
     }
 
 
-def _accuracy_run(setting: dict, frames: int = 120) -> dict:
-    """Two-gripper lift of a rope with a crossing: worst stretch and self-contact margin."""
-    from core.sim.rope import RopeSim
-    from core.sim.scenes import crossing_layout, two_hand_trajectory
+def _accuracy_run(setting: dict, frames: int) -> dict:
+    """Speed and the accuracy probes of core.sim.accuracy for one setting (rope_a, 100 points):
+    hanging stretch and sag vs the catenary at spans 0.4 / 0.6 / 0.8 L, a rope lifted by one
+    end, a two-hand lift of a rope with a crossing (worst stretch, self-contact margin)."""
+    from core.sim import accuracy
 
     params = ROPE_PRESETS["rope_a"]
-    pts = crossing_layout(params, 100)
-    traj = two_hand_trajectory(pts, frames=frames, lift=0.12)
-    sim = RopeSim(pts, params, "cpu", **setting)
-    sim.set_grippers(traj[0])
-    stretch, margin = 0.0, np.inf
-    wall = cpu = 0.0
-    for t in range(1, frames):
-        t0, c0 = time.perf_counter(), time.process_time()
-        sim.step(traj[t])
-        p = sim.particles().astype(np.float64)
-        wall += time.perf_counter() - t0
-        cpu += time.process_time() - c0
-        length = np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
-        stretch = max(stretch, abs(length / params.length - 1.0))
-        margin = min(margin, sim.min_strand_distance() / params.radius)
+    speed = min((bench_cpu(frames, setting) for _ in range(2)), key=lambda r: r["cpu_s_per_sim_s"])
+    hangs = [accuracy.hang(params, s, **setting) for s in (0.4, 0.6, 0.8)]
+    lifted = accuracy.lift(params, **setting)
+    two = accuracy.two_hand_lift(params, **setting)
     return {
         "setting": setting,
-        "max_stretch_pct": 100 * stretch,
-        "min_self_distance_over_radius": margin,
-        "wall_s_per_sim_s": wall / ((frames - 1) / 30.0),
-        "cpu_s_per_sim_s": cpu / ((frames - 1) / 30.0),
-        "finite": bool(np.all(np.isfinite(sim.particles()))),
+        "segments": speed["segments"],
+        "cpu_s_per_sim_s": speed["cpu_s_per_sim_s"],
+        "wall_s_per_sim_s": speed["wall_s_per_sim_s"],
+        "hang_stretch_pct": [100 * h["stretch"] for h in hangs],
+        "hang_sag_error_pct": [100 * h["sag_error"] for h in hangs],
+        "lifted_stretch_pct": 100 * lifted["stretch"],
+        "two_hand_max_stretch_pct": 100 * two["max_stretch"],
+        "min_self_distance_over_radius": two["min_margin_r"],
+        "finite": two["finite"],
+        "load_average_1min": os.getloadavg()[0],
     }
 
 
@@ -156,8 +165,8 @@ def main() -> None:
     ap.add_argument(
         "--settings",
         default="",
-        help="comma list SUBSTEPSxITERATIONSxSWEEPS for --gpu/--tradeoff (default: chosen, "
-        "cheaper, dearer)",
+        help="comma list SUBSTEPSxITERATIONSxRODPASSES[xSEGMENTS[xCOLLIDE_EVERY]] for "
+        "--gpu/--tradeoff (default: chosen, previous, cheaper, dearer)",
     )
     ap.add_argument("--out", default="sim_bench.json", help="JSON results file")
     args = ap.parse_args()
@@ -166,7 +175,12 @@ def main() -> None:
 
     wp.config.quiet = True
     wp.config.log_level = wp.LOG_WARNING
-    settings = [_setting(s) for s in args.settings.split(",") if s] or [CHOSEN, CHEAPER, DEARER]
+    settings = [_setting(s) for s in args.settings.split(",") if s] or [
+        CHOSEN,
+        PREVIOUS,
+        CHEAPER,
+        DEARER,
+    ]
     res: dict = {
         "machine": platform.node(),
         "cpu": platform.processor() or platform.machine(),
@@ -180,9 +194,10 @@ def main() -> None:
         res["cpu_warm"] = bench_cpu(args.frames, CHOSEN)
         print(json.dumps({"cpu_warm": res["cpu_warm"]}), flush=True)
     if args.tradeoff:
-        res["tradeoff"] = [_accuracy_run(s) for s in settings]
-        for r in res["tradeoff"]:
-            print(json.dumps(r), flush=True)
+        res["tradeoff"] = []
+        for s in settings:
+            res["tradeoff"].append(_accuracy_run(s, args.frames))
+            print(json.dumps(res["tradeoff"][-1]), flush=True)
     if args.gpu:
         res["gpu_name"] = wp.get_device(args.device).name
         worlds = [int(w) for w in args.worlds.split(",")]

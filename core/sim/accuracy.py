@@ -22,16 +22,22 @@ def rope_length(points: np.ndarray) -> float:
 
 def catenary_sag(length: float, span: float) -> float:
     """Sag of an inextensible, perfectly flexible chain of `length` hung over a level `span`."""
-    a = brentq(lambda a: 2 * a * np.sinh(span / (2 * a)) - length, 1e-4, 1e4)
+    a = brentq(lambda a: 2 * a * np.sinh(span / (2 * a)) - length, span / 1000, 1e4)
     return float(a * (np.cosh(span / (2 * a)) - 1))
 
 
 def _sim(points: np.ndarray, params: RopeParams, sim_kw: dict):
+    """A RopeSim, or what `sim_kw["make"](points, params)` builds (another rope model with the
+    same read-out: benchmarks/rope_model_bench.py)."""
     from core.sim.rope import RopeSim
 
+    kw = dict(sim_kw)
+    make = kw.pop("make", None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return RopeSim(points, params, "cpu", **sim_kw)
+        if make is not None:
+            return make(points, params, **kw)
+        return RopeSim(points, params, "cpu", **kw)
 
 
 def hang(
@@ -66,7 +72,7 @@ def hang(
     starts, ends = sim.segment_axes()
     lo, hi = max(held[0]), min(held[1])
     left, right = ends[lo], starts[hi]  # where the rope leaves the grips
-    free_rest = (hi - lo - 1) * 2.0 * sim._half[0]
+    free_rest = (hi - lo - 1) * params.length / sim.n_seg
     free_span = float(np.linalg.norm((right - left)[:2]))
     sag = 0.5 * (left[2] + right[2]) - float(np.mean(sags))
     expect = catenary_sag(free_rest, free_span)
@@ -123,4 +129,62 @@ def two_hand_lift(params: RopeParams, n: int | None = None, frames: int = 120, *
         "max_stretch": stretch,
         "min_margin_r": float(margin),
         "finite": bool(np.isfinite(sim.particles()).all()),
+    }
+
+
+def drag_over(params: RopeParams, n: int = 40, **sim_kw) -> dict:
+    """A U-laid rope's end lifted 3 cm and dragged across its other strand (2 s): the closest
+    approach of non-neighbouring capsules (radii) and whether the end got across."""
+    from core.sim.scenes import drag_end_trajectory, hairpin_layout
+
+    pts = hairpin_layout(params, n)
+    sim = _sim(pts, params, sim_kw)
+    settled = sim.settle(0.3)
+    target = (settled[0, 0] + 0.1, settled[:, 1].max() + 0.14)
+    traj = drag_end_trajectory(settled, target, frames=60, lift=0.03)
+    sim.set_grippers(traj[0])
+    margin, crossed = np.inf, False
+    for t in range(1, len(traj)):
+        sim.step(traj[t])
+        margin = min(margin, sim.min_strand_distance() / params.radius)
+        crossed |= bool(sim.particles()[0, 1] > settled[:, 1].max())
+    return {"min_margin_r": float(margin), "crossed": crossed}
+
+
+def pull_apart(params: RopeParams, n: int = 40, **sim_kw) -> dict:
+    """A slack rope (an arc, ends 0.7 L apart) grasped 10 % in from each end and pulled apart on
+    the table to 5 % past the rope between the grips (2 s), held (1 s): the worst length change,
+    how straight the rope between the grips ends (chord / length), whether both still hold."""
+    from scipy.optimize import brentq as solve
+
+    from core.sim.geometry import prepare_initial
+
+    c = 0.7 * params.length
+    big_r = solve(lambda R: 2 * R * np.arcsin(c / (2 * R)) - params.length, c / 2 + 1e-6, 100.0)
+    phi = np.arcsin(c / (2 * big_r))
+    ang = np.linspace(-phi, phi, 400)
+    z = np.full(400, params.radius)
+    arc = np.stack([big_r * np.sin(ang), big_r * (np.cos(ang) - np.cos(phi)), z])
+    pts = prepare_initial(arc.T, params, n)
+    k = n // 10
+    between = rope_length(pts[k : n - k])
+    a, b = pts[k].copy(), pts[-1 - k].copy()
+    sim = _sim(pts, params, sim_kw)
+    sim.set_grippers(pose16(a, 0.0, b, 0.0))
+    held0 = sim.grasped_segments()
+    mid, u = 0.5 * (a + b), (b - a) / np.linalg.norm(b - a)
+    span0, span1 = float(np.linalg.norm(b - a)), 1.05 * between
+    worst = 0.0
+    for t in range(1, 91):
+        span = span0 + min(t / 60, 1.0) * (span1 - span0)
+        sim.step(pose16(mid - u * span / 2, 0.0, mid + u * span / 2, 0.0))
+        worst = max(worst, abs(rope_length(sim.particles()) / params.length - 1))
+    p = sim.particles().astype(np.float64)
+    m = len(p) // 10
+    inner = p[m : len(p) - m]
+    return {
+        "worst_stretch": worst,
+        "straight": float(np.linalg.norm(inner[-1] - inner[0]) / rope_length(inner)),
+        "held": bool(sim.grasped_all()[0].all()),
+        "slid": sim.grasped_segments() != held0,
     }

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import io
 import os
+import threading
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -69,6 +71,42 @@ class PlaybackResult:
         return int(self.particles.shape[0])
 
 
+# Built sims kept warm between playbacks, per (device, ropes, particle count, options): building
+# one and capturing its frame graph costs about a second; `RopeSim.reset` reuses it instead.
+WARM_SIMS = 4
+_warm: OrderedDict[str, list] = OrderedDict()
+_warm_lock = threading.Lock()
+
+
+def _sim_key(n: int, plist: Sequence[RopeParams], device: str, options: dict) -> str:
+    return repr((str(device), n, tuple(plist), sorted(options.items())))
+
+
+def _take_sim(starts: list[np.ndarray], plist: list[RopeParams], device: str, options: dict):
+    """A warm sim reset to `starts` if one is idle, else a new one (and its pool key)."""
+    from core.sim.rope import RopeSim
+
+    key = _sim_key(starts[0].shape[0], plist, device, options)
+    with _warm_lock:
+        idle = _warm.get(key)
+        sim = idle.pop() if idle else None
+    if sim is None:
+        return RopeSim(np.stack(starts), plist, device=device, **options), key
+    sim.reset(np.stack(starts))
+    return sim, key
+
+
+def _give_back(key: str, sim) -> None:
+    with _warm_lock:
+        _warm.setdefault(key, []).append(sim)
+        _warm.move_to_end(key)
+        while sum(len(v) for v in _warm.values()) > WARM_SIMS:
+            oldest = next(iter(_warm))
+            _warm[oldest].pop(0)
+            if not _warm[oldest]:
+                del _warm[oldest]
+
+
 def _check_trajectory(poses: np.ndarray, what: str) -> np.ndarray:
     arr = np.asarray(poses, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != 16:
@@ -107,12 +145,14 @@ def batch_playback(
     device: str = "cuda",
     settle_seconds: float = 0.5,
     progress: Callable[[int, int], None] | None = None,
+    reuse: bool = True,
     **sim_options,
 ) -> list[PlaybackResult]:
     """Play many trajectories at once, one rope per Newton world (use a GPU for many).
 
     All ropes must have the same particle count; trajectories shorter than the longest hold
-    their last frame (their results are cut back to their own length).
+    their last frame (their results are cut back to their own length). `reuse`: take a warm
+    sim of the same ropes and options (reset, bit-identical to a new one) and keep it after.
     """
     from core.sim.rope import RopeSim
 
@@ -132,7 +172,10 @@ def batch_playback(
     t_max = max(lengths)
     padded = np.stack([np.concatenate([t, np.repeat(t[-1:], t_max - len(t), 0)]) for t in trajs])
 
-    sim = RopeSim(np.stack(starts), plist, device=device, **sim_options)
+    if reuse:
+        sim, key = _take_sim(starts, plist, device, sim_options)
+    else:
+        sim, key = RopeSim(np.stack(starts), plist, device=device, **sim_options), None
     w = len(starts)
     out_p = np.empty((t_max, w, n, 3), dtype=np.float32)
     out_g = np.empty((t_max, w, 2, 7), dtype=np.float32)
@@ -170,6 +213,8 @@ def batch_playback(
         record(t)
         if progress is not None:
             progress(t, t_max)
+    if key is not None:  # a run that raised is not kept (its state may be non-finite)
+        _give_back(key, sim)
     return [
         PlaybackResult(
             particles=out_p[: lengths[k], k].copy(),

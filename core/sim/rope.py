@@ -24,7 +24,7 @@ import numpy as np
 from core.data.conventions import FPS
 from core.data.rope_params import RopeParams
 from core.sim import quat as Q
-from core.sim.geometry import min_segment_distance, prepare_initial
+from core.sim.geometry import min_segment_distance, prepare_initial, segment_frames
 from core.sim.grasp import Grasping
 from core.sim.gripper import DEFAULT_CAPTURE_RADIUS, GripperState
 from core.sim.kernels import kernels, serialized
@@ -114,16 +114,45 @@ class RopeSim(ModelBuilding, Grasping):
         self.capture_radius = capture_radius
         self.frame_dt = 1.0 / FPS
         self.device = wp.get_device(device)
-        self.start_points = np.stack(
-            [
-                prepare_initial(validate_particles(s, f"particles0[{w}]"), p, self.n_seg + 1)
-                for w, (s, p) in enumerate(zip(starts, plist, strict=True))
-            ]
-        )
+        self.start_points = self._prepare_starts(starts)
         self._contact_gap = contact_gap
         self._solver_options = dict(solver_options or {})
         self._broad_phase = broad_phase
         self._build()
+        self._initial = (  # what reset() restores besides the rope: joints as built
+            self._joint_child.copy(),
+            self._joint_X_p.copy(),
+            self._joint_X_c.copy(),
+            self._joint_enabled.copy(),
+            self.state_0.body_q.numpy().copy(),
+        )
+        self.graph = None
+        if use_graph:
+            self._capture()
+        self.reset()
+
+    @serialized
+    def reset(self, particles0: np.ndarray | None = None) -> None:
+        """Start again from `particles0` ((N, 3), or (W, N, 3) one per world; None: the start
+        it was built with) without rebuilding the model or recapturing the frame graph: the rope
+        at rest there, grippers parked and open, no grasps. A reset sim plays exactly (bit for
+        bit, on the CPU) as one built from that start (tests/sim/test_playback.py)."""
+        if particles0 is not None:
+            self.start_points = self._prepare_starts(particles0)
+        child, xp, xc, enabled, body_q = self._initial
+        self._joint_child[:] = child
+        self._joint_X_p[:] = xp
+        self._joint_X_c[:] = xc
+        self._joint_enabled[:] = enabled
+        q = body_q.copy()
+        for w in range(self.n_worlds):
+            centres, quats = segment_frames(self.start_points[w])
+            base = w * self.bodies_per_world
+            q[base : base + self.n_seg] = np.concatenate([centres, quats], axis=1)
+        for state in (self.state_0, self.state_1):
+            state.body_q.assign(q)
+            state.body_qd.zero_()
+            state.clear_forces()
         self._gripper_cmd = np.repeat(PARKED_POSES[None], self.n_worlds, axis=0)
         self._closed = np.zeros((self.n_worlds, 2), dtype=bool)
         self._grasp_segments: list[list[list[int]]] = [[[], []] for _ in range(self.n_worlds)]
@@ -131,12 +160,27 @@ class RopeSim(ModelBuilding, Grasping):
         # per world: gripper distance up to which no grip can need to slide (inf: not both held)
         self._slip_free = np.full(self.n_worlds, np.inf)
         self._slip_dirty: set[int] = set()
+        self._push_joints()
         self._write_gripper_targets(self._gripper_cmd, self._gripper_cmd)
         self._teleport_grippers(self._gripper_cmd)
         self._update_points()
-        self.graph = None
-        if use_graph:
-            self._capture()
+
+    def _prepare_starts(self, particles0: np.ndarray) -> np.ndarray:
+        """(W, n_seg + 1, 3) capsule joint points from (N, 3) or (W, N, 3) start particles."""
+        starts = np.asarray(particles0, dtype=np.float64)
+        if starts.ndim == 2:
+            starts = np.repeat(validate_particles(starts)[None], self.n_worlds, axis=0)
+        if starts.shape[0] != self.n_worlds or starts.shape[1:] != (self.n_points, 3):
+            raise ValueError(
+                f"reset needs ({self.n_points}, 3) or ({self.n_worlds}, {self.n_points}, 3) "
+                f"particles, got {starts.shape}"
+            )
+        return np.stack(
+            [
+                prepare_initial(validate_particles(s, f"particles0[{w}]"), p, self.n_seg + 1)
+                for w, (s, p) in enumerate(zip(starts, self.params, strict=True))
+            ]
+        )
 
     # -- stepping ---------------------------------------------------------------------------
 

@@ -109,47 +109,42 @@ def test_grasped_point_follows_then_rope_falls_back(warm_sim, rope_a):
     assert p[:, 2].min() > 0.5 * rope_a.radius
 
 
-def _catenary_sag(length: float, span: float) -> float:
-    a = brentq(lambda a: 2 * a * np.sinh(span / (2 * a)) - length, 1e-3, 1e3)
-    return a * (np.cosh(span / (2 * a)) - 1)
-
-
-def test_hanging_rope_matches_catenary(warm_sim):
-    """Hung between two grasped ends at span D = 0.6 L: sag within 10 % of the catenary."""
+@pytest.mark.parametrize("span", [0.4, 0.6, 0.8])
+def test_hanging_rope_keeps_length_and_matches_catenary(warm_sim, span):
+    """Both ends held, hung at span x L (rope_a, the softest preset, 100 points): the rope is
+    within 0.5 % of its rest length and its sag within 2 % of the inextensible catenary of the
+    free rope's rest length (scipy), the grips still holding."""
     from core.data.rope_params import ROPE_PRESETS
+    from core.sim.accuracy import catenary_sag, hang
 
-    params = ROPE_PRESETS["rope_a"].with_(n_particles=40)  # the softest preset
-    pts = straight_layout(params, 40)
-    sim = _sim(pts, params)
-    a, b = pts[0].copy(), pts[-1].copy()
-    sim.set_grippers(pose16(a, 0.0, b, 0.0))
-    height = 0.6
-    span = 0.6 * params.length
-    for t in range(1, 61):  # lift and bring the ends together
-        s = t / 60
-        s = s * s * (3 - 2 * s)
-        la = a + s * np.array([(params.length - span) / 2, 0, height])
-        lb = b + s * np.array([-(params.length - span) / 2, 0, height])
-        sim.step(pose16(la, 0.0, lb, 0.0))
-    sags = []
-    for t in range(90):  # hold still and let the swing die down
-        sim.step(pose16(la, 0.0, lb, 0.0))
-        if t >= 60:
-            p = sim.particles().astype(np.float64)
-            sags.append(p[0, 2] - p[:, 2].min())
-    # the held segments are rigid: compare the free part between where the rope leaves them
-    p = sim.particles().astype(np.float64)
-    held_left, held_right = sim.grasped_segments()
-    assert held_left and held_right
-    n_held = max(held_left) + 1
-    assert sim.n_seg - min(held_right) == n_held
-    k = int(round(n_held / sim.n_seg * (len(p) - 1)))
-    left, right = p[k], p[len(p) - 1 - k]
-    free_len = rope_length(p[k : len(p) - k])
-    free_span = float(np.linalg.norm(right[:2] - left[:2]))
-    sag = float(np.mean(sags)) - (p[0, 2] - 0.5 * (left[2] + right[2]))
-    expect = _catenary_sag(free_len, free_span)
-    assert abs(sag - expect) / expect < 0.10, f"sag {sag:.4f} m vs catenary {expect:.4f} m"
+    r = hang(ROPE_PRESETS["rope_a"], span)
+    assert r["stretch"] <= 0.005, f"hanging rope stretched {100 * r['stretch']:.2f} %"
+    assert abs(r["sag_error"]) <= 0.02, f"sag {r['sag']:.4f} m vs catenary {r['catenary_sag']:.4f}"
+    # the reference itself: a nearly taut chain sags as the parabola sqrt(3 D (L - D) / 8)
+    assert catenary_sag(1.0, 0.99) == pytest.approx(np.sqrt(3 * 0.99 * 0.01 / 8), rel=0.01)
+
+
+def test_rope_lifted_by_one_end_keeps_length(warm_sim):
+    """One end lifted 1 m, the whole rope hanging from the grip: within 1 % of its rest length."""
+    from core.data.rope_params import ROPE_PRESETS
+    from core.sim.accuracy import lift
+
+    r = lift(ROPE_PRESETS["rope_a"])
+    assert r["held"]
+    assert r["lowest"] > 0.1, "the rope should hang clear of the table"
+    assert r["stretch"] <= 0.01, f"lifted rope stretched {100 * r['stretch']:.2f} %"
+
+
+def test_two_hand_lift_keeps_the_crossing_apart(warm_sim):
+    """A rope with a crossing lifted and wobbled by both ends: capsules never closer than 1.9 r
+    and the rope within 1 % of its length throughout."""
+    from core.data.rope_params import ROPE_PRESETS
+    from core.sim.accuracy import two_hand_lift
+
+    r = two_hand_lift(ROPE_PRESETS["rope_a"])
+    assert r["finite"]
+    assert r["min_margin_r"] >= 1.9, f"strands came to {r['min_margin_r']:.2f} r"
+    assert r["max_stretch"] <= 0.01, f"stretched {100 * r['max_stretch']:.2f} %"
 
 
 def test_settle_keeps_the_crossing(warm_sim, rope_a):

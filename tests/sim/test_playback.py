@@ -86,3 +86,31 @@ def test_batch_matches_single_playback(warm_sim, rope_a):
         np.testing.assert_array_equal(res.grasped, single.grasped)
         np.testing.assert_allclose(res.gripper_poses, single.gripper_poses, atol=1e-6)
         assert res.grasped[-1, 0]
+
+
+def test_warm_sim_reset_plays_exactly_as_a_new_one(warm_sim, rope_a):
+    """A sim reused for another start (RopeSim.reset, the playback pool) gives the same frames,
+    bit for bit, as one built for that start; a reset to its own start replays itself."""
+    from core.sim import playback as pb
+    from core.sim.scenes import crossing_layout
+
+    first = crossing_layout(rope_a, 40)
+    other = straight_layout(rope_a, 40, y=0.05)
+    traj = _trajectory(other, 16)
+    pb._warm.clear()
+    playback(first, _trajectory(first, 10), rope_a, settle_seconds=0.1)  # leaves a warm sim
+    (sim,) = next(iter(pb._warm.values()))
+    warm = playback(other, traj, rope_a, settle_seconds=0.1)
+    assert next(iter(pb._warm.values())) == [sim], "the warm sim was not reused"
+    cold = playback(other, traj, rope_a, settle_seconds=0.1, reuse=False)
+    np.testing.assert_array_equal(warm.particles, cold.particles)
+    np.testing.assert_array_equal(warm.grasped, cold.grasped)
+    np.testing.assert_array_equal(warm.gripper_poses, cold.gripper_poses)
+    assert warm.grasped[-1, 0] and warm.particles[-1, 0, 2] > warm.particles[0, 0, 2] + 0.03
+    fresh = RopeSim(other, rope_a, "cpu")
+    start = fresh.particles()
+    fresh.settle(0.2)
+    fresh.reset()
+    np.testing.assert_array_equal(fresh.particles(), start)
+    with pytest.raises(ValueError, match="reset needs"):
+        fresh.reset(other[:10])
