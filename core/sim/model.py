@@ -1,6 +1,7 @@
-"""How the rope twin is built in Newton: capsule links and D6 joints per world, the grippers and
-their (disabled) grasp joints, the collision pipeline, the warp arrays the kernels use, and the
-graph capture of one frame. A part of RopeSim (a mixin: it sets up the sim's model state).
+"""How the rope twin is built in Newton: free capsules per world (the rod kernel joins them),
+the grippers and their (disabled) grasp joints, the collision pipeline, the warp arrays the
+kernels use, and the graph capture of one frame. A part of RopeSim (a mixin: it sets up the
+sim's model state).
 """
 
 from __future__ import annotations
@@ -12,11 +13,11 @@ import numpy as np
 from core.data.rope_params import RopeParams
 from core.sim.geometry import segment_frames
 
-DEFAULT_SUBSTEPS = 6
+DEFAULT_SUBSTEPS = 10
 DEFAULT_ITERATIONS = 2
-DEFAULT_COLLIDE_EVERY = 2
+DEFAULT_COLLIDE_EVERY = 5
 CONTACT_SKIN = 0.1  # contact skin per capsule, fraction of the radius (absorbs solver slop)
-DEFAULT_ROD_PASSES = 2
+DEFAULT_ROD_PASSES = 1
 # [N] axial stiffness EA of the rod kernel's joints: 0.06 % stretch under a 0.3 N hanging rope's
 # weight, and a regular linear system where two grips hold a straight rope taut
 ROD_AXIAL_STIFFNESS = 500.0

@@ -1,12 +1,13 @@
-"""Newton XPBD rope twin: capsule links joined by D6 joints, self-contact, table, two grippers.
+"""Newton rope twin: rigid capsules held together by a direct rod solve, XPBD contacts and grasps.
 
-Each of the N - 1 segments is a rigid capsule (position + orientation, Cosserat-style); the
-D6 joints between neighbours lock the three linear axes (near-inextensible) and hold bend
-(x, y) and twist (z) with angular springs. Rope-rope contact uses a small contact gap and
-skips neighbouring capsule pairs (i, i+1), (i, i+2) that touch by construction. The two
-grippers are kinematic bodies; a grasp enables a pre-built fixed joint to the nearest
-segment(s) with the current relative pose. One frame (1/30 s) of substeps is captured into a
-warp graph once (CPU or CUDA) and replayed.
+Each of the S segments is a rigid capsule (position + orientation, Cosserat-style); the rod
+kernel (core.sim.kernels.rod_solve) solves the joints between neighbours along the whole chain
+at once (compliant bend and twist, then zero stretch up to a stiff axial compliance), and
+Newton's XPBD solver does gravity, table and self-contact and the grasps. Rope-rope contact
+skips neighbouring capsules that touch by construction. The two grippers are kinematic bodies;
+a grasp enables a pre-built fixed joint to the nearest segment(s) with the current relative
+pose. One frame (1/30 s) of substeps is captured into a warp graph once (CPU or CUDA) and
+replayed; `reset` starts a built sim again from a new rope.
 
 `n_worlds > 1` (or a (W, N, 3) start array) builds one rope per Newton world for batch playback.
 
@@ -47,7 +48,7 @@ class RopeSim(ModelBuilding, Grasping):
     particles0: (N, 3) ordered points (any N >= 3; `particles()` returns the same N), or
     (W, N, 3) one start per world. The rest length comes from `params.length`: the polyline is
     resampled to it (centred), lifted above the table and crossings are pulled apart keeping
-    which strand is on top. `segments` capsules (default about 3 radii long) carry the physics.
+    which strand is on top. `segments` capsules (default about 5 radii long) carry the physics.
     Per frame `step` moves the grippers from their last command to the new one (linear +
     slerp over the substeps); a gripper that opens releases before the motion, one that closes
     grasps after it (nearest segments within `capture_radius` of its TCP).
