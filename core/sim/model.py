@@ -27,12 +27,17 @@ PARKED_POSES = np.array(
 )
 
 
-SEGMENT_RADII = 5.0  # capsule length in radii (docs/benchmarks.md "Simulation": 3 cost 1.7x)
+SEGMENT_RADII = 5.0  # capsule length in radii (docs/benchmarks.md "Simulation": 3 cost 1.6x)
 
 
 def default_segments(n_points: int, params: RopeParams) -> int:
-    """Capsule count: about SEGMENT_RADII radii per capsule (at most one per particle interval)."""
-    return int(min(n_points - 1, max(8, round(params.length / (SEGMENT_RADII * params.radius)))))
+    """Capsule count near L / (SEGMENT_RADII r) that divides the N - 1 particle intervals (at
+    least 8): every k-th particle sits on a joint and the others on straight capsule axes, so
+    the particles' polyline is exactly as long as the rope (no chord cut across a bent joint)."""
+    target = params.length / (SEGMENT_RADII * params.radius)
+    intervals = n_points - 1
+    fits = [d for d in range(8, intervals + 1) if intervals % d == 0] or [intervals]
+    return int(min(fits, key=lambda d: abs(np.log(d / target))))
 
 
 class ModelBuilding:
