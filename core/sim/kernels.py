@@ -55,7 +55,16 @@ def kernels():
         arc = float(j) * sl * float(n_seg) / float(n_points - 1)
         i = wp.min(int(arc / sl), n_seg - 1)
         u = arc - (float(i) + 0.5) * sl
-        out[tid] = wp.transform_point(body_q[w * bodies_per_world + i], wp.vec3(0.0, 0.0, u))
+        b = w * bodies_per_world + i
+        x = wp.transform_point(body_q[b], wp.vec3(0.0, 0.0, u))
+        # a point on a joint is the mean of both capsule ends there (contacts, solved after the
+        # rod, can leave a joint open by a fraction of a millimetre)
+        tol = 1.0e-4 * sl
+        if u <= -0.5 * sl + tol and i > 0:
+            x = 0.5 * (x + wp.transform_point(body_q[b - 1], wp.vec3(0.0, 0.0, 0.5 * sl)))
+        elif u >= 0.5 * sl - tol and i < n_seg - 1:
+            x = 0.5 * (x + wp.transform_point(body_q[b + 1], wp.vec3(0.0, 0.0, -0.5 * sl)))
+        out[tid] = x
 
     @wp.func
     def inv_inertia_world(q: wp.quat, inv_I: wp.mat33):

@@ -16,7 +16,7 @@ from core.sim.geometry import segment_frames
 DEFAULT_SUBSTEPS = 10
 DEFAULT_ITERATIONS = 2
 DEFAULT_COLLIDE_EVERY = 5
-CONTACT_SKIN = 0.1  # contact skin per capsule, fraction of the radius (absorbs solver slop)
+CONTACT_SKIN = 0.15  # contact skin per capsule, fraction of the radius (absorbs solver slop)
 DEFAULT_ROD_PASSES = 1
 # [N] axial stiffness EA of the rod kernel's joints: 0.06 % stretch under a 0.3 N hanging rope's
 # weight, and a regular linear system where two grips hold a straight rope taut

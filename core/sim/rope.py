@@ -188,7 +188,7 @@ class RopeSim(ModelBuilding, Grasping):
     def _simulate_frame(self) -> None:
         import warp as wp
 
-        set_poses, _, rod_solve, slide = kernels()
+        set_poses, _, _, slide = kernels()
         dt = self.frame_dt / self.substeps
         for k in range(self.substeps):
             alpha = (k + 1) / self.substeps
@@ -215,32 +215,39 @@ class RopeSim(ModelBuilding, Grasping):
             )
             # the rope's own joints first, then XPBD (gravity, contacts, grasps), so that
             # contacts have the last word in every substep
-            wp.launch(
-                rod_solve,
-                dim=self.n_worlds,
-                inputs=[
-                    self.state_0.body_q,
-                    self.state_0.body_qd,
-                    self.model.body_inv_mass,
-                    self.model.body_inv_inertia,
-                    self._pinned_wp,
-                    self._seg_wp,
-                    self._rod_wp,
-                    self.n_seg,
-                    self.bodies_per_world,
-                    self.rod_passes,
-                    ROD_AXIAL_STIFFNESS,
-                    dt,
-                    *self._rod_scratch,
-                ],
-                device=self.device,
-            )
+            self._rod(dt)
             self.state_0.clear_forces()
             if k % self.collide_every == 0:
                 self.pipeline.collide(self.state_0, self.contacts)
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
         self._update_points()
+
+    def _rod(self, dt: float) -> None:
+        """One launch of the rod kernel on the current state (every rope's joints)."""
+        import warp as wp
+
+        _, _, rod_solve, _ = kernels()
+        wp.launch(
+            rod_solve,
+            dim=self.n_worlds,
+            inputs=[
+                self.state_0.body_q,
+                self.state_0.body_qd,
+                self.model.body_inv_mass,
+                self.model.body_inv_inertia,
+                self._pinned_wp,
+                self._seg_wp,
+                self._rod_wp,
+                self.n_seg,
+                self.bodies_per_world,
+                self.rod_passes,
+                ROD_AXIAL_STIFFNESS,
+                dt,
+                *self._rod_scratch,
+            ],
+            device=self.device,
+        )
 
     def _update_points(self) -> None:
         """Resample every rope's points from its capsules into `_points` (part of the frame)."""
