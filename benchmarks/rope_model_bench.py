@@ -91,9 +91,19 @@ def measure(name: str, make, frames: int, sim_kw: dict | None = None) -> dict:
         kw["make"] = make
     row: dict = {"model": name}
     row["cpu_s_per_sim_s"] = min(_speed(make, params, frames, sim_kw or {}) for _ in range(2))
-    hangs = [accuracy.hang(params, s, **kw) for s in (0.4, 0.6, 0.8)]
-    row["hang_stretch_pct"] = [100 * h["stretch"] for h in hangs]
-    row["hang_sag_error_pct"] = [100 * h["sag_error"] for h in hangs]
+
+    def probe(what: str, fn):
+        try:
+            return fn()
+        except RuntimeError as e:  # e.g. a grip slid off the rope's end: that is the result
+            row.setdefault("failed", {})[what] = str(e)
+            return None
+
+    hangs = [
+        probe(f"hang_{s}", lambda s=s: accuracy.hang(params, s, **kw)) for s in (0.4, 0.6, 0.8)
+    ]
+    row["hang_stretch_pct"] = [None if h is None else 100 * h["stretch"] for h in hangs]
+    row["hang_sag_error_pct"] = [None if h is None else 100 * h["sag_error"] for h in hangs]
     row["lifted_stretch_pct"] = 100 * accuracy.lift(params, **kw)["stretch"]
     two = accuracy.two_hand_lift(params, **kw)
     row["crossing_margin_r"] = two["min_margin_r"]
