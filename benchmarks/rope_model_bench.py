@@ -37,8 +37,9 @@ class CableFace:
     def __init__(self, points: np.ndarray, params: RopeParams, factor: int = 1, **kw) -> None:
         from core.synth.world_rope import WorldRope, twin_segments, world_params_equal
 
-        wp = world_params_equal(params)
-        self.rope = WorldRope(points, replace(wp, segments=twin_segments(params) * factor), **kw)
+        wp = world_params_equal(params)  # factor 4: the world's own count (4 per 3 radii)
+        segs = wp.segments if factor == 4 else twin_segments(params) * factor
+        self.rope = WorldRope(points, replace(wp, segments=segs), **kw)
         self.n_seg = self.rope.n_seg
         self.radius = params.radius
 

@@ -1,12 +1,13 @@
 """The generator's world rope: Newton's VBD cable, finer than the twin, with hidden parameters.
 
-The twin (core.sim) is an XPBD chain of about L / 3r capsules with the dataset's catalogue
-parameters. The world is a different model: `ModelBuilder.add_rod` capsules joined by rod
-joints (stretch, shear, bend, twist) solved by `SolverVBD`, at `SEGMENT_FACTOR` x the twin's
-segment count, with its own parameters drawn around the catalogue values (`draw_world_params`)
-and kept only in the demo's ground truth. Grippers are kinematic bodies; a closing gripper
-holds the rope segments between its finger pads with fixed joints built disabled and enabled
-at the grasp (the relative pose of that moment), and lets go when it opens.
+The twin (core.sim) is a chain of about L / 5r capsules (XPBD contacts and grasps, its own rod
+kernel) with the dataset's catalogue parameters. The world is a different model:
+`ModelBuilder.add_rod` capsules joined by rod joints (stretch, shear, bend, twist) solved by
+`SolverVBD`, at `SEGMENT_FACTOR` segments per three radii (`world_segments`), with its own
+parameters drawn around the catalogue values (`draw_world_params`) and kept only in the demo's
+ground truth. Grippers are kinematic bodies; a closing gripper holds the rope segments between
+its finger pads with fixed joints built disabled and enabled at the grasp (the relative pose of
+that moment), and lets go when it opens.
 """
 
 from __future__ import annotations
@@ -93,9 +94,17 @@ def twin_segments(nominal: RopeParams) -> int:
     return default_segments(nominal.n_particles, nominal)
 
 
+def world_segments(nominal: RopeParams) -> int:
+    """The VBD world's segment count: SEGMENT_FACTOR per three radii of rope (what 4x the twin's
+    count was until issue 16 made the twin's capsules 5 radii long; the world keeps its
+    resolution, at least 4 x 50 segments for the catalogue ropes)."""
+    per_3r = min(nominal.n_particles - 1, max(8, round(nominal.length / (3.0 * nominal.radius))))
+    return SEGMENT_FACTOR * int(per_3r)
+
+
 def world_params_equal(nominal: RopeParams, model: str = "vbd") -> WorldRopeParams:
     """A world with exactly the catalogue parameters (`model` "twin": also the twin's model)."""
-    segs = twin_segments(nominal) * (1 if model == "twin" else SEGMENT_FACTOR)
+    segs = twin_segments(nominal) if model == "twin" else world_segments(nominal)
     factors = dict.fromkeys(("bend", "twist", "damping", "friction", "mass"), 1.0)
     return WorldRopeParams(
         nominal.length,

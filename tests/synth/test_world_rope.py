@@ -18,6 +18,7 @@ from core.synth.world_rope import (
     WorldRope,
     draw_world_params,
     twin_segments,
+    world_segments,
 )
 
 
@@ -33,7 +34,7 @@ def test_world_params_are_drawn_around_the_catalogue_and_seeded():
     mass = np.array([d.mass_per_m / nominal.mass_per_m for d in draws])
     assert 0.8 <= mass.min() and mass.max() <= 1.2
     assert all(d.radius == nominal.radius and d.length == nominal.length for d in draws)
-    assert draws[0].segments == SEGMENT_FACTOR * twin_segments(nominal) >= 4 * 50
+    assert draws[0].segments == world_segments(nominal) >= 4 * 50 > SEGMENT_FACTOR * 33
     # one rope, one set of true parameters for all its demos; another rope or seed differs
     a = draw_world_params(nominal, rope_rng(0, "rope_b"))
     assert a == draw_world_params(nominal, rope_rng(0, "rope_b"))
@@ -46,7 +47,7 @@ def test_vbd_world_settles_grasps_and_releases():
 
     nominal = ROPE_PRESETS["rope_a"]
     wp = world_params(nominal)
-    assert wp.model == "vbd" and wp.segments == 4 * twin_segments(nominal)
+    assert wp.model == "vbd" and wp.segments == world_segments(nominal) > 4 * twin_segments(nominal)
     sim = WorldRope(crossing_layout(nominal, 100, loop=0.5), wp)
     rest = sim.settle(0.3)
     assert rest.shape == (wp.segments + 1, 3)
