@@ -1,4 +1,4 @@
-"""`ropetwin` subcommands for core.policy: train, eval, rollout, policy-arrays."""
+"""`ropetwin` subcommands for core.policy: train, eval, series, rollout, policy-arrays."""
 
 from __future__ import annotations
 
@@ -39,6 +39,23 @@ def _dataset_of(demo: Path, run: Path, dataset: Path | None) -> tuple[Path, str]
     raise typer.BadParameter(
         f"cannot tell the dataset of demo {demo}: pass --dataset or a demo folder path"
     )
+
+
+def _closed_loop(run: Path, dataset: Path, split: str, device: str, sim_device: str | None):
+    from core.closed_loop import evaluate_closed_loop
+
+    try:
+        m = evaluate_closed_loop(run, dataset, split, device, sim_device, progress=True)
+    except (ValueError, FileNotFoundError, RuntimeError) as exc:
+        _fail(exc)
+    d, h = m["final_distance_to_human_mm"], m["human_replay"]
+    typer.echo(
+        f"{m['variant']} closed loop on {split} ({m['n_demos']} demos): knot undone "
+        f"{m['knot_undone_rate']:.0%} (human {m['human_knot_undone_rate']:.0%}); final rope "
+        f"{d['mean']:.1f} ± {d['std']:.1f} mm from the human's (human replay "
+        f"{h['final_distance_to_human_mm']['mean']:.2f} mm)"
+    )
+    typer.echo(f"  written {run / 'closed_loop.json'}")
 
 
 def register(app: typer.Typer) -> None:
@@ -89,6 +106,12 @@ def register(app: typer.Typer) -> None:
         lr: float | None = typer.Option(
             None, "--lr", help=f"Override the learning rate (default {_ACT.lr:g}, backbone too)."
         ),
+        series: bool = typer.Option(
+            _TRAIN.series,
+            "--series/--no-series",
+            help="Afterwards compute the chunk series of every demo of DATASET on --device and "
+            "store them in the run folder (the inspector's Compare tab reads them at once).",
+        ),
     ) -> None:
         """Train an ACT policy (particles or wrist-camera pixels) on the train split."""
         from core.policy.train import build_config, train_from_source
@@ -109,6 +132,7 @@ def register(app: typer.Typer) -> None:
                 amp=amp,
                 backbone_weights=str(backbone_weights) if backbone_weights else None,
                 resume=resume,
+                series=series,
             )
             run = _run_dir(dataset if dataset.is_dir() else dataset.parent, out)
             res = train_from_source(dataset, config, run, opts)
@@ -127,13 +151,39 @@ def register(app: typer.Typer) -> None:
         device: str = typer.Option("cpu", "--device", help="cpu | cuda"),
         timing: bool = typer.Option(True, "--timing/--no-timing", help="Measure inference time."),
         iters: int = typer.Option(200, "--iters", help="Timed inference steps (after warm-up)."),
+        closed_loop: bool = typer.Option(
+            False,
+            "--closed-loop",
+            help="Instead: roll the policy closed-loop in the twin from each demo's start for "
+            "the demo's length; knot-undone rate and final distance to the human's rope "
+            "(the human's own actions through the same loop beside it). Writes "
+            "RUN/closed_loop.json.",
+        ),
+        sim_device: str | None = typer.Option(
+            None, "--sim-device", help="Twin device for --closed-loop (default: --device)."
+        ),
+        series: bool = typer.Option(
+            True,
+            "--series/--no-series",
+            help="Also store the chunk series of every demo of DATASET the run folder lacks.",
+        ),
     ) -> None:
-        """The paper's metric: L1 at the end of the k-step chunk from each demo's initial state."""
+        """The paper's metric: L1 at the end of the k-step chunk from each demo's initial state
+        (or, with --closed-loop, the closed-loop knot-undone rate in the twin)."""
         from core.policy.evaluate import evaluate_run
 
+        if closed_loop:
+            _closed_loop(run, dataset, split, device, sim_device)
+            return
         try:
             m = evaluate_run(
-                run, dataset, split, device, timing_modes=None if timing else [], n_iters=iters
+                run,
+                dataset,
+                split,
+                device,
+                timing_modes=None if timing else [],
+                n_iters=iters,
+                series=series,
             )
         except (ValueError, FileNotFoundError) as exc:
             _fail(exc)
@@ -152,6 +202,37 @@ def register(app: typer.Typer) -> None:
                 f"{t['mean_ms']:.3f} ± {t['std_ms']:.3f} ms/step{peak}"
             )
         typer.echo(f"  written {run / 'metrics.json'}")
+
+    @app.command("series")
+    def series_cmd(
+        run: Path = typer.Argument(..., help="Run folder written by `ropetwin train`."),
+        dataset: Path = typer.Argument(
+            ..., help="Dataset folder, or an NPZ from policy-arrays (every split is used)."
+        ),
+        device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N"),
+        demos: str = typer.Option(
+            "", "--demos", help="Comma-separated demo ids (default: every demo)."
+        ),
+        force: bool = typer.Option(
+            False, "--force", help="Recompute every series, also those still valid."
+        ),
+    ) -> None:
+        """(Re)compute the run's chunk series that are missing or stale and store them in
+        RUN/series/ (one .npz per demo + index.json), keyed on the weights and each demo's
+        inputs; the inspector's Compare tab then shows them without computing."""
+        from core.policy.series_store import store_run_series
+
+        ids = [d for d in demos.split(",") if d] or None
+        try:
+            rep = store_run_series(run, dataset, device=device, demo_ids=ids, force=force)
+        except (ValueError, FileNotFoundError) as exc:
+            _fail(exc)
+        typer.echo(
+            f"{run}/series: {len(rep.computed)} computed, {len(rep.kept)} already stored, "
+            f"{len(rep.skipped)} skipped in {rep.seconds:.1f} s"
+        )
+        for demo_id, why in rep.skipped.items():
+            typer.echo(f"  skipped {demo_id}: {why}")
 
     @app.command("rollout")
     def rollout_cmd(
@@ -216,13 +297,23 @@ def register(app: typer.Typer) -> None:
             help="playback (derived sim replay of the latest revision) or ground_truth "
             "(a synthetic demo's true rope, resampled).",
         ),
+        depth: bool = typer.Option(
+            False, "--depth", help="Include the wrist depth of --cameras (for the rgbd variant)."
+        ),
+        depth_size: str | None = typer.Option(
+            None,
+            "--depth-size",
+            help="Resize the depth to HxW (nearest: stored millimetres kept, fewer pixels) to "
+            "make the NPZ smaller to carry; loaders scale it back to the policy's input size.",
+        ),
         skip_unprocessed: bool = typer.Option(
             False,
             "--skip-unprocessed",
             help="Leave out demos that have no derived playback (listed) instead of failing.",
         ),
     ) -> None:
-        """Export the arrays policy training needs into one NPZ (no core.data needed to read it)."""
+        """Export the arrays policy training needs into one NPZ (no core.data needed to read it),
+        with each demo's start rope and rope parameters for closed-loop evaluation."""
         from core.policy.dataset import load_demo_arrays, save_npz
 
         size = None
@@ -243,9 +334,19 @@ def register(app: typer.Typer) -> None:
                 particle_source=particles,
                 skip_missing=skip_unprocessed,
                 skipped=skipped,
+                depth=depth,
+                start_states=True,
             )
+            if depth_size:
+                from core.policy.dataset import resize_depth
+
+                dh, dw = (int(x) for x in depth_size.lower().split("x"))
+                for d in demos:
+                    d.depth = {c: resize_depth(v, dh, dw) for c, v in d.depth.items()}
             meta = {
                 "dataset": str(dataset),
+                "depth": depth,
+                "depth_size": depth_size,
                 "particles": particles,
                 "cameras": cams,
                 "skipped_unprocessed": skipped,

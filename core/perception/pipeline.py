@@ -73,19 +73,18 @@ def _extend_end(
     p0 = xy[-1] if at_end else xy[0]
     direction = t if at_end else -t
     H, W = mask.shape
-    steps = []
-    k = 1
-    while k * 0.5 <= max_len:
-        q = p0 + (k * 0.5) * direction
-        x, y = int(round(q[0])), int(round(q[1]))
-        if not (0 <= x < W and 0 <= y < H) or not mask[y, x]:
-            break
-        steps.append(q)
-        k += 1
+    # half-pixel steps along the tangent while they stay on the footprint
+    q = p0[None, :2] + (0.5 * np.arange(1, int(2 * max_len) + 1))[:, None] * direction[None]
+    c = np.rint(q).astype(np.int64)
+    inside = (c[:, 0] >= 0) & (c[:, 0] < W) & (c[:, 1] >= 0) & (c[:, 1] < H)
+    on = inside.copy()
+    on[inside] = mask[c[inside, 1], c[inside, 0]]
+    stop = int(np.argmin(on)) if not on.all() else len(on)
+    steps = q[:stop]
     steps = steps[1::2] if len(steps) > 2 else steps
-    if not steps:
+    if not len(steps):
         return xy
-    ext = np.array(steps)
+    ext = steps
     return np.concatenate([xy, ext]) if at_end else np.concatenate([ext[::-1], xy])
 
 
@@ -158,8 +157,8 @@ def perceive(
     run = _Run(str(getattr(snap, "path", "")))
     views = _load(snap, run)
     plane = _table_plane(snap, views, run)
-    masks = _segment(snap, views, plane, segmenter, sam2_checkpoint, run)
-    P, C, F = _fuse(views, masks, plane, cell, run)
+    sel = _segment(snap, views, plane, segmenter, sam2_checkpoint, run)
+    P, C, F = _fuse(views, sel, plane, cell, run)
     fp = _footprint(P, F, plane, cell, run)
     junctions, blobs = _junctions(fp, cell, run)
     path = _order(fp, junctions, blobs, cell, max_gap, run)
@@ -204,14 +203,16 @@ def _table_plane(snap, views: list, run: _Run):
 
 
 def _segment(snap, views: list, plane, segmenter: str, sam2_checkpoint, run: _Run) -> dict:
-    """Rope masks per view; PerceptionError when no view shows any rope."""
+    """Rope pixels per view (flat indices); PerceptionError when no view shows any rope."""
     from core.perception.segmentation import make_segmenter
 
     seg = make_segmenter(segmenter, snap, sam2_checkpoint)
     masks = seg.segment(snap, views, plane)
     run.warnings += seg.warnings
     run.info["segmenter"] = seg.name
-    n_px = {v.name: int(masks[v.name].sum()) for v in views}
+    # flat indices of each view's rope pixels (every segmenter marks only pixels with depth)
+    sel = {v.name: np.flatnonzero(masks[v.name]) for v in views}
+    n_px = {name: len(idx) for name, idx in sel.items()}
     run.info["rope_pixels"] = n_px
     if sum(n_px.values()) == 0:
         raise PerceptionError(
@@ -223,18 +224,15 @@ def _segment(snap, views: list, plane, segmenter: str, sam2_checkpoint, run: _Ru
         if k == 0:
             run.warnings.append(f"camera {name}: no rope pixel segmented")
     run.timer.lap("segmentation")
-    return masks
+    return sel
 
 
-def _fuse(views: list, masks: dict, plane, cell: float, run: _Run):
+def _fuse(views: list, sel: dict, plane, cell: float, run: _Run):
     """The rope points of every view fused into one cloud: (points, colours, footprints)."""
     from core.perception.fusion import fuse_points
 
-    sel = [np.flatnonzero(masks[v.name] & v.valid) for v in views]
-    pts = [v.points(i) for v, i in zip(views, sel, strict=True)]
-    cols = [v.colours(i) for v, i in zip(views, sel, strict=True)]
-    fps = [v.footprints(i, plane.normal) for v, i in zip(views, sel, strict=True)]
-    P, C, F = fuse_points(pts, cols, fps, voxel=cell * 1.5)
+    pts, cols, fps = zip(*(v.samples(sel[v.name], plane.normal) for v in views), strict=True)
+    P, C, F = fuse_points(list(pts), list(cols), list(fps), voxel=cell * 1.5)
     if len(P) < 50:
         raise PerceptionError(
             "fusion", f"only {len(P)} rope points after fusion: too few for a rope", run.src
@@ -295,8 +293,10 @@ def _junctions(fp: _Footprint, cell: float, run: _Run) -> tuple[dict, list]:
 
     def branch_height(pts: np.ndarray) -> float:
         seg = pts[int(0.8 * width) : int(3 * width) + 1]
-        h = raster.height_at(seg) if len(seg) else np.array([np.nan])
-        return float(np.nanmedian(h)) if np.isfinite(h).any() else float("nan")
+        h = np.sort(raster.height_at(seg))
+        h = h[: np.searchsorted(h, np.inf, side="right")]  # NaN sorts last
+        k = len(h)
+        return float(h[k // 2] if k % 2 else (h[k // 2 - 1] + h[k // 2]) / 2) if k else np.nan
 
     def arm_top(pts: np.ndarray) -> float:
         """Highest top just off a junction (0.3-1.2 widths): a strand climbing onto another."""
