@@ -1,6 +1,7 @@
-"""How the rope twin is built in Newton: capsule links and D6 joints per world, the grippers and
-their (disabled) grasp joints, the collision pipeline, the warp arrays the kernels use, and the
-graph capture of one frame. A part of RopeSim (a mixin: it sets up the sim's model state).
+"""How the rope twin is built in Newton: free capsules per world (the rod kernel joins them),
+the grippers and their (disabled) grasp joints, the collision pipeline, the warp arrays the
+kernels use, and the graph capture of one frame. A part of RopeSim (a mixin: it sets up the
+sim's model state).
 """
 
 from __future__ import annotations
@@ -12,20 +13,31 @@ import numpy as np
 from core.data.rope_params import RopeParams
 from core.sim.geometry import segment_frames
 
-DEFAULT_SUBSTEPS = 20
+DEFAULT_SUBSTEPS = 10
 DEFAULT_ITERATIONS = 2
-DEFAULT_COLLIDE_EVERY = 2
-CONTACT_SKIN = 0.05  # contact skin per capsule, fraction of the radius (absorbs solver slop)
-DEFAULT_CHAIN_SWEEPS = 2
+DEFAULT_COLLIDE_EVERY = 5
+CONTACT_SKIN = 0.15  # contact skin per capsule, fraction of the radius (absorbs solver slop)
+DEFAULT_ROD_PASSES = 1
+# [N] axial stiffness EA of the rod kernel's joints: 0.06 % stretch under a 0.3 N hanging rope's
+# weight, and a regular linear system where two grips hold a straight rope taut
+ROD_AXIAL_STIFFNESS = 500.0
 GRASP_JOINTS_PER_GRIPPER = 2
 PARKED_POSES = np.array(
     [[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0]]
 )
 
 
+SEGMENT_RADII = 5.0  # capsule length in radii (docs/benchmarks.md "Simulation": 3 cost 1.6x)
+
+
 def default_segments(n_points: int, params: RopeParams) -> int:
-    """Capsule count: about three radii per capsule (at most one per particle interval)."""
-    return int(min(n_points - 1, max(8, round(params.length / (3.0 * params.radius)))))
+    """Capsule count near L / (SEGMENT_RADII r) that divides the N - 1 particle intervals (at
+    least 8): every k-th particle sits on a joint and the others on straight capsule axes, so
+    the particles' polyline is exactly as long as the rope (no chord cut across a bent joint)."""
+    target = params.length / (SEGMENT_RADII * params.radius)
+    intervals = n_points - 1
+    fits = [d for d in range(8, intervals + 1) if intervals % d == 0] or [intervals]
+    return int(min(fits, key=lambda d: abs(np.log(d / target))))
 
 
 class ModelBuilding:
@@ -48,39 +60,20 @@ class ModelBuilding:
             margin=CONTACT_SKIN * p.radius,
         )
         centres, quats = segment_frames(pts)
-        bodies, shapes, joints = [], [], []
-        kb = p.bend_stiffness / seg
-        kt = p.twist_stiffness / seg
-        for i in range(self.n_seg):
-            body = b.add_link(
+        # free capsules: the rod kernel (core.sim.kernels.rod_solve) holds them together
+        bodies = [
+            b.add_body(
                 xform=wp.transform(wp.vec3(*centres[i]), wp.quat(*quats[i])), label=f"seg{i}"
             )
-            shapes.append(b.add_shape_capsule(body, radius=p.radius, half_height=half, cfg=cfg))
-            if i == 0:
-                joints.append(b.add_joint_free(child=body))
-            else:
-                ax = newton.ModelBuilder.JointDofConfig
-                joints.append(
-                    b.add_joint_d6(
-                        bodies[-1],
-                        body,
-                        linear_axes=[],
-                        angular_axes=[
-                            ax(axis=(1, 0, 0), target_ke=kb, target_kd=kb * p.damping),
-                            ax(axis=(0, 1, 0), target_ke=kb, target_kd=kb * p.damping),
-                            ax(axis=(0, 0, 1), target_ke=kt, target_kd=kt * p.damping),
-                        ],
-                        parent_xform=wp.transform(wp.vec3(0.0, 0.0, half), wp.quat_identity()),
-                        child_xform=wp.transform(wp.vec3(0.0, 0.0, -half), wp.quat_identity()),
-                        collision_filter_parent=True,
-                    )
-                )
-            bodies.append(body)
-        b.add_articulation(joints)
+            for i in range(self.n_seg)
+        ]
+        shapes = [
+            b.add_shape_capsule(body, radius=p.radius, half_height=half, cfg=cfg) for body in bodies
+        ]
         # capsules closer along the rope than their diameter touch by construction: filter them
         reach = max(2, int(np.ceil(2.0 * p.radius / seg + 1.0 + 1e-9)))
         for i in range(self.n_seg):
-            for k in range(2, reach + 1):
+            for k in range(1, reach + 1):
                 if i + k < self.n_seg:
                     b.add_shape_collision_filter_pair(shapes[i], shapes[i + k])
         grippers = []
@@ -163,9 +156,28 @@ class ModelBuilding:
         )
         self._gripper_body = gid
         self._gripper_ids = wp.array(gid.reshape(-1), dtype=int, device=self.device)
-        self._pose_a = wp.zeros(2 * self.n_worlds, dtype=wp.transform, device=self.device)
-        self._pose_b = wp.zeros(2 * self.n_worlds, dtype=wp.transform, device=self.device)
-        self._seg_wp = wp.array(2.0 * np.array(self._half, dtype=np.float32), device=self.device)
+        # gripper poses at the frame's start (first half) and end (second half): one copy a frame
+        self._poses_wp = wp.zeros(4 * self.n_worlds, dtype=wp.transform, device=self.device)
+        self._pose_a = self._poses_wp[: 2 * self.n_worlds]
+        self._pose_b = self._poses_wp[2 * self.n_worlds :]
+        self._poses_host = (  # on the CPU a numpy view of the same memory: no copy call a frame
+            self._poses_wp.numpy().reshape(2, 2 * self.n_worlds, 7) if self.device.is_cpu else None
+        )
+        seg = 2.0 * np.array(self._half)
+        self._seg_wp = wp.array(seg.astype(np.float32), device=self.device)
+        # per rope: bend and twist compliance of one joint [rad / N m], damping time [s]
+        rod = [
+            [s / p.bend_stiffness, s / p.twist_stiffness, p.damping]
+            for s, p in zip(seg, self.params, strict=True)
+        ]
+        self._rod_wp = wp.array(np.array(rod, dtype=np.float32), dtype=wp.vec3, device=self.device)
+        rows = self.n_worlds * self.n_seg  # scratch of the rod kernel's block elimination
+        self._rod_scratch = [
+            wp.zeros(rows, dtype=wp.mat33, device=self.device),
+            wp.zeros(rows, dtype=wp.mat33, device=self.device),
+            wp.zeros(rows, dtype=wp.vec3, device=self.device),
+            wp.zeros(rows, dtype=wp.vec3, device=self.device),
+        ]
         self._pinned = np.zeros(self.model.body_count, dtype=np.int32)
         self._pinned_wp = wp.array(self._pinned, dtype=int, device=self.device)
         self._points = wp.zeros(self.n_worlds * self.n_points, dtype=wp.vec3, device=self.device)

@@ -1,12 +1,13 @@
-"""Newton XPBD rope twin: capsule links joined by D6 joints, self-contact, table, two grippers.
+"""Newton rope twin: rigid capsules held together by a direct rod solve, XPBD contacts and grasps.
 
-Each of the N - 1 segments is a rigid capsule (position + orientation, Cosserat-style); the
-D6 joints between neighbours lock the three linear axes (near-inextensible) and hold bend
-(x, y) and twist (z) with angular springs. Rope-rope contact uses a small contact gap and
-skips neighbouring capsule pairs (i, i+1), (i, i+2) that touch by construction. The two
-grippers are kinematic bodies; a grasp enables a pre-built fixed joint to the nearest
-segment(s) with the current relative pose. One frame (1/30 s) of substeps is captured into a
-warp graph once (CPU or CUDA) and replayed.
+Each of the S segments is a rigid capsule (position + orientation, Cosserat-style); the rod
+kernel (core.sim.kernels.rod_solve) solves the joints between neighbours along the whole chain
+at once (compliant bend and twist, then zero stretch up to a stiff axial compliance), and
+Newton's XPBD solver does gravity, table and self-contact and the grasps. Rope-rope contact
+skips neighbouring capsules that touch by construction. The two grippers are kinematic bodies;
+a grasp enables a pre-built fixed joint to the nearest segment(s) with the current relative
+pose. One frame (1/30 s) of substeps is captured into a warp graph once (CPU or CUDA) and
+replayed; `reset` starts a built sim again from a new rope.
 
 `n_worlds > 1` (or a (W, N, 3) start array) builds one rope per Newton world for batch playback.
 
@@ -24,16 +25,17 @@ import numpy as np
 from core.data.conventions import FPS
 from core.data.rope_params import RopeParams
 from core.sim import quat as Q
-from core.sim.geometry import min_segment_distance, prepare_initial
+from core.sim.geometry import min_segment_distance, prepare_initial, segment_frames
 from core.sim.grasp import Grasping
 from core.sim.gripper import DEFAULT_CAPTURE_RADIUS, GripperState
 from core.sim.kernels import kernels, serialized
 from core.sim.model import (
-    DEFAULT_CHAIN_SWEEPS,
     DEFAULT_COLLIDE_EVERY,
     DEFAULT_ITERATIONS,
+    DEFAULT_ROD_PASSES,
     DEFAULT_SUBSTEPS,
     PARKED_POSES,
+    ROD_AXIAL_STIFFNESS,
     ModelBuilding,
     default_segments,
 )
@@ -47,7 +49,7 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
     particles0: (N, 3) ordered points (any N >= 3; `particles()` returns the same N), or
     (W, N, 3) one start per world. The rest length comes from `params.length`: the polyline is
     resampled to it (centred), lifted above the table and crossings are pulled apart keeping
-    which strand is on top. `segments` capsules (default about 3 radii long) carry the physics.
+    which strand is on top. `segments` capsules (default about 5 radii long) carry the physics.
     Per frame `step` moves the grippers from their last command to the new one (linear +
     slerp over the substeps); a gripper that opens releases before the motion, one that closes
     grasps after it (nearest segments within `capture_radius` of its TCP).
@@ -69,7 +71,7 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
         solver_options: dict | None = None,
         segments: int | None = None,
         collide_every: int = DEFAULT_COLLIDE_EVERY,
-        chain_sweeps: int = DEFAULT_CHAIN_SWEEPS,
+        rod_passes: int = DEFAULT_ROD_PASSES,
         broad_phase: str | None = None,
     ):
         import warp as wp
@@ -90,8 +92,8 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
         plist = [params] * self.n_worlds if isinstance(params, RopeParams) else list(params)
         if len(plist) != self.n_worlds:
             raise ValueError(f"{len(plist)} RopeParams for {self.n_worlds} worlds")
-        if iterations < 2:
-            raise ValueError("iterations must be >= 2 (1 lets this XPBD rope diverge)")
+        if iterations < 1:
+            raise ValueError(f"iterations must be >= 1, got {iterations}")
         if substeps < 2 or substeps % 2:
             raise ValueError(f"substeps must be an even number >= 2, got {substeps}")
         self.params = plist
@@ -106,22 +108,53 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
             raise ValueError(f"collide_every ({collide_every}) must divide substeps ({substeps})")
         self.n_seg = int(segments)
         self.collide_every = int(collide_every)
-        self.chain_sweeps = int(chain_sweeps)
+        if rod_passes < 1:
+            raise ValueError(f"rod_passes must be >= 1, got {rod_passes}")
+        self.rod_passes = int(rod_passes)
         self.substeps = substeps
         self.iterations = iterations
         self.capture_radius = capture_radius
         self.frame_dt = 1.0 / FPS
         self.device = wp.get_device(device)
-        self.start_points = np.stack(
-            [
-                prepare_initial(validate_particles(s, f"particles0[{w}]"), p, self.n_seg + 1)
-                for w, (s, p) in enumerate(zip(starts, plist, strict=True))
-            ]
-        )
+        self.start_points = self._prepare_starts(starts)
         self._contact_gap = contact_gap
         self._solver_options = dict(solver_options or {})
         self._broad_phase = broad_phase
         self._build()
+        self._initial = (  # what reset() restores besides the rope: joints as built
+            self._joint_child.copy(),
+            self._joint_X_p.copy(),
+            self._joint_X_c.copy(),
+            self._joint_enabled.copy(),
+            self.state_0.body_q.numpy().copy(),
+        )
+        self.graph = None
+        if use_graph:
+            self._capture()
+        self.reset()
+
+    @serialized
+    def reset(self, particles0: np.ndarray | None = None) -> None:
+        """Start again from `particles0` ((N, 3), or (W, N, 3) one per world; None: the start
+        it was built with) without rebuilding the model or recapturing the frame graph: the rope
+        at rest there, grippers parked and open, no grasps. A reset sim plays exactly (bit for
+        bit, on the CPU) as one built from that start (tests/sim/test_playback.py)."""
+        if particles0 is not None:
+            self.start_points = self._prepare_starts(particles0)
+        child, xp, xc, enabled, body_q = self._initial
+        self._joint_child[:] = child
+        self._joint_X_p[:] = xp
+        self._joint_X_c[:] = xc
+        self._joint_enabled[:] = enabled
+        q = body_q.copy()
+        for w in range(self.n_worlds):
+            centres, quats = segment_frames(self.start_points[w])
+            base = w * self.bodies_per_world
+            q[base : base + self.n_seg] = np.concatenate([centres, quats], axis=1)
+        for state in (self.state_0, self.state_1):
+            state.body_q.assign(q)
+            state.body_qd.zero_()
+            state.clear_forces()
         self._gripper_cmd = np.repeat(PARKED_POSES[None], self.n_worlds, axis=0)
         self._closed = np.zeros((self.n_worlds, 2), dtype=bool)
         self._grasp_segments: list[list[list[int]]] = [[[], []] for _ in range(self.n_worlds)]
@@ -129,18 +162,34 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
         # per world: gripper distance up to which no grip can need to slide (inf: not both held)
         self._slip_free = np.full(self.n_worlds, np.inf)
         self._slip_dirty: set[int] = set()
+        self._push_joints()
         self._write_gripper_targets(self._gripper_cmd, self._gripper_cmd)
         self._teleport_grippers(self._gripper_cmd)
-        self.graph = None
-        if use_graph:
-            self._capture()
+        self._update_points()
+
+    def _prepare_starts(self, particles0: np.ndarray) -> np.ndarray:
+        """(W, n_seg + 1, 3) capsule joint points from (N, 3) or (W, N, 3) start particles."""
+        starts = np.asarray(particles0, dtype=np.float64)
+        if starts.ndim == 2:
+            starts = np.repeat(validate_particles(starts)[None], self.n_worlds, axis=0)
+        if starts.shape[0] != self.n_worlds or starts.shape[1:] != (self.n_points, 3):
+            raise ValueError(
+                f"reset needs ({self.n_points}, 3) or ({self.n_worlds}, {self.n_points}, 3) "
+                f"particles, got {starts.shape}"
+            )
+        return np.stack(
+            [
+                prepare_initial(validate_particles(s, f"particles0[{w}]"), p, self.n_seg + 1)
+                for w, (s, p) in enumerate(zip(starts, self.params, strict=True))
+            ]
+        )
 
     # -- stepping ---------------------------------------------------------------------------
 
     def _simulate_frame(self) -> None:
         import warp as wp
 
-        set_poses, _, project, slide = kernels()
+        set_poses, _, _, slide = kernels()
         dt = self.frame_dt / self.substeps
         for k in range(self.substeps):
             alpha = (k + 1) / self.substeps
@@ -165,35 +214,69 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
                 outputs=[self.model.joint_X_p],
                 device=self.device,
             )
+            # the rope's own joints first, then XPBD (gravity, contacts, grasps), so that
+            # contacts have the last word in every substep
+            self._rod(dt)
             self.state_0.clear_forces()
             if k % self.collide_every == 0:
                 self.pipeline.collide(self.state_0, self.contacts)
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
-            if self.chain_sweeps > 0:
-                wp.launch(
-                    project,
-                    dim=self.n_worlds,
-                    inputs=[
-                        self.state_0.body_q,
-                        self.state_0.body_qd,
-                        self.model.body_inv_mass,
-                        self.model.body_inv_inertia,
-                        self._pinned_wp,
-                        self._seg_wp,
-                        self.n_seg,
-                        self.bodies_per_world,
-                        self.chain_sweeps,
-                        1.0 / dt,
-                    ],
-                    device=self.device,
-                )
+        self._update_points()
+
+    def _rod(self, dt: float) -> None:
+        """One launch of the rod kernel on the current state (every rope's joints)."""
+        import warp as wp
+
+        _, _, rod_solve, _ = kernels()
+        wp.launch(
+            rod_solve,
+            dim=self.n_worlds,
+            inputs=[
+                self.state_0.body_q,
+                self.state_0.body_qd,
+                self.model.body_inv_mass,
+                self.model.body_inv_inertia,
+                self._pinned_wp,
+                self._seg_wp,
+                self._rod_wp,
+                self.n_seg,
+                self.bodies_per_world,
+                self.rod_passes,
+                ROD_AXIAL_STIFFNESS,
+                dt,
+                *self._rod_scratch,
+            ],
+            device=self.device,
+        )
+
+    def _update_points(self) -> None:
+        """Resample every rope's points from its capsules into `_points` (part of the frame)."""
+        import warp as wp
+
+        _, rope_points, _, _ = kernels()
+        wp.launch(
+            rope_points,
+            dim=self.n_worlds * self.n_points,
+            inputs=[
+                self.state_0.body_q,
+                self._seg_wp,
+                self.n_points,
+                self.n_seg,
+                self.bodies_per_world,
+            ],
+            outputs=[self._points],
+            device=self.device,
+        )
 
     def _write_gripper_targets(self, start: np.ndarray, end: np.ndarray) -> None:
-        a = np.concatenate([start[..., :3], start[..., 3:7]], axis=-1).reshape(-1, 7)
-        b = np.concatenate([end[..., :3], end[..., 3:7]], axis=-1).reshape(-1, 7)
-        self._pose_a.assign(a.astype(np.float32))
-        self._pose_b.assign(b.astype(np.float32))
+        """Gripper poses at the frame's start and end, (W, 2, 8) commands each, in one copy."""
+        if self._poses_host is not None:  # CPU: write into the warp array's own memory
+            self._poses_host[0] = start[..., :7].reshape(-1, 7)
+            self._poses_host[1] = end[..., :7].reshape(-1, 7)
+        else:
+            both = np.stack([start[..., :7], end[..., :7]]).reshape(-1, 7)
+            self._poses_wp.assign(both.astype(np.float32))
 
     def _teleport_grippers(self, cmd: np.ndarray) -> None:
         q = self.state_0.body_q.numpy().copy()
@@ -263,22 +346,6 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
     @serialized
     def particles_all(self) -> np.ndarray:
         """(W, N, 3) float32 rope points of every world (capsule endpoints, averaged at joints)."""
-        import warp as wp
-
-        _, rope_points, _, _ = kernels()
-        wp.launch(
-            rope_points,
-            dim=self.n_worlds * self.n_points,
-            inputs=[
-                self.state_0.body_q,
-                self._seg_wp,
-                self.n_points,
-                self.n_seg,
-                self.bodies_per_world,
-            ],
-            outputs=[self._points],
-            device=self.device,
-        )
         return self._points.numpy().reshape(self.n_worlds, self.n_points, 3).copy()
 
     @serialized
