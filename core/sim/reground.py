@@ -84,6 +84,7 @@ class Regrounding:
         for w in ropes:
             self._regrasp(w, body_q)
         self._push_joints()
+        self._update_points()  # the rope's points follow its new capsules (read before a step)
 
     def _regrasp(self, w: int, body_q: np.ndarray) -> None:
         """Gripper grasps of world w on its new rope: the held ones hold again."""
