@@ -1,17 +1,30 @@
-"""End to end in headless Chromium (Playwright driving Debian's /usr/bin/chromium).
+"""End to end in headless Chromium (Playwright driving Debian's /usr/bin/chromium), as a person
+uses the inspector: clicks in the 3D view and the panels, keys, typing; and checks what the
+person sees: the panels' text, the notifications shown, and the rendered pixels where colour or
+geometry matters (the rope drawn where the playback puts it, the over strand's white bar moving
+to the other strand on a flip, the ghost rope after a rollout).
 
-The page renders the scene; a crossing flip clicked in the 3D view + "Apply" writes a
-revision on disk; scrubbing moves the rope; an export from the panel loads back; the Compare
-tab shows a particle and a vision policy side by side and rolls one out.
+No test builds on another: tests that only read share one server per module and each gets a
+new tab (a fresh `Tab`; the dataset is checked unchanged after each), tests that save get
+their own dataset copy and server. Waits are for a state with a generous deadline (software
+WebGL on a loaded 2-core machine is slow); no sleep decides a result. The tab's server object
+is used for one thing only: the camera the browser reported, to project world points to pixels.
 """
 
 from __future__ import annotations
 
 import contextlib
+import io
+import json
+import re
 import shutil
+import threading
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
+import httpx
 import numpy as np
 import pytest
 
@@ -29,37 +42,204 @@ ARGS = [
     "--disable-sync",
 ]
 VIEW = {"width": 1280, "height": 800}
+SCENE_W = 900  # the 3D view left of the panel
+SLOW = 240.0  # seconds: the deadline of any wait for something the page or server should do
+# Every text the page ever shows (a notification closes after 6 s; this remembers it).
+RECORD_TEXT = """
+window.__seen = [];
+new MutationObserver((ms) => {
+  for (const m of ms) for (const n of m.addedNodes) {
+    const t = (n.innerText || n.textContent || "").trim();
+    if (t) window.__seen.push(t);
+  }
+}).observe(document, {childList: true, subtree: true});
+"""
 
 
-def _wait(cond, timeout: float, what: str) -> None:
+# ----------------------------------------------------------------------------- waiting
+def _wait(cond: Callable[[], Any], what: str, timeout: float = SLOW) -> Any:
+    """Poll `cond` until it returns something truthy, and return that."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.1)
+        got = cond()
+        if got:
+            return got
+        time.sleep(0.2)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
-@contextlib.contextmanager
-def _serve_tab(
-    launched, browser, template: Path, dataset: Path, no_runs: bool = False, **inspector_kw
-):
-    """Copy `template` (without its runs if `no_runs`) to `dataset`, serve it and open one
-    tab; yields (running, page, session) once the tab shows its first demo."""
-    ignore = shutil.ignore_patterns("runs") if no_runs else None
-    shutil.copytree(template, dataset, ignore=ignore)
-    with launched(dataset, **inspector_kw) as running:
-        page = browser.new_page(viewport=VIEW)
+# ----------------------------------------------------------------------------- the page's text
+def _text(page) -> str:
+    return page.evaluate("document.body.innerText")
+
+
+def _see(page, pattern: str, what: str | None = None) -> re.Match:
+    """Wait until the page's visible text matches `pattern`; the match."""
+    return _wait(lambda: re.search(pattern, _text(page)), what or f"the page to show {pattern!r}")
+
+
+def _seen(page) -> str:
+    """Everything the page has shown since it loaded (notifications included)."""
+    return "\n".join(page.evaluate("window.__seen || []"))
+
+
+def _pending(page) -> tuple[int, str] | None:
+    """(count, ops) of the Fix panel's 'pending edits' line."""
+    m = re.search(r"pending edits \((\d+)\): ([^\n]*)", _text(page))
+    return None if m is None else (int(m.group(1)), m.group(2).strip())
+
+
+def _frame(page) -> int | None:
+    """The frame the Scrub panel says is shown."""
+    m = re.search(r"frame (\d+) / \d+", _text(page))
+    return None if m is None else int(m.group(1))
+
+
+def _demo_id(page) -> str:
+    return _see(page, r"(demo_\d+) rope ", "the demo line").group(1)
+
+
+def _row_input(page, label: str):
+    """The input of a viser control, found from its label (viser's <label for> does not
+    match its <input id>)."""
+    row = f'//label[text()="{label}"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
+    return page.locator(f"xpath={row}//input").first
+
+
+def _tab(page, name: str) -> None:
+    page.get_by_role("tab", name=name).click()
+    page.get_by_role("tab", name=name, selected=True).wait_for()
+
+
+def _click(page, name: str) -> None:
+    page.get_by_role("button", name=name, exact=True).click()
+
+
+def _pick(page, label: str, option: str) -> None:
+    """Choose an option of a viser dropdown (Mantine Select) by its row label."""
+    for attempt in range(3):  # the software-rendered page can miss a click while busy
+        _row_input(page, label).click(no_wait_after=True)
         try:
-            page.goto(running.viser_url)
-            (session,) = running.viewer.wait_for_tabs(1, timeout=60)
-            _wait(lambda: session.demo_id is not None, 60, "the first demo to open")
-            page.get_by_text("Click on crossing").wait_for(timeout=30_000)
-            yield running, page, session
-        finally:
-            page.close()
+            page.get_by_role("option", name=option).click(no_wait_after=True, timeout=20_000)
+            return
+        except Exception:
+            if attempt == 2:
+                raise
+            page.keyboard.press("Escape")
 
 
+def _options(page, label: str) -> list[str]:
+    """The options of a dropdown, as its list shows them."""
+    _row_input(page, label).click(no_wait_after=True)
+    page.get_by_role("option").first.wait_for()
+    names = [o.inner_text() for o in page.get_by_role("option").all()]
+    page.keyboard.press("Escape")
+    return names
+
+
+# ----------------------------------------------------------------------------- the pixels
+def _png(page) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB")).astype(int)
+
+
+def _red(img: np.ndarray) -> np.ndarray:
+    """Mask of the rope's red (rope_a, shaded) in a screenshot."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return (r > 140) & (g < 110) & (b < 100) & (r - g > 70)
+
+
+def _rope_pixels(img: np.ndarray) -> int:
+    return int(np.sum(_red(img[:, :SCENE_W])))
+
+
+def _colour_pixels(img: np.ndarray, rgb, tol: int = 45) -> int:
+    return int(np.sum(np.abs(img[:, :SCENE_W] - np.asarray(rgb)).max(axis=-1) < tol))
+
+
+class Camera:
+    """The camera the browser reported (position, orientation, vertical fov), frozen."""
+
+    def __init__(self, tab: Any) -> None:
+        from viser import transforms as tf
+
+        cam = tab.client.camera
+        self.position = np.asarray(cam.position, float)
+        self.R = tf.SO3(np.asarray(cam.wxyz)).as_matrix()
+        self.f = (VIEW["height"] / 2.0) / np.tan(cam.fov / 2.0)
+
+    def project(self, point) -> tuple[float, float]:
+        """World point -> CSS pixel (u right, v down) in the page."""
+        p = self.R.T @ (np.asarray(point, float) - self.position)
+        return (
+            float(VIEW["width"] / 2.0 + self.f * p[0] / p[2]),
+            float(VIEW["height"] / 2.0 + self.f * p[1] / p[2]),
+        )
+
+
+def _hit_fraction(mask: np.ndarray, cam: Camera, points: np.ndarray, r: int = 2) -> float:
+    """Fraction of the points (those on the 3D view) whose pixel, within r, is in `mask`."""
+    hits, n = 0, 0
+    for p in points:
+        u, v = (int(round(c)) for c in cam.project(p))
+        if not (r <= u < SCENE_W - r and r <= v < VIEW["height"] - r):
+            continue
+        n += 1
+        hits += bool(mask[v - r : v + r + 1, u - r : u + r + 1].any())
+    assert n > 0, "none of the points is on the 3D view"
+    return hits / n
+
+
+def _camera_settled(tab: Any) -> Camera | None:
+    """The reported camera once it stopped moving (two reports 0.5 s apart agree)."""
+    try:
+        a = Camera(tab)
+        time.sleep(0.5)
+        b = Camera(tab)
+    except AssertionError:  # not reported yet
+        return None
+    same = np.allclose(a.position, b.position, atol=1e-5) and np.allclose(a.R, b.R, atol=1e-5)
+    return b if same else None
+
+
+def _rope_drawn_at(page, tab: Any, particles: np.ndarray, elsewhere: np.ndarray | None = None):
+    """A check: the rope's red lies on `particles` (>= 85 % of them) and, when given, not on
+    `elsewhere` (<= 25 % of those points)."""
+
+    def ok() -> bool:
+        cam, mask = Camera(tab), _red(_png(page))
+        if _hit_fraction(mask, cam, particles) < 0.85:
+            return False
+        return elsewhere is None or _hit_fraction(mask, cam, elsewhere) <= 0.25
+
+    return ok
+
+
+# ----------------------------------------------------------------------------- the data
+def _playback(dataset: Path, demo_id: str):
+    from core.data.store import Dataset
+    from core.sim.derived import read_playback
+
+    return read_playback(Dataset.open(dataset).demo(demo_id))
+
+
+def _skeleton(running, demo_id: str) -> dict:
+    return httpx.get(f"{running.api_url}/api/demos/{demo_id}/skeleton", timeout=30).json()
+
+
+def _revision_files(dataset: Path) -> list[str]:
+    return sorted(str(p.relative_to(dataset)) for p in dataset.glob("demos/*/revisions/0*.json"))
+
+
+def _along(nodes: np.ndarray, s: float, offset: float = 0.0) -> np.ndarray:
+    """The point at arc length s * length + offset (m) of a polyline."""
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(nodes, axis=0), axis=1))])
+    at = float(np.clip(s * cum[-1] + offset, 0.0, cum[-1]))
+    return np.array([np.interp(at, cum, nodes[:, k]) for k in range(3)])
+
+
+# ----------------------------------------------------------------------------- serving
 @pytest.fixture(scope="module")
 def browser():
     if not Path(CHROMIUM).exists():
@@ -72,453 +252,566 @@ def browser():
         b.close()
 
 
-@pytest.fixture(scope="module")
-def app(template_dataset: Path, launched, browser, tmp_path_factory: pytest.TempPathFactory):
-    """One inspector + tab for the module (tests run in order and build on each other)."""
-    dataset = tmp_path_factory.mktemp("browser") / "ds"
-    with _serve_tab(launched, browser, template_dataset, dataset) as (running, page, session):
-        _wait(lambda: _camera_ready(session), 30, "the client's camera")
-        time.sleep(2.0)  # first WebGL frames (software rasteriser)
-        yield running, page, session, dataset
-
-
-def _camera_ready(session) -> bool:
-    """The browser reported its camera and it has settled where the session put it."""
+@contextlib.contextmanager
+def _open_tab(running, browser) -> Iterator[tuple[Any, Any]]:
+    """A new browser tab on the inspector; yields (page, its server-side tab) once the page
+    shows its first demo with the rope drawn and the camera where the tab put it."""
+    before = set(running.viewer.tabs)
+    page = browser.new_page(viewport=VIEW)
+    page.set_default_timeout(SLOW * 1000)
     try:
-        cam = session.client.camera
+        page.add_init_script(RECORD_TEXT)
+        page.goto(running.viser_url)
+        page.get_by_text("Click on crossing").wait_for()
+        tab = _wait(
+            lambda: next((t for k, t in running.viewer.tabs.items() if k not in before), None),
+            "the tab to connect",
+        )
+        _wait(lambda: _camera_ready(tab), "the browser's camera")
+        _wait(lambda: _rope_pixels(_png(page)) > 150, "the rope to be drawn")
+        yield page, tab
+    finally:
+        page.close()
+
+
+def _camera_ready(tab: Any) -> bool:
+    """The browser reported its camera and it has settled where the tab put it."""
+    try:
+        cam = tab.client.camera
         look, pos = np.asarray(cam.look_at), np.asarray(cam.position)
     except AssertionError:  # not reported yet
         return False
     return bool(abs(look[2]) < 1e-3 and abs(pos[2] - 0.6) < 1e-3)
 
 
-def _project(session, point: np.ndarray) -> tuple[float, float]:
-    """World point -> CSS pixel in the page, from the camera the browser reported."""
-    from viser import transforms as tf
-
-    cam = session.client.camera
-    R = tf.SO3(np.asarray(cam.wxyz)).as_matrix()
-    p = R.T @ (np.asarray(point, float) - np.asarray(cam.position))
-    fy = (VIEW["height"] / 2.0) / np.tan(cam.fov / 2.0)
-    u = VIEW["width"] / 2.0 + fy * p[0] / p[2]
-    v = VIEW["height"] / 2.0 + fy * p[1] / p[2]
-    return float(u), float(v)
+@contextlib.contextmanager
+def _serve(launched, template: Path, dataset: Path, no_runs: bool = False, **kw) -> Iterator:
+    ignore = shutil.ignore_patterns("runs") if no_runs else None
+    shutil.copytree(template, dataset, ignore=ignore)
+    with launched(dataset, **kw) as running:
+        yield running
 
 
-def _rope_pixels(png: bytes) -> int:
-    """Pixels of the rope's red (rope_a) in a screenshot, left of the panel."""
-    import io
-
-    from PIL import Image
-
-    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)[:, :900]
-    r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    return int(np.sum((r > 140) & (g < 110) & (b < 100) & (r - g > 70)))
+@pytest.fixture(scope="module")
+def shared(template_dataset: Path, launched, tmp_path_factory: pytest.TempPathFactory):
+    """One inspector for the module's tests that change nothing on disk."""
+    dataset = tmp_path_factory.mktemp("browser-shared") / "ds"
+    with _serve(launched, template_dataset, dataset) as running:
+        yield running, dataset
 
 
-def _tab(page, name: str) -> None:
-    page.get_by_role("tab", name=name).click()
-    time.sleep(0.5)
+@pytest.fixture
+def seen_only(shared, browser):
+    """A new tab on the shared inspector; afterwards the dataset must have no revision and
+    every demo must still be unreviewed (the next test starts from the same state)."""
+    running, dataset = shared
+    with _open_tab(running, browser) as (page, tab):
+        yield running, page, tab, dataset
+    assert _revision_files(dataset) == []
+    assert {d["review"] for d in running.service.list_demos()} == {"unreviewed"}
 
 
-def test_page_renders_the_scene(app, tmp_path: Path) -> None:
-    running, page, session, _ = app
-    png = page.screenshot(path=str(tmp_path / "scene.png"))
-    import io
+@pytest.fixture
+def own(template_dataset: Path, launched, browser, tmp_path: Path):
+    """A dataset copy, inspector and tab of this test's own (it saves)."""
+    with _serve(launched, template_dataset, tmp_path / "ds") as running:
+        with _open_tab(running, browser) as (page, tab):
+            yield running, page, tab, tmp_path / "ds"
 
-    from PIL import Image
 
-    img = np.asarray(Image.open(io.BytesIO(png)).convert("L"))[:, :900]
-    assert img.std() > 10, "the 3D view is blank"
-    assert _rope_pixels(png) > 150, "no rope drawn"
+# ----------------------------------------------------------------------------- the tests
+def test_page_renders_the_demo_where_its_playback_is(seen_only) -> None:
+    """The first demo (warnings first) opens at frame 0: the header names it and its warning,
+    and the rope is drawn in its colour on the playback's frame-0 particles."""
+    running, page, tab, dataset = seen_only
+    img = _png(page)
+    assert img[:, :SCENE_W].mean(axis=-1).std() > 10, "the 3D view is blank"
     assert page.get_by_text("ropetwin inspector").is_visible()
-    # Opening the demo sent the point cloud in float32.
-    assert session.layers.roots["cloud"].visible
+    assert _demo_id(page) == "demo_001"
+    _see(page, r"perception warnings: 1: ambiguous crossing")
+    _see(page, r"editing on raw perception · 60 nodes · selected node none")
+    pb = _playback(dataset, "demo_001")
+    _wait(_rope_drawn_at(page, tab, pb.particles[0]), "the rope on the frame-0 particles")
 
 
-def test_scrubbing_moves_the_rope(app) -> None:
-    running, page, session, _ = app
+def test_scrubbing_moves_the_drawn_rope(seen_only) -> None:
+    """The Frame slider (keys on it) and the 3D view's hotkeys move the drawn rope to the
+    playback's frame; Space plays and pauses."""
+    running, page, tab, dataset = seen_only
+    pb = _playback(dataset, _demo_id(page))
+    first, last = pb.particles[0], pb.particles[-1]
+    n = len(pb.particles)
+    # frame-0 points the pulled rope has left (more than 3 cm from every last-frame particle)
+    gap = np.linalg.norm(first[:, None] - last[None], axis=-1)
+    far, far_last = gap.min(axis=1) > 0.03, gap.min(axis=0) > 0.03
+    assert far.sum() >= 10 and far_last.sum() >= 10, (far.sum(), far_last.sum())
     _tab(page, "Scrub")
-    session.panels.scrub.set_frame(0)
-    time.sleep(1.0)
-    first = session.layers._rope.vertices.copy()
-    png0 = page.screenshot()
-    slider = page.get_by_role("slider").first
-    slider.focus()
+    _see(page, rf"frame 0 / {n - 1} ")
+    _wait(_rope_drawn_at(page, tab, first), "the rope at frame 0")
+    page.get_by_role("slider").first.focus()
     page.keyboard.press("End")
-    last = session.n_frames - 1
-    _wait(lambda: session.frame == last, 30, "the slider to reach the last frame")
-    moved = np.abs(session.layers._rope.vertices - first).max()
-    assert moved > 0.05, f"rope tube moved only {moved} m"
-    time.sleep(1.5)
-    png1 = page.screenshot()
-    import io
-
-    from PIL import Image
-
-    a = np.asarray(Image.open(io.BytesIO(png0)).convert("L"))[:, :900].astype(int)
-    b = np.asarray(Image.open(io.BytesIO(png1)).convert("L"))[:, :900].astype(int)
-    assert np.mean(np.abs(a - b) > 30) > 0.001, "the rendered scene did not change"
+    _see(page, rf"frame {n - 1} / {n - 1} ", "the slider to reach the last frame")
+    _wait(_rope_drawn_at(page, tab, last, first[far]), "the rope drawn at the last frame")
     page.keyboard.press("Home")
-    _wait(lambda: session.frame == 0, 30, "Home to go back to frame 0")
+    _see(page, rf"frame 0 / {n - 1} ", "Home to go back to frame 0")
+    _wait(_rope_drawn_at(page, tab, first, last[far_last]), "the rope back at frame 0")
     # Keyboard shortcuts on the 3D view (viser commands): arrows step, Space plays/pauses.
     page.mouse.click(60, 760)
     page.keyboard.press("ArrowRight")
-    _wait(lambda: session.frame == 1, 30, "ArrowRight to step one frame")
+    _see(page, rf"frame 1 / {n - 1} ", "ArrowRight to step one frame")
     page.keyboard.press("Space")
-    _wait(lambda: session.playing and session.frame > 2, 30, "Space to start playing")
+    _wait(lambda: (_frame(page) or 0) > 2, "Space to start playing")
     page.keyboard.press("Space")
-    _wait(lambda: not session.playing, 30, "Space to pause")
+
+    def paused() -> bool:  # the shown frame stays put for 2 s (playing moves it 30 times a second)
+        a = _frame(page)
+        time.sleep(2.0)
+        return a is not None and a == _frame(page)
+
+    _wait(paused, "Space to pause")
+
+
+def _bar_samples(nodes: np.ndarray, s: float, dz: float) -> np.ndarray:
+    """Points along the crossing bar drawn at arc fraction s (app.ui.scene: +-15 mm along the
+    strand, lifted dz), 4-14 mm either side of the crossing."""
+    offs = [d * 1e-3 for d in range(4, 15)]
+    return np.array([_along(nodes, s, o) + (0, 0, dz) for o in [-x for x in offs] + offs])
+
+
+def _dark_fraction(img: np.ndarray, cam: Camera, points: np.ndarray, keep_out) -> float:
+    """Fraction of the visible points drawn in the under bar's dark grey (3x3 patch)."""
+    dark = img.max(axis=-1) < 90
+    pts = [p for p in points if not keep_out(*cam.project(p))]
+    assert len(pts) >= 6, f"only {len(pts)} bar points are not covered by the marker"
+    return _hit_fraction(dark, cam, np.array(pts), r=1)
+
+
+def test_crossing_flip_swaps_the_drawn_over_strand_and_saves(own) -> None:
+    """Click the crossing's marker: the flip is pending, the Crossing list names the other
+    strand as over, and the bars drawn on the skeleton swap: the dark (under) bar moves to the
+    strand that was over. Undo/Redo, then Apply writes revision 1, which keeps the swap."""
+    running, page, tab, dataset = own
+    demo_id = _demo_id(page)
+    sk = _skeleton(running, demo_id)
+    (c,) = sk["crossings"]
+    nodes, marker = np.asarray(sk["nodes"]), np.asarray(c["position"]) + (0, 0, 0.012)
+    crossing_box = _row_input(page, "Crossing")
+    before = f"C0 over@{c['s_over']:.2f} under@{c['s_under']:.2f}"
+    after = f"C0 over@{c['s_under']:.2f} under@{c['s_over']:.2f}"
+    assert crossing_box.input_value().startswith(before), crossing_box.input_value()
+    # The bars sit inside the rope tube: hide it and the cloud (Layers), zoom in (wheel).
+    _tab(page, "Layers")
+    page.get_by_text("simulated rope", exact=True).click()
+    page.get_by_text("fused point cloud", exact=True).click()
+    _wait(lambda: _rope_pixels(_png(page)) < 20, "the rope to be hidden")
     _tab(page, "Fix")
+    page.mouse.move(SCENE_W / 2, VIEW["height"] / 2)
+    for _ in range(10):
+        page.mouse.wheel(0, -200)
+    page.mouse.move(SCENE_W + 50, 20)  # off the scene: no hover glow on the marker
+    cam = _wait(lambda: _camera_settled(tab), "the zoomed camera to settle")
+    assert cam.project(marker)[0] < SCENE_W - 150, "the crossing left the view"
+    over_a = _bar_samples(nodes, c["s_over"], 0.006)  # strand A: over before the flip
+    under_b = _bar_samples(nodes, c["s_under"], 0.001)  # strand B: under before the flip
+    over_b, under_a = (
+        _bar_samples(nodes, c["s_under"], 0.006),
+        _bar_samples(nodes, c["s_over"], 0.001),
+    )
 
+    def bars(a_dark: bool) -> Callable[[], bool]:
+        def check() -> bool:
+            cam, img = Camera(tab), _png(page)
+            mu, mv = cam.project(marker)
+            ru = abs(cam.project(marker + (0.008, 0, 0))[0] - mu) + 4
 
-def test_crossing_flip_through_the_ui_writes_a_revision(app) -> None:
-    running, page, session, dataset = app
-    demo_id = session.demo_id
-    before = session.preview.to_arclength()[0]
-    marker = np.asarray(before["position"]) + np.array([0, 0, 0.012])
-    x, y = _project(session, marker)
-    assert 0 < x < 900 and 0 < y < VIEW["height"], (x, y)
-    page.mouse.click(x, y)
-    _wait(lambda: len(session.pending) == 1, 15, "the click on the crossing marker")
-    assert session.pending == [{"op": "flip", "crossing": 0}]
-    page.get_by_role("button", name="Undo").click()
-    _wait(lambda: session.pending == [], 30, "Undo")
-    page.get_by_role("button", name="Redo").click()
-    _wait(lambda: len(session.pending) == 1, 30, "Redo")
-    page.get_by_role("button", name="Apply").click()
-    rev_file = dataset / "demos" / demo_id / "revisions" / "000001.json"
-    _wait(rev_file.exists, 20, f"{rev_file}")
-    import json
+            def keep_out(u: float, v: float) -> bool:  # the marker sphere and its label
+                return np.hypot(u - mu, v - mv) < ru or (mu - 4 < u < mu + 140 and abs(v - mv) < 16)
 
-    doc = json.loads(rev_file.read_text())
+            da = _dark_fraction(img, cam, under_a if a_dark else over_a, keep_out)
+            db = _dark_fraction(img, cam, over_b if a_dark else under_b, keep_out)
+            return (da > 0.4 and db < 0.15) if a_dark else (db > 0.4 and da < 0.15)
+
+        return check
+
+    _wait(bars(a_dark=False), "the dark under bar on strand B before the flip")
+    page.mouse.click(*cam.project(marker))
+    _wait(lambda: _pending(page) == (1, "flip"), "the click on the crossing marker")
+    _wait(lambda: crossing_box.input_value().startswith(after), "the flipped crossing's label")
+    page.mouse.move(SCENE_W + 50, 20)
+    _wait(bars(a_dark=True), "the dark under bar to move to strand A")
+    _click(page, "Undo")
+    _wait(lambda: _pending(page) == (0, "none"), "Undo")
+    _wait(bars(a_dark=False), "Undo to draw strand A over again")
+    _click(page, "Redo")
+    _wait(lambda: _pending(page) == (1, "flip"), "Redo")
+    _click(page, "Apply")
+    _see(page, r"editing on revision 1 · 60 nodes", "the tab to show revision 1")
+    _see(page, r"latest revision: 1\b")
+    _wait(bars(a_dark=True), "the saved revision drawn with strand B over")
+    assert crossing_box.input_value().startswith(after)
+    doc = json.loads((dataset / "demos" / demo_id / "revisions" / "000001.json").read_text())
     assert doc["edits"] == [{"op": "flip", "crossing": 0}]
-    assert doc["crossings"][0]["s_over"] == pytest.approx(before["s_under"])
-    # The panel shows the new revision; the rebuilt playback arrives in the background.
-    _wait(lambda: session.view_revision == 1, 30, "the tab to show revision 1")
-    _wait(lambda: session.playback_revision == 1 and session.playback is not None, 120, "playback")
+    assert doc["crossings"][0]["s_over"] == pytest.approx(c["s_under"])
 
 
-def test_export_from_the_panel_loads_back(app, tmp_path: Path) -> None:
-    running, page, session, dataset = app
-    _tab(page, "Export")
-    out = tmp_path / "exported-npz"
-    # viser's <label for> does not match its <input id>: find the input beside the label.
-    row = '//label[text()="Output path"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
-    box = page.locator(f"xpath={row}//input")
-    box.fill(str(out))
-    box.press("Enter")
-    _wait(lambda: session.panels.export.out.value == str(out), 30, "the output path to sync")
-    page.get_by_role("button", name="Export", exact=True).click()
-    _wait(lambda: "wrote" in session.panels.export.result.content, 60, "the export to finish")
+def test_export_from_the_panel_loads_back(seen_only, tmp_path: Path) -> None:
+    """Type an output folder, click Export: the panel says where it wrote, and the files hold
+    every demo's playback and poses."""
     from core.data.store import Dataset
 
+    running, page, tab, dataset = seen_only
+    _tab(page, "Export")
+    out = tmp_path / "exported-npz"
+    box = _row_input(page, "Output path")
+    box.fill(str(out))
+    box.press("Enter")
+    _click(page, "Export")
+    _see(page, rf"wrote npz to {re.escape(str(out))}", "the export to finish")
     files = sorted((out / "episodes").glob("*.npz"))
-    assert [f.stem for f in files] == sorted(d.id for d in Dataset.open(dataset).list_demos())
-    with np.load(files[0]) as z:
-        assert z["particles"].shape[1:] == (100, 3)
-        assert z["action"].shape[1] == 16
+    ds = Dataset.open(dataset)
+    assert [f.stem for f in files] == sorted(d.id for d in ds.list_demos())
+    for f in files:
+        with np.load(f) as z:
+            np.testing.assert_allclose(
+                z["particles"], _playback(dataset, f.stem).particles, atol=1e-6
+            )
+            np.testing.assert_allclose(z["state"], ds.demo(f.stem).poses(), atol=1e-6)
 
 
-def test_select_and_drag_a_node_with_the_gizmo(app) -> None:
-    running, page, session, _ = app
-    _tab(page, "Fix")
-    assert session.pending == []
+def test_select_and_drag_a_node_with_the_gizmo(own) -> None:
+    """Click node 45: it is drawn in the selection colour; drag the gizmo's x arrow 3 cm: a
+    pending move, which Apply saves with the node moved along +x."""
+    from app.ui import style
+
+    running, page, tab, _ = own
+    demo_id = _demo_id(page)
     node = 45
-    p0 = session.preview.nodes[node].copy()
-    page.mouse.click(*_project(session, p0))
-    _wait(lambda: session.selected_node == node, 30, "the click on node 45")
-    _wait(lambda: session.gizmo is not None, 30, "the gizmo")
-    time.sleep(1.0)
-    # Drag the gizmo's x arrow (transform controls of scale 0.06 m) 3 cm along +x.
+    p0 = np.asarray(_skeleton(running, demo_id)["nodes"][node])
+    cam = Camera(tab)
+    img0 = _png(page)
+    page.mouse.click(*cam.project(p0))
+    _see(page, rf"selected node {node}\b", "the click on node 45")
+    u, v = (int(round(x)) for x in cam.project(p0))
+
+    def selected_drawn() -> bool:
+        patch = _png(page)[v - 8 : v + 9, u - 8 : u + 9]
+        return int(np.sum(np.abs(patch - np.asarray(style.SELECTED)).max(axis=-1) < 60)) >= 6
+
+    _wait(selected_drawn, "node 45 drawn in the selection colour")
+    # Drag the gizmo's x arrow (transform controls of scale 0.06 m) 3 cm along +x, once it
+    # is drawn (its red x arrow, depth test off, lies over the rope there).
     a = p0 + np.array([0.03, 0.0, 0.0])
-    (ax, ay), (bx, by) = _project(session, a), _project(session, a + np.array([0.03, 0, 0]))
+    (ax, ay), (bx, by) = cam.project(a), cam.project(a + np.array([0.03, 0, 0]))
+
+    def arrow_drawn() -> bool:  # the pixels where the arrow lies change
+        now = _png(page)
+        sl = np.s_[int(ay) - 6 : int(ay) + 7, int(ax) - 6 : int(ax) + 7]
+        return bool(np.abs(now[sl] - img0[sl]).mean() > 10)
+
+    _wait(arrow_drawn, "the gizmo's x arrow")
     page.mouse.move(ax, ay)
     page.mouse.down()
     for k in range(1, 11):
         page.mouse.move(ax + (bx - ax) * k / 10, ay + (by - ay) * k / 10)
-        time.sleep(0.05)
     page.mouse.up()
-    _wait(lambda: len(session.pending) == 1, 30, "the drag to become a move edit")
-    (edit,) = session.pending
+    _wait(lambda: _pending(page) == (1, "move"), "the drag to become a move edit")
+    _click(page, "Apply")
+    _see(page, r"editing on revision 1 · 60 nodes")
+    revs = httpx.get(f"{running.api_url}/api/demos/{demo_id}/revisions", timeout=30).json()
+    (edit,) = revs[-1]["edits"]
     assert edit["op"] == "move" and edit["node"] == node
     moved = np.asarray(edit["position"]) - p0
     assert moved[0] > 0.01 and abs(moved[1]) < 0.005 and abs(moved[2]) < 1e-6, moved
-    assert session.preview.nodes[node] == pytest.approx(edit["position"])
-    page.get_by_role("button", name="Undo").click()
-    _wait(lambda: session.pending == [], 30, "Undo of the move")
-    session.select_node(None)
+    after = np.asarray(_skeleton(running, demo_id)["nodes"][node])
+    np.testing.assert_allclose(after, edit["position"], atol=1e-6)
 
 
-def test_live_mode_steps_the_sim_in_the_server(app) -> None:
-    running, page, session, _ = app
+def test_live_mode_steps_the_sim_in_the_server(seen_only) -> None:
+    """Tick Live sim and step with the arrow keys: the panel says the frame comes from the
+    live sim and the rope is drawn where the twin is; unticked, the cached playback again."""
+    running, page, tab, dataset = seen_only
+    pb = _playback(dataset, _demo_id(page))
     _tab(page, "Scrub")
-    session.panels.scrub.set_frame(0)
-    row = '//p[.//label[text()="Live sim"]]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
-    page.locator(f"xpath={row}//input").first.check()
-    _wait(lambda: session.live, 30, "the Live checkbox")
-    _wait(
-        lambda: session.live_sim is not None and session.live_sim.sim is not None,
-        120,
-        "the live sim to be built",
-    )
+    _see(page, r"frame 0 / \d+ · [^·]+ · cached playback")
+    _row_input(page, "Live sim").check()
     page.mouse.click(60, 760)
     for _ in range(3):
         page.keyboard.press("ArrowRight")
-    _wait(lambda: session.frame == 3 and session.live_sim.frame == 3, 60, "three live steps")
-    live = session.layers._rope.vertices.copy()
-    assert np.all(np.isfinite(live))
-    page.locator(f"xpath={row}//input").first.uncheck()
-    _wait(lambda: not session.live, 30, "Live off")
-    _tab(page, "Fix")
+    _see(page, r"frame 3 / \d+ · [^·]+ · live sim", "three live steps")
+    # the live twin follows the same poses as the cached playback: the rope is drawn there
+    _wait(_rope_drawn_at(page, tab, pb.particles[3]), "the live rope at frame 3")
+    _row_input(page, "Live sim").uncheck()
+    page.mouse.click(60, 760)
+    page.keyboard.press("ArrowRight")
+    _see(page, r"frame 4 / \d+ · [^·]+ · cached playback", "Live off")
 
 
-def test_revision_history_view_restore_undo(app) -> None:
-    running, page, session, dataset = app
-    _tab(page, "Fix")
-    demo_id = session.demo_id
-    n0 = session.service.latest_revision_number(demo_id)
-    nodes_before = len(session.preview.nodes)
-    session.add_edit({"op": "insert", "segment": 3})
-    page.get_by_role("button", name="Apply").click()
-    _wait(lambda: session.view_revision == n0 + 1, 40, "the insert revision")
-    assert len(session.preview.nodes) == nodes_before + 1
-    # View the previous revision from the Revision dropdown, then restore it.
-    label = next(k for k, v in session.panels.fix.revision_ids.items() if v == n0)
-    _pick(page, "Revision", label)
-    _wait(lambda: session.view_revision == n0 and not session.follow_latest, 40, "old revision")
-    assert len(session.preview.nodes) == nodes_before
-    page.get_by_role("button", name="Restore viewed revision").click()
-    _wait(lambda: session.view_revision == n0 + 2, 40, "the restore revision")
-    assert len(session.preview.nodes) == nodes_before
+def test_revision_history_view_restore_undo(own) -> None:
+    """Apply twice, view revision 1 from the Revision list, restore it, undo the restore:
+    each step is shown in the Fix panel (revision, node count) and is a file on disk."""
+    running, page, tab, dataset = own
+    demo_id = _demo_id(page)
+    revs = dataset / "demos" / demo_id / "revisions"
+    _click(page, "Flip over/under")
+    _wait(lambda: _pending(page) == (1, "flip"), "the flip")
+    _click(page, "Apply")
+    _see(page, r"editing on revision 1 · 60 nodes")
+    _click(page, "Select node (gizmo)")  # the Node field says 0
+    _see(page, r"selected node 0\b")
+    _click(page, "Insert node after selected")
+    _see(page, r"61 nodes · selected node 1\b")
+    _click(page, "Apply")
+    _see(page, r"editing on revision 2 · 61 nodes", "the insert revision")
+    _pick(page, "Revision", next(o for o in _options(page, "Revision") if o.startswith("r1 ")))
+    _see(page, r"editing on revision 1 \(not latest\) · 60 nodes", "the old revision")
+    _click(page, "Restore viewed revision")
+    _see(page, r"editing on revision 3 · 60 nodes", "the restore revision")
     # Undo of an applied change appends the revision before it (history is never rewritten).
-    page.get_by_role("button", name="Undo").click()
-    _wait(lambda: session.view_revision == n0 + 3, 40, "undo as a new revision")
-    assert len(session.preview.nodes) == nodes_before + 1
-    files = sorted(p.name for p in (dataset / "demos" / demo_id / "revisions").glob("0*.json"))
-    assert len(files) == n0 + 3
-    page.get_by_role("button", name="Reviewed", exact=True).click()
-    _wait(lambda: session.service.review(demo_id)["state"] == "reviewed", 30, "review")
+    _click(page, "Undo")
+    _see(page, r"editing on revision 4 · 61 nodes", "undo as a new revision")
+    assert sorted(p.name for p in revs.glob("0*.json")) == [f"{i:06d}.json" for i in range(1, 5)]
+    _click(page, "Reviewed")
+    _see(page, r"review: reviewed\b", "the review state")
+    detail = httpx.get(f"{running.api_url}/api/demos/{demo_id}", timeout=30).json()
+    assert detail["review"]["state"] == "reviewed"
 
 
-def test_layers_recording_and_node_buttons(app, tmp_path: Path) -> None:
-    """Layers: unticking "simulated rope" removes the rope from the rendered page. Fix:
-    "Record to Rerun" downloads a .rrd of the demo; Re-pair, Select, Insert and Delete add
-    their edits from the buttons."""
-    running, page, session, dataset = app
+def test_layers_recording_and_node_buttons(seen_only, tmp_path: Path) -> None:
+    """Layers: unticking "simulated rope" takes the rope off the page, ticking brings it back.
+    Fix: "Record to Rerun" downloads the demo's recording; Re-pair, Select, Insert and Delete
+    add their edits from the buttons (the selected node drawn), Undo takes them back."""
+    from app.ui import style
+    from core.data.store import Dataset
+    from tests.rrd_reader import assert_demo_recording
+
+    running, page, tab, dataset = seen_only
+    demo_id = _demo_id(page)
     _tab(page, "Layers")
-    shown = _rope_pixels(page.screenshot())
+    shown = _rope_pixels(_png(page))
     page.get_by_text("simulated rope", exact=True).click()
-    _wait(lambda: not session.layers.roots["rope"].visible, 20, "the rope layer to hide")
-    time.sleep(1.5)  # software rendering
-    hidden = _rope_pixels(page.screenshot())
-    assert shown > 200 and hidden < shown * 0.3, (shown, hidden)
+    _wait(lambda: _rope_pixels(_png(page)) < shown * 0.1, "the rope to disappear")
     page.get_by_text("simulated rope", exact=True).click()
-    _wait(lambda: session.layers.roots["rope"].visible, 20, "the rope layer to come back")
+    _wait(lambda: _rope_pixels(_png(page)) > shown * 0.8, "the rope to come back")
 
     _tab(page, "Fix")
-    with page.expect_download(timeout=120_000) as dl:
-        page.get_by_role("button", name="Record to Rerun (.rrd)").click()
+    with page.expect_download(timeout=SLOW * 1000) as dl:
+        _click(page, "Record to Rerun (.rrd)")
     out = tmp_path / "from_the_tab.rrd"
     dl.value.save_as(out)
-    data = out.read_bytes()
-    assert data[:4] == b"RRF2" and b"world/rope" in data and b"world/chunks/human" in data
+    assert_demo_recording(out, Dataset.open(dataset).demo(demo_id))
 
-    n = len(session.pending)
-    page.get_by_role("button", name="Re-pair branches").click()
-    _wait(lambda: len(session.pending) == n + 1, 20, "the re-pair edit")
-    assert session.pending[-1]["op"] == "repair"
-    page.get_by_role("button", name="Select node (gizmo)").click()
-    _wait(lambda: session.selected_node == 0, 20, "node 0 selected")
-    nodes = len(session.preview.nodes)
-    page.get_by_role("button", name="Insert node after selected").click()
-    _wait(lambda: len(session.preview.nodes) == nodes + 1, 20, "the inserted node")
-    page.get_by_role("button", name="Delete selected node").click()
-    _wait(lambda: len(session.preview.nodes) == nodes, 20, "the deleted node")
-    assert [e["op"] for e in session.pending[-3:]][0] == "repair"
-    for left in (n + 2, n + 1, n):  # Undo takes pending edits back, newest first
-        page.get_by_role("button", name="Undo").click()
-        _wait(lambda left=left: len(session.pending) == left, 20, "a pending edit undone")
-    assert len(session.preview.to_arclength()) >= 1  # the crossing is back for later tests
+    _click(page, "Re-pair branches")
+    _wait(lambda: _pending(page) == (1, "repair"), "the re-pair edit")
+    cyan = _colour_pixels(_png(page), style.SELECTED, 50)
+    _click(page, "Select node (gizmo)")
+    _see(page, r"selected node 0\b")
+    _wait(lambda: _colour_pixels(_png(page), style.SELECTED, 50) > cyan + 20, "node 0 drawn")
+    _click(page, "Insert node after selected")
+    _wait(lambda: _pending(page) == (2, "repair, insert"), "the inserted node")
+    _see(page, r"61 nodes · selected node 1\b")
+    _click(page, "Delete selected node")
+    _wait(lambda: _pending(page) == (3, "repair, insert, delete"), "the deleted node")
+    _see(page, r"60 nodes · selected node none")
+    for left in ("repair, insert", "repair", "none"):  # Undo takes them back, newest first
+        _click(page, "Undo")
+        _wait(lambda left=left: _pending(page)[1] == left, "a pending edit undone")
 
 
-def test_a_save_warns_tabs_with_pending_edits_but_not_the_saver(app, monkeypatch) -> None:
-    """The revision event of a tab's own Apply can arrive after it has started its next edit:
-    that is no conflict. Someone else's revision is, and the tab says so."""
-    from app.server.service import Event
+def test_a_save_warns_tabs_with_pending_edits_but_not_the_saver(own) -> None:
+    """A tab's own Apply is no conflict, even when its event reaches the tab after the next
+    edit was started; someone else's save is, and the tab says so.
 
-    running, page, session, dataset = app
-    said: list[str] = []
-    monkeypatch.setattr(session, "notify", lambda title, *a, **k: said.append(title))
-    session.add_edit({"op": "flip", "crossing": 0})
-    own = session.view_revision
-    session.on_event(Event("revision", session.demo_id, {"revision": own, "author": "me"}))
-    assert "Demo changed" not in said
-    other = (own or 0) + 1
-    session.on_event(Event("revision", session.demo_id, {"revision": other, "author": "ana"}))
-    assert "Demo changed" in said
-    session.undo()
-    assert not session.pending
-
-
-def _pick(page, label: str, option: str) -> None:
-    """Choose an option of a viser dropdown (Mantine Select) by its row label."""
-    row = f'//label[text()="{label}"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
-    for attempt in range(3):  # the software-rendered page can miss a click while busy
-        page.locator(f"xpath={row}//input").first.click(no_wait_after=True)
-        try:
-            page.get_by_role("option", name=option).click(no_wait_after=True, timeout=10_000)
-            return
-        except Exception:
-            if attempt == 2:
-                raise
-            page.keyboard.press("Escape")
+    The order is made, not hoped for: the viewer hands service events to the tabs on one
+    thread under its tab lock, which the test holds from the Apply until the next edit is
+    pending. Events reach a tab in order, so once the other's warning shows, a warning about
+    the own save would have shown before it."""
+    running, page, tab, _ = own
+    demo_id = _demo_id(page)
+    _click(page, "Flip over/under")
+    _wait(lambda: _pending(page) == (1, "flip"), "the flip")
+    with running.viewer._lock:  # the own revision event waits until the next edit is made
+        _click(page, "Apply")
+        _see(page, r"editing on revision 1 ")
+        _click(page, "Flip over/under")
+        _wait(lambda: _pending(page) == (1, "flip"), "the next pending edit")
+    body = {"base": 1, "author": "ana", "edits": [{"op": "flip", "crossing": 0}]}
+    r = httpx.post(f"{running.api_url}/api/demos/{demo_id}/corrections", json=body, timeout=30)
+    assert r.status_code == 200, r.text
+    _wait(lambda: "ana saved revision 2" in _seen(page), "the other's save to be announced")
+    assert "saved revision 1" not in _seen(page), _seen(page)
+    assert _pending(page) == (1, "flip")  # the pending edit is kept, not dropped
 
 
-def test_two_tabs_are_independent_and_rest_edits_reach_open_tabs(app, browser) -> None:
-    import httpx
-
-    running, page, s1, dataset = app
-    page2 = browser.new_page(viewport=VIEW)
-    try:
-        page2.goto(running.viser_url)
-        sessions = running.viewer.wait_for_tabs(2, timeout=60)
-        (s2,) = [s for s in sessions if s is not s1]
-        _wait(lambda: s2.demo_id is not None, 60, "tab 2 to open its first demo")
-        assert s1.demo_id == s2.demo_id == "demo_001"  # warnings first
-        page2.get_by_text("Click on crossing").wait_for(timeout=30_000)
+def test_two_tabs_are_independent_and_rest_edits_reach_open_tabs(own, browser) -> None:
+    """Two tabs show two demos and two frames; a REST correction redraws the tab showing that
+    demo; a node deleted and applied in the other tab is what REST then returns."""
+    running, page, tab1, _ = own
+    with _open_tab(running, browser) as (page2, tab2):
+        assert _demo_id(page) == _demo_id(page2) == "demo_001"  # warnings first
         _pick(page2, "Demo", "demo_000 conf 0.95 · unreviewed")
-        _wait(lambda: s2.demo_id == "demo_000", 30, "tab 2 to switch demo")
-        assert s1.demo_id == "demo_001"
-        f1 = s1.frame
-        s2.panels.scrub.set_frame(20 if f1 != 20 else 21)
-        assert s2.frame in (20, 21) and s2.frame != f1 and s1.frame == f1
+        _see(page2, r"demo_000 rope ", "tab 2 to switch demo")
+        assert _demo_id(page) == "demo_001"
+        _tab(page2, "Scrub")
+        _tab(page, "Scrub")
+        page2.get_by_role("slider").first.focus()
+        page2.keyboard.press("End")
+        _see(page2, r"frame 29 / 29 ")
+        assert _frame(page) == 0  # tab 1 did not move
         # A correction through REST shows up in the tab that has that demo open.
-        before = s1.preview.to_arclength()[0]
-        base = running.service.latest_revision_number("demo_001")  # 1 after the flip test
-        body = {"base": base, "author": "rest", "edits": [{"op": "flip", "crossing": 0}]}
-        r = httpx.post(f"{running.api_url}/api/demos/demo_001/corrections", json=body)
+        _tab(page, "Fix")
+        before = _skeleton(running, "demo_001")["crossings"][0]
+        body = {"base": None, "author": "rest", "edits": [{"op": "flip", "crossing": 0}]}
+        r = httpx.post(f"{running.api_url}/api/demos/demo_001/corrections", json=body, timeout=30)
         assert r.status_code == 200, r.text
-        new = r.json()["revision"]
-        _wait(lambda: s1.view_revision == new, 40, "tab 1 to show the REST revision")
-        assert s1.preview.to_arclength()[0]["s_over"] == pytest.approx(before["s_under"])
-        assert s2.view_revision is None  # the other demo is untouched
+        _see(page, r"editing on revision 1 ", "tab 1 to show the REST revision")
+        want = f"C0 over@{before['s_under']:.2f}"
+        _wait(lambda: _row_input(page, "Crossing").input_value().startswith(want), "the flip")
+        _tab(page2, "Fix")
+        _see(page2, r"editing on raw perception ")  # the other demo is untouched
         # And the reverse: an edit applied in tab 2 is what REST returns.
-        s2.add_edit({"op": "delete", "node": 10})
-        page2.get_by_role("button", name="Apply").click()
-        _wait(lambda: s2.view_revision == 1, 40, "tab 2's revision")
-        revs = httpx.get(f"{running.api_url}/api/demos/demo_000/revisions").json()
+        box = _row_input(page2, "Node")
+        box.fill("10")
+        box.press("Enter")
+        _click(page2, "Select node (gizmo)")
+        _see(page2, r"selected node 10\b")
+        _click(page2, "Delete selected node")
+        _wait(lambda: _pending(page2) == (1, "delete"), "the delete")
+        _click(page2, "Apply")
+        _see(page2, r"editing on revision 1 · 59 nodes", "tab 2's revision")
+        revs = httpx.get(f"{running.api_url}/api/demos/demo_000/revisions", timeout=30).json()
         assert [(r["number"], r["edits"]) for r in revs] == [(1, [{"op": "delete", "node": 10}])]
-        sk = httpx.get(f"{running.api_url}/api/demos/demo_000/skeleton").json()
-        assert len(sk["nodes"]) == 59
-    finally:
-        page2.close()
+        assert len(_skeleton(running, "demo_000")["nodes"]) == 59
 
 
 def test_token_protected_server_locks_saving_in_the_tab(
     template_dataset, launched, browser, tmp_path
 ):
-    dataset = tmp_path / "ds"
-    tab = _serve_tab(launched, browser, template_dataset, dataset, token="tok-0123456789abcdef")
-    with tab as (running, page, s):
-        revs = dataset / "demos" / s.demo_id / "revisions"
-        page.get_by_role("button", name="Flip over/under").click()
-        _wait(lambda: len(s.pending) == 1, 30, "the flip")
-        page.get_by_role("button", name="Apply").click()
-        time.sleep(1.5)
-        assert not list(revs.glob("0*.json")), "a tab without the token saved a revision"
-        assert len(s.pending) == 1  # kept for later
-        row = '//label[text()="Write token"]/ancestor::div[contains(@class,"mantine-Flex-root")][1]'
-        box = page.locator(f"xpath={row}//input")
-        box.fill("wrong")
-        box.press("Enter")
-        _wait(lambda: s.panels.header.token_text.value == "wrong", 30, "the token field")
-        assert not s.write_ok
-        box.fill("tok-0123456789abcdef")
-        box.press("Enter")
-        _wait(lambda: s.write_ok, 30, "the right token to unlock")
-        page.get_by_role("button", name="Apply").click()
-        _wait(lambda: (revs / "000001.json").exists(), 40, "the revision after unlocking")
+    """Without the token, Apply is refused in the page and nothing is saved; a wrong token
+    is refused; the right one unlocks and the kept edit is saved."""
+    token = "tok-0123456789abcdef"
+    with _serve(launched, template_dataset, tmp_path / "ds", token=token) as running:
+        with _open_tab(running, browser) as (page, tab):
+            revs = tmp_path / "ds" / "demos" / _demo_id(page) / "revisions"
+            _click(page, "Flip over/under")
+            _wait(lambda: _pending(page) == (1, "flip"), "the flip")
+            _click(page, "Apply")
+            # The refusal is this Apply's answer: once shown, the Apply is over.
+            _wait(lambda: "needs its write token" in _seen(page), "the refusal")
+            assert not list(revs.glob("0*.json")), "a tab without the token saved a revision"
+            assert _pending(page) == (1, "flip")  # kept for later
+            box = _row_input(page, "Write token")
+            box.fill("wrong")
+            box.press("Enter")
+            _wait(lambda: "Wrong token" in _seen(page), "the wrong token to be refused")
+            box.fill(token)
+            box.press("Enter")
+            _wait(lambda: "Unlocked" in _seen(page), "the right token to unlock")
+            _click(page, "Apply")
+            _see(page, r"editing on revision 1 ", "the revision after unlocking")
+            assert (revs / "000001.json").exists()
+
+
+def _table_row(page, run: str) -> str | None:
+    m = re.search(rf"[^\n]*\b{re.escape(run)}\b[^\n]*", _text(page))
+    return None if m is None else m.group(0)
+
+
+def _series_done(page, run: str) -> Callable[[], bool]:
+    return lambda: bool((row := _table_row(page, run)) and "computing" not in row)
 
 
 def test_compare_two_policies_side_by_side(
     compare_template: Path, launched, browser, tmp_path
 ) -> None:
-    """The Compare tab: pick a particle run and a vision run, both chunk series are computed
-    and shown (table, L1 plot, chunk lines), and a rollout puts the ghost rope beside the
-    human's."""
+    """The Compare tab: pick a particle run and a vision run; both rows of the numbers table
+    and both L1 curves (in the policies' colours) are shown, and a rollout draws the ghost rope
+    and reports its distance to the human's rope, as recomputed here from the run."""
+    from app.server import compare
+    from app.ui import style
+    from core.data.store import Dataset
+    from core.policy.run import load_run, predict_chunks
+
     dataset = tmp_path / "ds"
-    with _serve_tab(launched, browser, compare_template, dataset) as (running, page, session):
-        _tab(page, "Compare")
-        _pick(page, "Particle run", "tiny-particles")
-        _pick(page, "Vision run", "tiny-vision")
+    with _serve(launched, compare_template, dataset) as running:
+        with _open_tab(running, browser) as (page, tab):
+            demo_id = _demo_id(page)
+            _tab(page, "Compare")
+            _pick(page, "Particle run", "tiny-particles")
+            _pick(page, "Vision run", "tiny-vision")
+            for run in ("tiny-particles", "tiny-vision"):  # the numbers table, as rendered
+                _wait(_series_done(page, run), f"{run}'s finished row")
+            for rgb in (style.PARTICLE_POLICY, style.VISION_POLICY):  # both curves in the plot
 
-        def computed(variant: str) -> bool:
-            s = session.series.get(variant)
-            return s is not None and s.complete
+                def plotted(rgb=rgb) -> bool:
+                    img = _png(page)[:, SCENE_W:]
+                    return int(np.sum(np.abs(img - np.asarray(rgb)).max(axis=-1) < 40)) > 30
 
-        _wait(lambda: computed("particles") and computed("vision"), 120, "both chunk series")
-        for run in ("tiny-particles", "tiny-vision"):  # the numbers table, as rendered
-            page.locator("td", has_text=run).first.wait_for(timeout=20_000)
-        assert {"particles", "vision", "human"} <= set(session.layers._chunks)
-        assert page.locator("canvas").count() >= 2  # the 3D view and the L1 plot
-        t = session.frame
-        shown = session.series["vision"].chunk_at(t)
-        assert shown is not None and shown.shape == (20, 16)
-        _pick(page, "Rollout policy", "vision")
-        page.get_by_role("button", name="Rollout").click()
-        page.get_by_text("Rollout done").first.wait_for(timeout=120_000)
-        ghost = session.ghost
-        assert ghost is not None and ghost.shape == (100, 3) and np.isfinite(ghost).all()
-        page.get_by_text("vision chunk from frame").first.wait_for(timeout=20_000)
+                _wait(plotted, f"the L1 curve in {style.hex_colour(rgb)}")
+            ghostless = _colour_pixels(_png(page), style.GHOST, 60)
+            _pick(page, "Rollout policy", "vision")
+            _click(page, "Rollout")
+            m = _see(
+                page,
+                r"vision chunk from frame (\d+) executed open-loop; mean distance to the "
+                r"human's rope at frame \d+: ([\d.]+) mm",
+                "the rollout's result",
+            )
+            t, shown_mm = int(m.group(1)), float(m.group(2))
+            _wait(lambda: _colour_pixels(_png(page), style.GHOST, 60) > ghostless + 50, "ghost")
+            demo = Dataset.open(dataset).demo(demo_id)
+            run = load_run(dataset / "runs" / "tiny-vision")
+            chunk = predict_chunks(run, demo, [t], batch_size=1)[0]
+            pb = _playback(dataset, demo_id)
+            ghost = compare.rollout(pb.particles[t], demo.poses()[t], chunk, demo.rope_params())
+            human = pb.particles[min(t + len(chunk), len(pb.particles) - 1)]
+            want_mm = 1000 * float(np.mean(np.linalg.norm(human - ghost, axis=1)))
+            assert shown_mm == pytest.approx(want_mm, abs=0.15), (shown_mm, want_mm)
 
 
 def test_compare_shows_a_series_while_it_is_computed(
     compare_template: Path, launched, browser, tmp_path, monkeypatch
 ) -> None:
-    """A slow policy (each forward pass held back 0.15 s, as a big vision model on CPU) shows
-    its first frames' chunks and '(computing: i/n frames)' long before the series ends."""
+    """A series is shown while it is computed: the forward passes after the first frame are
+    held back (a gate, as a slow model on CPU would hold them; the policy itself is not the
+    code under test) until the tab has shown the partial row '(computing: 1/30 frames)'."""
     import core.policy.run as policy_run
 
     real = policy_run.predict_chunks
+    gate = threading.Event()
+    calls: list[int] = []
 
-    def slow(*args, **kwargs):
-        time.sleep(0.15)
+    def held(*args, **kwargs):
+        calls.append(1)
+        if len(calls) > 2:  # the warm-up pass and frame 0 go through
+            assert gate.wait(SLOW), "the test never opened the gate"
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(policy_run, "predict_chunks", slow)
-    dataset = tmp_path / "ds"
-    with _serve_tab(launched, browser, compare_template, dataset) as (running, page, session):
-        _tab(page, "Compare")
-        _pick(page, "Vision run", "tiny-vision")
-        page.get_by_text("(computing:").first.wait_for(timeout=30_000)
-        part = session.series["vision"]
-        assert part is not None and not part.complete and part.done >= 1
-        assert part.chunk_at(0) is not None and part.chunk_at(part.done) is None
-        _wait(lambda: session.series["vision"].complete, 120, "the whole series")
-        page.locator("td", has_text="tiny-vision").first.wait_for(timeout=20_000)
-        _wait(lambda: page.get_by_text("(computing:").count() == 0, 20, "the final table")
+    monkeypatch.setattr(policy_run, "predict_chunks", held)
+    with _serve(launched, compare_template, tmp_path / "ds") as running:
+        with _open_tab(running, browser) as (page, tab):
+            _tab(page, "Compare")
+            _pick(page, "Vision run", "tiny-vision")
+            _see(page, r"tiny-vision \(computing: \d+/30 frames\)", "the partial row")
+            gate.set()
+            _wait(_series_done(page, "tiny-vision"), "the finished row")
 
 
 def test_train_sample_policies_from_the_compare_tab(
     compare_template: Path, launched, browser, tmp_path, monkeypatch
 ) -> None:
-    """A dataset without runs (the README's sample) offers "Train sample policies"; the button
-    trains both (steps cut to a few here), lists them, and the new run can be compared."""
+    """A dataset without runs offers "Train sample policies"; the button trains both (steps
+    cut to a few here), the button goes, and the new run can be compared."""
     from app.server import compare
 
     monkeypatch.setattr(compare, "SAMPLE_STEPS", {"particles": 4, "vision": 2})
     dataset = tmp_path / "ds"
-    with _serve_tab(launched, browser, compare_template, dataset, no_runs=True) as (
-        running,
-        page,
-        session,
-    ):
-        _tab(page, "Compare")
-        page.get_by_role("button", name="Train sample policies").click()
-        page.get_by_text("Sample policies trained").first.wait_for(timeout=180_000)
-        assert (dataset / "runs" / "sample-vision" / "model.safetensors").is_file()
-        _wait(lambda: not session.panels.compare.train_btn.visible, 20, "the button to go")
-        _pick(page, "Vision run", "sample-vision")
-        _wait(lambda: session.series["vision"] is not None, 60, "the sample run's series")
-        _wait(lambda: session.series["vision"].complete, 120, "the whole series")
+    with _serve(launched, compare_template, dataset, no_runs=True) as running:
+        with _open_tab(running, browser) as (page, tab):
+            _tab(page, "Compare")
+            _click(page, "Train sample policies")
+            _wait(lambda: "Sample policies trained" in _seen(page), "the training to finish")
+            assert (dataset / "runs" / "sample-vision" / "model.safetensors").is_file()
+            train = page.get_by_role("button", name="Train sample policies")
+            _wait(lambda: not train.is_visible(), "the button to go")
+            _pick(page, "Vision run", "sample-vision")
+            _wait(_series_done(page, "sample-vision"), "the sample run's finished row")
