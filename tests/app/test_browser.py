@@ -192,15 +192,21 @@ def _hit_fraction(mask: np.ndarray, cam: Camera, points: np.ndarray, r: int = 2)
 
 
 def _camera_settled(tab: Any) -> Camera | None:
-    """The reported camera once it stopped moving (two reports 0.5 s apart agree)."""
+    """The reported camera once it stopped moving (four reports over 1.5 s agree)."""
     try:
-        a = Camera(tab)
-        time.sleep(0.5)
-        b = Camera(tab)
+        seen = [Camera(tab)]
+        for _ in range(3):
+            time.sleep(0.5)
+            seen.append(Camera(tab))
     except AssertionError:  # not reported yet
         return None
-    same = np.allclose(a.position, b.position, atol=1e-5) and np.allclose(a.R, b.R, atol=1e-5)
-    return b if same else None
+    a = seen[0]
+    for b in seen[1:]:
+        if not np.allclose(a.position, b.position, atol=1e-5) or not np.allclose(
+            a.R, b.R, atol=1e-5
+        ):
+            return None
+    return a
 
 
 def _rope_drawn_at(page, tab: Any, particles: np.ndarray, elsewhere: np.ndarray | None = None):
@@ -371,19 +377,18 @@ def test_scrubbing_moves_the_drawn_rope(seen_only) -> None:
     _wait(paused, "Space to pause")
 
 
-def _bar_samples(nodes: np.ndarray, s: float, dz: float) -> np.ndarray:
-    """Points along the crossing bar drawn at arc fraction s (app.ui.scene: +-15 mm along the
-    strand, lifted dz), 4-14 mm either side of the crossing."""
-    offs = [d * 1e-3 for d in range(4, 15)]
-    return np.array([_along(nodes, s, o) + (0, 0, dz) for o in [-x for x in offs] + offs])
+def _bar_samples(nodes: np.ndarray, s: float) -> np.ndarray:
+    """Points along the dark under bar as it would be drawn on the strand at arc fraction s
+    (app.ui.scene: +-15 mm along the strand, 1 mm up), 7-14 mm either side of the crossing,
+    where the two strands lie apart on screen."""
+    offs = [d * 1e-3 for d in range(7, 15)]
+    return np.array([_along(nodes, s, o) + (0, 0, 0.001) for o in [-x for x in offs] + offs])
 
 
-def _dark_fraction(img: np.ndarray, cam: Camera, points: np.ndarray, keep_out) -> float:
-    """Fraction of the visible points drawn in the under bar's dark grey (3x3 patch)."""
-    dark = img.max(axis=-1) < 90
-    pts = [p for p in points if not keep_out(*cam.project(p))]
-    assert len(pts) >= 6, f"only {len(pts)} bar points are not covered by the marker"
-    return _hit_fraction(dark, cam, np.array(pts), r=1)
+def _dark_bar(img: np.ndarray) -> np.ndarray:
+    """Mask of the under bar's dark grey (CROSSING_UNDER, shaded: neutral and dark)."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return (img.max(axis=-1) < 140) & (np.abs(r - g) < 8) & (np.abs(g - b) < 8)
 
 
 def test_crossing_flip_swaps_the_drawn_over_strand_and_saves(own) -> None:
@@ -406,48 +411,53 @@ def test_crossing_flip_swaps_the_drawn_over_strand_and_saves(own) -> None:
     _wait(lambda: _rope_pixels(_png(page)) < 20, "the rope to be hidden")
     _tab(page, "Fix")
     page.mouse.move(SCENE_W / 2, VIEW["height"] / 2)
-    for _ in range(10):
+    for _ in range(14):
         page.mouse.wheel(0, -200)
     page.mouse.move(SCENE_W + 50, 20)  # off the scene: no hover glow on the marker
     cam = _wait(lambda: _camera_settled(tab), "the zoomed camera to settle")
-    assert cam.project(marker)[0] < SCENE_W - 150, "the crossing left the view"
-    over_a = _bar_samples(nodes, c["s_over"], 0.006)  # strand A: over before the flip
-    under_b = _bar_samples(nodes, c["s_under"], 0.001)  # strand B: under before the flip
-    over_b, under_a = (
-        _bar_samples(nodes, c["s_under"], 0.006),
-        _bar_samples(nodes, c["s_over"], 0.001),
-    )
+    assert cam.project(marker)[0] < SCENE_W - 100, "the crossing left the view"
+    strand_a = _bar_samples(nodes, c["s_over"])  # over before the flip
+    strand_b = _bar_samples(nodes, c["s_under"])  # under before the flip
 
-    def bars(a_dark: bool) -> Callable[[], bool]:
+    def bars(a_under: bool) -> Callable[[], bool]:
+        """A check: the dark under bar is drawn on strand A (a_under) or B, not the other."""
+
         def check() -> bool:
             cam, img = Camera(tab), _png(page)
             mu, mv = cam.project(marker)
             ru = abs(cam.project(marker + (0.008, 0, 0))[0] - mu) + 4
+            dark = _dark_bar(img)
 
-            def keep_out(u: float, v: float) -> bool:  # the marker sphere and its label
-                return np.hypot(u - mu, v - mv) < ru or (mu - 4 < u < mu + 140 and abs(v - mv) < 16)
+            def visible(points: np.ndarray) -> np.ndarray:  # not behind the marker or label
+                uv = np.array([cam.project(p) for p in points])
+                behind = np.hypot(uv[:, 0] - mu, uv[:, 1] - mv) < ru
+                behind |= (uv[:, 0] > mu - 4) & (uv[:, 0] < mu + 140) & (abs(uv[:, 1] - mv) < 16)
+                assert (~behind).sum() >= 4, "the marker covers the bars"
+                return points[~behind]
 
-            da = _dark_fraction(img, cam, under_a if a_dark else over_a, keep_out)
-            db = _dark_fraction(img, cam, over_b if a_dark else under_b, keep_out)
-            return (da > 0.4 and db < 0.15) if a_dark else (db > 0.4 and da < 0.15)
+            under, over = (strand_a, strand_b) if a_under else (strand_b, strand_a)
+            return (
+                _hit_fraction(dark, cam, visible(under), r=4) > 0.3
+                and _hit_fraction(dark, cam, visible(over), r=4) < 0.1
+            )
 
         return check
 
-    _wait(bars(a_dark=False), "the dark under bar on strand B before the flip")
+    _wait(bars(a_under=False), "the dark under bar on strand B before the flip")
     page.mouse.click(*cam.project(marker))
     _wait(lambda: _pending(page) == (1, "flip"), "the click on the crossing marker")
     _wait(lambda: crossing_box.input_value().startswith(after), "the flipped crossing's label")
     page.mouse.move(SCENE_W + 50, 20)
-    _wait(bars(a_dark=True), "the dark under bar to move to strand A")
+    _wait(bars(a_under=True), "the dark under bar to move to strand A")
     _click(page, "Undo")
     _wait(lambda: _pending(page) == (0, "none"), "Undo")
-    _wait(bars(a_dark=False), "Undo to draw strand A over again")
+    _wait(bars(a_under=False), "Undo to draw strand A over again")
     _click(page, "Redo")
     _wait(lambda: _pending(page) == (1, "flip"), "Redo")
     _click(page, "Apply")
     _see(page, r"editing on revision 1 · 60 nodes", "the tab to show revision 1")
     _see(page, r"latest revision: 1\b")
-    _wait(bars(a_dark=True), "the saved revision drawn with strand B over")
+    _wait(bars(a_under=True), "the saved revision drawn with strand B over")
     assert crossing_box.input_value().startswith(after)
     doc = json.loads((dataset / "demos" / demo_id / "revisions" / "000001.json").read_text())
     assert doc["edits"] == [{"op": "flip", "crossing": 0}]
