@@ -211,13 +211,19 @@ def _camera_settled(tab: Any) -> Camera | None:
 
 def _rope_drawn_at(page, tab: Any, particles: np.ndarray, elsewhere: np.ndarray | None = None):
     """A check: the rope's red lies on `particles` (>= 85 % of them) and, when given, not on
-    `elsewhere` (<= 25 % of those points)."""
+    the points of `elsewhere` that are drawn 15 px or more from every one of them (<= 25 %)."""
 
     def ok() -> bool:
         cam, mask = Camera(tab), _red(_png(page))
         if _hit_fraction(mask, cam, particles) < 0.85:
             return False
-        return elsewhere is None or _hit_fraction(mask, cam, elsewhere) <= 0.25
+        if elsewhere is None:
+            return True
+        on = np.array([cam.project(p) for p in particles])
+        off = np.array([cam.project(p) for p in elsewhere])
+        apart = np.linalg.norm(off[:, None] - on[None], axis=-1).min(axis=1) >= 15
+        assert apart.sum() >= 8, f"only {apart.sum()} points lie apart on screen"
+        return _hit_fraction(mask, cam, elsewhere[apart]) <= 0.25
 
     return ok
 
