@@ -49,6 +49,7 @@ RECORD_TEXT = """
 window.__seen = [];
 new MutationObserver((ms) => {
   for (const m of ms) for (const n of m.addedNodes) {
+    if (n.nodeName === "SCRIPT" || n.nodeName === "STYLE") continue;
     const t = (n.innerText || n.textContent || "").trim();
     if (t) window.__seen.push(t);
   }
@@ -654,7 +655,8 @@ def test_a_save_warns_tabs_with_pending_edits_but_not_the_saver(own) -> None:
     r = httpx.post(f"{running.api_url}/api/demos/{demo_id}/corrections", json=body, timeout=30)
     assert r.status_code == 200, r.text
     _wait(lambda: "ana saved revision 2" in _seen(page), "the other's save to be announced")
-    assert "saved revision 1" not in _seen(page), _seen(page)
+    own = [t for t in _seen(page).splitlines() if "saved revision 1" in t]
+    assert not own, f"the tab warned about its own save: {own}"
     assert _pending(page) == (1, "flip")  # the pending edit is kept, not dropped
 
 
