@@ -112,6 +112,17 @@ def _tab(page, name: str) -> None:
     page.get_by_role("tab", name=name, selected=True).wait_for()
 
 
+def _untick(page, *layers: str) -> None:
+    """Untick scene layers in the Layers tab (e.g. the fused cloud, whose rope points are red
+    where perception saw the rope), then show the Fix tab again."""
+    _tab(page, "Layers")
+    for label in layers:
+        box = _row_input(page, label)
+        page.get_by_text(label, exact=True).click()
+        _wait(lambda box=box: not box.is_checked(), f"{label!r} to be unticked")
+    _tab(page, "Fix")
+
+
 def _click(page, name: str) -> None:
     page.get_by_role("button", name=name, exact=True).click()
 
@@ -344,6 +355,7 @@ def test_page_renders_the_demo_where_its_playback_is(seen_only) -> None:
     _see(page, r"perception warnings: 1: ambiguous crossing")
     _see(page, r"editing on raw perception · 60 nodes · selected node none")
     pb = _playback(dataset, "demo_001")
+    _untick(page, "fused point cloud")
     _wait(_rope_drawn_at(page, tab, pb.particles[0]), "the rope on the frame-0 particles")
 
 
@@ -358,6 +370,7 @@ def test_scrubbing_moves_the_drawn_rope(seen_only) -> None:
     gap = np.linalg.norm(first[:, None] - last[None], axis=-1)
     far, far_last = gap.min(axis=1) > 0.03, gap.min(axis=0) > 0.03
     assert far.sum() >= 10 and far_last.sum() >= 10, (far.sum(), far_last.sum())
+    _untick(page, "fused point cloud")
     _tab(page, "Scrub")
     _see(page, rf"frame 0 / {n - 1} ")
     _wait(_rope_drawn_at(page, tab, first), "the rope at frame 0")
@@ -412,11 +425,8 @@ def test_crossing_flip_swaps_the_drawn_over_strand_and_saves(own) -> None:
     after = f"C0 over@{c['s_under']:.2f} under@{c['s_over']:.2f}"
     assert crossing_box.input_value().startswith(before), crossing_box.input_value()
     # The bars sit inside the rope tube: hide it and the cloud (Layers), zoom in (wheel).
-    _tab(page, "Layers")
-    page.get_by_text("simulated rope", exact=True).click()
-    page.get_by_text("fused point cloud", exact=True).click()
+    _untick(page, "simulated rope", "fused point cloud")
     _wait(lambda: _rope_pixels(_png(page)) < 20, "the rope to be hidden")
-    _tab(page, "Fix")
     page.mouse.move(SCENE_W / 2, VIEW["height"] / 2)
     for _ in range(14):
         page.mouse.wheel(0, -200)
@@ -548,6 +558,7 @@ def test_live_mode_steps_the_sim_in_the_server(seen_only) -> None:
     live sim and the rope is drawn where the twin is; unticked, the cached playback again."""
     running, page, tab, dataset = seen_only
     pb = _playback(dataset, _demo_id(page))
+    _untick(page, "fused point cloud")
     _tab(page, "Scrub")
     _see(page, r"frame 0 / \d+ · [^·]+ · cached playback")
     _row_input(page, "Live sim").check()
@@ -603,6 +614,7 @@ def test_layers_recording_and_node_buttons(seen_only, tmp_path: Path) -> None:
 
     running, page, tab, dataset = seen_only
     demo_id = _demo_id(page)
+    _untick(page, "fused point cloud")
     _tab(page, "Layers")
     shown = _rope_pixels(_png(page))
     page.get_by_text("simulated rope", exact=True).click()
