@@ -481,14 +481,14 @@ def test_crossing_flip_swaps_the_drawn_over_strand_and_saves(own) -> None:
     assert doc["crossings"][0]["s_over"] == pytest.approx(c["s_under"])
 
 
-def test_export_from_the_panel_loads_back(seen_only, tmp_path: Path) -> None:
+def test_export_from_the_panel_loads_back(seen_only) -> None:
     """Type an output folder, click Export: the panel says where it wrote, and the files hold
     every demo's playback and poses."""
     from core.data.store import Dataset
 
     running, page, tab, dataset = seen_only
     _tab(page, "Export")
-    out = tmp_path / "exported-npz"
+    out = dataset.parent / "exports" / "exported-npz"  # inside the export root (app.launch)
     box = _row_input(page, "Output path")
     box.fill(str(out))
     box.press("Enter")
