@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_browser import ARGS, CHROMIUM, VIEW, _pick, _wait
+from browser_kit import wait_for as _wait
+from test_browser import ARGS, CHROMIUM, VIEW, _pick
 
 pytestmark = pytest.mark.browser
 

@@ -8,7 +8,9 @@ import time
 from pathlib import Path
 
 import pytest
-from test_browser import ARGS, CHROMIUM, _pick, _serve_tab, _tab, _wait
+from browser_kit import serve_tab as _serve_tab
+from browser_kit import wait_for as _wait
+from test_browser import ARGS, CHROMIUM, _pick, _tab
 
 pytestmark = pytest.mark.browser
 
