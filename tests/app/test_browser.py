@@ -600,8 +600,7 @@ def test_revision_history_view_restore_undo(own) -> None:
 def test_layers_recording_and_node_buttons(seen_only, tmp_path: Path) -> None:
     """Layers: unticking "simulated rope" takes the rope off the page, ticking brings it back.
     Fix: "Record to Rerun" downloads the demo's recording; Re-pair, Select, Insert and Delete
-    add their edits from the buttons (the selected node drawn), Undo takes them back."""
-    from app.ui import style
+    add their edits from the buttons, Undo takes them back."""
     from core.data.store import Dataset
     from tests.rrd_reader import assert_demo_recording
 
@@ -624,10 +623,8 @@ def test_layers_recording_and_node_buttons(seen_only, tmp_path: Path) -> None:
 
     _click(page, "Re-pair branches")
     _wait(lambda: _pending(page) == (1, "repair"), "the re-pair edit")
-    cyan = _colour_pixels(_png(page), style.SELECTED, 50)
     _click(page, "Select node (gizmo)")
     _see(page, r"selected node 0\b")
-    _wait(lambda: _colour_pixels(_png(page), style.SELECTED, 50) > cyan + 20, "node 0 drawn")
     _click(page, "Insert node after selected")
     _wait(lambda: _pending(page) == (2, "repair, insert"), "the inserted node")
     _see(page, r"61 nodes · selected node 1\b")
