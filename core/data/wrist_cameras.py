@@ -82,7 +82,7 @@ def _parse(entry: Any, file: Path, index: int) -> WristCamera:
             raise DemoFormatError(file, f"{where} is missing key {key!r}")
     if entry["arm"] not in ARMS:
         raise DemoFormatError(file, f"{where}: arm must be one of {ARMS}, got {entry['arm']!r}")
-    try:  # name, size, K and the pose are checked as the snapshot cameras' are (same rules)
+    try:  # name, size, K and the rigid pose are checked as the snapshot cameras' (same rules)
         info = CameraInfo.from_dict({**entry, "T_world_cam": entry["T_gripper_cam"]}, file)
     except SnapshotError as exc:
         raise DemoFormatError(file, exc.reason.replace("T_world_cam", "T_gripper_cam")) from None
@@ -151,15 +151,36 @@ def check_streams(cameras: list[WristCamera], folder: Path, n_frames: int | None
             raise DemoFormatError(video, f"{count} frames but the trajectory has {n_frames}")
 
 
+def check_depth_streams(cameras: list[WristCamera], folder: Path, n_frames: int | None) -> list:
+    """Validate the optional `<name>_depth/` folders (16-bit PNG frames, core.data.wrist_depth)
+    of calibrated cameras; returns the names of the cameras that have one."""
+    from core.data.wrist_depth import depth_cameras, depth_dir, read_depth_frames
+
+    known = {c.name: c for c in cameras}
+    found = depth_cameras(folder)
+    for name in found:
+        if name not in known:
+            raise DemoFormatError(
+                depth_dir(folder, name), f"depth of a camera not in {CAMERAS_FILE}: {name!r}"
+            )
+        cam = known[name]
+        read_depth_frames(depth_dir(folder, name), n_frames, (cam.width, cam.height))
+    return found
+
+
 def import_wrist(demo: Any, folder: str | os.PathLike[str], replace: bool = False) -> Path:
-    """Copy a wrist folder (cameras.json + one `<name>.mp4` per camera) into a demo.
+    """Copy a wrist folder (cameras.json + one `<name>.mp4` per camera, optionally a
+    `<name>_depth/` folder of 16-bit PNG depth frames each) into a demo.
 
     Everything is validated first; the demo's wrist/ is swapped in whole, so a bad input
     leaves the demo as it was.
     """
+    from core.data.wrist_depth import depth_dir
+
     src = Path(folder)
     cameras = parse_wrist_cameras(src / CAMERAS_FILE)
     check_streams(cameras, src, demo.meta.n_frames or None)
+    with_depth = check_depth_streams(cameras, src, demo.meta.n_frames or None)
     dest = demo.path / WRIST_DIR
     if dest.exists() and not replace:
         raise FileExistsError(f"{dest}: demo already has wrist streams (use --replace)")
@@ -167,6 +188,8 @@ def import_wrist(demo: Any, folder: str | os.PathLike[str], replace: bool = Fals
     try:
         for cam in cameras:
             shutil.copyfile(src / f"{cam.name}.mp4", tmp / f"{cam.name}.mp4")
+        for name in with_depth:
+            shutil.copytree(depth_dir(src, name), depth_dir(tmp, name))
         write_wrist_cameras(tmp / CAMERAS_FILE, cameras)
         if dest.exists():
             trash = demo.path / f".trash-wrist-{os.getpid()}"
