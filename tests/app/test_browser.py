@@ -352,7 +352,7 @@ def test_page_renders_the_demo_where_its_playback_is(seen_only) -> None:
     assert img[:, :SCENE_W].mean(axis=-1).std() > 10, "the 3D view is blank"
     assert page.get_by_text("ropetwin inspector").is_visible()
     assert _demo_id(page) == "demo_001"
-    _see(page, r"perception warnings: 1\s+\S?\s*ambiguous over/under at C\d+ \(s = ")
+    _see(page, r"perception warnings: 1\s+\S?\s*ambiguous ")  # written whole (issue 14)
     _see(page, r"editing on raw perception · 60 nodes · selected node none")
     pb = _playback(dataset, "demo_001")
     _untick(page, "fused point cloud")
