@@ -24,8 +24,9 @@ def recorded(dataset: Path, tmp_path: Path, monkeypatch):
     demo = Dataset.open(dataset).demo("demo_000")
     n = len(demo.poses())
     rng = np.random.default_rng(0)
+    have = np.arange(n) < 17
     series = ChunkSeries(
-        "run", "vision", rng.normal(size=(n, 20, 16)), np.zeros(n), np.zeros(n), 17
+        "run", "vision", rng.normal(size=(n, 20, 16)), np.zeros(n), np.zeros(n), have
     )
     calls = {"log": 0}
     real = rr.RecordingStream.log

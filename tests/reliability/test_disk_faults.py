@@ -77,9 +77,20 @@ def _post(server, demo: str, base, edit) -> httpx.Response:
     )
 
 
+def _first_crossing(tab: ViserWsClient, timeout: float = 120.0) -> str:
+    """The first crossing the Fix panel lists, once the tab's demo has loaded."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        options = tab.prop("Crossing", "options") or []
+        hit = next((str(o) for o in options if str(o).startswith("C")), None)
+        if hit:
+            return hit
+        time.sleep(0.1)
+    raise TimeoutError(f"the Fix panel listed no crossing (options {options})")
+
+
 def _ui_flip_and_apply(tab: ViserWsClient) -> None:
-    options = tab.prop("Crossing", "options") or []
-    first = next(o for o in options if str(o).startswith("C"))
+    first = _first_crossing(tab)
     tab.set_slider("Crossing", first)  # a dropdown takes its value like a slider
     time.sleep(0.3)
     tab.click("Flip over/under")
@@ -104,6 +115,7 @@ def test_disk_fault_gives_clear_error_and_keeps_edit(
             assert r.status_code == 200, r.text
             tab = ViserWsClient(server.viser_port).connect()
             tab.wait_for_gui("Apply")
+            _first_crossing(tab)
             time.sleep(1.0)
             saved = _snapshot_files(ds)
             if fault == "full":
