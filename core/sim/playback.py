@@ -16,10 +16,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.data.atomic import atomic_write_bytes
+from core.data.conventions import FPS
 from core.data.rope_params import RopeParams
 from core.sim.validation import validate_particles, validate_poses
 
-REGROUND_SETTLE = 0.2  # [s] a re-seeded rope comes to rest (grippers still) before its frame
+# [s] a re-seeded rope resolves its contacts (grippers still) before its frame is recorded: one
+# frame. Longer moves it away from the observation it was seeded at (a rope seen mid-drag is not
+# at rest): 0.2 s put the twin 6.1-8.8 mm from the world rope where 1 frame gives 4.3-6.3 mm
+# (benchmarks/reground_settle_bench.py).
+REGROUND_SETTLE = 1 / FPS
 
 
 @dataclass
