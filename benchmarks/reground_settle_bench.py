@@ -32,11 +32,11 @@ def _error_at(res, truth: np.ndarray, frames: list[int]) -> dict[int, float]:
 
 
 def run(dataset: Path, report: dict) -> dict:
+    from core.data.rope_params import RopeParams
     from core.data.store import Dataset
     from core.fidelity.rope_fit import reground_seeds
     from core.fidelity.sysid import FitDemo
     from core.sim.playback import batch_playback
-    from core.data.rope_params import RopeParams
 
     ds = Dataset.open(dataset)
     fitted = RopeParams.from_dict(report["params_after"])
