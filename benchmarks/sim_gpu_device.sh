@@ -13,9 +13,9 @@ python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site ~
 export PYTHONPATH=/tmp/site
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv | tee "$out/gpu.txt"
 timeout "${T1:-300}" python3 benchmarks/sim_bench.py --gpu --worlds 1,64,1024 --frames 60 \
-  --settings 20x2x2 --out "$out/sim_gpu.json" 2>&1 | grep -v "^Warp\|^Module" | tee "$out/sim_gpu.log"
+  --out "$out/sim_gpu.json" 2>&1 | grep -v "^Warp\|^Module" | tee "$out/sim_gpu.log"
 [ "${T2:-120}" -gt 0 ] && timeout "${T2:-120}" python3 benchmarks/sim_gpu_parity.py --ropes 8 --frames 120 \
   --out "$out/sim_gpu_parity.json" 2>&1 | grep -v "^Warp\|^Module" | tee "$out/parity.log"
 [ "${T3:-120}" -gt 0 ] && timeout "${T3:-120}" python3 benchmarks/sim_bench.py --gpu --worlds 1024 --frames 60 \
-  --settings 10x2x4,40x4x8 --out "$out/sim_gpu_settings.json" 2>&1 | grep -v "^Warp\|^Module" \
+  --settings 4x2x2,10x2x2x53 --out "$out/sim_gpu_settings.json" 2>&1 | grep -v "^Warp\|^Module" \
   | tee "$out/settings.log"
