@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -107,3 +109,23 @@ def exchange_paths(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool
     if err in (22, 38, 95):  # EINVAL, ENOSYS, EOPNOTSUPP: not supported here
         return False
     raise OSError(err, os.strerror(err), str(a), None, str(b))
+
+
+def replace_dir(built: str | os.PathLike[str], dest: str | os.PathLike[str]) -> Path:
+    """Put the complete folder `built` at `dest` (same file system), replacing any folder there.
+
+    One atomic exchange where the system has it (`dest` is never missing); else the old folder
+    is renamed aside first. Either way the old one is removed once the new one is in place.
+    """
+    built, dest = Path(built), Path(dest)
+    if not dest.exists():
+        os.rename(built, dest)
+    elif exchange_paths(built, dest):
+        shutil.rmtree(built, ignore_errors=True)
+    else:
+        trash = dest.parent / f".{dest.name}.old-{uuid.uuid4().hex[:8]}"
+        os.rename(dest, trash)
+        os.rename(built, dest)
+        shutil.rmtree(trash, ignore_errors=True)
+    _fsync_dir(dest.parent)
+    return dest

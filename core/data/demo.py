@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import uuid
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Protocol
@@ -17,7 +16,7 @@ from typing import Annotated, Any, Protocol
 import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
-from core.data.atomic import atomic_write_bytes, atomic_write_json, make_temp_dir
+from core.data.atomic import atomic_write_bytes, atomic_write_json, make_temp_dir, replace_dir
 from core.data.conventions import FPS, actions_from_poses, is_valid_name
 from core.data.errors import NPZ_READ_ERRORS, DemoFormatError
 from core.data.files import read_json, write_npz
@@ -185,11 +184,7 @@ class Demo:
             copy_snapshot(snap, tmp)
             read_snapshot(tmp)  # the copy must validate too
             with file_lock(self.path / ".lock"):
-                if self.snapshot_dir.exists():
-                    trash = self.path / f".trash-snapshot-{uuid.uuid4().hex[:8]}"
-                    os.rename(self.snapshot_dir, trash)
-                    shutil.rmtree(trash, ignore_errors=True)
-                os.rename(tmp, self.snapshot_dir)
+                replace_dir(tmp, self.snapshot_dir)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise

@@ -10,11 +10,10 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import tempfile
-import uuid
 from pathlib import Path
 from typing import Any
 
+from core.data.atomic import make_temp_dir, replace_dir
 from core.data.errors import DemoFormatError
 from core.data.locking import file_lock
 from core.data.snapshot import Snapshot, read_snapshot
@@ -70,18 +69,12 @@ def add_later_snapshot(
     if dest.exists() and not replace:
         raise FileExistsError(f"{dest}: the demo already has a snapshot at frame {frame}")
     dest.parent.mkdir(exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{frame}-", dir=dest.parent))
+    tmp = make_temp_dir(dest.parent, prefix=f".tmp-{frame}-")
     try:
         copy_snapshot(snap, tmp)
         read_snapshot(tmp)
         with file_lock(demo.path / ".lock"):
-            if dest.exists():
-                trash = dest.parent / f".trash-{frame}-{uuid.uuid4().hex[:8]}"
-                os.rename(dest, trash)
-                os.rename(tmp, dest)
-                shutil.rmtree(trash, ignore_errors=True)
-            else:
-                os.rename(tmp, dest)
+            replace_dir(tmp, dest)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

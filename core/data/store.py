@@ -17,7 +17,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from core.data import rope_versions as versions
-from core.data.atomic import atomic_write_bytes, atomic_write_json, make_temp_dir
+from core.data.atomic import atomic_write_bytes, atomic_write_json, make_temp_dir, replace_dir
 from core.data.conventions import FPS, is_valid_name, validate_demo_id
 from core.data.demo import Demo, DemoInfo
 from core.data.errors import DemoFormatError
@@ -412,15 +412,9 @@ class Dataset:
 
     def _install(self, tmp: Path, final: Path, overwrite: bool) -> None:
         with file_lock(self.path / ".lock"):
-            if final.exists():
-                if not overwrite:
-                    raise FileExistsError(f"{final}: demo already exists")
-                trash = self.demos_dir / f".trash-{final.name}-{uuid.uuid4().hex[:8]}"
-                os.rename(final, trash)
-                os.rename(tmp, final)
-                shutil.rmtree(trash, ignore_errors=True)
-            else:
-                os.rename(tmp, final)
+            if final.exists() and not overwrite:
+                raise FileExistsError(f"{final}: demo already exists")
+            replace_dir(tmp, final)
 
     class _DocLock:
         def __init__(self, ds: Dataset) -> None:

@@ -15,14 +15,13 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from core.data.atomic import atomic_write_json
+from core.data.atomic import atomic_write_json, make_temp_dir, replace_dir
 from core.data.errors import DemoFormatError
 from core.data.snapshot import CameraInfo, SnapshotError
 
@@ -184,20 +183,14 @@ def import_wrist(demo: Any, folder: str | os.PathLike[str], replace: bool = Fals
     dest = demo.path / WRIST_DIR
     if dest.exists() and not replace:
         raise FileExistsError(f"{dest}: demo already has wrist streams (use --replace)")
-    tmp = Path(tempfile.mkdtemp(prefix=".tmp-wrist-", dir=demo.path))
+    tmp = make_temp_dir(demo.path, prefix=".tmp-wrist-")
     try:
         for cam in cameras:
             shutil.copyfile(src / f"{cam.name}.mp4", tmp / f"{cam.name}.mp4")
         for name in with_depth:
             shutil.copytree(depth_dir(src, name), depth_dir(tmp, name))
         write_wrist_cameras(tmp / CAMERAS_FILE, cameras)
-        if dest.exists():
-            trash = demo.path / f".trash-wrist-{os.getpid()}"
-            os.rename(dest, trash)
-            os.rename(tmp, dest)
-            shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.rename(tmp, dest)
+        replace_dir(tmp, dest)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -14,13 +14,12 @@ import functools
 import os
 import shutil
 import time
-import uuid
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from core.data.atomic import atomic_write_json, exchange_paths
+from core.data.atomic import atomic_write_json, replace_dir
 from core.data.provenance import code_version
 from core.data.store import Dataset
 from core.export.act_hdf5 import write_act_hdf5
@@ -148,16 +147,7 @@ def export_dataset(
             "skipped": skipped,
         }
         atomic_write_json(tmp / MANIFEST, manifest)
-        if out.exists():
-            if exchange_paths(tmp, out):  # one atomic swap: `out` is never missing
-                shutil.rmtree(tmp, ignore_errors=True)
-            else:
-                trash = out.parent / f".{out.name}.old-{uuid.uuid4().hex[:8]}"
-                os.rename(out, trash)
-                os.rename(tmp, out)
-                shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.rename(tmp, out)
+        replace_dir(tmp, out)  # one atomic swap where it can: `out` is never missing
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

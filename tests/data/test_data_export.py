@@ -397,7 +397,9 @@ def test_overwrite_without_the_atomic_swap(ds: Dataset, tmp_path: Path, monkeypa
     exports = tmp_path / "exports"
     out = exports / "out"
     export_dataset(ds, out, "npz", progress=False)
-    monkeypatch.setattr(export_mod, "exchange_paths", lambda a, b: False)
+    import core.data.atomic as atomic_mod
+
+    monkeypatch.setattr(atomic_mod, "exchange_paths", lambda a, b: False)
     export_dataset(ds, out, "act-hdf5", progress=False, overwrite=True)
     assert _manifest(out)["format"] == "act-hdf5"
     assert [p.name for p in exports.iterdir()] == ["out"]  # nothing set aside or left over
