@@ -493,9 +493,10 @@ def test_export_from_the_panel_loads_back(seen_only) -> None:
     box.fill(str(out))
     box.press("Enter")
     _click(page, "Export")
-    _see(page, rf"wrote npz to {re.escape(str(out))}", "the export to finish")
-    files = sorted((out / "episodes").glob("*.npz"))
     ds = Dataset.open(dataset)
+    n = len(ds.list_demos())
+    _see(page, rf"wrote npz \({n} episodes\) to {re.escape(str(out))}", "the export to finish")
+    files = sorted((out / "episodes").glob("*.npz"))
     assert [f.stem for f in files] == sorted(d.id for d in ds.list_demos())
     for f in files:
         with np.load(f) as z:
