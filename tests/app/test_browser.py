@@ -768,6 +768,7 @@ def test_compare_two_policies_side_by_side(
             _pick(page, "Vision run", "tiny-vision")
             for run in ("tiny-particles", "tiny-vision"):  # the numbers table, as rendered
                 _wait(_series_done(page, run), f"{run}'s finished row")
+            page.locator(".uplot").last.scroll_into_view_if_needed()  # below the table
             for rgb in (style.PARTICLE_POLICY, style.VISION_POLICY):  # both curves in the plot
 
                 def plotted(rgb=rgb) -> bool:
@@ -800,7 +801,7 @@ def test_compare_shows_a_series_while_it_is_computed(
     compare_template: Path, launched, browser, tmp_path, monkeypatch
 ) -> None:
     """A series is shown while it is computed: the run's stored series is removed (so the tab
-    computes it) and the forward passes after the first are held back (a gate, as a slow model
+    computes it) and the forward passes after the warm-up and the first batch are held back (a gate, as a slow model
     on CPU would hold them; the policy itself is not the code under test) until the tab has
     shown the partial row '(computing: i/30 frames)'."""
     import core.policy.series as series
@@ -811,7 +812,7 @@ def test_compare_shows_a_series_while_it_is_computed(
 
     def held(*args, **kwargs):
         calls.append(1)
-        if len(calls) > 1:  # the first pass goes through
+        if len(calls) > 2:  # the warm-up pass and the first batch go through
             assert gate.wait(SLOW), "the test never opened the gate"
         return real(*args, **kwargs)
 

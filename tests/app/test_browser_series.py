@@ -50,8 +50,8 @@ def test_compare_shows_the_runs_stored_series(
             s = session.series[v]
             assert s.origin == "stored" and s.complete, v
             assert s.chunk_at(session.frame) is not None
-        page.get_by_text("(stored with the run)").first.wait_for(timeout=20_000)
-        assert page.get_by_text("(stored with the run)").count() == 2
+        stored = page.get_by_text("(stored with the run)")
+        _wait(lambda: stored.count() == 2, 60, "both rows marked as stored with the run")
         assert page.get_by_text("(computing:").count() == 0
         assert {v: _mtimes(d) for v, d in runs.items()} == before  # nothing recomputed
 
@@ -63,8 +63,8 @@ def test_a_missing_series_is_computed_from_the_viewed_frame(
     tmp_path,
     monkeypatch,
 ) -> None:
-    """No stored series and a slow policy (each forward pass held back 1 s, as a big vision
-    model on CPU): with the tab at frame 20, the first chunks shown are around frame 20, the
+    """No stored series and a slow policy (each forward pass of 4 frames held back 1 s, as a
+    big vision model on CPU): with the tab at frame 20, the first chunks shown are around frame 20, the
     table says '(computing: i/n frames)', and the finished series is then stored."""
     import core.policy.series as series
 
@@ -75,6 +75,7 @@ def test_a_missing_series_is_computed_from_the_viewed_frame(
         return real(*args, **kwargs)
 
     monkeypatch.setattr(series, "predict_frames", slow)
+    monkeypatch.setattr(series, "default_batch_size", lambda config, device: 4)  # 8 passes
     dataset = tmp_path / "ds"
     template = tmp_path / "template"
     shutil.copytree(compare_template, template)

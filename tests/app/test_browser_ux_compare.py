@@ -42,12 +42,14 @@ def test_trained_sample_runs_are_selected(
             page.get_by_role("button", name="Train sample policies").click(timeout=60_000)
             want = {"particles": "sample-particles", "vision": "sample-vision"}
             wait_for(
-                lambda: session.runs == want,
+                lambda: {v: r for v, r in session.runs.items() if r} == want,
                 3 * ready_deadline(),
                 "the trained runs to be selected",
             )
             wait_for(
-                lambda: all(s is not None and s.complete for s in session.series.values()),
+                lambda: all(
+                    (s := session.series.get(v)) is not None and s.complete for v in want
+                ),
                 2 * ready_deadline(),
                 "both series, computed without a pick",
             )
