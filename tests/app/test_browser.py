@@ -801,9 +801,9 @@ def test_compare_shows_a_series_while_it_is_computed(
     compare_template: Path, launched, browser, tmp_path, monkeypatch
 ) -> None:
     """A series is shown while it is computed: the run's stored series is removed (so the tab
-    computes it) and the forward passes after the warm-up and the first batch are held back (a gate, as a slow model
-    on CPU would hold them; the policy itself is not the code under test) until the tab has
-    shown the partial row '(computing: i/30 frames)'."""
+    computes it) and the forward passes after the warm-up and the first batch are held back (a
+    gate, as a slow model on CPU would hold them; the policy itself is not the code under test)
+    until the tab has shown the partial row '(computing: i/30 frames)'."""
     import core.policy.series as series
 
     real = series.predict_frames

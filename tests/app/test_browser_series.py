@@ -64,8 +64,8 @@ def test_a_missing_series_is_computed_from_the_viewed_frame(
     monkeypatch,
 ) -> None:
     """No stored series and a slow policy (each forward pass of 4 frames held back 1 s, as a
-    big vision model on CPU): with the tab at frame 20, the first chunks shown are around frame 20, the
-    table says '(computing: i/n frames)', and the finished series is then stored."""
+    big vision model on CPU): with the tab at frame 20, the first chunks shown are around frame
+    20, the table says '(computing: i/n frames)', and the finished series is then stored."""
     import core.policy.series as series
 
     real = series.predict_frames
