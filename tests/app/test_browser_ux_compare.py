@@ -47,9 +47,7 @@ def test_trained_sample_runs_are_selected(
                 "the trained runs to be selected",
             )
             wait_for(
-                lambda: all(
-                    (s := session.series.get(v)) is not None and s.complete for v in want
-                ),
+                lambda: all((s := session.series.get(v)) is not None and s.complete for v in want),
                 2 * ready_deadline(),
                 "both series, computed without a pick",
             )
