@@ -30,17 +30,6 @@ import pytest
 
 pytestmark = pytest.mark.browser
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 VIEW = {"width": 1280, "height": 800}
 SCENE_W = 900  # the 3D view left of the panel
 SLOW = 240.0  # seconds: the deadline of any wait for something the page or server should do
@@ -264,18 +253,6 @@ def _along(nodes: np.ndarray, s: float, offset: float = 0.0) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- serving
-@pytest.fixture(scope="module")
-def browser():
-    if not Path(CHROMIUM).exists():
-        pytest.skip("Debian's chromium is not installed (apt-get install -y chromium)")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield b
-        b.close()
-
-
 @contextlib.contextmanager
 def _open_tab(running, browser) -> Iterator[tuple[Any, Any]]:
     """A new browser tab on the inspector; yields (page, its server-side tab) once the page

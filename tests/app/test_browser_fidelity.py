@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from browser_kit import wait_for as _wait
-from test_browser import ARGS, CHROMIUM, VIEW, _pick
+from chromium import launch, require_chromium
+from test_browser import VIEW, _pick
 
 pytestmark = pytest.mark.browser
 
@@ -41,14 +42,13 @@ def observed(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def page_and_session(observed: Path, launched, tmp_path_factory):
-    if not Path(CHROMIUM).exists():
-        pytest.skip("Debian's chromium is not installed")
+    require_chromium()
     from playwright.sync_api import sync_playwright
 
     dataset = tmp_path_factory.mktemp("fidelity-serve") / "ds"
     shutil.copytree(observed, dataset)
     with sync_playwright() as p, launched(dataset) as running:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        browser = launch(p)
         page = browser.new_page(viewport=VIEW)
         page.goto(running.viser_url)
         (session,) = running.viewer.wait_for_tabs(1, timeout=60)

@@ -10,21 +10,9 @@ from pathlib import Path
 import pytest
 from browser_kit import serve_tab as _serve_tab
 from browser_kit import wait_for as _wait
-from test_browser import ARGS, CHROMIUM, _pick, _tab
+from test_browser import _pick, _tab
 
 pytestmark = pytest.mark.browser
-
-
-@pytest.fixture(scope="module")
-def chromium():
-    if not Path(CHROMIUM).exists():
-        pytest.skip("Debian's chromium is not installed (apt-get install -y chromium)")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield b
-        b.close()
 
 
 def _mtimes(run_dir: Path) -> dict[str, int]:
@@ -34,11 +22,11 @@ def _mtimes(run_dir: Path) -> dict[str, int]:
 def test_compare_shows_the_runs_stored_series(
     compare_template: Path,
     launched,
-    chromium,
+    browser,
     tmp_path,
 ) -> None:
     dataset = tmp_path / "ds"
-    with _serve_tab(launched, chromium, compare_template, dataset) as (running, page, session):
+    with _serve_tab(launched, browser, compare_template, dataset) as (running, page, session):
         runs = {v: dataset / "runs" / f"tiny-{v}" for v in ("particles", "vision")}
         before = {v: _mtimes(d) for v, d in runs.items()}
         assert all(f"{session.demo_id}.npz" in b for b in before.values())
@@ -59,7 +47,7 @@ def test_compare_shows_the_runs_stored_series(
 def test_a_missing_series_is_computed_from_the_viewed_frame(
     compare_template: Path,
     launched,
-    chromium,
+    browser,
     tmp_path,
     monkeypatch,
 ) -> None:
@@ -80,7 +68,7 @@ def test_a_missing_series_is_computed_from_the_viewed_frame(
     template = tmp_path / "template"
     shutil.copytree(compare_template, template)
     shutil.rmtree(template / "runs" / "tiny-vision" / "series")
-    with _serve_tab(launched, chromium, template, dataset) as (running, page, session):
+    with _serve_tab(launched, browser, template, dataset) as (running, page, session):
         session.show_frame(20)
         _tab(page, "Compare")
         _pick(page, "Vision run", "tiny-vision")

@@ -8,11 +8,10 @@ from pathlib import Path
 
 import pytest
 from browser_ready import ready_deadline, wait_for, wait_tab_ready
+from chromium import launch, require_chromium
 
 pytestmark = pytest.mark.browser
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run"]
 VIEW = {"width": 1280, "height": 800}
 
 
@@ -24,8 +23,7 @@ def _dropdown_value(page, label: str) -> str:
 def test_trained_sample_runs_are_selected(
     compare_template: Path, launched, tmp_path: Path, monkeypatch
 ) -> None:
-    if not Path(CHROMIUM).exists():
-        pytest.skip("Debian's chromium is not installed (apt-get install -y chromium)")
+    require_chromium()
     from playwright.sync_api import sync_playwright
 
     from app.server import compare
@@ -34,7 +32,7 @@ def test_trained_sample_runs_are_selected(
     dataset = tmp_path / "ds"
     shutil.copytree(compare_template, dataset, ignore=shutil.ignore_patterns("runs"))
     with launched(dataset) as running, sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        browser = launch(p)
         try:
             page = browser.new_page(viewport=VIEW)
             session = wait_tab_ready(running, page)

@@ -8,11 +8,9 @@ from pathlib import Path
 from urllib.parse import urlparse
 
 import pytest
+from chromium import launch, require_chromium
 
 pytestmark = pytest.mark.browser
-
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run"]
 
 
 @pytest.fixture(scope="module")
@@ -21,14 +19,13 @@ def offline_page(template_dataset: Path, launched, tmp_path_factory):
     recorded), as on a machine without internet."""
     import shutil
 
-    if not Path(CHROMIUM).exists():
-        pytest.skip("Debian's chromium is not installed (apt-get install -y chromium)")
+    require_chromium()
     from playwright.sync_api import sync_playwright
 
     dataset = tmp_path_factory.mktemp("docs") / "ds"
     shutil.copytree(template_dataset, dataset)
     with launched(dataset) as running, sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        browser = launch(p)
         page = browser.new_page()
         refused: list[str] = []
 

@@ -16,17 +16,6 @@ from browser_ready import camera_reported, ready_deadline, wait_for, wait_tab_re
 
 pytestmark = pytest.mark.browser
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 VIEW = {"width": 1280, "height": 800}
 BROKEN = "demo_001"
 SPOILT = "snapshot/cam1/depth.png"  # the file of BROKEN that cannot be read
@@ -34,18 +23,6 @@ LONG_WARNING = (
     "ambiguous strand pairing at a crossing near (u, v) = (0.123, 0.456) m where two strands "
     "run side by side for a long stretch and the end of this sentence must stay readable"
 )
-
-
-@pytest.fixture(scope="module")
-def browser():
-    if not Path(CHROMIUM).exists():
-        pytest.skip("Debian's chromium is not installed (apt-get install -y chromium)")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield b
-        b.close()
 
 
 def _broken_copy(template: Path, out: Path) -> Path:

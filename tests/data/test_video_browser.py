@@ -18,17 +18,6 @@ from core.export.exporter import export_dataset
 
 pytestmark = pytest.mark.browser
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = [  # as tests/app/test_browser.py
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 T = 45  # 1.5 s per episode
 
 
@@ -59,43 +48,37 @@ def served_export(tmp_path: Path):
         server.server_close()
 
 
-def test_exported_video_plays_in_chromium(served_export) -> None:
-    if not Path(CHROMIUM).exists():
-        pytest.skip("Debian's chromium is not installed (apt-get install -y chromium)")
-    from playwright.sync_api import sync_playwright
-
+def test_exported_video_plays_in_chromium(served_export, browser) -> None:
     out, url = served_export
     eps = pq.read_table(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet").to_pandas()
     start_1 = float(eps["videos/observation.images.left/from_timestamp"][1])
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        try:
-            page = browser.new_page()
-            page.goto(url)
-            error = page.evaluate(
-                """() => new Promise(done => {
-                    const v = document.getElementById('v');
-                    v.onerror = () => done('error ' + (v.error && v.error.code));
-                    v.oncanplay = () => done(null);
-                    setTimeout(() => done('no frame in 20 s, state ' + v.readyState), 20000);
-                    if (v.readyState >= 3) done(null);
-                })"""
+    page = browser.new_page()
+    try:
+        page.goto(url)
+        error = page.evaluate(
+            """() => new Promise(done => {
+                const v = document.getElementById('v');
+                v.onerror = () => done('error ' + (v.error && v.error.code));
+                v.oncanplay = () => done(null);
+                setTimeout(() => done('no frame in 20 s, state ' + v.readyState), 20000);
+                if (v.readyState >= 3) done(null);
+            })"""
+        )
+        assert error is None, f"the browser cannot decode the exported video: {error}"
+        page.evaluate("document.getElementById('v').play()")
+        page.wait_for_function("document.getElementById('v').currentTime > 0.3", timeout=20_000)
+        state = json.loads(
+            page.evaluate(
+                """() => { const v = document.getElementById('v');
+                return JSON.stringify({w: v.videoWidth, h: v.videoHeight, d: v.duration}); }"""
             )
-            assert error is None, f"the browser cannot decode the exported video: {error}"
-            page.evaluate("document.getElementById('v').play()")
-            page.wait_for_function("document.getElementById('v').currentTime > 0.3", timeout=20_000)
-            state = json.loads(
-                page.evaluate(
-                    """() => { const v = document.getElementById('v');
-                    return JSON.stringify({w: v.videoWidth, h: v.videoHeight, d: v.duration}); }"""
-                )
-            )
-            assert (state["w"], state["h"]) == (32, 24)
-            assert abs(state["d"] - 2 * T / 30) < 0.05
-            # an episode's segment: seek to its from_timestamp and it plays on from there
-            page.evaluate(f"document.getElementById('v').currentTime = {start_1}")
-            page.wait_for_function(
-                f"document.getElementById('v').currentTime > {start_1 + 0.2}", timeout=20_000
-            )
-        finally:
-            browser.close()
+        )
+        assert (state["w"], state["h"]) == (32, 24)
+        assert abs(state["d"] - 2 * T / 30) < 0.05
+        # an episode's segment: seek to its from_timestamp and it plays on from there
+        page.evaluate(f"document.getElementById('v').currentTime = {start_1}")
+        page.wait_for_function(
+            f"document.getElementById('v').currentTime > {start_1 + 0.2}", timeout=20_000
+        )
+    finally:
+        page.close()
