@@ -753,6 +753,14 @@ def test_compare_two_policies_side_by_side(
                     return int(np.sum(np.abs(img - np.asarray(rgb)).max(axis=-1) < 40)) > 30
 
                 _wait(plotted, f"the L1 curve in {style.hex_colour(rgb)}")
+            shown = {s["label"]: s.get("show", True) for s in tab.panels.compare.l1_plot.series}
+            assert shown == {  # no flat line for the variant without a run
+                "frame": True,
+                "particles L1": True,
+                "vision L1": True,
+                "rgbd L1": False,
+                "cursor": True,
+            }
             ghostless = _magenta_pixels(_png(page))
             _pick(page, "Rollout policy", "vision")
             _click(page, "Rollout")

@@ -25,6 +25,7 @@ class ComparePanel:
         rollout_btn = gui.add_button("Rollout")
         self.numbers = gui.add_markdown("")
         self.l1_plot: Any = None
+        self._plotted: frozenset[str] = frozenset()  # the variants whose curve is shown
         self._last_plot_t = -1
         self._plot_container = gui.add_folder("L1 at end of chunk")
 
@@ -58,29 +59,41 @@ class ComparePanel:
         self.numbers.content = ""
 
     def _make_l1_plot(self) -> None:
-        from viser import uplot
 
         if self.l1_plot is not None:
             self.l1_plot.remove()
+        self._plotted = self._with_series()
         x, data = self._plot_data(self.view.frame)
-        series = (
+        with self._plot_container:
+            self.l1_plot = self.gui.add_uplot(
+                (x, *data),
+                self._series_spec(),
+                title="L1 at end of chunk (x1e-3) vs frame",
+                aspect=1.6,
+                scales=self._scales(),
+            )
+
+    def _series_spec(self) -> tuple[Any, ...]:
+        """uPlot series: the frame axis, one L1 curve per variant (hidden while it has no
+        series: no flat zero line for a variant not picked), the cursor."""
+        from viser import uplot
+
+        return (
             uplot.Series(label="frame"),
             *(
                 uplot.Series(
-                    label=f"{v} L1", stroke=style.hex_colour(style.CHUNK_COLOURS[v]), width=2
+                    label=f"{v} L1",
+                    stroke=style.hex_colour(style.CHUNK_COLOURS[v]),
+                    width=2,
+                    show=v in self._plotted,
                 )
                 for v in VARIANTS
             ),
             uplot.Series(label="cursor", stroke="#444444", width=1, fill="rgba(0,0,0,0.3)"),
         )
-        with self._plot_container:
-            self.l1_plot = self.gui.add_uplot(
-                (x, *data),
-                series,
-                title="L1 at end of chunk (x1e-3) vs frame",
-                aspect=1.6,
-                scales=self._scales(),
-            )
+
+    def _with_series(self) -> frozenset[str]:
+        return frozenset(v for v in VARIANTS if self.view.series.get(v) is not None)
 
     def _y_top(self) -> float:
         """The L1 axis' top (x1e-3): a round number above the shown series, 1 with none (an
@@ -117,6 +130,9 @@ class ComparePanel:
     def _on_series(self) -> None:
         self._last_plot_t = -1
         if self.l1_plot is not None:
+            if self._with_series() != self._plotted:
+                self._plotted = self._with_series()
+                self.l1_plot.series = self._series_spec()
             self.l1_plot.scales = self._scales()
         self._update_cursor(self.view.frame)
         shown = {v: s for v in VARIANTS if (s := self.view.series.get(v)) is not None}
