@@ -1,35 +1,20 @@
-"""Small helpers the browser test modules beside test_browser.py share: a timed wait with the
-deadline first, and serving a copy of a dataset with one tab open on its first demo."""
+"""Serving a copy of a dataset with one tab open on its first demo, for the browser test modules
+beside test_browser.py (`wait_for` is browser_ready's, re-exported)."""
 
 from __future__ import annotations
 
 import contextlib
 import shutil
-import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
+from browser_ready import ready_deadline, wait_for
 from test_browser import VIEW
-
-
-def wait_for(cond: Callable[[], Any], timeout: float, what: str) -> Any:
-    """Poll `cond` until it returns something truthy (returned); AssertionError naming `what`."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        got = cond()
-        if got:
-            return got
-        time.sleep(0.1)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 @contextlib.contextmanager
 def serve_tab(launched, browser, template: Path, dataset: Path, no_runs: bool = False, **kw):
     """Copy `template` (without its runs if `no_runs`) to `dataset`, serve it and open one
     tab; yields (running, page, session) once the tab shows its first demo."""
-    from browser_ready import ready_deadline
-
     ignore = shutil.ignore_patterns("runs") if no_runs else None
     shutil.copytree(template, dataset, ignore=ignore)
     with launched(dataset, **kw) as running:

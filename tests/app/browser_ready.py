@@ -12,6 +12,7 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -38,11 +39,13 @@ def ready_deadline(base: float = BASE_S) -> float:
     return min(wait, MAX_S)
 
 
-def wait_for(cond: Callable[[], bool], timeout: float, what: str, poll: float = 0.1) -> None:
+def wait_for(cond: Callable[[], Any], timeout: float, what: str, poll: float = 0.1) -> Any:
+    """Poll `cond` until it returns something truthy (returned); AssertionError naming `what`."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
-        if cond():
-            return
+        got = cond()
+        if got:
+            return got
         time.sleep(poll)
     raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
