@@ -118,6 +118,7 @@ def rebuild_playback(
     progress: Callable[[int, int], None] | None = None,
     rope_version: int | None = None,
     reground: bool = False,
+    on_frames: Callable[[PlaybackResult], None] | None = None,
 ) -> PlaybackResult:
     """Play the demo's teleop back and write derived/playback.npz + provenance; return it.
 
@@ -125,7 +126,8 @@ def rebuild_playback(
     provenance); by default both are the demo's current state (`start_state`). A demo without a
     perception result is perceived first (`n_particles`, `segmenter`). The rope's parameters
     are its current version in the dataset, or version `rope_version`; `reground` re-seeds the
-    twin at each later snapshot from the rope perceived there (`reground_ropes`).
+    twin at each later snapshot from the rope perceived there (`reground_ropes`). `on_frames`
+    is handed the frames simulated so far while it plays (core.sim.playback's `playback`).
     """
     if not perception_path(demo).exists():
         perceive_demo(demo, n_particles=n_particles, segmenter=segmenter)
@@ -142,6 +144,7 @@ def rebuild_playback(
         settle_seconds=settle_seconds,
         progress=progress,
         reground=seeds or None,
+        on_frames=on_frames,
     )
     write_playback(demo, result)
     demo.record_provenance(
@@ -156,6 +159,31 @@ def rebuild_playback(
         n_frames=len(result),
     )
     return result
+
+
+def warm_playback(dataset: Dataset, device: str = "cpu") -> int:
+    """Keep a built sim warm for each rope the dataset's demos use (core.sim.playback's pool,
+    at most `WARM_SIMS`), sized as its first processed demo's start state, so the first
+    `rebuild_playback` of such a demo (an inspector's first Apply) needs no build. Returns
+    how many sims were built; a demo that cannot be read is skipped (its rebuild says why)."""
+    from core.data.errors import DemoFormatError
+    from core.sim.playback import WARM_SIMS, warm_up
+
+    shapes: dict[str, tuple[int, Any]] = {}  # rope id -> (particles, RopeParams)
+    for info in dataset.list_demos():
+        if len(shapes) >= WARM_SIMS:
+            break
+        if info.rope_id in shapes:
+            continue
+        demo = dataset.demo(info.id)
+        try:
+            if not perception_path(demo).exists():
+                continue
+            n = len(start_state(demo)[0])
+            shapes[info.rope_id] = (n, dataset.rope_params(info.rope_id, rope_version_of(demo)))
+        except (DemoFormatError, OSError, ValueError):
+            continue
+    return sum(warm_up(n, params, device=device) for n, params in shapes.values())
 
 
 def process_demo(

@@ -25,6 +25,9 @@ from core.sim.validation import validate_particles, validate_poses
 # at rest): 0.2 s put the twin 6.1-8.8 mm from the world rope where 1 frame gives 4.3-6.3 mm
 # (benchmarks/reground_settle_bench.py).
 REGROUND_SETTLE = 1 / FPS
+# A playback hands its frames so far to `on_frames` every this many frames (a third of a
+# second of the demo): often enough to watch a playback arrive, cheap (views, no copies).
+FRAMES_EVERY = 10
 
 
 @dataclass
@@ -103,6 +106,24 @@ def _take_sim(starts: list[np.ndarray], plist: list[RopeParams], device: str, op
     return sim, key
 
 
+def warm_up(n_points: int, params: RopeParams, device: str = "cpu", **sim_options) -> bool:
+    """Build a sim for ropes of `n_points` with `params` and keep it warm, unless one is kept
+    already: the next playback of such a rope (an inspector's first Apply) resets it instead of
+    building and capturing one. True when a sim was built."""
+    from core.sim.rope import RopeSim
+    from core.sim.scenes import straight_layout
+
+    key = _sim_key(n_points, [params], device, sim_options)
+    with _warm_lock:
+        if _warm.get(key):
+            return False
+    _give_back(
+        key,
+        RopeSim(straight_layout(params, n_points)[None], [params], device=device, **sim_options),
+    )
+    return True
+
+
 def _give_back(key: str, sim) -> None:
     with _warm_lock:
         _warm.setdefault(key, []).append(sim)
@@ -152,14 +173,18 @@ def playback(
     progress: Callable[[int, int], None] | None = None,
     reground: Mapping[int, np.ndarray] | None = None,
     reground_settle: float = REGROUND_SETTLE,
+    on_frames: Callable[[PlaybackResult], None] | None = None,
+    frames_every: int = FRAMES_EVERY,
     **sim_options,
 ) -> PlaybackResult:
     """Play `poses` (T, 16) at 30 Hz on the rope `particles0` (N, 3); deterministic on CPU.
 
     `reground` {frame: rope (M, 3)} re-seeds the twin at each such frame from an observed rope
     (e.g. a later snapshot's), grasps kept, and lets it settle `reground_settle` seconds with
-    the grippers still before that frame is recorded (core.sim.reground).
+    the grippers still before that frame is recorded (core.sim.reground). `on_frames` is
+    handed the frames simulated so far while it runs (as in `batch_playback`).
     """
+    each = None if on_frames is None else (lambda parts: on_frames(parts[0]))
     res = batch_playback(
         [particles0],
         [poses],
@@ -169,6 +194,8 @@ def playback(
         progress=progress,
         reground=[reground] if reground else None,
         reground_settle=reground_settle,
+        on_frames=each,
+        frames_every=frames_every,
         **sim_options,
     )
     return res[0]
@@ -184,6 +211,8 @@ def batch_playback(
     reground: Sequence[Mapping[int, np.ndarray] | None] | None = None,
     reground_settle: float = REGROUND_SETTLE,
     reuse: bool = True,
+    on_frames: Callable[[list[PlaybackResult]], None] | None = None,
+    frames_every: int = FRAMES_EVERY,
     **sim_options,
 ) -> list[PlaybackResult]:
     """Play many trajectories at once, one rope per Newton world (use a GPU for many).
@@ -193,7 +222,10 @@ def batch_playback(
     {frame: rope} (or None) per rope, as in `playback`; the settle after a re-seed pauses every
     world of the batch, so batch together only ropes re-grounded at the same frames. `reuse`:
     take a warm sim of the same ropes and options (reset, bit-identical to a new one) and keep
-    it after.
+    it after. `on_frames(parts)`, one PlaybackResult per rope of frames 0..t, is called for
+    frame 0 and then every `frames_every` frames before the last (so a viewer can show them
+    while the rest is simulated); its arrays are read-only views of frames that no longer
+    change, and the returned results equal them on those frames.
     """
     from core.sim.rope import RopeSim
 
@@ -209,6 +241,8 @@ def batch_playback(
     plist = [params] * len(starts) if isinstance(params, RopeParams) else list(params)
     if len(plist) != len(starts):
         raise ValueError(f"{len(plist)} RopeParams for {len(starts)} ropes")
+    if frames_every < 1:
+        raise ValueError(f"frames_every must be >= 1, got {frames_every}")
     lengths = [len(t) for t in trajs]
     t_max = max(lengths)
     padded = np.stack([np.concatenate([t, np.repeat(t[-1:], t_max - len(t), 0)]) for t in trajs])
@@ -223,6 +257,12 @@ def batch_playback(
     out_g = np.empty((t_max, w, 2, 7), dtype=np.float32)
     out_o = np.empty((t_max, w, 2), dtype=np.float32)
     out_k = np.empty((t_max, w, 2), dtype=bool)
+
+    def so_far(t: int) -> list[PlaybackResult]:
+        views = [a[: t + 1] for a in (out_p, out_g, out_o, out_k)]
+        for v in views:
+            v.flags.writeable = False
+        return [PlaybackResult(*(v[: min(t + 1, lengths[k]), k] for v in views)) for k in range(w)]
 
     def record(t: int) -> None:
         out_p[t] = sim.particles_all()
@@ -250,12 +290,16 @@ def batch_playback(
         sim.settle(settle_seconds)
     sim.set_grippers(first)
     record(0)
+    if on_frames is not None and t_max > 1:
+        on_frames(so_far(0))
     for t in range(1, t_max):
         sim.step(padded[:, t])
         if t in seeds:
             sim.reground(seeds[t])
             sim.settle(reground_settle)
         record(t)
+        if on_frames is not None and t % frames_every == 0 and t < t_max - 1:
+            on_frames(so_far(t))
         if progress is not None:
             progress(t, t_max)
     if key is not None:  # a run that raised is not kept (its state may be non-finite)

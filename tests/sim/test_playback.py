@@ -114,3 +114,51 @@ def test_warm_sim_reset_plays_exactly_as_a_new_one(warm_sim, rope_a):
     np.testing.assert_array_equal(fresh.particles(), start)
     with pytest.raises(ValueError, match="reset needs"):
         fresh.reset(other[:10])
+
+
+def test_frames_so_far_are_handed_on_while_it_plays(warm_sim, rope_a):
+    """`on_frames` gets frame 0, then every `frames_every` frames; each hand-over equals the
+    finished playback on its frames, and none is handed the last frame (that is the result)."""
+    pts = straight_layout(rope_a, 40)
+    traj = _trajectory(pts, 25)
+    seen: list[PlaybackResult] = []
+
+    def keep(part: PlaybackResult) -> None:
+        assert not part.particles.flags.writeable
+        seen.append(PlaybackResult(*(np.array(a) for a in vars(part).values())))
+
+    res = playback(pts, traj, rope_a, settle_seconds=0.1, on_frames=keep, frames_every=10)
+    assert [len(p) for p in seen] == [1, 11, 21]
+    for part in seen:
+        n = len(part)
+        np.testing.assert_array_equal(part.particles, res.particles[:n])
+        np.testing.assert_array_equal(part.gripper_poses, res.gripper_poses[:n])
+        np.testing.assert_array_equal(part.openness, res.openness[:n])
+        np.testing.assert_array_equal(part.grasped, res.grasped[:n])
+    assert seen[-1].grasped[-1, 0], "the partial frames are the moving rope's, not a copy of 0"
+    batch: list[list[int]] = []
+    batch_playback(
+        [pts, pts],
+        [traj, traj[:8]],
+        rope_a,
+        device="cpu",
+        settle_seconds=0.1,
+        on_frames=lambda parts: batch.append([len(p) for p in parts]),
+        frames_every=5,
+    )
+    assert batch == [[1, 1], [6, 6], [11, 8], [16, 8], [21, 8]]  # the short one stops at its end
+    with pytest.raises(ValueError, match="frames_every"):
+        playback(pts, traj, rope_a, on_frames=keep, frames_every=0)
+
+
+def test_warm_up_keeps_a_sim_that_the_next_playback_takes(warm_sim, rope_a):
+    from core.sim import playback as pb
+    from core.sim.playback import warm_up
+
+    pb._warm.clear()
+    assert warm_up(40, rope_a) is True
+    assert warm_up(40, rope_a) is False, "a second warm-up of the same rope built another sim"
+    (sim,) = next(iter(pb._warm.values()))
+    pts = straight_layout(rope_a, 40, y=0.05)
+    playback(pts, _trajectory(pts, 6), rope_a, settle_seconds=0.1)
+    assert next(iter(pb._warm.values())) == [sim], "the playback built its own sim"
