@@ -112,6 +112,9 @@ def launch(
     end = time.monotonic() + 15
     while not userver.started and time.monotonic() < end and thread.is_alive():
         time.sleep(0.02)
+    # after both servers are up, so it never delays the first page: the first Apply then finds
+    # its rope's sim built (core.sim.playback keeps it warm)
+    service.warm_playback_sims()
     shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
     return Running(
         service=service,

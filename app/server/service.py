@@ -24,12 +24,13 @@ from app.server.events import BadRequestError, Event, NotFoundError
 from app.server.fidelity import FidelityService
 from app.server.jobs import Job, JobRunner, ProgressFn
 from app.server.live import LiveSim
+from app.server.streaming import PartialGate, PartialPlayback
 from core.annotate.apply import apply_edits
 from core.annotate.edit import EditableSkeleton, EditError
 from core.data.conventions import is_valid_name
 from core.data.jsonable import to_jsonable
 from core.perception.derived import initial_particles, perception_summary, read_perception
-from core.pipeline import playback_is_current
+from core.pipeline import playback_is_current, warm_playback
 from core.pipeline import rebuild_playback as pipeline_rebuild
 from core.sim.derived import read_playback
 from core.sim.playback import playback
@@ -107,6 +108,9 @@ class InspectorService(FidelityService):
         self._lock = threading.RLock()
         self._demo_locks: dict[str, threading.Lock] = {}
         self._playbacks: dict[tuple[str, int | None], Any] = {}
+        # demo -> the latest revision its running rebuild-of-the-latest job will simulate
+        # (asking again for that revision joins the job instead of running it once more)
+        self._covered: dict[str, int | None] = {}
         self._summaries: dict[str, dict[str, Any]] = {}
         self._runs: dict[str, tuple[str, Any]] = {}  # name -> (weights key, PolicyRun)
         # (run, weights key, demo, inputs key) -> ChunkSeries, least recently used out first
@@ -394,35 +398,62 @@ class InspectorService(FidelityService):
         `rebuild_playback` writes it (perceiving first if the demo has no result yet); an
         older revision's (or the raw perception's) is simulated and kept in memory only.
         `revision=None` means the latest: such rebuilds coalesce (one job per demo that reruns
-        while new revisions arrive), so a burst of corrections costs few simulations.
+        only when a newer revision arrived), so a burst of corrections costs few simulations.
+        While it runs, the job's `partial` is a `PartialPlayback` of the frames so far.
         """
         follow = revision is None
+        key = f"playback:{demo_id}:" + ("latest" if follow else str(revision))
+        if follow:
+            latest = self.latest_revision_number(demo_id)
+            with self._lock:
+                running = self.jobs.active(key)
+                if running is not None and self._covered.get(demo_id, ...) == latest:
+                    return running
+                self._covered[demo_id] = latest
+        return self.start_job("playback", key, self._rebuild_work(demo_id, revision), follow)
 
+    def _rebuild_work(self, demo_id: str, revision: int | None) -> Callable[[ProgressFn], Any]:
         def work(progress: ProgressFn) -> Any:
             latest = self.latest_revision_number(demo_id)
-            rev = latest if follow else revision
+            rev = latest if revision is None else revision
             demo = self.demo(demo_id)
+            total = int(demo.meta.n_frames)
             progress(0.05, f"revision {rev}: settle + playback")
+            gate = PartialGate()
 
             def cb(done: int, total: int) -> None:
                 frac = 0.1 + 0.9 * done / max(total, 1)
                 progress(frac, f"revision {rev}: frame {done}/{total}")
 
+            def frames(pb: Any) -> None:
+                if gate.open():
+                    part = PartialPlayback(demo_id, rev, pb, total)
+                    progress(0.1 + 0.9 * part.done / max(total, 1), partial=part)
+
             if rev == latest:
                 start = None if rev is None else self.skeleton(demo_id, rev).particles
-                pb = pipeline_rebuild(demo, start, rev, progress=cb)
+                pb = pipeline_rebuild(demo, start, rev, progress=cb, on_frames=frames)
             else:
                 view = self.skeleton(demo_id, rev)
-                pb = playback(view.particles, demo.poses(), demo.rope_params(), progress=cb)
+                pb = playback(
+                    view.particles, demo.poses(), demo.rope_params(), progress=cb, on_frames=frames
+                )
             with self._lock:
                 self._playbacks[(demo_id, rev)] = pb
                 self._summaries.pop(demo_id, None)  # the rebuild may have made a perception
-            progress(1.0, "playback ready")
+            # the finished playback is the last partial (the frames handed on before are views
+            # of the simulation's buffers: this lets them go)
+            progress(1.0, "playback ready", partial=PartialPlayback(demo_id, rev, pb, len(pb)))
             self.publish(Event("playback", demo_id, {"revision": rev}))
             return rev
 
-        key = f"playback:{demo_id}:" + ("latest" if follow else str(revision))
-        return self.start_job("playback", key, work, rerun=follow)
+        return work
+
+    def warm_playback_sims(self) -> Job:
+        """Build a sim for each rope of the dataset in the background and keep it warm
+        (core.pipeline's `warm_playback`), so that the first Apply is as fast as later ones;
+        the job's result is how many were built."""
+        return self.start_job("warm", "warm-sims", lambda _: warm_playback(self.dataset))
 
     # ------------------------------------------------------------------ runs (policies)
     def runs_dir(self) -> Path:

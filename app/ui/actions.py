@@ -145,6 +145,7 @@ class TabView(Protocol):
     playing: bool
     live: bool
     playback: Any
+    building: tuple[int, int] | None  # (simulated, in all) of a playback still arriving
     frame_ms: Any
     runs: dict[str, str | None]
     series: dict[str, Any]

@@ -41,14 +41,16 @@ class JobWatch:
     def watch(
         self, job: Any, label: str, on_done: JobFn | None = None, on_partial: JobFn | None = None
     ) -> None:
-        """Follow `job`: `on_done(job)` when it ends, `on_partial(job)` whenever it has a
-        newer `job.partial` (the result so far)."""
+        """Follow `job`: `on_done(job)` when it ends, `on_partial(job)` now if it has a partial
+        result already and whenever it has a newer `job.partial` (the result so far)."""
+        entry = _Watched(label, on_done, on_partial)
         with self._lock:
-            self._jobs[job.id] = _Watched(label, on_done, on_partial)
+            self._jobs[job.id] = entry
         if job.done_event.is_set():
             self.on_job(job)
         else:
             self._on_progress(job, label, len(self._jobs))
+            self._hand_partial(entry, job)  # what it has so far (it may be far along)
 
     def on_job(self, job: Any) -> None:
         with self._lock:
@@ -64,6 +66,9 @@ class JobWatch:
             self._on_progress(job, entry.label, len(self._jobs))
             return
         self._on_progress(job, entry.label, len(self._jobs))
+        self._hand_partial(entry, job)
+
+    def _hand_partial(self, entry: _Watched, job: Any) -> None:
         part = job.partial
         if entry.on_partial is not None and part is not None and part is not entry.seen:
             entry.seen = part

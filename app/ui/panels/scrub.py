@@ -77,7 +77,12 @@ class ScrubPanel:
     def _on_frame(self, t: int) -> None:
         v = self.view
         ms = f"{np.mean(v.frame_ms):.1f}" if v.frame_ms else "-"
-        src = "live sim" if v.live else ("cached playback" if v.playback is not None else "initial")
+        if v.live:
+            src = "live sim"
+        elif v.building is not None:
+            src = f"new playback {v.building[0]}/{v.building[1]} frames"
+        else:
+            src = "cached playback" if v.playback is not None else "initial"
         self.frame_text.content = (
             f"frame **{t}** / {v.n_frames - 1} · {t / FPS:.2f} s · {src} · server {ms} ms/frame"
         )

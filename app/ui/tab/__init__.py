@@ -21,6 +21,7 @@ import numpy as np
 
 from app.server.compare import human_chunk
 from app.server.service import RAW, Event, NotFoundError
+from app.server.streaming import PartialPlayback
 from app.ui.actions import InspectorActions
 from app.ui.jobwatch import JobWatch
 from app.ui.panels import build_panels
@@ -40,7 +41,8 @@ TOPICS = (
     "demo",  # another demo was opened
     "fix",  # skeleton, pending edits, revision or review of the open demo
     "frame",  # (t): the scene shows frame t (inside the frame's atomic update)
-    "playback",  # the playback of the viewed revision arrived (the frame count may change)
+    "playback",  # the viewed revision's playback arrived, or more of its frames did (the frame
+    # count may change; `building` says how far a playback still being simulated has got)
     "runs",  # the runs to pick from or the picked runs
     "series",  # a chunk series arrived or grew
     "rollout",  # (message): a rollout finished
@@ -83,8 +85,12 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
         self.poses: np.ndarray | None = None
         self.playback: Any = None
         self.playback_revision: int | None = None
+        # (frames simulated, frames in all) while the viewed revision's playback is simulated:
+        # `playback` then holds the frames so far and `n_frames` counts them; None once whole
+        self.building: tuple[int, int] | None = None
         self.n_frames = 1
         self.frame = 0
+        self.frame_wanted = 0  # the frame last asked for (shown once the playback reaches it)
         self.playing = False
         self.speed = 1.0
         self.live = False
@@ -220,6 +226,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
             self.poses = demo.poses()
             self.n_frames = len(self.poses)
             self.playback = None
+            self.building = None
             self.problem = None
             try:
                 res = self.service.perception(demo_id)
@@ -295,16 +302,51 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
         self.redraw_skeleton()
 
     def _load_playback(self) -> None:
+        """Show the viewed revision's playback; while it is being simulated, its frames as they
+        arrive (the rebuild job's partials), the initial rope before the first one."""
         rev = self.playback_key
         pb = self.service.playback(self.demo_id, rev)
-        self.playback = pb
-        self.playback_revision = rev
-        if pb is None:
-            latest = self.service.latest_revision_number(self.demo_id)
-            job = self.service.rebuild_playback(self.demo_id, None if rev == latest else rev)
-            self.jobs.watch(job, "playback")
-        else:
+        if pb is not None:
+            self.playback, self.playback_revision, self.building = pb, rev, None
             self.n_frames = min(len(pb.particles), len(self.poses))
+            return
+        if self.building is None or self.playback_revision != rev:  # else: keep what arrived
+            self.playback, self.playback_revision = None, rev
+            self.building = (0, len(self.poses))
+            self.n_frames = len(self.poses)
+        latest = self.service.latest_revision_number(self.demo_id)
+        job = self.service.rebuild_playback(self.demo_id, None if rev == latest else rev)
+        demo_id = self.demo_id
+
+        def failed(j: Any) -> None:
+            with self.lock:
+                if j.state != "failed" or self.demo_id != demo_id or self.playback_key != rev:
+                    return
+                if self.building is not None:  # back to the initial rope (the error is shown)
+                    self.playback, self.building = None, None
+                    self.n_frames = len(self.poses)
+                    self._emit("playback")
+                    self.show_frame(self.frame_wanted)
+
+        self.jobs.watch(
+            job, "playback", on_done=failed, on_partial=lambda j: self._show_partial(j.partial)
+        )
+
+    def _show_partial(self, part: Any) -> None:
+        """Show a rebuild's frames so far if they are of the viewed revision and more than shown."""
+        if not isinstance(part, PartialPlayback):
+            return
+        with self.lock:
+            if part.demo_id != self.demo_id or part.revision != self.playback_key:
+                return
+            if self.playback_revision == part.revision and self.playback is not None:
+                if self.building is None or self.building[0] >= part.done:
+                    return  # the whole playback, or as much of it, is shown already
+            self.playback, self.playback_revision = part.playback, part.revision
+            self.n_frames = max(min(part.done, len(self.poses)), 1)
+            self.building = None if part.complete else (part.done, part.total)
+            self._emit("playback")
+            self.show_frame(self.frame_wanted)
 
     def process_demo(self) -> None:
         """Perceive the open demo and play it back in the background (core.pipeline): what
@@ -335,7 +377,8 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
             self._load_skeleton(choice)
             self._load_playback()
             self._emit("fix")
-            self.show_frame(self.frame)
+            self._emit("playback")
+            self.show_frame(self.frame_wanted)
 
     # ------------------------------------------------------------------ service events
     def on_event(self, event: Event) -> None:
@@ -355,7 +398,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
                     elif event.data.get("revision") == self.playback_key:
                         self._load_playback()
                         self._emit("playback")
-                        self.show_frame(min(self.frame, self.n_frames - 1))
+                        self.show_frame(min(self.frame_wanted, self.n_frames - 1))
                 elif event.kind == "review":
                     self._emit("fix")
         except Exception:
@@ -365,7 +408,8 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
         if self.follow_latest and not self.pending:
             self._load_skeleton(None)
             self._load_playback()
-            self.show_frame(self.frame)
+            self._emit("playback")
+            self.show_frame(self.frame_wanted)
         elif self.pending and event.data.get("revision") != self.view_revision:
             self.notify(
                 "Demo changed",
@@ -377,7 +421,8 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
     # ------------------------------------------------------------------ frames
     def human_chunk(self, t: int) -> np.ndarray:
         """The human's chunk from frame t (k = the shown runs' chunk length)."""
-        return human_chunk(self.poses[: self.n_frames], t, self.chunk_size)
+        end = self.n_frames if self.building is None else self.building[1]
+        return human_chunk(self.poses[:end], t, self.chunk_size)
 
     def frame_state(self, t: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """Rope particles, gripper poses (2,7) and openness (2,) at frame t."""
@@ -405,6 +450,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
             return 0.0
         t0 = time.perf_counter()
         with self.lock:
+            self.frame_wanted = int(max(t, 0))
             t = int(min(max(t, 0), self.n_frames - 1))
             self.frame = t
             particles, gposes, openness = self.frame_state(t)

@@ -166,9 +166,10 @@ class EditingActions:
             self.follow_latest = True
             self._load_skeleton(out["revision"])
             self._emit("fix")
-            job = self.service.job(out["job"]) if out.get("job") else None
-            if job is not None:
-                self.jobs.watch(job, "playback")
+            if out.get("job"):  # its frames show as they are simulated (the rebuild joined)
+                self._load_playback()
+                self._emit("playback")
+                self.show_frame(self.frame_wanted)
             self.notify("Saved", f"revision {out['revision']} of {self.demo_id}")
 
     def set_review(self, state: str) -> None:
