@@ -4,6 +4,7 @@ one Apply simulates once, and the server warms a sim for the dataset's rope when
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -88,3 +89,64 @@ def test_the_server_warms_a_sim_for_the_datasets_rope_at_start(dataset: Path, la
         rebuild = running.service.job(out["job"])
         assert rebuild.wait(300) and rebuild.state == "done", rebuild.error
         assert sim_playback._warm[key] == [sim], "the first Apply built its own sim"
+
+
+def test_the_tab_shows_the_new_playback_as_it_arrives_then_whole(dataset: Path, launched) -> None:
+    """A headless viser client (what a browser tab receives) clicks Apply at frame 20: it is
+    sent the new revision's first frames while the rest is simulated ("new playback 1/30
+    frames"), then the whole playback at the frame it was at."""
+    import sys
+    import threading
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reliability"))
+    from reliability_ws import ViserWsClient
+
+    with launched(dataset) as running:
+        tab = ViserWsClient(running.viewer.server.get_port()).connect()
+        try:
+            tab.wait_for_gui("Apply", timeout=240)
+            first = tab.wait_until(
+                lambda: next(
+                    (o for o in tab.prop("Crossing", "options") or () if str(o).startswith("C")),
+                    None,
+                ),
+                "the Fix panel's crossings",
+                240,
+            )
+            tab.set_slider("Frame", 20)
+            tab.wait_until(lambda: tab.text_seen(r"frame \*\*20\*\* / 29 · .* cached"), "frame 20")
+            tab.set_slider("Crossing", first)
+            tab.wait_until(lambda: tab.prop("Crossing", "value") == first, "the crossing picked")
+            seen_at: list[int] = []
+            held = threading.Event()
+
+            def hold(job) -> None:  # keep the rebuild at its first partial until the tab has it
+                part = job.partial
+                if isinstance(part, PartialPlayback) and not part.complete and not held.is_set():
+                    held.set()
+                    seen_at.append(
+                        tab.wait_until(
+                            lambda: tab.text_seen(rf"new playback {part.done}/30 frames"),
+                            "the partial playback in the tab",
+                            240,
+                        )
+                    )
+
+            running.service.add_job_listener(hold)
+            start = len(tab.texts)
+            tab.click("Flip over/under")
+            tab.wait_until(lambda: tab.markdown_with("pending edits (1)"), "the pending flip", 240)
+            tab.click("Apply")
+            whole = tab.wait_until(
+                lambda: tab.text_seen(r"frame \*\*20\*\* / 29 · .* cached playback", start),
+                "the whole new playback at frame 20",
+                240,
+            )
+            assert seen_at and start <= seen_at[0] < whole, "no partial before the whole playback"
+            partial = tab.texts[seen_at[0]][1]
+            assert re.search(r"frame \*\*0\*\* / 0 · ", partial), partial  # its only frame
+            demo = running.service.list_demos()[0]["id"]  # the demo a new tab opens
+            assert len(running.service.revisions(demo)) == 1
+            assert len(running.service.playback(demo)) == 30
+        finally:
+            tab.close()

@@ -41,6 +41,7 @@ class ViserWsClient:
     state: dict[str, dict] = field(default_factory=dict)  # uuid -> props/value as last sent
     frames: dict[int, list[float]] = field(default_factory=dict)
     notifications: list[tuple[str, str]] = field(default_factory=list)
+    texts: list[tuple[float, str]] = field(default_factory=list)  # (arrival, markdown) in order
     n_frames_rx: int = 0
     n_messages: int = 0
     n_bytes: int = 0
@@ -110,6 +111,7 @@ class ViserWsClient:
             self.state.setdefault(m.get("uuid", ""), {}).update(upd)
             content = upd.get("_markdown", upd.get("content"))
             if isinstance(content, str):
+                self.texts.append((now, content))
                 hit = FRAME_RE.search(content)
                 if hit:
                     self.frames.setdefault(int(hit.group(1)), []).append(now)
@@ -152,6 +154,14 @@ class ViserWsClient:
                 raise RuntimeError(self.error)
             time.sleep(0.005)
         raise TimeoutError(f"tab: {what} did not happen in {timeout:.0f} s")
+
+    def text_seen(self, pattern: str, after: int = 0) -> int | None:
+        """Index in `texts` of the first markdown update from `after` on matching `pattern`."""
+        with self._lock:
+            for i in range(after, len(self.texts)):
+                if re.search(pattern, self.texts[i][1]):
+                    return i
+        return None
 
     def n_notifications(self) -> int:
         with self._lock:
