@@ -2,14 +2,18 @@
 
 A 140-frame demo (the app tests' constructed loop rope, real writers) is served by the
 inspector's service; each round POSTs a crossing flip to /api/demos/<id>/corrections and waits
-for the service's "playback" event. Stages are timed by wrapping the functions that do them:
+for the service's "playback" event, and times when the rebuild job first hands on the new
+revision's frames so far (its first `PartialPlayback`, frame 0 settled, which the tabs show at
+once). Stages are timed by wrapping the functions that do them:
 the POST (revision saved), job start (until the rebuild begins), sim build + graph capture or a
 warm sim's reset, settle, the frames, writing playback.npz, and the event. The first round is
-the first Apply after the server started (warp kernels cached on disk); later rounds find a
-warm sim (core.sim.playback keeps built sims). Each stage is given as wall and as this process's
+the first Apply after the server started (warp kernels cached on disk): by default after the
+server's warm-up (`warm_playback_sims`, as app.launch starts it; its time is reported), with
+`--cold` without it (the first Apply builds its sim). Later rounds find a warm sim
+(core.sim.playback keeps built sims). Each stage is given as wall and as this process's
 CPU time (the machine is shared: CPU time is what the work costs on an idle core).
 
-    python benchmarks/apply_latency_bench.py [--frames 140] [--rounds 4] [--out JSON]
+    python benchmarks/apply_latency_bench.py [--frames 140] [--rounds 4] [--cold] [--out JSON]
 """
 
 from __future__ import annotations
@@ -63,6 +67,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--frames", type=int, default=140, help="frames of the demo (30 Hz)")
     ap.add_argument("--rounds", type=int, default=4, help="Apply rounds (flip, flip back, ...)")
+    ap.add_argument(
+        "--cold", action="store_true", help="no warm-up at start: the first Apply builds its sim"
+    )
     ap.add_argument("--out", default="apply_latency.json", help="JSON results file")
     args = ap.parse_args()
     import warnings
@@ -75,6 +82,7 @@ def main() -> None:
     import core.sim.playback as sim_playback
     from app.server.rest import create_api
     from app.server.service import InspectorService
+    from app.server.streaming import PartialPlayback
     from core.sim.rope import RopeSim
 
     ds = _dataset(args.frames)
@@ -87,8 +95,23 @@ def main() -> None:
     stages.wrap(RopeSim, "step", "frames")
     stages.wrap(pipeline, "write_playback", "write")
     service = InspectorService(ds)
+    warm_s = None
+    if not args.cold:
+        t0 = time.perf_counter()
+        job = service.warm_playback_sims()
+        job.wait()
+        warm_s = time.perf_counter() - t0
+        print(f"warm-up at start: {warm_s:.2f} s ({job.result} sim built)", flush=True)
     ready = threading.Event()
     service.add_listener(lambda e: ready.set() if e.kind == "playback" else None)
+    first: dict[int, float] = {}  # revision -> when its first partial was handed on
+
+    def on_job(job) -> None:
+        part = job.partial
+        if isinstance(part, PartialPlayback) and not part.complete:
+            first.setdefault(part.revision, time.perf_counter())
+
+    service.add_job_listener(on_job)
     client = TestClient(create_api(service), raise_server_exceptions=False)
     demo = "demo_000"
     rows = []
@@ -115,6 +138,7 @@ def main() -> None:
             "post_s": t_saved,
             "ready_s": t_ready,
             "ready_cpu_s": cpu_ready,
+            "first_frames_s": first[base] - t0 if base in first else None,
             "job_start_s": stages.marks.get("rebuild_start", t0) - t0,
             **{f"{k2}_s": v for k2, v in stages.spans.items()},
             **{f"{k2}_cpu_s": v for k2, v in stages.cpu.items()},
@@ -123,6 +147,7 @@ def main() -> None:
         rows.append(row)
         print(json.dumps(row), flush=True)
     res = {"machine": platform.node(), "cpu_count": os.cpu_count(), "frames": args.frames}
+    res["warm_up_at_start_s"] = warm_s
     res["rounds"] = rows
     Path(args.out).write_text(json.dumps(res, indent=2))
     print(f"wrote {args.out}")

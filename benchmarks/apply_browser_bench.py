@@ -1,0 +1,162 @@
+"""Apply -> the first new frame in a real browser tab: headless Chromium (Playwright driving
+/usr/bin/chromium, the browser tests' ARGS) on the inspector as `ropetwin serve` starts it
+(app.launch: the sims of the dataset's ropes are warmed at start), a 140-frame demo (the app
+tests' constructed loop rope).
+
+Each round flips crossing 0 in the Fix panel and clicks Apply; the page itself times, from the
+click (performance.now() in the page, a MutationObserver on the Scrub panel's frame line):
+the corrected revision's start shown ("new playback 0/140 frames"), the first simulated frame
+of the new playback shown ("new playback k/140", k >= 1) and the next animation frame after it
+(drawn), and the whole playback shown ("cached playback" again). Round 0 is the first Apply
+after the server started (its warm-up done); later rounds flip back and forth.
+
+    python benchmarks/apply_browser_bench.py [--frames 140] [--rounds 5] [--out JSON]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import platform
+import socket
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests" / "app"))
+
+# Resolves with the times (ms after the click) at which the frame line first showed each stage.
+TIME_APPLY = r"""
+() => new Promise((resolve, reject) => {
+  const marks = {};
+  const t0 = performance.now();
+  const check = (text) => {
+    const now = performance.now() - t0;
+    if (marks.start === undefined && /new playback 0\/\d+ frames/.test(text)) marks.start = now;
+    if (marks.first === undefined && /new playback [1-9]\d*\/\d+ frames/.test(text)) {
+      marks.first = now;
+      marks.first_text = text.slice(0, 120);
+      requestAnimationFrame(() => { marks.first_drawn = performance.now() - t0; });
+    }
+    if (marks.whole === undefined && (marks.first !== undefined || marks.start !== undefined)
+        && /frame \d+ \/ \d+ · [^·]+ · cached playback/.test(text)) {
+      marks.whole = now;
+      requestAnimationFrame(() => { obs.disconnect(); resolve(marks); });
+    }
+  };
+  const obs = new MutationObserver((ms) => {
+    for (const m of ms) {
+      const el = m.target.nodeType === 3 ? m.target.parentElement : m.target;
+      const text = (el && el.textContent) || "";
+      if (text.includes("frame ")) check(text);
+    }
+  });
+  obs.observe(document.body, {subtree: true, childList: true, characterData: true});
+  const button = [...document.querySelectorAll("button")].find(
+    (b) => b.innerText.trim() === "Apply");
+  if (!button) { reject(new Error("no Apply button")); return; }
+  button.click();
+  setTimeout(() => { obs.disconnect(); resolve(Object.assign(marks, {timeout: true})); }, 240000);
+})
+"""
+
+
+def _dataset(n_frames: int) -> Path:
+    spec = importlib.util.spec_from_file_location("app_fixture", ROOT / "tests/app/conftest.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.build_dataset(Path(tempfile.mkdtemp(prefix="apply-browser-")) / "ds", n_frames)
+
+
+def _wait(cond, timeout: float, what: str):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        got = cond()
+        if got:
+            return got
+        time.sleep(0.05)
+    raise SystemExit(f"timed out after {timeout} s waiting for {what}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--frames", type=int, default=140, help="frames of the demo (30 Hz)")
+    ap.add_argument("--rounds", type=int, default=5, help="Apply rounds (flip, flip back, ...)")
+    ap.add_argument("--out", default="apply_browser.json", help="JSON results file")
+    args = ap.parse_args()
+    import warnings
+
+    warnings.filterwarnings("ignore")
+    from playwright.sync_api import sync_playwright
+    from test_browser import ARGS, CHROMIUM, VIEW
+
+    from app.launch import launch
+
+    ds = _dataset(args.frames)
+    t_launch = time.perf_counter()
+    with socket.socket() as sock:  # a free port for viser
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    running = launch(ds, host="127.0.0.1", port=port, api_port=0)
+    rows = []
+    try:
+        warm = _wait(
+            lambda: next((j for j in running.service.jobs._jobs.values() if j.kind == "warm"), 0),
+            60,
+            "the warm-up job",
+        )
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            page = browser.new_page(viewport=VIEW)
+            page.set_default_timeout(240_000)
+            page.goto(running.viser_url)
+            page.get_by_text("Click on crossing").wait_for()
+            page.get_by_text("cached playback").first.wait_for()
+            t_page = time.perf_counter() - t_launch
+            warm.wait(300)
+            t_warm = (warm.finished or time.time()) - warm.started
+            (tab,) = running.viewer.wait_for_tabs(1, timeout=60)
+            for k in range(args.rounds):
+                pending = f"pending edits ({len(tab.pending) + 1})"
+                page.get_by_role("button", name="Flip over/under", exact=True).click()
+                page.get_by_text(pending).first.wait_for()
+                marks = page.evaluate(TIME_APPLY)
+                row = {
+                    "round": k,
+                    **{f"{m}_s": v / 1000.0 for m, v in marks.items() if isinstance(v, float)},
+                    "first_text": marks.get("first_text"),
+                    "timeout": bool(marks.get("timeout")),
+                    "load_average_1min": os.getloadavg()[0],
+                }
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+                _wait(
+                    lambda: (
+                        not running.service.jobs.active("playback:demo_000:latest")
+                        and not running.service.jobs.active("playback:demo_001:latest")
+                    ),
+                    300,
+                    "the rebuild to end",
+                )
+            browser.close()
+    finally:
+        running.stop()
+    res = {
+        "machine": platform.node(),
+        "cpu_count": os.cpu_count(),
+        "frames": args.frames,
+        "first_page_s": t_page,
+        "warm_up_job_s": t_warm,
+        "warm_up_built": warm.result,
+        "rounds": rows,
+    }
+    Path(args.out).write_text(json.dumps(res, indent=2))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
