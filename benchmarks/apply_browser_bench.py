@@ -3,8 +3,9 @@
 (app.launch: the sims of the dataset's ropes are warmed at start), a 140-frame demo (the app
 tests' constructed loop rope).
 
-Each round flips crossing 0 in the Fix panel and clicks Apply; the page itself times, from the
-click (performance.now() in the page, a MutationObserver on the Scrub panel's frame line):
+Each round flips crossing 0 in the Fix panel and applies it with Apply's hotkey ("a") from the
+Scrub tab; the page itself times, from that keydown (its event time, a MutationObserver on the
+Scrub panel's frame line, which is sent in the same update as the rope):
 the corrected revision's start shown ("new playback 0/140 frames"), the first simulated frame
 of the new playback shown ("new playback k/140", k >= 1) and the next animation frame after it
 (drawn), and the whole playback shown ("cached playback" again). Round 0 is the first Apply
@@ -29,39 +30,50 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests" / "app"))
 
-# Resolves with the times (ms after the click) at which the frame line first showed each stage.
-TIME_APPLY = r"""
-() => new Promise((resolve, reject) => {
+# Arms the page: from the next "a" keydown (Apply's hotkey) window.__apply resolves with the
+# times (ms after that keydown) at which the Scrub panel's frame line first showed each stage.
+ARM = r"""
+() => {
   const marks = {};
-  const t0 = performance.now();
-  const check = (text) => {
-    const now = performance.now() - t0;
-    if (marks.start === undefined && /new playback 0\/\d+ frames/.test(text)) marks.start = now;
-    if (marks.first === undefined && /new playback [1-9]\d*\/\d+ frames/.test(text)) {
-      marks.first = now;
-      marks.first_text = text.slice(0, 120);
-      requestAnimationFrame(() => { marks.first_drawn = performance.now() - t0; });
-    }
-    if (marks.whole === undefined && (marks.first !== undefined || marks.start !== undefined)
-        && /frame \d+ \/ \d+ · [^·]+ · cached playback/.test(text)) {
-      marks.whole = now;
-      requestAnimationFrame(() => { obs.disconnect(); resolve(marks); });
-    }
-  };
-  const obs = new MutationObserver((ms) => {
-    for (const m of ms) {
-      const el = m.target.nodeType === 3 ? m.target.parentElement : m.target;
-      const text = (el && el.textContent) || "";
-      if (text.includes("frame ")) check(text);
-    }
+  const LINE = /frame \d+ \/ \d+ · [\d.]+ s · [^·]+ ·/;
+  let t0 = null;
+  window.__apply = new Promise((resolve) => {
+    const check = (text) => {
+      if (t0 === null) return;
+      const now = performance.now() - t0;
+      const line = (LINE.exec(text) || [""])[0];
+      if (marks.start === undefined && /· (new playback 0\/\d+ frames|initial) ·/.test(line)) {
+        marks.start = now;
+      }
+      if (marks.first === undefined && /new playback [1-9]\d*\/\d+ frames/.test(line)) {
+        marks.first = now;
+        marks.first_text = line;
+        requestAnimationFrame(() => { marks.first_drawn = performance.now() - t0; });
+      }
+      if (marks.whole === undefined && (marks.first !== undefined || marks.start !== undefined)
+          && /· cached playback/.test(line)) {
+        marks.whole = now;
+        requestAnimationFrame(() => { obs.disconnect(); resolve(marks); });
+      }
+    };
+    const obs = new MutationObserver((ms) => {
+      for (const m of ms) {
+        const el = m.target.nodeType === 3 ? m.target.parentElement : m.target;
+        const text = (el && el.textContent) || "";
+        if (text.includes("frame ")) check(text);
+      }
+    });
+    obs.observe(document.body, {subtree: true, childList: true, characterData: true});
+    window.addEventListener("keydown", (e) => {
+      if (t0 === null && e.key.toLowerCase() === "a") {
+        t0 = e.timeStamp;
+        marks.key_epoch_ms = performance.timeOrigin + t0;
+      }
+    }, {capture: true});
+    setTimeout(() => { obs.disconnect(); resolve(Object.assign(marks, {timeout: true})); },
+               240000);
   });
-  obs.observe(document.body, {subtree: true, childList: true, characterData: true});
-  const button = [...document.querySelectorAll("button")].find(
-    (b) => b.innerText.trim() === "Apply");
-  if (!button) { reject(new Error("no Apply button")); return; }
-  button.click();
-  setTimeout(() => { obs.disconnect(); resolve(Object.assign(marks, {timeout: true})); }, 240000);
-})
+}
 """
 
 
@@ -80,6 +92,15 @@ def _wait(cond, timeout: float, what: str):
             return got
         time.sleep(0.05)
     raise SystemExit(f"timed out after {timeout} s waiting for {what}")
+
+
+def _busy(running) -> bool:
+    return any(j.state in ("queued", "running") for j in running.service.jobs._jobs.values())
+
+
+def _tab(page, name: str) -> None:
+    page.get_by_role("tab", name=name).click()
+    page.get_by_role("tab", name=name, selected=True).wait_for()
 
 
 def main() -> None:
@@ -115,33 +136,40 @@ def main() -> None:
             page.set_default_timeout(240_000)
             page.goto(running.viser_url)
             page.get_by_text("Click on crossing").wait_for()
-            page.get_by_text("cached playback").first.wait_for()
             t_page = time.perf_counter() - t_launch
             warm.wait(300)
             t_warm = (warm.finished or time.time()) - warm.started
             (tab,) = running.viewer.wait_for_tabs(1, timeout=60)
             for k in range(args.rounds):
+                # the flip in the Fix tab; Apply by its hotkey from the Scrub tab, whose frame
+                # line (in the same update as the rope) says which playback is drawn
+                _tab(page, "Fix")
                 pending = f"pending edits ({len(tab.pending) + 1})"
                 page.get_by_role("button", name="Flip over/under", exact=True).click()
                 page.get_by_text(pending).first.wait_for()
-                marks = page.evaluate(TIME_APPLY)
+                _tab(page, "Scrub")
+                page.get_by_text("cached playback").first.wait_for()
+                page.evaluate(ARM)
+                page.keyboard.press("a")
+                marks = page.evaluate("window.__apply")
+                _wait(lambda: not _busy(running), 300, "the rebuild to end")
+                job = max(
+                    (j for j in running.service.jobs._jobs.values() if j.kind == "playback"),
+                    key=lambda j: j.id,
+                )
+                key = marks.pop("key_epoch_ms", 0.0) / 1000.0
+                times = {m: v for m, v in marks.items() if type(v) in (int, float)}
                 row = {
                     "round": k,
-                    **{f"{m}_s": v / 1000.0 for m, v in marks.items() if isinstance(v, float)},
+                    **{f"{m}_s": v / 1000.0 for m, v in times.items()},
+                    "job_start_after_key_s": job.started - key,
+                    "job_end_after_key_s": job.finished - key,
                     "first_text": marks.get("first_text"),
                     "timeout": bool(marks.get("timeout")),
                     "load_average_1min": os.getloadavg()[0],
                 }
                 rows.append(row)
                 print(json.dumps(row), flush=True)
-                _wait(
-                    lambda: (
-                        not running.service.jobs.active("playback:demo_000:latest")
-                        and not running.service.jobs.active("playback:demo_001:latest")
-                    ),
-                    300,
-                    "the rebuild to end",
-                )
             browser.close()
     finally:
         running.stop()

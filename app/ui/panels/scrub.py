@@ -43,6 +43,7 @@ class ScrubPanel:
         live_cb.on_update(lambda _: act.set_live(bool(live_cb.value)))
         view.watch("demo", self._on_demo)
         view.watch("playback", self._on_playback)
+        view.watch("building", self._on_playback)
         view.watch("frame", self._on_frame)
 
     @property

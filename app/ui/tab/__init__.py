@@ -41,8 +41,9 @@ TOPICS = (
     "demo",  # another demo was opened
     "fix",  # skeleton, pending edits, revision or review of the open demo
     "frame",  # (t): the scene shows frame t (inside the frame's atomic update)
-    "playback",  # the viewed revision's playback arrived, or more of its frames did (the frame
-    # count may change; `building` says how far a playback still being simulated has got)
+    "playback",  # the playback of the viewed revision arrived (the frame count may change)
+    "building",  # the viewed revision's playback is being simulated: more of its frames came
+    # (`building` = (simulated, in all), `n_frames` counts those shown) or its simulation began
     "runs",  # the runs to pick from or the picked runs
     "series",  # a chunk series arrived or grew
     "rollout",  # (message): a rollout finished
@@ -314,6 +315,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
             self.playback, self.playback_revision = None, rev
             self.building = (0, len(self.poses))
             self.n_frames = len(self.poses)
+            self._emit("building")
         latest = self.service.latest_revision_number(self.demo_id)
         job = self.service.rebuild_playback(self.demo_id, None if rev == latest else rev)
         demo_id = self.demo_id
@@ -325,7 +327,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
                 if self.building is not None:  # back to the initial rope (the error is shown)
                     self.playback, self.building = None, None
                     self.n_frames = len(self.poses)
-                    self._emit("playback")
+                    self._emit("building")
                     self.show_frame(self.frame_wanted)
 
         self.jobs.watch(
@@ -345,7 +347,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
             self.playback, self.playback_revision = part.playback, part.revision
             self.n_frames = max(min(part.done, len(self.poses)), 1)
             self.building = None if part.complete else (part.done, part.total)
-            self._emit("playback")
+            self._emit("playback" if part.complete else "building")
             self.show_frame(self.frame_wanted)
 
     def process_demo(self) -> None:
@@ -377,7 +379,6 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
             self._load_skeleton(choice)
             self._load_playback()
             self._emit("fix")
-            self._emit("playback")
             self.show_frame(self.frame_wanted)
 
     # ------------------------------------------------------------------ service events
@@ -396,7 +397,10 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
                     if self.base_skel is None:  # processing just made the perception
                         self.open_demo(self.demo_id)
                     elif event.data.get("revision") == self.playback_key:
+                        whole = self.playback if self.building is None else None
                         self._load_playback()
+                        if whole is not None and self.playback is whole:
+                            return  # the rebuild's last partial showed it whole already
                         self._emit("playback")
                         self.show_frame(min(self.frame_wanted, self.n_frames - 1))
                 elif event.kind == "review":
@@ -408,7 +412,6 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
         if self.follow_latest and not self.pending:
             self._load_skeleton(None)
             self._load_playback()
-            self._emit("playback")
             self.show_frame(self.frame_wanted)
         elif self.pending and event.data.get("revision") != self.view_revision:
             self.notify(

@@ -168,7 +168,6 @@ class EditingActions:
             self._emit("fix")
             if out.get("job"):  # its frames show as they are simulated (the rebuild joined)
                 self._load_playback()
-                self._emit("playback")
                 self.show_frame(self.frame_wanted)
             self.notify("Saved", f"revision {out['revision']} of {self.demo_id}")
 
