@@ -347,8 +347,10 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
             self.playback, self.playback_revision = part.playback, part.revision
             self.n_frames = max(min(part.done, len(self.poses)), 1)
             self.building = None if part.complete else (part.done, part.total)
-            self._emit("playback" if part.complete else "building")
-            self.show_frame(self.frame_wanted)
+            self._emit("building")  # the Scrub range first: the frame is shown before the
+            self.show_frame(self.frame_wanted)  # panels that redraw for a whole playback
+            if part.complete:
+                self._emit("playback")
 
     def process_demo(self) -> None:
         """Perceive the open demo and play it back in the background (core.pipeline): what

@@ -165,10 +165,10 @@ class EditingActions:
             self.applied_redo.clear()
             self.follow_latest = True
             self._load_skeleton(out["revision"])
-            self._emit("fix")
             if out.get("job"):  # its frames show as they are simulated (the rebuild joined)
                 self._load_playback()
                 self.show_frame(self.frame_wanted)
+            self._emit("fix")
             self.notify("Saved", f"revision {out['revision']} of {self.demo_id}")
 
     def set_review(self, state: str) -> None:
