@@ -70,8 +70,10 @@ ARM = r"""
         marks.key_epoch_ms = performance.timeOrigin + t0;
       }
     }, {capture: true});
+    // the frame line did not change within 20 s: the tab showed the whole playback at once
+    // (its rebuild ended before the tab looked) or nothing; the round reports no times
     setTimeout(() => { obs.disconnect(); resolve(Object.assign(marks, {timeout: true})); },
-               240000);
+               20000);
   });
 }
 """
@@ -125,11 +127,11 @@ def main() -> None:
     running = launch(ds, host="127.0.0.1", port=port, api_port=0)
     rows = []
     try:
-        warm = _wait(
-            lambda: next((j for j in running.service.jobs._jobs.values() if j.kind == "warm"), 0),
-            60,
-            "the warm-up job",
-        )
+        end = time.monotonic() + 10  # (an older server has no warm-up job: then None)
+        warm = None
+        while warm is None and time.monotonic() < end:
+            warm = next((j for j in running.service.jobs._jobs.values() if j.kind == "warm"), None)
+            time.sleep(0.05)
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
             page = browser.new_page(viewport=VIEW)
@@ -137,8 +139,9 @@ def main() -> None:
             page.goto(running.viser_url)
             page.get_by_text("Click on crossing").wait_for()
             t_page = time.perf_counter() - t_launch
-            warm.wait(300)
-            t_warm = (warm.finished or time.time()) - warm.started
+            if warm is not None:
+                warm.wait(300)
+            t_warm = None if warm is None else (warm.finished or time.time()) - warm.started
             (tab,) = running.viewer.wait_for_tabs(1, timeout=60)
             for k in range(args.rounds):
                 # the flip in the Fix tab; Apply by its hotkey from the Scrub tab, whose frame
@@ -179,7 +182,7 @@ def main() -> None:
         "frames": args.frames,
         "first_page_s": t_page,
         "warm_up_job_s": t_warm,
-        "warm_up_built": warm.result,
+        "warm_up_built": None if warm is None else warm.result,
         "rounds": rows,
     }
     Path(args.out).write_text(json.dumps(res, indent=2))
