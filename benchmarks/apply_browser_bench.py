@@ -8,8 +8,9 @@ Scrub tab; the page itself times, from that keydown (its event time, a MutationO
 Scrub panel's frame line, which is sent in the same update as the rope):
 the corrected revision's start shown ("new playback 0/140 frames"), the first simulated frame
 of the new playback shown ("new playback k/140", k >= 1) and the next animation frame after it
-(drawn), and the whole playback shown ("cached playback" again). Round 0 is the first Apply
-after the server started (its warm-up done); later rounds flip back and forth.
+(drawn), and the whole playback shown ("cached playback of revision N" for the new N; an older
+inspector without the revision in that line: "cached playback" after "initial"). Round 0 is the
+first Apply after the server started (its warm-up done); later rounds flip back and forth.
 
     python benchmarks/apply_browser_bench.py [--frames 140] [--rounds 5] [--out JSON]
 """
@@ -36,6 +37,7 @@ ARM = r"""
 () => {
   const marks = {};
   const LINE = /frame \d+ \/ \d+ · [\d.]+ s · [^·]+ ·/;
+  const before = (LINE.exec(document.body.innerText) || [""])[0];  // "... of revision N"
   let t0 = null;
   window.__apply = new Promise((resolve) => {
     const check = (text) => {
@@ -50,8 +52,8 @@ ARM = r"""
         marks.first_text = line;
         requestAnimationFrame(() => { marks.first_drawn = performance.now() - t0; });
       }
-      if (marks.whole === undefined && (marks.first !== undefined || marks.start !== undefined)
-          && /· cached playback/.test(line)) {
+      const moved = line !== before || marks.start !== undefined || marks.first !== undefined;
+      if (marks.whole === undefined && /cached playback/.test(line) && moved) {
         marks.whole = now;
         requestAnimationFrame(() => { obs.disconnect(); resolve(marks); });
       }

@@ -84,6 +84,8 @@ class ScrubPanel:
             src = f"new playback {v.building[0]}/{v.building[1]} frames"
         else:
             src = "cached playback" if v.playback is not None else "initial"
+            if v.view_revision is not None and not v.view_raw:
+                src += f" of revision {v.view_revision}"
         self.frame_text.content = (
             f"frame **{t}** / {v.n_frames - 1} · {t / FPS:.2f} s · {src} · server {ms} ms/frame"
         )
