@@ -122,6 +122,9 @@ def main() -> None:
     from app.launch import launch
 
     ds = _dataset(args.frames)
+    import core.sim.playback as sim_playback
+
+    sim_playback._warm.clear()  # building the dataset left a warm sim: a server starts without
     t_launch = time.perf_counter()
     with socket.socket() as sock:  # a free port for viser
         sock.bind(("127.0.0.1", 0))
