@@ -43,6 +43,7 @@ class ScrubPanel:
         live_cb.on_update(lambda _: act.set_live(bool(live_cb.value)))
         view.watch("demo", self._on_demo)
         view.watch("playback", self._on_playback)
+        view.watch("building", self._on_playback)
         view.watch("frame", self._on_frame)
 
     @property
@@ -77,7 +78,14 @@ class ScrubPanel:
     def _on_frame(self, t: int) -> None:
         v = self.view
         ms = f"{np.mean(v.frame_ms):.1f}" if v.frame_ms else "-"
-        src = "live sim" if v.live else ("cached playback" if v.playback is not None else "initial")
+        if v.live:
+            src = "live sim"
+        elif v.building is not None:
+            src = f"new playback {v.building[0]}/{v.building[1]} frames"
+        else:
+            src = "cached playback" if v.playback is not None else "initial"
+            if v.view_revision is not None and not v.view_raw:
+                src += f" of revision {v.view_revision}"
         self.frame_text.content = (
             f"frame **{t}** / {v.n_frames - 1} · {t / FPS:.2f} s · {src} · server {ms} ms/frame"
         )
