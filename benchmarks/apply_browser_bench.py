@@ -30,6 +30,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests" / "app"))
+sys.path.insert(0, str(ROOT / "tests"))  # tests/chromium.py
 
 # Arms the page: from the next "a" keydown (Apply's hotkey) window.__apply resolves with the
 # times (ms after that keydown) at which the Scrub panel's frame line first showed each stage.
@@ -116,8 +117,9 @@ def main() -> None:
     import warnings
 
     warnings.filterwarnings("ignore")
+    from chromium import launch as launch_chromium
     from playwright.sync_api import sync_playwright
-    from test_browser import ARGS, CHROMIUM, VIEW
+    from test_browser import VIEW
 
     from app.launch import launch
 
@@ -138,7 +140,7 @@ def main() -> None:
             warm = next((j for j in running.service.jobs._jobs.values() if j.kind == "warm"), None)
             time.sleep(0.05)
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            browser = launch_chromium(p)
             page = browser.new_page(viewport=VIEW)
             page.set_default_timeout(240_000)
             page.goto(running.viser_url)
