@@ -175,6 +175,10 @@ class PerceptionResult:
                 loaded = PointCloud.from_npz(npz, int(cloud.get("n_points", -1)))
             except (OSError, ValueError, KeyError, TypeError, EOFError, BadZipFile) as exc:
                 raise PerceptionError("load", f"cannot read the cloud: {exc}", str(npz)) from None
+            except OverflowError:  # n_points: Infinity (json reads it)
+                raise PerceptionError(
+                    "load", f"cloud.n_points must be an integer, got {cloud['n_points']!r}", str(p)
+                ) from None
             res = cls.from_dict({**d, "cloud": {}}, source=str(p))
             res.cloud = loaded
             return res

@@ -353,3 +353,14 @@ def test_trace_mask_finds_a_single_rope(stroke) -> None:
     p = np.asarray(paths[0], dtype=float)
     ends = sorted([p[0], p[-1]], key=lambda q: q[0])
     assert np.linalg.norm(ends[0] - pts[0]) < 8 and np.linalg.norm(ends[1] - pts[-1]) < 8
+
+
+def test_a_cloud_count_of_infinity_is_a_clear_error(seeds: Seeds) -> None:
+    """Found by this file's fuzz: `"n_points": Infinity` in perception.json (JSON as Python
+    writes it) raised OverflowError; it is a documented error naming the file and the key."""
+    import json
+
+    doc = json.loads(seeds.files["perception.json"])
+    doc["cloud"]["n_points"] = float("inf")
+    with pytest.raises(allowed_errors(), match=r"perception\.json: cloud\.n_points must be an"):
+        FILE_TARGETS["perception.json"](seeds, json.dumps(doc).encode())
