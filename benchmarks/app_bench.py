@@ -17,6 +17,7 @@ import json
 import platform
 import socket
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -24,16 +25,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+sys.path.insert(0, str(ROOT / "tests"))  # tests/chromium.py: the browser tests' Chromium
 
 
 def _free_port() -> int:
@@ -74,6 +66,7 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None, help="also write the numbers here")
     args = ap.parse_args()
 
+    from chromium import launch as launch_chromium
     from playwright.sync_api import sync_playwright
 
     from app.launch import launch
@@ -83,7 +76,7 @@ def main() -> None:
     results: dict = {"machine": f"{platform.node()} ({platform.processor() or platform.machine()})"}
     try:
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
+            browser = launch_chromium(p)
             page = browser.new_page(viewport={"width": 1280, "height": 800})
             page.goto(running.viser_url)
             (s,) = running.viewer.wait_for_tabs(1, 60)
