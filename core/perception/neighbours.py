@@ -67,10 +67,22 @@ def _cell_table(flat: np.ndarray, n_cells: int) -> tuple[np.ndarray, np.ndarray]
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _insert(best, d2) -> None:
+    """Put squared distance d2 into `best` (ascending, fixed length) if it is among the k least."""
+    k = len(best)
+    if d2 >= best[k - 1]:
+        return
+    j = k - 1
+    while j > 0 and best[j - 1] > d2:
+        best[j] = best[j - 1]
+        j -= 1
+    best[j] = d2
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _scan(Ps, i, lo, hi, best) -> None:
     """Insert the squared distances from point i to points lo..hi-1 into `best` (ascending),
     leaving i itself out."""
-    k = len(best)
     px, py, pz = Ps[i, 0], Ps[i, 1], Ps[i, 2]
     for s in range(lo, hi):
         if s == i:
@@ -78,14 +90,7 @@ def _scan(Ps, i, lo, hi, best) -> None:
         dx = px - Ps[s, 0]
         dy = py - Ps[s, 1]
         dz = pz - Ps[s, 2]
-        d2 = dx * dx + dy * dy + dz * dz
-        if d2 >= best[k - 1]:
-            continue
-        j = k - 1
-        while j > 0 and best[j - 1] > d2:
-            best[j] = best[j - 1]
-            j -= 1
-        best[j] = d2
+        _insert(best, dx * dx + dy * dy + dz * dz)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -169,14 +174,7 @@ def _knn_kernel(Ps, keys, lo, dims, starts, k, cell) -> np.ndarray:
             d2[q - starts[own] + own_at] = np.inf  # the point itself
             best[:] = np.inf
             for t in range(m):
-                v = d2[t]
-                if v >= best[k - 1]:
-                    continue
-                j = k - 1
-                while j > 0 and best[j - 1] > v:
-                    best[j] = best[j - 1]
-                    j -= 1
-                best[j] = v
+                _insert(best, d2[t])
             if best[k - 1] > cell * cell:
                 _widen(Ps, q, keys, lo, dims, starts, cell, 2, best)
             for j in range(k):
