@@ -181,11 +181,6 @@ class ModelBuilding:
         self._pinned = np.zeros(self.model.body_count, dtype=np.int32)
         self._pinned_wp = wp.array(self._pinned, dtype=int, device=self.device)
         self._points = wp.zeros(self.n_worlds * self.n_points, dtype=wp.vec3, device=self.device)
-        self._points_host = (  # CPU: a view of the same memory (`.numpy()` costs ~0.2 ms a call)
-            self._points.numpy().reshape(self.n_worlds, self.n_points, 3)
-            if self.device.is_cpu
-            else None
-        )
         self._joint_child = self.model.joint_child.numpy().copy()
         self._joint_X_p = self.model.joint_X_p.numpy().copy()
         self._joint_X_c = self.model.joint_X_c.numpy().copy()

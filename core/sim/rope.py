@@ -346,8 +346,6 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
     @serialized
     def particles_all(self) -> np.ndarray:
         """(W, N, 3) float32 rope points of every world (capsule endpoints, averaged at joints)."""
-        if self._points_host is not None:
-            return self._points_host.copy()
         return self._points.numpy().reshape(self.n_worlds, self.n_points, 3).copy()
 
     @serialized
