@@ -28,7 +28,15 @@ from core.data.atomic import atomic_write_bytes, atomic_write_json
 from core.data.provenance import code_version, now
 from core.data.rope_versions import check_physical, rope_dir
 from core.fidelity.drift import measure_drift
-from core.fidelity.sysid import FitConfig, FitDemo, FitError, FitTrace, play, search
+from core.fidelity.sysid import (
+    DIVERGED_SCORE,
+    FitConfig,
+    FitDemo,
+    FitError,
+    FitTrace,
+    play,
+    search,
+)
 
 REPORT_FORMAT = "ropetwin-rope-fit"
 VARIANTS = ("nominal", "fitted", "reground")
@@ -216,11 +224,17 @@ def plot_report(report: dict[str, Any], path: Path) -> None:
     gens = report["trace"]["generations"]
     best = math.inf
     n = 0
+    lost: list[int] = []  # generation of each candidate the twin lost (not on the y scale)
     for g, gen in enumerate(gens):
-        ax[0].scatter([g] * len(gen["f"]), gen["f"], s=10, c="0.6")
+        kept = [f for f in gen["f"] if f < DIVERGED_SCORE]
+        lost += [g] * (len(gen["f"]) - len(kept))
+        ax[0].scatter([g] * len(kept), kept, s=10, c="0.6")
         best = min(best, min(gen["f"]))
         ax[0].scatter([g], [best], s=25, c="C3")
         n += len(gen["f"])
+    if lost:
+        top = ax[0].get_ylim()[1]
+        ax[0].scatter(lost, [top] * len(lost), marker="x", c="k", label="diverged (scored worst)")
     ax[0].plot(
         range(len(gens)),
         np.minimum.accumulate([min(x["f"]) for x in gens]),

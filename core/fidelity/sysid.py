@@ -25,6 +25,7 @@ from core.fidelity.drift import measure_drift
 from core.fidelity.observations import Observations
 
 FIT_KEYS = ("bend_stiffness", "twist_stiffness", "damping", "friction", "mass_per_m")
+DIVERGED_SCORE = 1e9  # objective of a candidate whose rope diverged (or observed nothing)
 # how far from the starting value the search may go (factor), within PHYSICAL_RANGE
 SEARCH_FACTOR = {
     "bend_stiffness": 10.0,
@@ -126,20 +127,47 @@ def play(
     return [flat[k * n : (k + 1) * n] for k in range(len(params))]
 
 
+def play_candidates(
+    demos: Sequence[FitDemo], params: Sequence[RopeParams], device: str = "cpu"
+) -> list[list[Any] | None]:
+    """As `play`, but a parameter set whose rope diverges on any demo gets None for its row
+    (the batch is then played again one candidate at a time, so the others still count): a
+    search must be able to try parameters the twin cannot simulate."""
+    from core.sim.playback import SimulationDiverged
+
+    try:
+        return list(play(demos, params, device))
+    except SimulationDiverged:
+        if len(params) == 1:
+            return [None]
+    rows: list[list[Any] | None] = []
+    for p in params:
+        try:
+            rows.append(play(demos, [p], device)[0])
+        except SimulationDiverged:
+            rows.append(None)
+    return rows
+
+
 def evaluate(
     demos: Sequence[FitDemo], params: Sequence[RopeParams], cfg: FitConfig
 ) -> tuple[np.ndarray, list[list[dict]]]:
-    """Objective per candidate (mean over demos) and every drift measure [candidate][demo]."""
-    results = play(demos, params, cfg.device)
+    """Objective per candidate (mean over demos) and every drift measure [candidate][demo];
+    a candidate whose rope diverged scores DIVERGED_SCORE and has no drift measures (None)."""
+    results = play_candidates(demos, params, cfg.device)
     drifts = [
-        [
+        None
+        if row is None
+        else [
             measure_drift(d.obs, r.particles, r.gripper_poses, r.openness, cfg.frame_step)
             for d, r in zip(demos, row, strict=True)
         ]
         for row in results
     ]
-    scores = np.array([np.nanmean([score(x, cfg) for x in row]) for row in drifts])
-    return np.where(np.isfinite(scores), scores, 1e9), drifts
+    scores = np.array(
+        [math.nan if row is None else np.nanmean([score(x, cfg) for x in row]) for row in drifts]
+    )
+    return np.where(np.isfinite(scores), scores, DIVERGED_SCORE), drifts
 
 
 # -------------------------------------------------------------------------------- search
@@ -158,6 +186,7 @@ class FitTrace:
     seconds: float = 0.0
     cpu_seconds: float = 0.0
     evaluations: int = 0
+    diverged: list[dict[str, float]] = field(default_factory=list)  # candidates the twin lost
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -203,9 +232,14 @@ def search(
     }
     es = cma.CMAEvolutionStrategy([0.0] * len(keys), cfg.sigma0, opts)
 
-    def record(xs: list[list[float]], fs: np.ndarray, t: float) -> None:
+    def record(xs: list[list[float]], fs: np.ndarray, t: float, lost: list[bool]) -> None:
         trace.generations.append({"x": xs, "f": fs.tolist(), "seconds": time.perf_counter() - t})
         trace.evaluations += len(xs)
+        trace.diverged += [
+            {n: float(getattr(candidate(start, keys, x), n)) for n in keys}
+            for x, gone in zip(xs, lost, strict=True)
+            if gone
+        ]
         k = int(np.argmin(fs))
         if fs[k] < trace.best_f:
             trace.best_f = float(fs[k])
@@ -214,16 +248,18 @@ def search(
             progress(trace.evaluations, cfg.budget, trace)
 
     t = time.perf_counter()
-    f0, _ = evaluate(demos, [start], cfg)
+    f0, d0 = evaluate(demos, [start], cfg)
+    if d0[0] is None:
+        raise FitError("the twin diverges with the starting parameters on the chosen demos")
     trace.start_f = float(f0[0])
-    record([[0.0] * len(keys)], f0, t)
+    record([[0.0] * len(keys)], f0, t, [False])
     while not es.stop() and trace.evaluations + cfg.popsize <= cfg.budget:
         t = time.perf_counter()
         sols = es.ask()
         xs = [list(map(float, x)) for x in sols]
-        fs, _ = evaluate(demos, [candidate(start, keys, x) for x in xs], cfg)
+        fs, drifts = evaluate(demos, [candidate(start, keys, x) for x in xs], cfg)
         es.tell(sols, fs.tolist())
-        record(xs, fs, t)
+        record(xs, fs, t, [d is None for d in drifts])
     trace.seconds = time.perf_counter() - t0
     trace.cpu_seconds = time.process_time() - c0
     return trace

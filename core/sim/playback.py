@@ -30,6 +30,15 @@ REGROUND_SETTLE = 1 / FPS
 FRAMES_EVERY = 10
 
 
+class SimulationDiverged(RuntimeError):
+    """A batch's rope left finite numbers at `frame`; `ropes` are their indices in the batch."""
+
+    def __init__(self, frame: int, ropes: Sequence[int], why: str = "") -> None:
+        self.frame = int(frame)
+        self.ropes = [int(r) for r in ropes]
+        super().__init__(f"simulation diverged at frame {frame} (ropes {self.ropes[:10]}){why}")
+
+
 @dataclass
 class PlaybackResult:
     """Per-frame rope particles and gripper states of one played-back trajectory."""
@@ -274,7 +283,7 @@ def batch_playback(
                 if t == 0
                 else ""
             )
-            raise RuntimeError(f"simulation diverged at frame {t} (ropes {bad[:10]}){why}")
+            raise SimulationDiverged(t, bad, why)
         cmd = sim.gripper_commands()
         out_g[t] = np.concatenate([cmd[..., :3], cmd[..., 3:7]], axis=-1)
         out_o[t] = cmd[..., 7]

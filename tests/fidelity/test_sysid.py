@@ -140,3 +140,39 @@ def test_a_regrounded_playback_is_what_policies_train_on(ds: Dataset, tmp_path: 
     assert demo.provenance()["playback"]["params"]["reground"] is False
     res = CliRunner().invoke(app, ["process", str(ds.path), "--rope-version", "3"])
     assert res.exit_code == 1 and "has no version 3" in res.output
+
+
+def test_a_candidate_the_twin_loses_scores_worst_and_the_search_goes_on(
+    ds: Dataset, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A rope that leaves finite numbers (SimulationDiverged from batch_playback) must not end
+    a fit: that candidate scores DIVERGED_SCORE, the others keep their real scores. The twin
+    on main does not diverge on this world's drag for any parameters (tried up to EI 1e30), so
+    the loss is injected where it arises: batch_playback raises for worlds over a friction."""
+    import core.sim.playback as pb
+    from core.fidelity.rope_fit import prepare
+    from core.fidelity.sysid import DIVERGED_SCORE, evaluate, search
+
+    real = pb.batch_playback
+
+    def losing(starts, poses, plist, **kw):
+        lost = [k for k, p in enumerate(plist) if p.friction > 0.61]
+        if lost:
+            raise pb.SimulationDiverged(3, lost)
+        return real(starts, poses, plist, **kw)
+
+    monkeypatch.setattr(pb, "batch_playback", losing)
+    demos = prepare(ds, ["fit_0"], "fit")
+    cfg = FitConfig(budget=9, popsize=4, keys=("friction", "damping"), sigma0=1.0, seed=2)
+    lost = NOMINAL.with_(friction=1.5)
+    fs, drifts = evaluate(demos, [NOMINAL, lost, NOMINAL.with_(friction=0.3)], cfg)
+    alone, _ = evaluate(demos, [NOMINAL], cfg)
+    assert fs[1] == DIVERGED_SCORE and drifts[1] is None
+    assert fs[0] == pytest.approx(alone[0]) and fs[0] < DIVERGED_SCORE and drifts[0] is not None
+    assert fs[2] < DIVERGED_SCORE
+    trace = search(demos, NOMINAL, cfg)
+    assert trace.evaluations == 9 and trace.diverged  # about half the candidates go past 0.61
+    assert all(d["friction"] > 0.61 for d in trace.diverged)
+    assert trace.best["friction"] <= 0.61 and trace.best_f < DIVERGED_SCORE
+    with pytest.raises(FitError, match="diverges with the starting parameters"):
+        search(demos, lost, cfg)
