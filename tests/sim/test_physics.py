@@ -160,3 +160,25 @@ def test_settle_keeps_the_crossing(warm_sim, rope_a):
     assert [c[2] for c in after] == [c[2] for c in before]
     assert settled[:, 2].max() < 3.5 * rope_a.radius  # at rest on the table / on the other strand
     assert settled[:, 2].min() > 0.8 * rope_a.radius
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known regression of issue 16's rod twin: a rope at rest keeps creeping (this arc: "
+    "3.0 mm off at 1 s, 2.0 mm more by 2 s; the twin before it 0.22 and 0.11, the VBD world 0.26 "
+    "and 0; docs/benchmarks.md, 'The twin at rest'). Remove the mark when the twin holds again.",
+)
+def test_a_resting_arc_stays_where_it_lies(warm_sim):
+    """A constant-curvature arc on the table, grippers parked: it stops moving within 1 s, as
+    the world rope does (benchmarks/twin_hold_bench.py measures the demos' ropes too)."""
+    from core.data.rope_params import ROPE_PRESETS
+    from core.fidelity.rope_distance import rope_distance
+    from core.sim.playback import playback
+
+    params = ROPE_PRESETS["rope_a"]
+    th = np.linspace(0.0, params.length / 0.15, params.n_particles)
+    pts = np.stack([0.15 * np.cos(th), 0.15 * np.sin(th), np.full_like(th, params.radius + 2e-4)], 1)
+    still = np.tile(pose16(np.array([-0.6, 0.0, 0.5]), 1.0, PARK_RIGHT, 1.0), (61, 1))
+    rope = playback(pts, still, params, settle_seconds=0.0).particles
+    assert rope_distance(pts, rope[30]).mean < 2e-3  # no jump at the start
+    assert rope_distance(rope[30], rope[60]).mean < 3e-4  # and no creep once at rest
