@@ -177,7 +177,8 @@ def test_a_resting_arc_stays_where_it_lies(warm_sim):
 
     params = ROPE_PRESETS["rope_a"]
     th = np.linspace(0.0, params.length / 0.15, params.n_particles)
-    pts = np.stack([0.15 * np.cos(th), 0.15 * np.sin(th), np.full_like(th, params.radius + 2e-4)], 1)
+    z = np.full_like(th, params.radius + 2e-4)
+    pts = np.stack([0.15 * np.cos(th), 0.15 * np.sin(th), z], 1)
     still = np.tile(pose16(np.array([-0.6, 0.0, 0.5]), 1.0, PARK_RIGHT, 1.0), (61, 1))
     rope = playback(pts, still, params, settle_seconds=0.0).particles
     assert rope_distance(pts, rope[30]).mean < 2e-3  # no jump at the start
