@@ -13,14 +13,8 @@ import numpy as np
 from numba import njit
 
 _MAX_CELLS = 1 << 23  # the dense cell table's size limit (int64 starts: 64 MB at most)
-# the 27 cell offsets around a cell, nearest first (itself, faces, edges, corners)
-_NEAR = np.array(
-    sorted(
-        ((x, y, z) for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1)),
-        key=lambda o: o[0] ** 2 + o[1] ** 2 + o[2] ** 2,
-    ),
-    np.int64,
-)
+# the 9 columns of cells around a cell's own (x, y), its own first
+_COLS = np.array([(0, 0)] + [(x, y) for x in (-1, 0, 1) for y in (-1, 0, 1) if x or y], np.int64)
 
 
 @njit(cache=True, nogil=True)
@@ -80,6 +74,28 @@ def _insert(best, d2) -> None:
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _least8(d2, m, best) -> None:
+    """The 8 least of d2[:m], ascending, into best[:8]: each value is merged into eight
+    running minima by min/max alone (no branch to mispredict, ~2x cheaper than `_insert`
+    over the ~70 candidates of a point); best[k:] is left inf-padded for k < 8."""
+    b0 = b1 = b2 = b3 = b4 = b5 = b6 = b7 = np.inf
+    for t in range(m):
+        v = d2[t]
+        b7 = min(b7, max(b6, v))
+        b6 = min(b6, max(b5, v))
+        b5 = min(b5, max(b4, v))
+        b4 = min(b4, max(b3, v))
+        b3 = min(b3, max(b2, v))
+        b2 = min(b2, max(b1, v))
+        b1 = min(b1, max(b0, v))
+        b0 = min(b0, v)
+    k = len(best)
+    for j, b in enumerate((b0, b1, b2, b3, b4, b5, b6, b7)):
+        if j < k:
+            best[j] = b
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _scan(Ps, i, lo, hi, best) -> None:
     """Insert the squared distances from point i to points lo..hi-1 into `best` (ascending),
     leaving i itself out."""
@@ -136,11 +152,40 @@ def _widen(Ps, i, keys, lo, dims, starts, cell, r, best) -> None:
 
 
 @njit(cache=True, nogil=True)
-def _knn_kernel(Ps, keys, lo, dims, starts, k, cell) -> np.ndarray:
-    """k nearest distances of points sorted by cell (Ps, their cells `keys`, grid origin lo).
-    The points of one cell share their 27 surrounding cells: those are gathered once and
-    scanned for each; a point whose k-th distance is beyond one cell searches on (`_widen`)."""
-    n = Ps.shape[0]
+def _gather(Ps, starts, dims, cx, cy, cz, bx, by, bz) -> tuple[int, int]:
+    """The points of the 27 cells around cell (cx, cy, cz) into bx, by, bz, as 9 runs of 3
+    cells along z (contiguous in cell order), the centre run first: (count, where the centre
+    cell's points start in the buffer)."""
+    z0, z1 = max(cz - 1, 0), min(cz + 1, dims[2] - 1)
+    m = 0
+    own_at = 0
+    for o in range(9):
+        ix, iy = cx + _COLS[o, 0], cy + _COLS[o, 1]
+        if not (0 <= ix < dims[0] and 0 <= iy < dims[1]):
+            continue
+        col = (ix * dims[1] + iy) * dims[2]
+        s0 = starts[col + z0]
+        if o == 0:
+            own_at = starts[col + cz] - s0
+        for s in range(s0, starts[col + z1 + 1]):
+            bx[m], by[m], bz[m] = Ps[s, 0], Ps[s, 1], Ps[s, 2]
+            m += 1
+    return m, own_at
+
+
+@njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
+def _knn_kernel(P, order, keys, lo, dims, starts, k, cell) -> np.ndarray:
+    """k nearest distances (n, k) of the points P, searched in cell order (`order`, `starts`
+    from `_cell_table`, cells `keys`, grid origin lo). The points of one cell share their 27
+    surrounding cells: those are gathered once and scanned for each; a point whose k-th
+    distance is beyond one cell searches on (`_widen`)."""
+    n = P.shape[0]
+    Ps = np.empty((n, 3))  # points and cells in cell order
+    ks = np.empty((n, 3), np.int64)
+    for s in range(n):
+        for a in range(3):
+            Ps[s, a] = P[order[s], a]
+            ks[s, a] = keys[order[s], a]
     out = np.empty((n, k), np.float64)
     best = np.empty(k, np.float64)
     most = 0
@@ -152,18 +197,9 @@ def _knn_kernel(Ps, keys, lo, dims, starts, k, cell) -> np.ndarray:
     d2 = np.empty(27 * most, np.float64)
     i = 0
     while i < n:
-        cx, cy, cz = keys[i, 0], keys[i, 1], keys[i, 2]
-        m = 0
-        own_at = 0
-        for o in range(27):  # nearest cells first: the k best fill early, fewer insertions
-            ix, iy, iz = cx + _NEAR[o, 0], cy + _NEAR[o, 1], cz + _NEAR[o, 2]
-            if not (0 <= ix < dims[0] and 0 <= iy < dims[1] and 0 <= iz < dims[2]):
-                continue
-            c = (ix * dims[1] + iy) * dims[2] + iz
-            for s in range(starts[c], starts[c + 1]):
-                bx[m], by[m], bz[m] = Ps[s, 0], Ps[s, 1], Ps[s, 2]
-                m += 1
-        own = (cx * dims[1] + cy) * dims[2] + cz  # gathered first: its points lead the buffer
+        cx, cy, cz = ks[i, 0], ks[i, 1], ks[i, 2]
+        m, own_at = _gather(Ps, starts, dims, cx, cy, cz, bx, by, bz)
+        own = (cx * dims[1] + cy) * dims[2] + cz
         for q in range(starts[own], starts[own + 1]):
             px, py, pz = Ps[q, 0], Ps[q, 1], Ps[q, 2]
             for t in range(m):  # branch-free: vectorised
@@ -172,13 +208,16 @@ def _knn_kernel(Ps, keys, lo, dims, starts, k, cell) -> np.ndarray:
                 dz = pz - bz[t]
                 d2[t] = dx * dx + dy * dy + dz * dz
             d2[q - starts[own] + own_at] = np.inf  # the point itself
-            best[:] = np.inf
-            for t in range(m):
-                _insert(best, d2[t])
+            if k <= 8:
+                _least8(d2, m, best)
+            else:
+                best[:] = np.inf
+                for t in range(m):
+                    _insert(best, d2[t])
             if best[k - 1] > cell * cell:
-                _widen(Ps, q, keys, lo, dims, starts, cell, 2, best)
+                _widen(Ps, q, ks, lo, dims, starts, cell, 2, best)
             for j in range(k):
-                out[q, j] = np.sqrt(best[j])
+                out[order[q], j] = np.sqrt(best[j])
         i = starts[own + 1]
     return out
 
@@ -201,6 +240,4 @@ def knn_distances(P: np.ndarray, k: int, cell: float) -> np.ndarray:
         cell *= 2.0  # a cloud spread far apart: coarser cells keep the table small (still exact)
     keys, dims, flat = _grid_keys(P, lo, cell)
     order, starts = _cell_table(flat, int(np.prod(dims)))
-    out = np.empty((len(P), k))
-    out[order] = _knn_kernel(P[order], keys[order], lo, dims, starts, int(k), cell)
-    return out
+    return _knn_kernel(P, order, keys, lo, dims, starts, int(k), cell)

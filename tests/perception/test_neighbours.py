@@ -23,10 +23,11 @@ def _rope_like(rng: np.random.Generator) -> np.ndarray:
 
 
 @pytest.mark.parametrize("cell", [0.0015, 0.003, 0.01])
-def test_matches_kdtree_on_a_rope_cloud_with_outliers(cell):
+@pytest.mark.parametrize("k", [1, 8, 12])  # k <= 8: the branch-free 8 minima; 12: insertion
+def test_matches_kdtree_on_a_rope_cloud_with_outliers(cell, k):
     P = _rope_like(np.random.default_rng(3))
-    got = knn_distances(P, 8, cell)
-    np.testing.assert_allclose(got, _tree(P, 8), rtol=0, atol=1e-12)
+    got = knn_distances(P, k, cell)
+    np.testing.assert_allclose(got, _tree(P, k), rtol=0, atol=1e-12)
 
 
 def test_matches_kdtree_on_uniform_and_spread_out_points():
