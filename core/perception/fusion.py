@@ -181,9 +181,11 @@ def fit_table_plane(
     voxel: float = 0.004,
     threshold: float = 0.003,
     min_fraction: float = 0.2,
+    ransac_points: int = 2000,
 ) -> Plane:
     """RANSAC (open3d) the dominant plane of all views' pixels on a `stride` grid (voxel-thinned
-    when many), refined by least squares on the points near it."""
+    when many; RANSAC itself on about `ransac_points` of them), refined by least squares on the
+    points near it."""
     import open3d as o3d
 
     pts = []
@@ -197,22 +199,25 @@ def fit_table_plane(
     if voxel > 0 and len(Q) > 40000:
         pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(Q)).voxel_down_sample(voxel)
         Q = np.asarray(pc.points)
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(Q))
+    # RANSAC's cost follows the points (not its iterations): it runs on ~ransac_points of
+    # them, evenly spread; the inliers and the refinement below use them all
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(Q[:: max(len(Q) // ransac_points, 1)]))
     o3d.utility.random.seed(0)
-    model, inl = pc.segment_plane(distance_threshold=threshold, ransac_n=3, num_iterations=300)
-    frac = len(inl) / max(len(Q), 1)
+    model, _ = pc.segment_plane(distance_threshold=threshold, ransac_n=3, num_iterations=300)
+    n = np.asarray(model[:3], float)
+    d = float(model[3])
+    scale = np.linalg.norm(n)
+    n, d = n / scale, d / scale
+    inl = np.abs(Q @ n + d) < threshold
+    frac = float(inl.mean())
     if frac < min_fraction:
         raise PerceptionError(
             "fusion",
             f"no table plane found: the largest plane holds only {100 * frac:.0f}% of the points "
             f"(need {100 * min_fraction:.0f}%)",
         )
-    n = np.asarray(model[:3], float)
-    d = float(model[3])
-    scale = np.linalg.norm(n)
-    n, d = n / scale, d / scale
     # least-squares refinement on points near the plane
-    near = Q[np.abs(Q @ n + d) < threshold]
+    near = Q[inl]
     c = near.mean(axis=0)
     _, _, vt = np.linalg.svd(near - c, full_matrices=False)
     n2 = vt[2]

@@ -30,50 +30,76 @@ def _chroma(r, g, b, k):
     return r / s, g / s, k[1] * s / k[2]
 
 
+_TILE = 8  # px: the fine scan covers the tiles around where the coarse grid saw rope
+
+
 @njit(cache=True, nogil=True)
-def _scan_view(depth, rgb, row, col, off, h_low, h_max, h_table, h_rope):
-    """One pass over a view: the pixels standing between `h_low` and `h_max` off the table
-    (flat indices, heights), and colour samples (`_chroma`) of the table (every 4th pixel of
-    a 4 px grid within `h_table` of the plane; float32) and of the rope (a 2 px grid, between
-    h_rope and h_max; float64)."""
+def _coarse_scan(depth, rgb, row, col, off, h_max, h_table, h_rope):
+    """The 4 px grid of a view: which `_TILE` tiles hold a point clearly off the table
+    (between h_rope and h_max), and colour samples (`_chroma`, float32) of the table: every
+    4th grid pixel within `h_table` of the plane."""
     H, W = depth.shape
-    idx = np.empty(H * W, np.int64)
-    hgt = np.empty(H * W, np.float32)
+    rope = np.zeros((H // _TILE + 1, W // _TILE + 1), np.bool_)
     tab = np.empty(((H // 4 + 1) * (W // 4 + 1) // 4 + 1, 3), np.float32)
-    rope = np.empty(((H // 2 + 1) * (W // 2 + 1), 3), np.float64)
-    n = n_t = n_r = seen_t = 0
-    hs = np.empty(W, np.float32)
-    for y in range(H):
+    n_t = seen_t = 0
+    f = np.float32(255.0)
+    for y in range(0, H, 4):
         ry = row[y]
-        for x in range(W):  # branch-free: vectorised
-            hs[x] = depth[y, x] * (ry + col[x]) + off
-        for x in range(W):
-            h = hs[x]
+        for x in range(0, W, 4):
             if depth[y, x] <= 0:
                 continue
-            if h > h_low and h < h_max:
-                idx[n] = y * W + x
-                hgt[n] = h
-                n += 1
-            if y % 2 or x % 2:
-                continue
+            h = depth[y, x] * (ry + col[x]) + off
             if h > h_rope and h < h_max:
-                c = _chroma(rgb[y, x, 0] / 255.0, rgb[y, x, 1] / 255.0, rgb[y, x, 2] / 255.0, _K64)
-                rope[n_r, 0], rope[n_r, 1], rope[n_r, 2] = c
-                n_r += 1
-            if y % 4 == 0 and x % 4 == 0 and abs(h) < h_table:
+                rope[y // _TILE, x // _TILE] = True
+            if abs(h) < h_table:
                 if seen_t % 4 == 0:
-                    f = np.float32(255.0)
-                    c32 = _chroma(
-                        np.float32(rgb[y, x, 0]) / f,
-                        np.float32(rgb[y, x, 1]) / f,
-                        np.float32(rgb[y, x, 2]) / f,
-                        _K32,
-                    )
-                    tab[n_t, 0], tab[n_t, 1], tab[n_t, 2] = c32
+                    r, g, b = rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2]
+                    c = _chroma(np.float32(r) / f, np.float32(g) / f, np.float32(b) / f, _K32)
+                    tab[n_t, 0], tab[n_t, 1], tab[n_t, 2] = c
                     n_t += 1
                 seen_t += 1
-    return idx[:n].copy(), hgt[:n].copy(), tab[:n_t].copy(), rope[:n_r].copy()
+    return rope, tab[:n_t].copy()
+
+
+@njit(cache=True, nogil=True)
+def _scan_view(depth, rgb, row, col, off, h_low, h_max, h_table, h_rope):
+    """A view's candidate rope pixels: those standing between `h_low` and `h_max` off the
+    table (flat indices, heights), searched only in the tiles next to where the 4 px grid saw
+    the rope (a few % of the image; what the grid misses is smaller than 4 px, a speck), and
+    colour samples (`_chroma`) of the table (float32, `_coarse_scan`) and of the rope (a 2 px
+    grid, between h_rope and h_max; float64)."""
+    H, W = depth.shape
+    seen, tab = _coarse_scan(depth, rgb, row, col, off, h_max, h_table, h_rope)
+    th, tw = seen.shape
+    near = np.zeros((th, tw), np.bool_)  # the tiles next to one that saw rope
+    for ty in range(th):
+        for tx in range(tw):
+            if seen[ty, tx]:
+                near[max(ty - 1, 0) : ty + 2, max(tx - 1, 0) : tx + 2] = True
+    idx = np.empty(H * W, np.int64)
+    hgt = np.empty(H * W, np.float32)
+    rope = np.empty(((H // 2 + 1) * (W // 2 + 1), 3), np.float64)
+    n = n_r = 0
+    for ty in range(th):
+        for tx in range(tw):
+            if not near[ty, tx]:
+                continue
+            for y in range(ty * _TILE, min((ty + 1) * _TILE, H)):
+                ry = row[y]
+                for x in range(tx * _TILE, min((tx + 1) * _TILE, W)):
+                    if depth[y, x] <= 0:
+                        continue
+                    h = depth[y, x] * (ry + col[x]) + off
+                    if h > h_low and h < h_max:
+                        idx[n] = y * W + x
+                        hgt[n] = h
+                        n += 1
+                    if y % 2 or x % 2 or not (h > h_rope and h < h_max):
+                        continue
+                    r, g, b = rgb[y, x, 0] / 255.0, rgb[y, x, 1] / 255.0, rgb[y, x, 2] / 255.0
+                    rope[n_r, 0], rope[n_r, 1], rope[n_r, 2] = _chroma(r, g, b, _K64)
+                    n_r += 1
+    return idx[:n].copy(), hgt[:n].copy(), tab, rope[:n_r].copy()
 
 
 @njit(cache=True, nogil=True)

@@ -115,3 +115,59 @@ def test_segmenters_mark_only_pixels_with_depth(snapshots, tmp_path, name):
     assert sum(int(m.sum()) for m in masks.values()) > 500
     for v in views:
         assert not np.any(masks[v.name] & ~v.valid)
+
+
+def test_scan_finds_every_rope_pixel_near_the_rope_and_drops_far_specks():
+    """The segmentation scan looks at full resolution only next to where its 4 px grid saw
+    rope: every pixel of a rope strip (and its low edge) is a candidate, as the plain height
+    test says, while a 2x2 speck far from the rope, missed by the grid, is left out."""
+    from core.perception.fusion import View, _rays
+    from core.perception.segmentation import _scan_view
+
+    H, W = 480, 640
+    K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking straight down on the table z = 0
+    T[2, 3] = 0.5
+    depth = np.full((H, W), 0.5, np.float32)
+    depth[201:213, 101:501] = 0.49  # a rope strip 10 mm high
+    depth[200, 101:501] = 0.4985  # its low edge, 1.5 mm high: a candidate, not rope-high
+    depth[51:53, 601:603] = 0.49  # a speck between the grid's rows and columns
+    rgb = np.full((H, W, 3), 120, np.uint8)
+    v = View("cam", K, T, depth, rgb, _rays((H, W), tuple(K.ravel())))
+    row, col, off = v.height_terms(np.array([0.0, 0.0, 1.0]), 0.0)
+    h = v.heights(np.array([0.0, 0.0, 1.0]), 0.0)
+    lim = [np.float32(x) for x in (0.001, 0.1, 0.0005, 0.003)]  # h_low, h_max, table, rope
+    idx, hgt, tab, rope = _scan_view(depth, rgb, row, col, off, *lim)
+    want = np.zeros((H, W), bool)
+    want[200:213, 101:501] = True
+    assert np.array_equal(np.sort(idx), np.flatnonzero(want & (h > lim[0]) & (h < lim[1])))
+    np.testing.assert_array_equal(hgt, h.reshape(-1)[idx])
+    assert len(rope) == 6 * 200  # the strip's rope-high pixels on the 2 px grid
+    table = (np.abs(h) < lim[2])[::4, ::4]
+    assert len(tab) == (int(table.sum()) + 3) // 4  # every 4th table pixel of the 4 px grid
+
+
+def test_table_plane_is_found_past_clutter_from_a_subsample():
+    """RANSAC runs on ~ransac_points grid points only: with a third of the view covered by a
+    raised block and a tilted plate (grippers, a box), the table is still the plane found, and
+    the inlier fraction counts every grid point near it."""
+    from core.perception.fusion import View, _rays, fit_table_plane
+
+    H, W = 480, 640
+    K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking straight down on the table z = 0
+    T[2, 3] = 0.5
+    rng = np.random.default_rng(4)
+    depth = (0.5 + rng.normal(0, 3e-4, (H, W))).astype(np.float32)
+    depth[:, :130] = 0.42  # a block 8 cm high over a fifth of the view
+    depth[300:, 400:] = np.linspace(0.40, 0.48, 240, dtype=np.float32)[None, :]  # a tilted plate
+    table = np.ones((H, W), bool)
+    table[:, :130] = False
+    table[300:, 400:] = False
+    rgb = np.zeros((H, W, 3), np.uint8)
+    v = View("cam", K, T, depth, rgb, _rays((H, W), tuple(K.ravel())))
+    plane = fit_table_plane([v], up=np.array([0.0, 0.0, 1.0]), ransac_points=500)
+    assert plane.normal @ [0, 0, 1] > 0.9999 and abs(plane.d) < 5e-4
+    assert abs(plane.inlier_fraction - table[::12, ::12].mean()) < 0.02
