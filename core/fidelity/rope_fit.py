@@ -37,6 +37,7 @@ from core.fidelity.sysid import (
     play,
     search,
 )
+from core.sim.playback import SimulationDiverged
 
 REPORT_FORMAT = "ropetwin-rope-fit"
 VARIANTS = ("nominal", "fitted", "reground")
@@ -157,20 +158,32 @@ def evaluate_held_out(
     """{demo: {variant: scores}} for nominal, fitted and fitted + re-grounded twins."""
     if not demos:
         return {}
-    rows = play(demos, [nominal, fitted], cfg.device)
+    try:
+        rows = play(demos, [nominal, fitted], cfg.device)
+    except SimulationDiverged:  # one demo at a time, so that only the lost ones go without
+        rows = [[_play_one(d, p, cfg) for d in demos] for p in (nominal, fitted)]
     out = {
         d.demo_id: {
-            "nominal": demo_scores(d, rows[0][k], cfg.frame_step),
-            "fitted": demo_scores(d, rows[1][k], cfg.frame_step),
+            v: None if r is None else demo_scores(d, r, cfg.frame_step)
+            for v, r in (("nominal", rows[0][k]), ("fitted", rows[1][k]))
         }
         for k, d in enumerate(demos)
     }
     for d in demos:  # a re-seed pauses every world of a batch: one demo at a time
         seeds = reground_seeds(d, fitted.length)
         if seeds:
-            res = play([d], [fitted], cfg.device, reground=[seeds])[0][0]
-            out[d.demo_id]["reground"] = demo_scores(d, res, cfg.frame_step)
+            res = _play_one(d, fitted, cfg, seeds)
+            scores = None if res is None else demo_scores(d, res, cfg.frame_step)
+            out[d.demo_id]["reground"] = scores
     return out
+
+
+def _play_one(demo: FitDemo, params: Any, cfg: FitConfig, seeds: dict | None = None) -> Any:
+    """One demo's playback, or None when the twin's rope diverges on it."""
+    try:
+        return play([demo], [params], cfg.device, reground=None if seeds is None else [seeds])[0][0]
+    except SimulationDiverged:
+        return None
 
 
 def _mean(values: list[Any]) -> float | None:
@@ -191,11 +204,13 @@ def summarize(evals: dict[str, dict[str, Any]]) -> dict[str, dict[str, float | N
     )
     out: dict[str, dict[str, float | None]] = {}
     for v in VARIANTS:
-        rows = [e[v] for e in evals.values() if v in e]
-        if rows:
+        rows = [e[v] for e in evals.values() if e.get(v) is not None]
+        lost = sum(v in e and e[v] is None for e in evals.values())  # the twin diverged there
+        if rows or lost:
             out[v] = {k: _mean([r[k] for r in rows]) for k in keys}
             out[v]["snapshot_truth_m"] = _mean([x for r in rows for x in r["snapshot_truth_m"]])
             out[v]["demos"] = len(rows)
+            out[v]["diverged"] = lost
     return out
 
 
@@ -263,7 +278,7 @@ def plot_report(report: dict[str, Any], path: Path) -> None:
     for v, c in (("nominal", "C0"), ("fitted", "C1"), ("reground", "C2")):
         first = True
         for e in report["held_out"].values():
-            curve = e.get(v, {}).get("truth_curve_m")
+            curve = (e.get(v) or {}).get("truth_curve_m")
             if curve:
                 ax[2].plot(
                     np.arange(len(curve)) / 30.0,
@@ -320,7 +335,8 @@ def fit_rope(
         "time": now(),
         "code_version": code_version(),
         "base_version": base_version,
-        "fit_demos": [d.demo_id for d in demos],
+        "fit_demos": [d.demo_id for d in demos if d.demo_id not in trace.dropped],
+        "dropped_demos": trace.dropped,
         "held_out_demos": [d.demo_id for d in held],
         "config": {**cfg.__dict__, "keys": list(cfg.keys)},
         "trace": trace.to_dict(),

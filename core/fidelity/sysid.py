@@ -149,6 +149,23 @@ def play_candidates(
     return rows
 
 
+def playable(
+    demos: Sequence[FitDemo], params: RopeParams, device: str = "cpu"
+) -> tuple[list[FitDemo], list[str]]:
+    """The demos on which `params` plays without the rope diverging, and the ids of the others
+    (e.g. a start the twin launches off the table): a fit goes on without them."""
+    from core.sim.playback import SimulationDiverged
+
+    kept = list(demos)
+    while kept:
+        try:
+            play(kept, [params], device)
+            break
+        except SimulationDiverged as exc:  # one candidate: rope k of the batch is demo k
+            kept = [d for k, d in enumerate(kept) if k not in set(exc.ropes)]
+    return kept, [d.demo_id for d in demos if d not in kept]
+
+
 def evaluate(
     demos: Sequence[FitDemo], params: Sequence[RopeParams], cfg: FitConfig
 ) -> tuple[np.ndarray, list[list[dict]]]:
@@ -187,6 +204,7 @@ class FitTrace:
     cpu_seconds: float = 0.0
     evaluations: int = 0
     diverged: list[dict[str, float]] = field(default_factory=list)  # candidates the twin lost
+    dropped: list[str] = field(default_factory=list)  # demos the start parameters lose
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -250,7 +268,10 @@ def search(
     t = time.perf_counter()
     f0, d0 = evaluate(demos, [start], cfg)
     if d0[0] is None:
-        raise FitError("the twin diverges with the starting parameters on the chosen demos")
+        demos, trace.dropped = playable(demos, start, cfg.device)
+        if not demos:
+            raise FitError("the twin diverges with the starting parameters on every chosen demo")
+        f0, _ = evaluate(demos, [start], cfg)
     trace.start_f = float(f0[0])
     record([[0.0] * len(keys)], f0, t, [False])
     while not es.stop() and trace.evaluations + cfg.popsize <= cfg.budget:

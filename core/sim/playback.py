@@ -28,10 +28,14 @@ REGROUND_SETTLE = 1 / FPS
 # A playback hands its frames so far to `on_frames` every this many frames (a third of a
 # second of the demo): often enough to watch a playback arrive, cheap (views, no copies).
 FRAMES_EVERY = 10
+# [m] a particle this far from where its rope started has left any table-top rig: the rope
+# exploded (finite numbers, e.g. launched by an interpenetrating start) and counts as diverged.
+FLEW_AWAY_M = 3.0
 
 
 class SimulationDiverged(RuntimeError):
-    """A batch's rope left finite numbers at `frame`; `ropes` are their indices in the batch."""
+    """A batch's rope left finite numbers (or flew FLEW_AWAY_M off) at `frame`; `ropes` are
+    their indices in the batch."""
 
     def __init__(self, frame: int, ropes: Sequence[int], why: str = "") -> None:
         self.frame = int(frame)
@@ -273,10 +277,15 @@ def batch_playback(
             v.flags.writeable = False
         return [PlaybackResult(*(v[: min(t + 1, lengths[k]), k] for v in views)) for k in range(w)]
 
+    centres = np.stack([s.mean(axis=0) for s in starts])[:, None]
+
     def record(t: int) -> None:
         out_p[t] = sim.particles_all()
-        if not np.isfinite(out_p[t]).all():
-            bad = np.flatnonzero(~np.isfinite(out_p[t]).all(axis=(1, 2))).tolist()
+        with np.errstate(invalid="ignore"):
+            far = np.linalg.norm(out_p[t] - centres, axis=-1).max(axis=1) > FLEW_AWAY_M
+        lost = far | ~np.isfinite(out_p[t]).all(axis=(1, 2))
+        if lost.any():
+            bad = np.flatnonzero(lost).tolist()
             why = (
                 ": the starting rope did not settle on the table (look at its shape, e.g. in "
                 "the corrected revision)"

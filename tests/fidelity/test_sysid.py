@@ -174,5 +174,41 @@ def test_a_candidate_the_twin_loses_scores_worst_and_the_search_goes_on(
     assert trace.evaluations == 9 and trace.diverged  # about half the candidates go past 0.61
     assert all(d["friction"] > 0.61 for d in trace.diverged)
     assert trace.best["friction"] <= 0.61 and trace.best_f < DIVERGED_SCORE
-    with pytest.raises(FitError, match="diverges with the starting parameters"):
+    with pytest.raises(FitError, match="diverges with the starting parameters on every"):
         search(demos, lost, cfg)
+
+
+def test_demos_the_start_loses_are_left_out_of_the_fit_and_the_scores(
+    ds: Dataset, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A demo whose start the twin launches (as perception's start of one paper-preset demo
+    did, tests/sim/test_playback.py) is dropped from the fit and named; a held-out variant
+    the twin loses is None, counted in the summary, and the other scores stand."""
+    import core.sim.playback as pb
+    from core.fidelity.rope_fit import evaluate_held_out, prepare, summarize
+    from core.fidelity.sysid import search
+
+    demos = prepare(ds, ["fit_0", "fit_1"], "fit")
+    real = pb.batch_playback
+
+    def losing(starts, poses, plist, **kw):
+        lost = [
+            k
+            for k, (q, p) in enumerate(zip(poses, plist, strict=True))
+            if np.array_equal(q, demos[1].poses) or p.friction > 0.61
+        ]
+        if lost:
+            raise pb.SimulationDiverged(0, lost)
+        return real(starts, poses, plist, **kw)
+
+    monkeypatch.setattr(pb, "batch_playback", losing)
+    cfg = FitConfig(budget=5, popsize=4, keys=("friction", "damping"), sigma0=0.3, seed=2)
+    trace = search(demos, NOMINAL, cfg)
+    assert trace.dropped == ["fit_1"] and np.isfinite(trace.start_f) and trace.evaluations == 5
+    held = prepare(ds, ["held_0", "fit_1"], "eval")
+    evals = evaluate_held_out(held, NOMINAL, NOMINAL.with_(friction=1.5), cfg)
+    assert evals["held_0"]["nominal"]["truth_mean_m"] is not None
+    assert evals["fit_1"]["nominal"] is None and evals["held_0"]["fitted"] is None
+    summary = summarize(evals)
+    assert summary["nominal"]["demos"] == 1 and summary["nominal"]["diverged"] == 1
+    assert summary["fitted"]["demos"] == 0 and summary["fitted"]["diverged"] == 2

@@ -162,3 +162,24 @@ def test_warm_up_keeps_a_sim_that_the_next_playback_takes(warm_sim, rope_a):
     pts = straight_layout(rope_a, 40, y=0.05)
     playback(pts, _trajectory(pts, 6), rope_a, settle_seconds=0.1)
     assert next(iter(pb._warm.values())) == [sim], "the playback built its own sim"
+
+
+def test_a_rope_launched_off_the_table_is_a_divergence_not_a_result(warm_sim):
+    """Perception's start of one paper-preset demo (synth_0006 of sessions/paper_fidelity:
+    strands 3 mm apart, dipping into the table) was launched by the twin to 18 m by frame 0
+    and came back as a playback. No playback may return a particle FLEW_AWAY_M from its start:
+    it raises SimulationDiverged (frame 0: the start did not settle) instead."""
+    from pathlib import Path
+
+    from core.data.rope_params import ROPE_PRESETS
+    from core.sim.playback import FLEW_AWAY_M, SimulationDiverged
+
+    start = np.load(Path(__file__).parent / "data" / "perceived_start_launched.npy")
+    still = np.tile(pose16(np.array([-0.6, 0.0, 0.5]), 1.0, PARK_RIGHT, 1.0), (3, 1))
+    try:
+        res = playback(start, still, ROPE_PRESETS["rope_a"])
+    except SimulationDiverged as exc:
+        assert exc.frame == 0 and exc.ropes == [0] and "did not settle" in str(exc)
+    else:  # a twin that keeps this start on the table is welcome; it must stay there
+        far = np.linalg.norm(res.particles - start.mean(axis=0), axis=-1).max()
+        assert far < FLEW_AWAY_M, far
