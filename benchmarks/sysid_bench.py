@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
 import time
 from pathlib import Path
 
@@ -114,7 +115,7 @@ def run(args, start: str) -> dict:
         "fit_cpu_s": trace.cpu_seconds,
         "load_before": load0,
         "load_after": load1,
-        "machine": f"{os.cpu_count()} cores (shared with ~5 helpers)",
+        "machine": f"{os.cpu_count()} cores, {platform.processor() or platform.machine()}",
         "sim_commit": os.popen("git rev-parse --short HEAD").read().strip(),
     }
     if args.plot:
