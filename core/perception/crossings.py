@@ -254,6 +254,26 @@ def _double_end(
     return min(back) >= np.cos(np.radians(75.0))
 
 
+def _stacked_index(
+    stem: np.ndarray,
+    s: np.ndarray,
+    inner: np.ndarray,
+    width: float,
+    stacked_at: Callable[[np.ndarray], np.ndarray] | None,
+) -> int | None:
+    """Index (inside the stretch) of the middle of the stacked run on a stretch's stem, when
+    at least half a rope width of it lies on strands stacked on strands; else None."""
+    if stacked_at is None:
+        return None
+    on = np.asarray(stacked_at(stem), bool)
+    if s[-1] * on.mean() < 0.5 * width or not (on & inner).any():
+        return None
+    idx = np.nonzero(on)[0]
+    k = int(np.rint(np.average(idx, weights=np.gradient(s)[idx])))
+    cand = np.nonzero(inner)[0]
+    return int(cand[np.argmin(np.abs(cand - k))])
+
+
 def merge_double_stretches(
     g: Graph,
     width: float,
@@ -262,6 +282,7 @@ def merge_double_stretches(
     double: float = 1.5,
     cross_below: float = 1.35,
     only: set[int] | None = None,
+    stacked_at: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[int, MergedStretch]:
     """Contract stretches that carry two strands (edges of `min_len`+ rope widths between two
     3-way forks whose footprint is double width, >= `double` widths, next to both forks).
@@ -273,7 +294,9 @@ def merge_double_stretches(
     at the other); strands in contact keep their sides. Each strand is routed through the
     stretch half the surplus width off its centre, and the stretch becomes one 4-way node.
     Stretches of 1 to `min_len` widths count only when double width all along (contact).
-    `only` limits the search to those edges.
+    `only` limits the search to those edges. With `stacked_at` (whether skeleton points lie
+    on strands stacked on strands, from height), a stretch with a stacked run inside is a
+    crossing there even where the blob never narrows (strands in contact either side of it).
     """
     out: dict[int, MergedStretch] = {}
     done: set[int] = set()
@@ -320,6 +343,9 @@ def merge_double_stretches(
         k = int(np.argmin(np.where(inner, smooth, np.inf)))
         narrow = float(smooth[k] / width)
         crossing = narrow < cross_below and s[-1] >= min_len * width
+        on_top = _stacked_index(stem, s, inner, width, stacked_at)
+        if on_top is not None:  # one strand lies on the other there: they cross
+            crossing, k = True, on_top
         if not crossing:
             k = len(stem) // 2
         lu = _left_arm(g, arms_u, branch_direction(stem, 0.6 * width), width)
@@ -505,6 +531,7 @@ def find_junctions(
     stacked_cover: Callable[[np.ndarray], float] | None = None,
     arm_value: Callable[[np.ndarray], float] | None = None,
     local_width: Callable[[np.ndarray], np.ndarray] | None = None,
+    stacked_at: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[int, Junction]:
     """Merge Y-Y pairs, then pair the branches of every node of degree >= 2.
 
@@ -515,7 +542,8 @@ def find_junctions(
 
     With `local_width` (footprint width in px at skeleton points), stretches carrying two
     strands (a shallow crossing's blob, strands in contact) are contracted next, their pairing
-    read from the footprint's shape (`merge_double_stretches`).
+    read from the footprint's shape (`merge_double_stretches`; with `stacked_at`, whether
+    points lie on strands stacked on strands, also from the height).
 
     With `expected_ends` (2 for one rope), while the graph implies more rope ends than that,
     the closest two "touch" junctions joined by an edge (up to 8 rope widths) are taken to be
@@ -526,7 +554,7 @@ def find_junctions(
         stacked = contract_stacked_edges(g, width, stacked_cover, arm_value)
     merged: dict[int, MergedStretch] = {}
     if local_width is not None:
-        merged = merge_double_stretches(g, width, local_width)
+        merged = merge_double_stretches(g, width, local_width, stacked_at=stacked_at)
     merge_close_junctions(g, 2.5 * width if merge_len is None else merge_len, width)
 
     def pair_all() -> dict[int, Junction]:
@@ -555,7 +583,9 @@ def find_junctions(
         touch = {n for n, j in out.items() if j.kind == "touch"}
         pairs = {k for k, e in g.edges.items() if e.a in touch and e.b in touch and e.a != e.b}
         if pairs:
-            more = merge_double_stretches(g, width, local_width, double=1.4, only=pairs)
+            more = merge_double_stretches(
+                g, width, local_width, double=1.4, only=pairs, stacked_at=stacked_at
+            )
             if more:
                 merged.update(more)
                 out = pair_all()

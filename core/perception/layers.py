@@ -56,14 +56,19 @@ def upper_blobs(
     return out, keep
 
 
+def on_stacked(labels: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Whether each raster point (x, y) lies on an upper blob (`labels` from upper_blobs)."""
+    xy = np.rint(np.asarray(pts)).astype(int).reshape(-1, 2)
+    h, w = labels.shape
+    xs, ys = np.clip(xy[:, 0], 0, w - 1), np.clip(xy[:, 1], 0, h - 1)
+    return labels[ys, xs] > 0
+
+
 def stacked_fraction(labels: np.ndarray, pts: np.ndarray) -> float:
     """Fraction of raster points (x, y) that lie on an upper blob (`labels` from upper_blobs)."""
     if len(pts) == 0:
         return 0.0
-    xy = np.rint(pts).astype(int)
-    h, w = labels.shape
-    xs, ys = np.clip(xy[:, 0], 0, w - 1), np.clip(xy[:, 1], 0, h - 1)
-    return float((labels[ys, xs] > 0).mean())
+    return float(on_stacked(labels, pts).mean())
 
 
 def pair_by_bending(

@@ -284,7 +284,7 @@ def _junctions(fp: _Footprint, cell: float, run: _Run) -> tuple[dict, list]:
     are paired by height as well as by straightness."""
     from core.perception.centerline import local_width
     from core.perception.crossings import find_junctions
-    from core.perception.layers import stacked_fraction, upper_blobs
+    from core.perception.layers import on_stacked, stacked_fraction, upper_blobs
 
     g, raster, width = fp.graph, fp.raster, fp.width
     edge_pts = np.concatenate([e.pts for e in g.edges.values()])
@@ -313,6 +313,7 @@ def _junctions(fp: _Footprint, cell: float, run: _Run) -> tuple[dict, list]:
         stacked_cover=lambda pts: stacked_fraction(blob_labels, pts),
         arm_value=arm_top,
         local_width=lambda pts: local_width(fp.dt, pts),
+        stacked_at=lambda pts: on_stacked(blob_labels, pts),
     )
     run.timer.lap("crossings")
     return junctions, blobs
