@@ -35,16 +35,25 @@ class Junction:
     upper_margin: float = 0.0  # how clearly (height units), with `upper`
     contact: bool = False  # two strands side by side through a merged stretch: no crossing
     fixed: bool = False  # pairing decided from the footprint's shape: not to be re-paired
+    halves: list[int] = field(default_factory=list)  # per branch, which of two merged nodes
 
     @property
     def kind(self) -> str:
-        if self.contact:
+        if self.contact or self.bridged:
             return "contact"
         if len(self.pairs) >= 2:
             return "crossing"
         if len(self.pairs) == 1 and self.terminating:
             return "touch"
         return "pass"
+
+    @property
+    def bridged(self) -> bool:
+        """Two merged nodes whose pairs each stay at one node: strands passing side by side,
+        bridged by the short edge between them (an H), not crossing through it (an X)."""
+        if len(self.halves) != len(self.branches) or len(self.pairs) < 2:
+            return False
+        return all(self.halves[a] == self.halves[b] for a, b in self.pairs)
 
 
 def _y_opening(g: Graph, node: int, via: int, width: float) -> float | None:
@@ -56,9 +65,10 @@ def _y_opening(g: Graph, node: int, via: int, width: float) -> float | None:
     return float(np.arccos(np.clip(d[0] @ d[1], -1.0, 1.0)))
 
 
-def _contract(g: Graph, eid: int, limit: float) -> bool:
+def _contract(g: Graph, eid: int, limit: float, halves: dict | None = None) -> bool:
     """Contract edge `eid` (with any parallel edge shorter than `limit`: a hole) into one node,
-    if that leaves a 4-way node. Returns whether it did."""
+    if that leaves a 4-way node. Returns whether it did; `halves[node]` then records the
+    incidences of the merged node that came from the edge's far end."""
     e = g.edges[eid]
     deg = g.degree()
     internal = [
@@ -73,6 +83,10 @@ def _contract(g: Graph, eid: int, limit: float) -> bool:
     for k in internal:
         g.remove_edge(k)
     g.nodes[a] = np.mean(mids, axis=0)
+    if halves is not None:
+        halves[a] = {
+            (k, side) for k, f in g.edges.items() for side in (0, 1) if (f.a, f.b)[side] == b
+        }
     for f in g.edges.values():
         if f.a == b:
             f.a = a
@@ -367,13 +381,16 @@ def merge_double_stretches(
         done.add(eid)
 
 
-def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None) -> int:
+def merge_close_junctions(
+    g: Graph, merge_len: float, width: float | None = None, halves: dict | None = None
+) -> int:
     """Contract short edges between junctions (crossings thinned into two Ys).
 
     Two strands of width w crossing at angle a overlap over about w / sin(a / 2) along their
     bisector, so the allowed edge length grows for shallow crossings (read from the opening
     angle of each Y). Only two 3-way nodes that are each other's nearest junction merge, into
-    one 4-way node, so a Y next to an unrelated T is left alone. Returns the number of merges.
+    one 4-way node, so a Y next to an unrelated T is left alone. Returns the number of merges;
+    `halves` records which incidences of each merged node came from which Y (`_contract`).
     """
     merges = 0
     changed = True
@@ -402,7 +419,7 @@ def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None
                 for n in (e.a, e.b)
                 for fid, f in g.edges.items()
             )
-            if not nearest or not _contract(g, eid, limit):
+            if not nearest or not _contract(g, eid, limit, halves):
                 continue
             merges += 1
             changed = True
@@ -555,13 +572,16 @@ def find_junctions(
     merged: dict[int, MergedStretch] = {}
     if local_width is not None:
         merged = merge_double_stretches(g, width, local_width, stacked_at=stacked_at)
-    merge_close_junctions(g, 2.5 * width if merge_len is None else merge_len, width)
+    halves: dict[int, set] = {}
+    merge_close_junctions(g, 2.5 * width if merge_len is None else merge_len, width, halves)
 
     def pair_all() -> dict[int, Junction]:
         out: dict[int, Junction] = {}
         for node, inc in g.incidences().items():
             if len(inc) >= 2:
                 j = pair_junction(g, node, inc, width, branch_value, value_scale)
+                if node in halves:
+                    j.halves = [int(b in halves[node]) for b in j.branches]
                 sc = stacked.get(node)
                 if sc is not None and set(inc) == {*sc.upper, *sc.lower}:
                     at = {b: k for k, b in enumerate(j.branches)}
@@ -600,7 +620,7 @@ def find_junctions(
             for eid, e in g.edges.items()
             if e.a != e.b and e.a in touch and e.b in touch and e.length < 8 * width
         )
-        if not any(_contract(g, eid, 8 * width) for _, eid in cand):
+        if not any(_contract(g, eid, 8 * width, halves) for _, eid in cand):
             break
         out = pair_all()
     return out

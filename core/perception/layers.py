@@ -85,7 +85,10 @@ def pair_by_bending(
 
     nodes = []
     for node, j in junctions.items():
-        if j.kind != "crossing" or len(j.branches) != 4 or not blobs or j.upper is not None:
+        # paired as a crossing or as strands bridged side by side (`Junction.bridged`)
+        if j.kind not in ("crossing", "contact") or j.contact or len(j.branches) != 4:
+            continue
+        if not blobs or j.upper is not None:
             continue
         if j.fixed:  # paired from the footprint's shape (a merged stretch)
             continue
