@@ -357,8 +357,10 @@ def merge_double_stretches(
         k = int(np.argmin(np.where(inner, smooth, np.inf)))
         narrow = float(smooth[k] / width)
         crossing = narrow < cross_below and s[-1] >= min_len * width
-        on_top = _stacked_index(stem, s, inner, width, stacked_at)
-        if on_top is not None:  # one strand lies on the other there: they cross
+        # strands in contact either side of a crossing: the blob never narrows, but one strand
+        # lies on the other there (height)
+        on_top = None if crossing else _stacked_index(stem, s, inner, width, stacked_at)
+        if on_top is not None:
             crossing, k = True, on_top
         if not crossing:
             k = len(stem) // 2
