@@ -57,3 +57,28 @@ def test_settled_figure_eight_with_strands_in_contact(tmp_path, name, seed):
         so, su = (1 - t.s_over, 1 - t.s_under) if flipped else (t.s_over, t.s_under)
         hit = [c for c in res.crossings if abs(c.s_over - so) < 0.05 and abs(c.s_under - su) < 0.05]
         assert hit, f"crossing at s = {so:.2f} over {su:.2f} not found (or over/under wrong)"
+
+
+def test_strands_touching_side_by_side_are_a_contact_not_a_crossing():
+    """Two parallel strands touching at one spot thin into an H (two Ts and a short bridge);
+    merged into one junction, each strand still passes straight through its own T."""
+    from conftest import draw_polyline
+
+    from core.perception.centerline import clean_mask, distance_px, local_width, mask_graph
+    from core.perception.crossings import find_junctions
+
+    t = np.linspace(20, 180, 161)
+    a = np.column_stack([np.full_like(t, 100.0), t])
+    b = np.column_stack([np.full_like(t, 110.0), t])
+    mask = (draw_polyline((200, 220), a, 7) > 0) | (draw_polyline((200, 220), b, 7) > 0)
+    mask[97:103, 100:113] = True  # the strands touch here
+    clean, width = clean_mask(mask)
+    dt = distance_px(clean)
+    g = mask_graph(clean, width, dt)
+    junctions = find_junctions(g, width, local_width=lambda p: local_width(dt, p))
+    (j,) = junctions.values()
+    assert len(j.branches) == 4, "the two Ts should merge into one 4-way junction"
+    for p, q in j.pairs:  # each pair keeps to one strand: both its far ends at the same x
+        ends = [g.branch_points(*j.branches[i])[-1] for i in (p, q)]
+        assert abs(ends[0][0] - ends[1][0]) < 2.0, "a pair jumps from one strand to the other"
+    assert j.kind == "contact"
