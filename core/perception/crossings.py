@@ -35,16 +35,25 @@ class Junction:
     upper_margin: float = 0.0  # how clearly (height units), with `upper`
     contact: bool = False  # two strands side by side through a merged stretch: no crossing
     fixed: bool = False  # pairing decided from the footprint's shape: not to be re-paired
+    halves: list[int] = field(default_factory=list)  # per branch, which of two merged nodes
 
     @property
     def kind(self) -> str:
-        if self.contact:
+        if self.contact or self.bridged:
             return "contact"
         if len(self.pairs) >= 2:
             return "crossing"
         if len(self.pairs) == 1 and self.terminating:
             return "touch"
         return "pass"
+
+    @property
+    def bridged(self) -> bool:
+        """Two merged nodes whose pairs each stay at one node: strands passing side by side,
+        bridged by the short edge between them (an H), not crossing through it (an X)."""
+        if len(self.halves) != len(self.branches) or len(self.pairs) < 2:
+            return False
+        return all(self.halves[a] == self.halves[b] for a, b in self.pairs)
 
 
 def _y_opening(g: Graph, node: int, via: int, width: float) -> float | None:
@@ -56,9 +65,10 @@ def _y_opening(g: Graph, node: int, via: int, width: float) -> float | None:
     return float(np.arccos(np.clip(d[0] @ d[1], -1.0, 1.0)))
 
 
-def _contract(g: Graph, eid: int, limit: float) -> bool:
+def _contract(g: Graph, eid: int, limit: float, halves: dict | None = None) -> bool:
     """Contract edge `eid` (with any parallel edge shorter than `limit`: a hole) into one node,
-    if that leaves a 4-way node. Returns whether it did."""
+    if that leaves a 4-way node. Returns whether it did; `halves[node]` then records the
+    incidences of the merged node that came from the edge's far end."""
     e = g.edges[eid]
     deg = g.degree()
     internal = [
@@ -73,6 +83,10 @@ def _contract(g: Graph, eid: int, limit: float) -> bool:
     for k in internal:
         g.remove_edge(k)
     g.nodes[a] = np.mean(mids, axis=0)
+    if halves is not None:
+        halves[a] = {
+            (k, side) for k, f in g.edges.items() for side in (0, 1) if (f.a, f.b)[side] == b
+        }
     for f in g.edges.values():
         if f.a == b:
             f.a = a
@@ -254,6 +268,26 @@ def _double_end(
     return min(back) >= np.cos(np.radians(75.0))
 
 
+def _stacked_index(
+    stem: np.ndarray,
+    s: np.ndarray,
+    inner: np.ndarray,
+    width: float,
+    stacked_at: Callable[[np.ndarray], np.ndarray] | None,
+) -> int | None:
+    """Index (inside the stretch) of the middle of the stacked run on a stretch's stem, when
+    at least half a rope width of it lies on strands stacked on strands; else None."""
+    if stacked_at is None:
+        return None
+    on = np.asarray(stacked_at(stem), bool)
+    if s[-1] * on.mean() < 0.5 * width or not (on & inner).any():
+        return None
+    idx = np.nonzero(on)[0]
+    k = int(np.rint(np.average(idx, weights=np.gradient(s)[idx])))
+    cand = np.nonzero(inner)[0]
+    return int(cand[np.argmin(np.abs(cand - k))])
+
+
 def merge_double_stretches(
     g: Graph,
     width: float,
@@ -262,6 +296,7 @@ def merge_double_stretches(
     double: float = 1.5,
     cross_below: float = 1.35,
     only: set[int] | None = None,
+    stacked_at: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[int, MergedStretch]:
     """Contract stretches that carry two strands (edges of `min_len`+ rope widths between two
     3-way forks whose footprint is double width, >= `double` widths, next to both forks).
@@ -273,7 +308,9 @@ def merge_double_stretches(
     at the other); strands in contact keep their sides. Each strand is routed through the
     stretch half the surplus width off its centre, and the stretch becomes one 4-way node.
     Stretches of 1 to `min_len` widths count only when double width all along (contact).
-    `only` limits the search to those edges.
+    `only` limits the search to those edges. With `stacked_at` (whether skeleton points lie
+    on strands stacked on strands, from height), a stretch with a stacked run inside is a
+    crossing there even where the blob never narrows (strands in contact either side of it).
     """
     out: dict[int, MergedStretch] = {}
     done: set[int] = set()
@@ -320,6 +357,11 @@ def merge_double_stretches(
         k = int(np.argmin(np.where(inner, smooth, np.inf)))
         narrow = float(smooth[k] / width)
         crossing = narrow < cross_below and s[-1] >= min_len * width
+        # strands in contact either side of a crossing: the blob never narrows, but one strand
+        # lies on the other there (height)
+        on_top = None if crossing else _stacked_index(stem, s, inner, width, stacked_at)
+        if on_top is not None:
+            crossing, k = True, on_top
         if not crossing:
             k = len(stem) // 2
         lu = _left_arm(g, arms_u, branch_direction(stem, 0.6 * width), width)
@@ -341,13 +383,16 @@ def merge_double_stretches(
         done.add(eid)
 
 
-def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None) -> int:
+def merge_close_junctions(
+    g: Graph, merge_len: float, width: float | None = None, halves: dict | None = None
+) -> int:
     """Contract short edges between junctions (crossings thinned into two Ys).
 
     Two strands of width w crossing at angle a overlap over about w / sin(a / 2) along their
     bisector, so the allowed edge length grows for shallow crossings (read from the opening
     angle of each Y). Only two 3-way nodes that are each other's nearest junction merge, into
-    one 4-way node, so a Y next to an unrelated T is left alone. Returns the number of merges.
+    one 4-way node, so a Y next to an unrelated T is left alone. Returns the number of merges;
+    `halves` records which incidences of each merged node came from which Y (`_contract`).
     """
     merges = 0
     changed = True
@@ -376,7 +421,7 @@ def merge_close_junctions(g: Graph, merge_len: float, width: float | None = None
                 for n in (e.a, e.b)
                 for fid, f in g.edges.items()
             )
-            if not nearest or not _contract(g, eid, limit):
+            if not nearest or not _contract(g, eid, limit, halves):
                 continue
             merges += 1
             changed = True
@@ -505,6 +550,7 @@ def find_junctions(
     stacked_cover: Callable[[np.ndarray], float] | None = None,
     arm_value: Callable[[np.ndarray], float] | None = None,
     local_width: Callable[[np.ndarray], np.ndarray] | None = None,
+    stacked_at: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[int, Junction]:
     """Merge Y-Y pairs, then pair the branches of every node of degree >= 2.
 
@@ -515,7 +561,8 @@ def find_junctions(
 
     With `local_width` (footprint width in px at skeleton points), stretches carrying two
     strands (a shallow crossing's blob, strands in contact) are contracted next, their pairing
-    read from the footprint's shape (`merge_double_stretches`).
+    read from the footprint's shape (`merge_double_stretches`; with `stacked_at`, whether
+    points lie on strands stacked on strands, also from the height).
 
     With `expected_ends` (2 for one rope), while the graph implies more rope ends than that,
     the closest two "touch" junctions joined by an edge (up to 8 rope widths) are taken to be
@@ -526,14 +573,17 @@ def find_junctions(
         stacked = contract_stacked_edges(g, width, stacked_cover, arm_value)
     merged: dict[int, MergedStretch] = {}
     if local_width is not None:
-        merged = merge_double_stretches(g, width, local_width)
-    merge_close_junctions(g, 2.5 * width if merge_len is None else merge_len, width)
+        merged = merge_double_stretches(g, width, local_width, stacked_at=stacked_at)
+    halves: dict[int, set] = {}
+    merge_close_junctions(g, 2.5 * width if merge_len is None else merge_len, width, halves)
 
     def pair_all() -> dict[int, Junction]:
         out: dict[int, Junction] = {}
         for node, inc in g.incidences().items():
             if len(inc) >= 2:
                 j = pair_junction(g, node, inc, width, branch_value, value_scale)
+                if node in halves:
+                    j.halves = [int(b in halves[node]) for b in j.branches]
                 sc = stacked.get(node)
                 if sc is not None and set(inc) == {*sc.upper, *sc.lower}:
                     at = {b: k for k, b in enumerate(j.branches)}
@@ -555,7 +605,9 @@ def find_junctions(
         touch = {n for n, j in out.items() if j.kind == "touch"}
         pairs = {k for k, e in g.edges.items() if e.a in touch and e.b in touch and e.a != e.b}
         if pairs:
-            more = merge_double_stretches(g, width, local_width, double=1.4, only=pairs)
+            more = merge_double_stretches(
+                g, width, local_width, double=1.4, only=pairs, stacked_at=stacked_at
+            )
             if more:
                 merged.update(more)
                 out = pair_all()
@@ -570,7 +622,7 @@ def find_junctions(
             for eid, e in g.edges.items()
             if e.a != e.b and e.a in touch and e.b in touch and e.length < 8 * width
         )
-        if not any(_contract(g, eid, 8 * width) for _, eid in cand):
+        if not any(_contract(g, eid, 8 * width, halves) for _, eid in cand):
             break
         out = pair_all()
     return out
