@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import draw_polyline
 
 from core.data.polyline import resample_polyline
 from core.perception import load_snapshot, perceive
@@ -62,8 +63,6 @@ def test_settled_figure_eight_with_strands_in_contact(tmp_path, name, seed):
 def test_strands_touching_side_by_side_are_a_contact_not_a_crossing():
     """Two parallel strands touching at one spot thin into an H (two Ts and a short bridge);
     merged into one junction, each strand still passes straight through its own T."""
-    from conftest import draw_polyline
-
     from core.perception.centerline import clean_mask, distance_px, local_width, mask_graph
     from core.perception.crossings import find_junctions
 
