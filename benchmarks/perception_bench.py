@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import statistics
 import sys
 import tempfile
@@ -24,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_machine import describe
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -222,8 +222,7 @@ def main() -> None:
     summary = {
         "source": source,
         "segmenter": args.segmenter,
-        "machine": f"{platform.node()} {platform.processor() or platform.machine()}, "
-        f"{__import__('os').cpu_count()} cores",
+        "machine": describe(),
         "snapshots": len(rows),
         "failed": len(rows) - len(ok),
         "centerline_err_mm_mean": float(np.mean([r["err_mm"] for r in ok])) if ok else None,

@@ -20,15 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
+from bench_machine import cpu_model
 
 
 def _cpu_seconds() -> float:
@@ -74,7 +66,7 @@ def main() -> None:
         "wall_s": round(wall, 1),
         "cpu_s": round(cpu, 1),
         "load_avg_1min_start_end": [round(load0[0], 2), round(load1[0], 2)],
-        "machine": f"{os.cpu_count()} cores, {_cpu_model()}, {platform.system()}",
+        "machine": f"{os.cpu_count()} cores, {cpu_model()}, {platform.system()}",
         "per_demo_stage_s_median": {
             k: round(statistics.median(d["timings"].get(k, 0.0) for d in demos), 2) for k in stages
         },

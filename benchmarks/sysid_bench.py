@@ -17,11 +17,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
+from bench_machine import describe
 
 
 def _load() -> str:
@@ -115,7 +115,7 @@ def run(args, start: str) -> dict:
         "fit_cpu_s": trace.cpu_seconds,
         "load_before": load0,
         "load_after": load1,
-        "machine": f"{os.cpu_count()} cores, {platform.processor() or platform.machine()}",
+        "machine": describe(),
         "sim_commit": os.popen("git rev-parse --short HEAD").read().strip(),
     }
     if args.plot:
