@@ -163,7 +163,8 @@ def playable(
             break
         except SimulationDiverged as exc:  # one candidate: rope k of the batch is demo k
             kept = [d for k, d in enumerate(kept) if k not in set(exc.ropes)]
-    return kept, [d.demo_id for d in demos if d not in kept]
+    ids = {d.demo_id for d in kept}
+    return kept, [d.demo_id for d in demos if d.demo_id not in ids]
 
 
 def evaluate(

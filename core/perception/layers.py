@@ -86,7 +86,7 @@ def pair_by_bending(
     nodes = []
     for node, j in junctions.items():
         # paired as a crossing or as strands bridged side by side (`Junction.bridged`)
-        if j.kind not in ("crossing", "contact") or j.contact or len(j.branches) != 4:
+        if not (j.kind == "crossing" or (j.bridged and not j.contact)) or len(j.branches) != 4:
             continue
         if not blobs or j.upper is not None:
             continue

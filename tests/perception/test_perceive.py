@@ -80,9 +80,10 @@ def test_perceive_matches_truth(perceived, kind, segmenter):
 
 KNOWN_AMBIGUOUS = pytest.mark.xfail(
     strict=True,
-    reason="since the renderer casts through OpenCV pixel centres, one overhand crossing's "
-    "pairing margin from the plane segmenter is 0.06 (0.81 before): perception answers right "
-    "but warns 'ambiguous strand pairing' (for perception's owner to look at)",
+    reason="known false warning: on this rendered overhand the plane segmenter's pairing "
+    "margin at one crossing is 0.06 (0.81 before the renderer cast through OpenCV pixel "
+    "centres), so perception answers right but also warns 'ambiguous strand pairing'; strict, "
+    "so the mark must go when the margin recovers",
 )
 
 
