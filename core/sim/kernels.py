@@ -272,6 +272,48 @@ def kernels():
     return set_gripper_poses, rope_points, rod_solve, slide_grasps
 
 
+@cache
+def predict_kernel():
+    """The rod step's inertial prediction (compiled once): each free body's pose after one
+    substep of Newton's integrate (gravity, velocity, gyroscopic term), into `pred`."""
+    import warp as wp
+
+    kernels()  # the module's warp settings
+
+    @wp.kernel
+    def predict(
+        body_q: wp.array(dtype=wp.transform),
+        body_qd: wp.array(dtype=wp.spatial_vector),
+        body_com: wp.array(dtype=wp.vec3),
+        inertia: wp.array(dtype=wp.mat33),
+        inv_I: wp.array(dtype=wp.mat33),
+        inv_m: wp.array(dtype=float),
+        body_world: wp.array(dtype=wp.int32),
+        gravity: wp.array(dtype=wp.vec3),
+        dt: float,
+        pred: wp.array(dtype=wp.transform),
+    ):
+        # the same update as Newton's integrate_rigid_body (semi-implicit Euler, no forces but
+        # gravity): the rod is then solved where XPBD's integrate will put the bodies
+        tid = wp.tid()
+        q = body_q[tid]
+        if inv_m[tid] == 0.0:
+            pred[tid] = q
+            return
+        r0 = wp.transform_get_rotation(q)
+        com = body_com[tid]
+        x0 = wp.transform_point(q, com)
+        v1 = wp.spatial_top(body_qd[tid]) + gravity[body_world[tid]] * dt
+        x1 = x0 + v1 * dt
+        wb = wp.quat_rotate_inv(r0, wp.spatial_bottom(body_qd[tid]))
+        tb = -wp.cross(wb, inertia[tid] * wb)
+        w1 = wp.quat_rotate(r0, wb + inv_I[tid] * tb * dt)
+        r1 = wp.normalize(r0 + wp.quat(w1, 0.0) * r0 * 0.5 * dt)
+        pred[tid] = wp.transform(x1 - wp.quat_rotate(r1, com), r1)
+
+    return predict
+
+
 # Warp's CPU graph capture is process-wide: kernels launched by any thread while one RopeSim
 # captures land in its graph ("Graph capture already in progress" or a corrupted graph). The
 # inspector simulates several demos at once in threads, so every RopeSim entry point that

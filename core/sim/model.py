@@ -16,6 +16,7 @@ from core.sim.geometry import segment_frames
 DEFAULT_SUBSTEPS = 10
 DEFAULT_ITERATIONS = 2
 DEFAULT_COLLIDE_EVERY = 5
+DEFAULT_CONTACT_MATCHING = "sticky"
 CONTACT_SKIN = 0.15  # contact skin per capsule, fraction of the radius (absorbs solver slop)
 DEFAULT_ROD_PASSES = 1
 # [N] axial stiffness EA of the rod kernel's joints: 0.06 % stretch under a 0.3 N hanging rope's
@@ -144,7 +145,10 @@ class ModelBuilding:
         self.control = self.model.control()
         per_world = self.n_seg * 6 + 16
         self.pipeline = newton.CollisionPipeline(
-            self.model, rigid_contact_max=per_world * self.n_worlds, broad_phase=self._broad_phase
+            self.model,
+            rigid_contact_max=per_world * self.n_worlds,
+            broad_phase=self._broad_phase,
+            contact_matching=self._contact_matching,
         )
         self.contacts = self.pipeline.contacts()
         gid = np.array(
@@ -178,6 +182,8 @@ class ModelBuilding:
             wp.zeros(rows, dtype=wp.vec3, device=self.device),
             wp.zeros(rows, dtype=wp.vec3, device=self.device),
         ]
+        # the rod kernel's working copy of the poses: predicted by integrate, then solved
+        self._pred_q = wp.zeros(self.model.body_count, dtype=wp.transform, device=self.device)
         self._pinned = np.zeros(self.model.body_count, dtype=np.int32)
         self._pinned_wp = wp.array(self._pinned, dtype=int, device=self.device)
         self._points = wp.zeros(self.n_worlds * self.n_points, dtype=wp.vec3, device=self.device)

@@ -28,9 +28,10 @@ from core.sim import quat as Q
 from core.sim.geometry import min_segment_distance, prepare_initial, segment_frames
 from core.sim.grasp import Grasping
 from core.sim.gripper import DEFAULT_CAPTURE_RADIUS, GripperState
-from core.sim.kernels import kernels, serialized
+from core.sim.kernels import kernels, predict_kernel, serialized
 from core.sim.model import (
     DEFAULT_COLLIDE_EVERY,
+    DEFAULT_CONTACT_MATCHING,
     DEFAULT_ITERATIONS,
     DEFAULT_ROD_PASSES,
     DEFAULT_SUBSTEPS,
@@ -73,6 +74,7 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
         collide_every: int = DEFAULT_COLLIDE_EVERY,
         rod_passes: int = DEFAULT_ROD_PASSES,
         broad_phase: str | None = None,
+        contact_matching: str = DEFAULT_CONTACT_MATCHING,
     ):
         import warp as wp
 
@@ -120,6 +122,7 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
         self._contact_gap = contact_gap
         self._solver_options = dict(solver_options or {})
         self._broad_phase = broad_phase
+        self._contact_matching = contact_matching
         self._build()
         self._initial = (  # what reset() restores besides the rope: joints as built
             self._joint_child.copy(),
@@ -214,26 +217,47 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
                 outputs=[self.model.joint_X_p],
                 device=self.device,
             )
-            # the rope's own joints first, then XPBD (gravity, contacts, grasps), so that
-            # contacts have the last word in every substep
-            self._rod(dt)
-            self.state_0.clear_forces()
+            # One XPBD substep: contacts found at the substep's start (friction holds the
+            # contact points found there), the rod's joints solved on the predicted poses and
+            # applied as velocity (integrate then moves the bodies exactly there), then XPBD's
+            # integrate, contacts and grasps. The rod's correction enters the positions once,
+            # inside the step whose friction resists it.
             if k % self.collide_every == 0:
                 self.pipeline.collide(self.state_0, self.contacts)
+            self._rod(dt)
+            self.state_0.clear_forces()
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
         self._update_points()
 
     def _rod(self, dt: float) -> None:
-        """One launch of the rod kernel on the current state (every rope's joints)."""
+        """The rod kernel on the predicted poses of the current state (every rope's joints):
+        its corrections go into the velocities only (state_0.body_q stays where it was)."""
         import warp as wp
 
         _, _, rod_solve, _ = kernels()
         wp.launch(
+            predict_kernel(),
+            dim=self.model.body_count,
+            inputs=[
+                self.state_0.body_q,
+                self.state_0.body_qd,
+                self.model.body_com,
+                self.model.body_inertia,
+                self.model.body_inv_inertia,
+                self.model.body_inv_mass,
+                self.model.body_world,
+                self.model.gravity,
+                dt,
+            ],
+            outputs=[self._pred_q],
+            device=self.device,
+        )
+        wp.launch(
             rod_solve,
             dim=self.n_worlds,
             inputs=[
-                self.state_0.body_q,
+                self._pred_q,
                 self.state_0.body_qd,
                 self.model.body_inv_mass,
                 self.model.body_inv_inertia,

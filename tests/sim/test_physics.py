@@ -162,12 +162,6 @@ def test_settle_keeps_the_crossing(warm_sim, rope_a):
     assert settled[:, 2].min() > 0.8 * rope_a.radius
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known regression of issue 16's rod twin: a rope at rest keeps creeping (this arc: "
-    "3.0 mm off at 1 s, 2.0 mm more by 2 s; the twin before it 0.22 and 0.11, the VBD world 0.26 "
-    "and 0; docs/benchmarks.md, 'The twin at rest'). Remove the mark when the twin holds again.",
-)
 def test_a_resting_arc_stays_where_it_lies(warm_sim):
     """A constant-curvature arc on the table, grippers parked: it stops moving within 1 s, as
     the world rope does (benchmarks/twin_hold_bench.py measures the demos' ropes too)."""
