@@ -199,11 +199,32 @@ class Raster:
         key = ("_hm", radius)
         cache = self.__dict__.setdefault("_cache", {})
         if key not in cache:
-            filled = np.where(np.isnan(self.height), -np.inf, self.height).astype(np.float32)
             k = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
-            hm = cv2.dilate(filled, k, borderType=cv2.BORDER_REPLICATE).astype(np.float64)
-            cache[key] = np.where(np.isfinite(hm), hm, np.nan)
+            hm = cv2.dilate(_seen32(self.height), k, borderType=cv2.BORDER_REPLICATE)
+            cache[key] = _unseen_nan(hm)
         return cache[key]
+
+
+@njit(cache=True, nogil=True)
+def _seen32(height):
+    """height as float32 with -inf where nothing was seen (NaN): what a max filter can take."""
+    out = np.empty(height.shape, np.float32)
+    for r in range(height.shape[0]):
+        for c in range(height.shape[1]):
+            v = height[r, c]
+            out[r, c] = -np.inf if np.isnan(v) else np.float32(v)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _unseen_nan(hm):
+    """float32 heights -> float64 with NaN where no cell in reach was seen (-inf)."""
+    out = np.empty(hm.shape, np.float64)
+    for r in range(hm.shape[0]):
+        for c in range(hm.shape[1]):
+            v = hm[r, c]
+            out[r, c] = np.nan if v == -np.inf else np.float64(v)
+    return out
 
 
 @njit(cache=True, nogil=True)
@@ -222,17 +243,17 @@ def _sample(grid, xy):
 def _mean_height(x, y, hz, h, w):
     """Mean of the heights hz of the samples in each cell (NaN where none; summed in sample
     order) and which cells have any."""
-    total = np.zeros((h, w))
-    count = np.zeros((h, w))
+    height = np.zeros((h, w))
+    count = np.zeros((h, w), np.int32)
     for i in range(len(x)):
-        total[y[i], x[i]] += hz[i]
-        count[y[i], x[i]] += 1.0
-    height = np.full((h, w), np.nan)
-    occ = count > 0
+        height[y[i], x[i]] += hz[i]
+        count[y[i], x[i]] += 1
+    occ = np.empty((h, w), np.bool_)
     for r in range(h):
         for c in range(w):
-            if occ[r, c]:
-                height[r, c] = total[r, c] / count[r, c]
+            n = count[r, c]
+            occ[r, c] = n > 0
+            height[r, c] = height[r, c] / n if n > 0 else np.nan
     return height, occ
 
 

@@ -283,13 +283,38 @@ def voxel_downsample(
     """Average points and colours per voxel; keep the smallest pixel footprint of each voxel.
     Voxels come out in the order of their (x, y, z) grid index."""
     P, C, F = (np.ascontiguousarray(X, dtype=np.float64) for X in (P, C, F))
-    flat = _voxel_keys(P, float(voxel))
-    order = np.argsort(flat, kind="stable")
-    fs = flat[order]
-    new = np.r_[True, fs[1:] != fs[:-1]]
-    inv = np.empty(len(flat), np.int64)
-    inv[order] = np.cumsum(new) - 1
-    return _voxel_means(inv, int(new.sum()), P, C, F)
+    inv, n = _voxel_index(_voxel_keys(P, float(voxel)))
+    return _voxel_means(inv, n, P, C, F)
+
+
+@njit(cache=True, nogil=True)
+def _voxel_index(flat):
+    """Each point's voxel numbered in ascending key order, and the number of voxels: a stable
+    LSD radix sort of the non-negative keys (11-bit digits), then one pass over the runs."""
+    n = len(flat)
+    order = np.arange(n)
+    tmp = np.empty(n, np.int64)
+    top = flat.max() if n else 0
+    shift = 0
+    while n and (top >> shift) > 0:
+        count = np.zeros(2049, np.int64)
+        for i in range(n):
+            count[((flat[order[i]] >> shift) & 2047) + 1] += 1
+        for d in range(2048):
+            count[d + 1] += count[d]
+        for i in range(n):
+            d = (flat[order[i]] >> shift) & 2047
+            tmp[count[d]] = order[i]
+            count[d] += 1
+        order, tmp = tmp, order
+        shift += 11
+    inv = np.empty(n, np.int64)
+    v = -1
+    for i in range(n):
+        if i == 0 or flat[order[i]] != flat[order[i - 1]]:
+            v += 1
+        inv[order[i]] = v
+    return inv, v + 1
 
 
 def fuse_points(

@@ -95,6 +95,24 @@ def test_rasterise_splats_sparse_samples_as_discs():
     np.testing.assert_array_equal(r.height, mean)
 
 
+def test_height_max_is_the_max_over_seen_cells_in_reach():
+    from core.perception.centerline import Raster
+
+    rng = np.random.default_rng(3)
+    h = rng.uniform(0, 0.02, (40, 60))
+    h[rng.uniform(size=h.shape) < 0.6] = np.nan
+    h[10:20, 10:20] = np.nan  # a patch with nothing seen in reach of its centre
+    r = Raster(occupancy=np.isfinite(h), height=h, u0=0.0, v0=0.0, cell=0.001)
+    for radius in (1, 2):
+        pad = np.pad(h.astype(np.float32), radius, mode="edge")
+        win = np.lib.stride_tricks.sliding_window_view(pad, (2 * radius + 1,) * 2)
+        seen = np.isfinite(win).any(axis=(2, 3))
+        want = np.full(h.shape, np.nan)
+        want[seen] = np.nanmax(win[seen], axis=(1, 2)).astype(np.float64)
+        np.testing.assert_array_equal(r.height_max(radius), want)
+    assert np.isnan(r.height_max(1)[15, 15])
+
+
 @pytest.mark.parametrize("name", ["plane", "mask"])
 def test_segmenters_mark_only_pixels_with_depth(snapshots, tmp_path, name):
     import shutil
