@@ -76,6 +76,8 @@ def test_synth_then_process_through_the_cli(tmp_path) -> None:
 
     done = _cli("process", str(out))
     assert "1/1 demos ok" in done.stdout
+    # warp's per-module load lines ("Module ... load on device 'cpu' took 0.7 ms") stay off
+    assert "load on device" not in done.stdout + done.stderr
     again = Dataset.open(out).demo(info.id)
     res, pb = read_perception(again), read_playback(again)
     assert res is not None and pb is not None

@@ -76,14 +76,13 @@ def register(app: typer.Typer) -> None:
         import time
         import warnings
 
-        import warp as wp
         from rich.console import Console
         from rich.table import Table
 
         from core.sim.demo import run_demo
+        from core.sim.kernels import quiet_warp
 
-        wp.config.quiet = True
-        wp.config.log_level = wp.LOG_WARNING
+        quiet_warp()
         console = Console()
         t0 = time.perf_counter()
         with console.status("building the rope (first run compiles kernels, ~30 s)..."):

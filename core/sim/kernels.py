@@ -8,14 +8,22 @@ import threading
 from functools import cache
 
 
+def quiet_warp() -> None:
+    """No start-up banner and no per-module "load took N ms" lines (they drown the CLI's
+    output); ROPETWIN_WARP_VERBOSE=1 keeps them. Call before the first Newton model is built."""
+    import warp as wp
+
+    if not os.environ.get("ROPETWIN_WARP_VERBOSE"):
+        wp.config.quiet = True
+        wp.config.log_level = getattr(wp, "LOG_WARNING", wp.config.log_level)
+
+
 @cache
 def kernels():
     """(set_gripper_poses, rope_points, rod_solve, slide_grasps), compiled once."""
     import warp as wp
 
-    # Per-module "load took N ms" lines drown the CLI's output; ROPETWIN_WARP_VERBOSE=1 keeps them.
-    if not os.environ.get("ROPETWIN_WARP_VERBOSE"):
-        wp.config.quiet = True
+    quiet_warp()
 
     @wp.kernel
     def set_gripper_poses(

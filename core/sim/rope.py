@@ -28,7 +28,7 @@ from core.sim import quat as Q
 from core.sim.geometry import min_segment_distance, prepare_initial, segment_frames
 from core.sim.grasp import Grasping
 from core.sim.gripper import DEFAULT_CAPTURE_RADIUS, GripperState
-from core.sim.kernels import kernels, predict_kernel, serialized
+from core.sim.kernels import kernels, predict_kernel, quiet_warp, serialized
 from core.sim.model import (
     DEFAULT_COLLIDE_EVERY,
     DEFAULT_CONTACT_MATCHING,
@@ -78,6 +78,7 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
     ):
         import warp as wp
 
+        quiet_warp()
         starts = np.asarray(particles0, dtype=np.float64)
         if starts.ndim == 2:
             starts = validate_particles(starts)[None]

@@ -106,16 +106,6 @@ def rope_rng(dataset_seed: int, rope_id: str) -> np.random.Generator:
     return np.random.default_rng([int(dataset_seed), 7919, ROPE_IDS.index(rope_id)])
 
 
-def _quiet_warp() -> None:
-    try:
-        import warp as wp
-
-        wp.config.quiet = True  # no start-up banner
-        wp.config.log_level = getattr(wp, "LOG_WARNING", wp.config.log_level)  # no module loads
-    except ImportError:  # pragma: no cover - warp is a dependency
-        pass
-
-
 def generate_demo(
     dataset_path: str | os.PathLike[str], spec: DemoSpec, preset: SynthPreset, overwrite: bool
 ) -> dict[str, Any]:
@@ -133,12 +123,12 @@ def _generate_demo(
 ) -> dict[str, Any]:
     import time
 
-    _quiet_warp()
     from core.data.polyline import resample_polyline
     from core.data.rope_params import ROPE_PRESETS
     from core.data.store import Dataset
     from core.data.teleop import import_teleop
     from core.data.wrist_depth import metres_to_mm
+    from core.sim.kernels import quiet_warp
     from core.synth.knots import KnotLayout, find_crossings, same_topology
     from core.synth.operator import script_demo
     from core.synth.render import default_wrist_cameras, snapshot_views, table_mesh
@@ -151,6 +141,8 @@ def _generate_demo(
         world_params,
     )
     from core.synth.wrist import gripper_meshes, render_wrist_streams, wrist_calibration
+
+    quiet_warp()
 
     start = time.perf_counter()
     ds = Dataset.open(dataset_path)
