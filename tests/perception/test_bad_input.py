@@ -4,7 +4,7 @@ import shutil
 
 import numpy as np
 import pytest
-from conftest import render_layout
+from perception_helpers import render_layout
 
 from core.perception import PerceptionError, load_snapshot, perceive
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import draw_polyline
+from perception_helpers import draw_polyline
 
 from core.data.polyline import resample_polyline
 from core.perception import load_snapshot, perceive

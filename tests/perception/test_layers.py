@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from conftest import draw_polyline
+from perception_helpers import draw_polyline
 
 
 def _figure_eight_mask():

@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import render_layout
+from perception_helpers import render_layout
 
 from core.perception import load_snapshot, perceive
 from core.perception.ordering import refine_crossing

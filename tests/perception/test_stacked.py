@@ -5,7 +5,7 @@ whose arms start higher on top."""
 from __future__ import annotations
 
 import numpy as np
-from conftest import draw_polyline
+from perception_helpers import draw_polyline
 
 W = 7
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import draw_polyline
+from perception_helpers import draw_polyline
 
 from core.perception import PerceptionError, trace_mask
 from core.perception.trace import trace_mask_detailed
