@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import platform
 import socket
 import statistics
 import sys
@@ -23,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_machine import describe
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))  # tests/chromium.py: the browser tests' Chromium
@@ -73,7 +73,7 @@ def main() -> None:
 
     dataset = args.dataset or _bench_dataset(args.frames)
     running = launch(dataset, port=_free_port(), api_port=0)
-    results: dict = {"machine": f"{platform.node()} ({platform.processor() or platform.machine()})"}
+    results: dict = {"machine": describe()}
     try:
         with sync_playwright() as p:
             browser = launch_chromium(p)

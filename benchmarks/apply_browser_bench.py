@@ -21,12 +21,13 @@ import argparse
 import importlib.util
 import json
 import os
-import platform
 import socket
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from bench_machine import describe
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests" / "app"))
@@ -184,7 +185,7 @@ def main() -> None:
     finally:
         running.stop()
     res = {
-        "machine": platform.node(),
+        "machine": describe(),
         "cpu_count": os.cpu_count(),
         "frames": args.frames,
         "first_page_s": t_page,

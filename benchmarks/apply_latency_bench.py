@@ -23,11 +23,12 @@ import functools
 import importlib.util
 import json
 import os
-import platform
 import tempfile
 import threading
 import time
 from pathlib import Path
+
+from bench_machine import describe
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -146,7 +147,7 @@ def main() -> None:
         }
         rows.append(row)
         print(json.dumps(row), flush=True)
-    res = {"machine": platform.node(), "cpu_count": os.cpu_count(), "frames": args.frames}
+    res = {"machine": describe(), "frames": args.frames}
     res["warm_up_at_start_s"] = warm_s
     res["rounds"] = rows
     Path(args.out).write_text(json.dumps(res, indent=2))

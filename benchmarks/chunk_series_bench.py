@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import tempfile
 import time
@@ -34,6 +33,8 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench_machine import describe
 
 from core.data.store import Dataset  # noqa: E402
 from core.policy.configuration_act import ACTConfig  # noqa: E402
@@ -233,8 +234,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.manual_seed(0)
     res = {
-        "machine": f"{platform.node()} {platform.processor() or platform.machine()}, "
-        f"{os.cpu_count()} cores, {torch.get_num_threads()} torch threads",
+        "machine": f"{describe()}, {torch.get_num_threads()} torch threads",
         "load_average_start": os.getloadavg(),
         "mode": args.mode,
     }

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -21,6 +20,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench_machine import describe
 
 from core.policy.dataset import ChunkDataset, DemoArrays, all_chunk_indices, chunk_indices  # noqa: E402
 
@@ -78,7 +79,7 @@ def main() -> None:
 
     assert np.array_equal(eval_old(), eval_new())
     res = {
-        "machine": f"{platform.node()}, {os.cpu_count()} cores",
+        "machine": describe(),
         "load_average": os.getloadavg(),
         "demos": args.demos,
         "frames": args.frames,

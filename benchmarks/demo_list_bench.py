@@ -13,13 +13,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from bench_machine import describe
 
 from core.perception.derived import SUMMARY_FILE
 
@@ -65,7 +66,7 @@ def main() -> None:
             cold.append(t)
             warm.append(first_list(copy)[1])
         res = {
-            "machine": f"{platform.node()} ({os.cpu_count()} cores)",
+            "machine": describe(),
             "load_average": os.getloadavg()[0],
             "dataset": str(args.dataset),
             "demos": n,

@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_machine import describe
 
 
 def _load() -> str:
@@ -273,7 +274,7 @@ def main() -> None:
     for demo_id in tqdm([d for d in gen["demos"] if d not in failed], desc="fidelity"):
         rows.append(measure(ds.demo(demo_id), args.frame_step))
     result = {
-        "machine": f"{os.cpu_count()} CPU cores, load average {load0} at start, {_load()} at end",
+        "machine": f"{describe()}, load average {load0} at start, {_load()} at end",
         "dataset": str(args.dataset),
         "every": args.every,
         "offsets": offsets,

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
 import statistics
 import sys
@@ -26,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_machine import describe
 from data_bench import clone, make_template  # noqa: E402 (the same 300-frame demo)
 
 
@@ -114,7 +114,7 @@ def main() -> None:
     work = Path(tempfile.mkdtemp(prefix="formats_bench_"))
     try:
         row = {
-            "machine": f"{platform.node()}, {os.cpu_count()} CPUs",
+            "machine": describe(),
             "load_start": os.getloadavg()[0],
             "time": time.strftime("%Y-%m-%d %H:%M"),
         }

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import sys
 import time
 import traceback
@@ -24,6 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "reliability"))
 
 import numpy as np  # noqa: E402
+from bench_machine import describe
 from fuzz_targets import FILE_TARGETS, Seeds, allowed_errors, mutate, trace  # noqa: E402
 
 
@@ -98,7 +97,7 @@ def fuzz(seconds: float, seed: int, out: Path) -> dict:
     finally:
         seeds.close()
     return {
-        "machine": f"{platform.node()} ({os.cpu_count()} cores)",
+        "machine": describe(),
         "seconds": round(time.perf_counter() - t0, 1),
         "seed": seed,
         "iterations": counts,

@@ -15,13 +15,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from bench_machine import describe
 
 RESULTS = Path(__file__).resolve().parent / "results" / "record_bench.json"
 
@@ -91,7 +91,7 @@ def main() -> None:
         "rrd_bytes": size,
         "load_average_1min": round(os.getloadavg()[0], 2),
         "cpus": os.cpu_count(),
-        "machine": platform.processor() or platform.machine(),
+        "machine": describe(),
         "when": time.strftime("%Y-%m-%d %H:%M %Z"),
     }
     print(json.dumps({args.label: result}, indent=2))

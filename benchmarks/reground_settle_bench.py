@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_machine import describe
 
 SETTLES = (0.0, 1 / 30, 0.1, 0.2)
 
@@ -80,7 +81,7 @@ def run(dataset: Path, report: dict) -> dict:
         "rows": rows,
         "report": report.get("rope_id"),
         "start": report["start"],
-        "machine": f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}",
+        "machine": f"{describe()}, load {os.getloadavg()[0]:.1f}",
         "sim_commit": os.popen("git rev-parse --short HEAD").read().strip(),
     }
 

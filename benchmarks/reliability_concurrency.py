@@ -19,8 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import re
 import shutil
 import statistics
@@ -35,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "reliabil
 
 import httpx  # noqa: E402
 import numpy as np  # noqa: E402
+from bench_machine import describe  # noqa: E402
 from reliability_helpers import (  # noqa: E402
     build_dataset,
     check_dataset,
@@ -355,7 +354,7 @@ def main() -> None:
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="ropetwin-conc-"))
     try:
-        res: dict[str, Any] = {"machine": f"{platform.node()} ({os.cpu_count()} cores)"}
+        res: dict[str, Any] = {"machine": describe()}
         ds = build_dataset(work / "same", n_demos=1, n_frames=6)
         res["same_demo"] = run_mode(
             ds, ["demo_000"] * args.clients, args.edits, args.ws_clients, args.tabs

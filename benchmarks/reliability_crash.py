@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import random
 import shutil
 import signal
@@ -37,6 +36,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "reliability"))
 
 import httpx  # noqa: E402
+from bench_machine import describe  # noqa: E402
 from reliability_helpers import (  # noqa: E402
     PYTHON,
     REPO,
@@ -340,7 +340,7 @@ def main() -> None:
     work.mkdir(parents=True, exist_ok=True)
     try:
         ds = build_dataset(work / "ds", n_demos=2, n_frames=6)
-        res = {"machine": f"{platform.node()} ({os.cpu_count()} cores)"}
+        res = {"machine": describe()}
         if args.iterations > 0:
             res["corrections"] = crash_corrections(ds, args.iterations, seed=args.seed)
         eds = build_dataset(work / "eds", n_demos=args.export_demos, n_frames=args.export_frames)

@@ -19,8 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import random
 import shutil
 import statistics
@@ -34,6 +32,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "reliability"))
 
 import numpy as np  # noqa: E402
+from bench_machine import describe
 from reliability_helpers import build_dataset, start_server  # noqa: E402
 from reliability_ws import ViserWsClient  # noqa: E402
 
@@ -215,7 +214,7 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="ropetwin-load-"))
-    res: dict[str, Any] = {"machine": f"{platform.node()} ({os.cpu_count()} cores)", "runs": []}
+    res: dict[str, Any] = {"machine": describe(), "runs": []}
     try:
         ds = build_dataset(work / "ds", n_demos=1, n_frames=args.frames)
         for n in [] if args.memory_only else args.clients:

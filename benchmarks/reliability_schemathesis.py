@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import re
 import shutil
 import subprocess
@@ -24,6 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "reliability"))
 
 import httpx  # noqa: E402
+from bench_machine import describe
 from reliability_helpers import build_dataset, check_dataset, start_server  # noqa: E402
 
 TOKEN = "schemathesis-token-0123456789"
@@ -86,7 +85,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     args = ap.parse_args()
-    res = {"machine": f"{platform.node()} ({os.cpu_count()} cores)"}
+    res = {"machine": describe()}
     res.update(run_schemathesis(args.max_examples, args.seed))
     print(res["tail"])
     print(json.dumps({k: v for k, v in res.items() if k not in ("tail", "output")}, indent=2))

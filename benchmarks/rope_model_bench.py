@@ -27,6 +27,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench_machine import describe
+
 from core.data.rope_params import ROPE_PRESETS, RopeParams  # noqa: E402
 from core.sim import accuracy  # noqa: E402
 
@@ -134,7 +136,7 @@ def main() -> None:
         "cable4": lambda pts, p, **kw: CableFace(pts, p, 4, **kw),
     }
     res = {
-        "machine": platform.node(),
+        "machine": describe(),
         "cpu": platform.processor() or platform.machine(),
         "affinity_cores": len(os.sched_getaffinity(0)),
         "rows": [measure(m, makers[m], args.frames) for m in args.models.split(",")],

@@ -19,6 +19,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench_machine import describe  # noqa: E402
+
 from core.data.rope_params import ROPE_PRESETS  # noqa: E402
 from core.sim.model import (  # noqa: E402
     DEFAULT_COLLIDE_EVERY,
@@ -182,7 +184,7 @@ def main() -> None:
         DEARER,
     ]
     res: dict = {
-        "machine": platform.node(),
+        "machine": describe(),
         "cpu": platform.processor() or platform.machine(),
         "affinity_cores": len(os.sched_getaffinity(0)),
         "python": platform.python_version(),

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 import warnings
@@ -19,6 +18,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench_machine import describe
 
 from core.data.rope_params import ROPE_PRESETS  # noqa: E402
 from core.sim.geometry import min_self_distance  # noqa: E402
@@ -83,7 +84,7 @@ def main() -> None:
         )
         print(json.dumps(ropes[-1]), flush=True)
     out = {
-        "machine": platform.node(),
+        "machine": describe(),
         "gpu_name": wp.get_device(args.device).name,
         "ropes": args.ropes,
         "frames": args.frames,

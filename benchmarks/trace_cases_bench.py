@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import sys
 import tempfile
@@ -25,6 +24,7 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+from bench_machine import describe
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -208,8 +208,7 @@ def main() -> None:
     ok = [r for r in rows if "cpu_ms" in r]
     stage_keys = ok[0]["stage_ms"].keys() if ok else []
     summary = {
-        "machine": f"{platform.node()} {platform.processor() or platform.machine()}, "
-        f"{os.cpu_count()} cores",
+        "machine": describe(),
         "load_average": list(os.getloadavg()),
         "cases": len(rows),
         "right": sum(r["right"] for r in rows),
