@@ -67,7 +67,14 @@ def parked(poses: np.ndarray, frames: int) -> np.ndarray:
     return np.repeat(np.asarray(poses[:1]), frames, axis=0)
 
 
-def demo_rows(ds, hold_frames: int) -> list[dict]:
+def twin_params(params, override: dict | None):
+    """The twin's parameters: the catalogue's, with `override` (e.g. fitted values) put in."""
+    import dataclasses
+
+    return dataclasses.replace(params, **override) if override else params
+
+
+def demo_rows(ds, hold_frames: int, override: dict | None = None) -> list[dict]:
     from tqdm import tqdm
 
     from core.data.later_snapshots import later_snapshot_frames
@@ -82,7 +89,7 @@ def demo_rows(ds, hold_frames: int) -> list[dict]:
         except (FileNotFoundError, KeyError, OSError):
             continue
         start = demo.ground_truth("particles100").astype(np.float64)
-        params = ds.rope_params(info.rope_id, 0)
+        params = twin_params(ds.rope_params(info.rope_id, 0), override)
         poses = demo.poses()
         held = playback(start, parked(poses, hold_frames), params, settle_seconds=0.0)
         res = playback(start, poses, params)
@@ -102,7 +109,7 @@ def demo_rows(ds, hold_frames: int) -> list[dict]:
     return rows
 
 
-def arc_rows(params, hold_frames: int, fps: float) -> dict:
+def arc_rows(params, hold_frames: int, fps: float, override: dict | None = None) -> dict:
     from core.sim.playback import playback
     from core.synth.world_rope import world_params_equal, world_playback
 
@@ -111,7 +118,7 @@ def arc_rows(params, hold_frames: int, fps: float) -> dict:
     still[:, :7] = [-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0]
     still[:, 8:15] = [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0]
     still[:, [7, 15]] = 1.0
-    twin = playback(pts, still, params, settle_seconds=0.0)
+    twin = playback(pts, still, twin_params(params, override), settle_seconds=0.0)
     world = world_playback(pts, still, world_params_equal(params), settle_seconds=0.0)
     return {
         "twin_mm": hold_curve(pts, twin.particles, fps),
@@ -130,6 +137,13 @@ def main() -> None:
     ap.add_argument("--hold-seconds", type=float, default=2.0, help="how long the rope rests")
     ap.add_argument("--no-arc", action="store_true", help="skip the arc on twin and world")
     ap.add_argument("--json", type=Path, help="write the rows and means here")
+    ap.add_argument(
+        "--twin-params",
+        type=json.loads,
+        default=None,
+        help="JSON of RopeParams fields the twin takes instead of the catalogue's, e.g. fitted "
+        "ones: '{\"friction\": 1.48}' (the world rope keeps its own)",
+    )
     args = ap.parse_args()
 
     from core.data.store import Dataset
@@ -137,11 +151,12 @@ def main() -> None:
     ds = Dataset.open(args.dataset)
     frames = round(args.hold_seconds * ds.fps) + 1
     load0, c0, w0 = _load(), time.process_time(), time.perf_counter()
-    rows = demo_rows(ds, frames)
+    rows = demo_rows(ds, frames, args.twin_params)
     out = {
         "twin": _commit(),
         "dataset": str(args.dataset),
         "hold_marks_s": [*HOLD_MARKS_S, args.hold_seconds],
+        "twin_params": args.twin_params,
         "demos": rows,
         "mean": {
             "hold_end_mm": round(float(np.mean([r["hold_mm"][-1] for r in rows])), 2),
@@ -151,7 +166,7 @@ def main() -> None:
         },
     }
     if not args.no_arc:
-        out["arc"] = arc_rows(ds.rope_params("rope_a", 0), frames, ds.fps)
+        out["arc"] = arc_rows(ds.rope_params("rope_a", 0), frames, ds.fps, args.twin_params)
     out["cpu_s"] = round(time.process_time() - c0, 1)
     out["wall_s"] = round(time.perf_counter() - w0, 1)
     out["load"] = f"{load0} -> {_load()}"
