@@ -130,112 +130,13 @@ def separate_crossings(points: np.ndarray, radius: float, iterations: int = 30) 
     return pts
 
 
-def _cross_from_above(a0, a1, b0, b1) -> np.ndarray:
-    """Whether segments a0->a1 and b0->b1 ((K, 3) each) cross seen from above."""
-
-    def orient(p, q, r):
-        return (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0])
-
-    return (orient(a0, a1, b0) * orient(a0, a1, b1) < 0) & (
-        orient(b0, b1, a0) * orient(b0, b1, a1) < 0
-    )
-
-
-def fit_chain(
-    points: np.ndarray,
-    params: RopeParams,
-    n: int,
-    clearance: float = 2.1,
-    pull_rounds: int = 60,
-    final_rounds: int = 80,
-) -> np.ndarray:
-    """n joint points of a chain of n - 1 straight links of the rope's rest length each, as close
-    to the polyline `points` as strands `clearance` radii apart allow, above the table.
-
-    The points the arc-length resampling puts on the polyline are the target; their chords are
-    shorter than the links where the rope bends (a tight knot loses up to a quarter of a link
-    per joint) and the links of a coarse chain cut through the strand they cross. Position-based
-    rounds pull the chain towards the target, restore the link lengths and push strands closer
-    than `clearance` apart (the strand on top at a crossing seen from above, read off the
-    polyline's heights, is pushed up, the other down, down to the table); the last rounds
-    only project (lengths, clearance, table). Which strand is on top is kept, and strands are
-    moved only as far as the clearance needs (separate_crossings lifts a tight knot's upper
-    strands by up to 4 cm at 34 points; this moves them by millimetres).
-    """
-    r = params.radius
-    zmin = r + 2e-4
-    fine = resample_to_rest(points, max(len(points), 4 * n), params.length)
-    fine[:, 2] = np.maximum(fine[:, 2], zmin)
-    frac = cumulative_arc_length(fine)
-    frac /= frac[-1]
-    target = resample_to_rest(fine, n, params.length)
-    target[:, 2] = np.maximum(target[:, 2], zmin)
-    link = params.length / (n - 1)
-    x = target.copy()
-    m = n - 1
-    skip = int(np.ceil(np.pi * r / link)) + 2
-    ii, jj = np.triu_indices(m, k=skip)
-    want = clearance * r
-    up = np.array([0.0, 0.0, 1.0])
-    ends = np.zeros(n)
-    ends[:-1] += 1.0
-    ends[1:] += 1.0
-    for k in range(pull_rounds + final_rounds):
-        if k < pull_rounds:
-            x += 0.2 * (target - x)
-        for _ in range(4):  # link lengths (Jacobi, averaged at shared points)
-            d = np.diff(x, axis=0)
-            length = np.linalg.norm(d, axis=1, keepdims=True)
-            corr = 0.5 * (length - link) * d / np.maximum(length, 1e-12)
-            dx = np.zeros_like(x)
-            dx[:-1] += corr
-            dx[1:] -= corr
-            x += dx / ends[:, None]
-        dist, s, t = segment_distances(x[:-1], x[1:])
-        close = dist[ii, jj] < want
-        if k >= pull_rounds and not close.any():
-            if np.abs(np.linalg.norm(np.diff(x, axis=0), axis=1) - link).max() < 1e-5 * link:
-                break
-        if close.any():
-            a, b = ii[close], jj[close]
-            sa, tb = s[a, b], t[a, b]
-            pa = x[a] + sa[:, None] * (x[a + 1] - x[a])
-            pb = x[b] + tb[:, None] * (x[b + 1] - x[b])
-            a_top = np.interp((a + sa) / m, frac, fine[:, 2]) >= np.interp(
-                (b + tb) / m, frac, fine[:, 2]
-            )
-            normal = np.where(a_top[:, None], pa - pb, pb - pa)  # bottom strand -> top strand
-            size = np.linalg.norm(normal, axis=1)
-            crossing = _cross_from_above(x[a], x[a + 1], x[b], x[b + 1])
-            vertical = (size < 1e-9) | (crossing & (normal[:, 2] < 0.5 * size))
-            normal = np.where(vertical[:, None], up, normal / np.maximum(size, 1e-12)[:, None])
-            push = 0.5 * (want + 0.01 * r - dist[a, b])[:, None] * normal  # a little past
-            idx, val = [], []
-            for seg, u, sign in (
-                (np.where(a_top, a, b), np.where(a_top, sa, tb), 1.0),
-                (np.where(a_top, b, a), np.where(a_top, tb, sa), -1.0),
-            ):
-                norm = np.maximum(u**2 + (1.0 - u) ** 2, 1e-9)
-                for off, wgt in ((0, 1.0 - u), (1, u)):
-                    idx.append(seg + off)
-                    val.append(sign * push * (wgt / norm)[:, None])
-            idx = np.concatenate(idx)
-            val = np.concatenate(val)
-            dx = np.stack([np.bincount(idx, val[:, c], minlength=n) for c in range(3)], axis=1)
-            count = np.bincount(idx, minlength=n)
-            x += dx / np.maximum(count, 1.0)[:, None]
-        x[:, 2] = np.maximum(x[:, 2], zmin)
-    return x
-
-
-def prepare_initial(
-    points: np.ndarray, params: RopeParams, n: int | None = None, clearance: float = 2.1
-) -> np.ndarray:
-    """Perceived points -> simulation start: a chain of rest-length links along them, above the
-    table, strands `clearance` radii apart (fit_chain)."""
+def prepare_initial(points: np.ndarray, params: RopeParams, n: int | None = None) -> np.ndarray:
+    """Perceived points -> simulation start: rest spacing, above the table, crossings apart."""
     pts = validate_particles(points)
     n = len(pts) if n is None else n
-    return fit_chain(pts, params, n, clearance)
+    pts = resample_to_rest(pts, n, params.length)
+    pts[:, 2] = np.maximum(pts[:, 2], params.radius + 2e-4)
+    return separate_crossings(pts, params.radius)
 
 
 def segment_frames(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

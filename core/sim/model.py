@@ -19,9 +19,6 @@ DEFAULT_COLLIDE_EVERY = 5
 DEFAULT_CONTACT_MATCHING = "sticky"
 CONTACT_SKIN = 0.15  # contact skin per capsule, fraction of the radius (absorbs solver slop)
 DEFAULT_ROD_PASSES = 1
-# strands of a start this many radii apart: the capsules' contact distance (radius + skin each)
-# and a little more, so no contact pushes the strands apart at the first substep
-START_CLEARANCE = 2.0 + 2.0 * CONTACT_SKIN + 0.02
 # [N] axial stiffness EA of the rod kernel's joints: 0.06 % stretch under a 0.3 N hanging rope's
 # weight, and a regular linear system where two grips hold a straight rope taut
 ROD_AXIAL_STIFFNESS = 500.0

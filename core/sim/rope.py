@@ -37,7 +37,6 @@ from core.sim.model import (
     DEFAULT_SUBSTEPS,
     PARKED_POSES,
     ROD_AXIAL_STIFFNESS,
-    START_CLEARANCE,
     ModelBuilding,
     default_segments,
 )
@@ -49,10 +48,9 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
     """One rope (or W ropes in parallel Newton worlds) with two kinematic grippers.
 
     particles0: (N, 3) ordered points (any N >= 3; `particles()` returns the same N), or
-    (W, N, 3) one start per world. The rest length comes from `params.length`: the capsule
-    chain is fitted along the polyline (centred, links of rest length, above the table, strands
-    apart by the contact distance, keeping which strand is on top: geometry.fit_chain).
-    `segments` capsules (default about 5 radii long) carry the physics.
+    (W, N, 3) one start per world. The rest length comes from `params.length`: the polyline is
+    resampled to it (centred), lifted above the table and crossings are pulled apart keeping
+    which strand is on top. `segments` capsules (default about 5 radii long) carry the physics.
     Per frame `step` moves the grippers from their last command to the new one (linear +
     slerp over the substeps); a gripper that opens releases before the motion, one that closes
     grasps after it (nearest segments within `capture_radius` of its TCP).
@@ -184,9 +182,7 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
             )
         return np.stack(
             [
-                prepare_initial(
-                    validate_particles(s, f"particles0[{w}]"), p, self.n_seg + 1, START_CLEARANCE
-                )
+                prepare_initial(validate_particles(s, f"particles0[{w}]"), p, self.n_seg + 1)
                 for w, (s, p) in enumerate(zip(starts, self.params, strict=True))
             ]
         )
