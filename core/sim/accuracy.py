@@ -188,3 +188,82 @@ def pull_apart(params: RopeParams, n: int = 40, **sim_kw) -> dict:
         "held": bool(sim.grasped_all()[0].all()),
         "slid": sim.grasped_segments() != held0,
     }
+
+
+def heavy_cantilever_drop(bend: float, weight_per_m: float, free: float) -> float:
+    """Tip drop [m] of an inextensible heavy cantilever (elastica, clamped horizontal) of length
+    `free` [m], bending stiffness `bend` [N m^2], weight `weight_per_m` [N/m]: the reference the
+    cantilever probe reads each model's bending stiffness from. Solved in arc length / free for
+    the load qL^3/EI, by continuation from a nearly straight beam."""
+    from scipy.integrate import solve_bvp
+
+    s = np.linspace(0.0, 1.0, 201)
+    y = np.zeros((3, s.size))  # theta (down from horizontal), d theta / ds, drop / free
+    target = weight_per_m * free**3 / bend
+    for load in np.geomspace(min(1.0, target), target, max(2, int(np.log(max(target, 1.0)) * 6))):
+
+        def rhs(u, v, load=load):
+            return np.vstack([v[1], -load * (1.0 - u) * np.cos(v[0]), np.sin(v[0])])
+
+        sol = solve_bvp(rhs, lambda a, b: np.array([a[0], b[1], a[2]]), s, y, tol=1e-6)
+        if not sol.success:
+            raise RuntimeError(f"elastica did not solve at load {load:.3g}: {sol.message}")
+        y = sol.sol(s)
+    return float(y[2, -1] * free)
+
+
+def apparent_bend_stiffness(drop: float, weight_per_m: float, free: float) -> float:
+    """The bending stiffness [N m^2] whose elastica drops its tip by `drop` over `free`."""
+    if not 0.0 < drop < free:
+        raise ValueError(f"a tip drop of {drop:.4f} m over {free:.4f} m has no elastica")
+    return float(
+        np.exp(
+            brentq(
+                lambda lg: heavy_cantilever_drop(np.exp(lg), weight_per_m, free) - drop,
+                np.log(1e-9),
+                np.log(1e2),
+                xtol=1e-4,
+            )
+        )
+    )
+
+
+def cantilever(
+    params: RopeParams, free: float = 0.15, height: float = 0.4, n: int | None = None, **sim_kw
+) -> dict:
+    """The rope grasped `free` from one end and lifted `height` (2 s), held (3 s): the short end
+    stands out as a heavy cantilever. Returns its free length from the grip's edge, the tip's
+    drop below that edge and the bending stiffness an elastica needs for that drop, so models
+    (the twin, the world's cable) can be compared in the parameter's own units."""
+    from core.sim.scenes import PARK_RIGHT
+
+    pts = straight_layout(params, n)
+    sim = _sim(pts, params, sim_kw)
+    grip = pts[0] + np.array([free, 0.0, 0.0])
+    sim.set_grippers(pose16(grip, 0.0, PARK_RIGHT, 1.0))
+    top = grip
+    for t in range(1, 61):
+        s = t / 60
+        top = grip + s * s * (3 - 2 * s) * np.array([0.0, 0.0, height])
+        sim.step(pose16(top, 0.0, PARK_RIGHT, 1.0))
+    for _ in range(90):
+        sim.step(pose16(top, 0.0, PARK_RIGHT, 1.0))
+    held = sim.grasped_segments()[0]
+    if not held:
+        raise RuntimeError("cantilever: the grip let go")
+    starts, ends = sim.segment_axes()
+    p = sim.particles().astype(np.float64)
+    lo = min(held)
+    edge = (
+        starts[lo]
+        if np.linalg.norm(starts[lo] - p[0]) < np.linalg.norm(ends[lo] - p[0])
+        else ends[lo]
+    )
+    free_len = float(np.sum(np.linalg.norm(ends[:lo] - starts[:lo], axis=1)))
+    drop = float(edge[2] - p[0, 2])
+    weight = params.mass_per_m * 9.81
+    try:
+        bend = apparent_bend_stiffness(drop, weight, free_len)
+    except ValueError:
+        bend = float("nan")
+    return {"free": free_len, "drop": drop, "apparent_bend": bend, "held": len(held)}

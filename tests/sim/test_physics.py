@@ -177,3 +177,21 @@ def test_a_resting_arc_stays_where_it_lies(warm_sim):
     rope = playback(pts, still, params, settle_seconds=0.0).particles
     assert rope_distance(pts, rope[30]).mean < 2e-3  # no jump at the start
     assert rope_distance(rope[30], rope[60]).mean < 3e-4  # and no creep once at rest
+
+
+def test_cantilever_reads_a_stiffer_rope_as_stiffer(warm_sim):
+    """The elastica reference matches small-deflection beam theory (q L^4 / 8 EI) and inverts
+    itself; the twin's cantilever drops less the stiffer its rope, and its realised stiffness
+    sits within 10x of the set one at rope_a's nominal (what issue 13's fit relies on)."""
+    from core.data.rope_params import ROPE_PRESETS
+    from core.sim.accuracy import apparent_bend_stiffness, cantilever, heavy_cantilever_drop
+
+    q = 0.045 * 9.81
+    assert heavy_cantilever_drop(1.0, q, 0.15) == pytest.approx(q * 0.15**4 / 8, rel=1e-3)
+    drop = heavy_cantilever_drop(1e-4, q, 0.15)
+    assert apparent_bend_stiffness(drop, q, 0.15) == pytest.approx(1e-4, rel=1e-3)
+    rope = ROPE_PRESETS["rope_a"]
+    soft = cantilever(rope.with_(bend_stiffness=1e-4))
+    stiff = cantilever(rope.with_(bend_stiffness=1e-3))
+    assert stiff["drop"] < 0.8 * soft["drop"], (soft, stiff)
+    assert 1e-5 < soft["apparent_bend"] < 1e-3, soft
