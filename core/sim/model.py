@@ -95,6 +95,9 @@ class ModelBuilding:
             for g in range(2):
                 for _ in range(GRASP_JOINTS_PER_GRIPPER):
                     grasp.append(b.add_joint_fixed(grippers[g], bodies[0], enabled=False))
+        # each world's own table, with that rope's friction: a plane shared by the batch (mean
+        # friction) made one world's playback depend on its neighbours' parameters
+        b.add_ground_plane(cfg=newton.ModelBuilder.ShapeConfig(mu=p.friction))
         return b, bodies, grippers, grasp, half
 
     def _build(self) -> None:
@@ -132,10 +135,6 @@ class ModelBuilding:
                 if body_off != w * self.bodies_per_world or joint_off != w * self.joints_per_world:
                     raise ValueError("every rope of a batch needs the same segment count")
                 self._half.append(half)
-        ground = newton.ModelBuilder.ShapeConfig(
-            mu=float(np.mean([p.friction for p in self.params]))
-        )
-        main.add_ground_plane(cfg=ground)
         self.model = main.finalize(device=self.device)
         self.solver = newton.solvers.SolverXPBD(
             self.model, iterations=self.iterations, **self._solver_options

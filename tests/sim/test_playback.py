@@ -183,3 +183,30 @@ def test_a_rope_launched_off_the_table_is_a_divergence_not_a_result(warm_sim):
     else:  # a twin that keeps this start on the table is welcome; it must stay there
         far = np.linalg.norm(res.particles - start.mean(axis=0), axis=-1).max()
         assert far < FLEW_AWAY_M, far
+
+
+def test_a_ropes_playback_does_not_depend_on_its_batch_neighbours(warm_sim, rope_a):
+    """System identification scores candidate parameters side by side in one batch: a rope's
+    playback must be the same whatever parameters the other worlds have (the table's friction
+    was once the batch's mean)."""
+    pts = straight_layout(rope_a, 40)
+    a = pts[0]
+    drag = np.array(
+        [
+            pose16(a + np.array([0.0, 0.008 * t, 0.0]), 0.0 if t >= 2 else 1.0, PARK_RIGHT, 1.0)
+            for t in range(20)
+        ]
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        same, sticky = (
+            batch_playback(
+                [pts, pts],
+                [drag, drag],
+                [rope_a, rope_a.with_(**other)],
+                device="cpu",
+                settle_seconds=0.1,
+            )[0]
+            for other in ({"damping": rope_a.damping * 1.01}, {"friction": 3 * rope_a.friction})
+        )
+    np.testing.assert_array_equal(same.particles, sticky.particles)
