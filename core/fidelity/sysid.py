@@ -26,13 +26,15 @@ from core.fidelity.observations import Observations
 
 FIT_KEYS = ("bend_stiffness", "twist_stiffness", "damping", "friction", "mass_per_m")
 DIVERGED_SCORE = 1e9  # objective of a candidate whose rope diverged (or observed nothing)
-# how far from the starting value the search may go (factor), within PHYSICAL_RANGE
+# how far from the starting value the search may go (factor), within PHYSICAL_RANGE. Wide for
+# bending: neither the twin nor the synthetic world realises the bending stiffness it is given
+# under load (benchmarks/bend_parity_bench.py), so the fitted value lands far from the set one.
 SEARCH_FACTOR = {
-    "bend_stiffness": 10.0,
+    "bend_stiffness": 100.0,
     "twist_stiffness": 10.0,
     "damping": 10.0,
-    "friction": 3.0,
-    "mass_per_m": 2.0,
+    "friction": 4.0,
+    "mass_per_m": 4.0,
 }
 
 
