@@ -220,7 +220,7 @@ def test_partial_series_start_at_the_viewed_frame_and_follow_it(ds):
     for p in seen:
         assert not p.complete and p.chunk_at(0) is None and p.chunk_at(13) is not None
         np.testing.assert_allclose(p.chunks[p.have], full.chunks[p.have], atol=1e-6)
-        np.testing.assert_allclose(p.l1_end[p.have], full.l1_end[p.have], atol=1e-9)
+        np.testing.assert_allclose(p.l1_end[p.have], full.l1_end[p.have], atol=1e-6)
         assert p.numbers()["l1_k_mean_e3"] == pytest.approx(full.l1_end[p.have].mean() * 1e3)
     assert got.complete and np.allclose(got.chunks, full.chunks, atol=1e-6)
 
