@@ -32,14 +32,16 @@ from rope_model_bench import CableFace  # noqa: E402
 from core.data.rope_params import ROPE_PRESETS  # noqa: E402
 from core.sim import accuracy  # noqa: E402
 
+WORLD_BENDING = {"world": "solver", "world_calibrated": "calibrated"}  # model name -> mode
 
-def world(points, params, **kw):
+
+def world(bending: str):
     """The synthetic world's cable at its own resolution (4 segments per 3 radii)."""
-    return CableFace(points, params, factor=4, **kw)
+    return lambda points, params, **kw: CableFace(points, params, 4, bending, **kw)
 
 
 def sweep(model: str, stiffnesses: list[float], free: float, rope: str) -> list[dict]:
-    kw = {"make": world} if model == "world" else {}
+    kw = {"make": world(WORLD_BENDING[model])} if model in WORLD_BENDING else {}
     rows = []
     for ei in stiffnesses:
         params = ROPE_PRESETS[rope].with_(bend_stiffness=ei)
@@ -66,8 +68,9 @@ def arc_opening(model: str, stiffnesses: list[float], rope: str) -> list[dict]:
     for ei in stiffnesses:
         params = ROPE_PRESETS[rope].with_(bend_stiffness=ei, friction=0.05)
         pts = arc(params)
-        if model == "world":
-            res = world_playback(pts, still, world_params_equal(params), settle_seconds=0.0)
+        if model in WORLD_BENDING:
+            wp = world_params_equal(params, bending=WORLD_BENDING[model])
+            res = world_playback(pts, still, wp, settle_seconds=0.0)
         else:
             res = playback(pts, still, params, settle_seconds=0.0)
         chord = [float(np.linalg.norm(res.particles[t, -1] - res.particles[t, 0])) for t in ARC_T]
@@ -91,7 +94,12 @@ def main() -> None:
         default="1e-5,1e-4,1e-3,1e-2",
         help="bending stiffnesses EI to set [N m^2], comma list",
     )
-    ap.add_argument("--models", default="twin,world", help="twin, world or both (comma list)")
+    ap.add_argument(
+        "--models",
+        default="twin,world,world_calibrated",
+        help="comma list of: twin, world (the cable as Newton takes its parameters), "
+        "world_calibrated (its joint stiffness scaled to bend as EI says)",
+    )
     ap.add_argument("--json", type=Path, help="write the rows here")
     args = ap.parse_args()
     warnings.filterwarnings("ignore")

@@ -36,10 +36,17 @@ from core.sim import accuracy  # noqa: E402
 class CableFace:
     """core.synth.world_rope.WorldRope (the VBD cable) read out as the probes read a RopeSim."""
 
-    def __init__(self, points: np.ndarray, params: RopeParams, factor: int = 1, **kw) -> None:
+    def __init__(
+        self,
+        points: np.ndarray,
+        params: RopeParams,
+        factor: int = 1,
+        bending: str = "solver",
+        **kw,
+    ) -> None:
         from core.synth.world_rope import WorldRope, twin_segments, world_params_equal
 
-        wp = world_params_equal(params)  # factor 4: the world's own count (4 per 3 radii)
+        wp = world_params_equal(params, bending=bending)  # factor 4: the world's own count
         segs = wp.segments if factor == 4 else twin_segments(params) * factor
         self.rope = WorldRope(points, replace(wp, segments=segs), **kw)
         self.n_seg = self.rope.n_seg

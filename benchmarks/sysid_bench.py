@@ -50,6 +50,10 @@ def run(args, start: str) -> dict:
     infos = [i for i in ds.list_demos() if i.rope_id == args.rope]
     train = sorted(i.id for i in infos if i.split == "train")[: args.fit_demos]
     held = sorted(i.id for i in infos if i.split in ("val", "test") and i.id not in train)
+    if args.fit_ids:
+        train = args.fit_ids.split(",")
+    if args.held_out_ids:
+        held = args.held_out_ids.split(",")
     if args.held_out:
         held = held[: args.held_out]
     t0 = time.perf_counter()
@@ -131,6 +135,8 @@ def main() -> None:
     ap.add_argument("--rope", default="rope_a")
     ap.add_argument("--fit-demos", type=int, default=8, help="train demos to fit on")
     ap.add_argument("--held-out", type=int, default=0, help="at most this many (0 = all)")
+    ap.add_argument("--fit-ids", default="", help="comma list: fit on these demos instead")
+    ap.add_argument("--held-out-ids", default="", help="comma list: score these demos instead")
     ap.add_argument("--budget", type=int, default=37, help="candidates simulated in all")
     ap.add_argument("--popsize", type=int, default=6)
     ap.add_argument("--frame-step", type=int, default=3, help="every k-th wrist frame")

@@ -87,3 +87,16 @@ def test_synth_then_process_through_the_cli(tmp_path) -> None:
     assert 0.5 * (gap.min(0).mean() + gap.min(1).mean()) < 0.005  # perceived on the truth
     assert np.linalg.norm(pb.particles[0] - res.particles, axis=1).mean() < 0.02
     assert np.isfinite(pb.particles).all()
+
+
+def test_synth_refuses_an_unknown_world_bending_and_writes_nothing(tmp_path) -> None:
+    out = tmp_path / "ds"
+    proc = subprocess.run(
+        [sys.executable, "-m", "app", "synth", str(out), "--world-bending", "stiff"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode != 0
+    assert "--world-bending" in proc.stderr and "calibrated" in proc.stderr, proc.stderr
+    assert not out.exists()

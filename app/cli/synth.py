@@ -38,6 +38,13 @@ def register(app: typer.Typer) -> None:
         wrist_size: str | None = typer.Option(
             None, "--wrist-size", help="Wrist-camera stream size WxH (default 224x224)."
         ),
+        world_bending: str = typer.Option(
+            "solver",
+            "--world-bending",
+            help="'solver': the world's cable takes EI / segment as its joint stiffness, as "
+            "Newton documents it, and bends ~1e-4 as much as its parameters say; 'calibrated': "
+            "scaled so that it bends as they say (benchmarks/bend_parity_bench.py).",
+        ),
     ) -> None:
         """Generate a synthetic dataset: knots settled in the world sim, 4-view RGB-D snapshots,
         a scripted bimanual operator (100 Hz, resampled to 30 Hz), wrist RGB, ground truth."""
@@ -45,7 +52,12 @@ def register(app: typer.Typer) -> None:
 
         if preset not in PRESETS:
             raise typer.BadParameter(f"unknown preset {preset!r}; choose {', '.join(PRESETS)}")
-        overrides = {}
+        from core.synth.world_rope import BENDING_MODES
+
+        if world_bending not in BENDING_MODES:
+            choices = ", ".join(BENDING_MODES)
+            raise typer.BadParameter(f"unknown --world-bending {world_bending!r}; choose {choices}")
+        overrides = {"world_bending": world_bending}
         if wrist_size is not None:
             try:
                 w, h = (int(v) for v in wrist_size.lower().split("x"))

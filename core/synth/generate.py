@@ -41,6 +41,7 @@ class SynthPreset:
     settle_seconds: float = 1.0
     world_model: str = "vbd"  # "vbd": Newton's cable; "twin": core.sim's own model (checks)
     world_params: str = "drawn"  # "drawn": hidden per-rope parameters; "nominal": catalogue
+    world_bending: str = "solver"  # "calibrated": the cable bends as its parameters say
 
     @property
     def n_demos(self) -> int:
@@ -155,6 +156,7 @@ def _generate_demo(
         preset.world_particles,
         rng=rope_rng(spec.dataset_seed, spec.rope_id) if preset.world_params == "drawn" else None,
         model=preset.world_model,
+        bending=preset.world_bending,
     )
     timings: dict[str, float] = {}
     tick = time.perf_counter()

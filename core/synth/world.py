@@ -26,6 +26,7 @@ from core.synth.knots import (
     same_topology,
 )
 from core.synth.world_rope import (
+    BENDING_MODES,
     WorldRope,
     WorldRopeParams,
     draw_world_params,
@@ -43,13 +44,21 @@ def world_params(
     n_particles: int | None = None,
     rng: np.random.Generator | None = None,
     model: str = "vbd",
+    bending: str = "solver",
 ) -> WorldRopeParams:
     """The world rope of catalogue rope `params`: hidden parameters drawn with `rng` (None:
     the catalogue values), Newton's VBD cable (`model` "vbd") at 4x the twin's segments or
-    core.sim's model ("twin"); `n_particles` overrides the node count (small test worlds)."""
+    core.sim's model ("twin"); `n_particles` overrides the node count (small test worlds);
+    `bending` "calibrated" makes the cable bend as its parameters say (WorldRopeParams)."""
     if model not in WORLD_MODELS:
         raise ValueError(f"unknown world model {model!r}; expected one of {WORLD_MODELS}")
-    wp = world_params_equal(params, model) if rng is None else draw_world_params(params, rng)
+    if bending not in BENDING_MODES:
+        raise ValueError(f"unknown world bending {bending!r}; expected one of {BENDING_MODES}")
+    wp = (
+        world_params_equal(params, model, bending)
+        if rng is None
+        else draw_world_params(params, rng, bending)
+    )
     if model == "twin":
         wp = replace(wp, model="twin", segments=twin_segments(params))
     if n_particles is not None:

@@ -29,6 +29,12 @@ ITERATIONS = 5
 COLLIDE_EVERY = 2
 CONTACT_KE = 1.0e5  # [N/m] rope-table and rope-rope contact stiffness
 STRETCH_RIGIDITY = 1.0e4  # [N] EA of the cable
+# Newton's VBD cable realises a joint bend stiffness EI / seg as EI * seg^2 / VBD_BEND_GAIN_M2
+# (benchmarks/bend_parity_bench.py: 1/209, 1/822, 1/8500 of it at 24.2, 12.1, 3.77 mm segments,
+# linear in EI), so the "calibrated" world multiplies its joint stiffnesses by
+# VBD_BEND_GAIN_M2 / seg^2 to realise its parameters; twist is assumed to follow (same kernel term).
+VBD_BEND_GAIN_M2 = 0.1215
+BENDING_MODES = ("solver", "calibrated")
 PAD_HALF_WIDTH = 0.0135  # [m] half the finger pad width along the gripper's y axis
 MAX_HELD = 8  # segments one gripper can hold at most (the pad width at ~0.75 r segments)
 # A grip is friction-limited: where the rope between the two grips is stretched by more than
@@ -60,6 +66,17 @@ class WorldRopeParams:
     model: str = "vbd"  # "vbd" (Newton's cable) | "twin" (core.sim's own model, for checks)
     factors: dict[str, float] | None = None  # true / catalogue value per drawn parameter
     seed: int | None = None
+    # "solver": joint stiffness EI / seg as Newton documents it (the cable then bends ~1e-4 as
+    # much as EI says); "calibrated": scaled so that it bends as EI says (`stiffness_gain`)
+    bending: str = "solver"
+
+    def stiffness_gain(self) -> float:
+        """Factor on the cable's bend and twist joint stiffness (1 unless calibrated)."""
+        if self.bending not in BENDING_MODES:
+            raise ValueError(f"unknown world bending {self.bending!r}; expected {BENDING_MODES}")
+        if self.bending == "solver" or self.model != "vbd":
+            return 1.0
+        return VBD_BEND_GAIN_M2 / (self.length / self.segments) ** 2
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -102,8 +119,11 @@ def world_segments(nominal: RopeParams) -> int:
     return SEGMENT_FACTOR * int(per_3r)
 
 
-def world_params_equal(nominal: RopeParams, model: str = "vbd") -> WorldRopeParams:
-    """A world with exactly the catalogue parameters (`model` "twin": also the twin's model)."""
+def world_params_equal(
+    nominal: RopeParams, model: str = "vbd", bending: str = "solver"
+) -> WorldRopeParams:
+    """A world with exactly the catalogue parameters (`model` "twin": also the twin's model;
+    `bending`: see WorldRopeParams)."""
     segs = twin_segments(nominal) if model == "twin" else world_segments(nominal)
     factors = dict.fromkeys(("bend", "twist", "damping", "friction", "mass"), 1.0)
     return WorldRopeParams(
@@ -118,10 +138,13 @@ def world_params_equal(nominal: RopeParams, model: str = "vbd") -> WorldRopePara
         segs,
         model,
         factors,
+        bending=bending,
     )
 
 
-def draw_world_params(nominal: RopeParams, rng: np.random.Generator) -> WorldRopeParams:
+def draw_world_params(
+    nominal: RopeParams, rng: np.random.Generator, bending: str = "solver"
+) -> WorldRopeParams:
     """Hidden true parameters around the catalogue: stiffness x0.3-3, friction +-50 %, mass
     +-20 %, damping x0.5-2 (bend and twist drawn apart); radius and length are the rope's."""
 
@@ -148,6 +171,7 @@ def draw_world_params(nominal: RopeParams, rng: np.random.Generator) -> WorldRop
         base.segments,
         "vbd",
         {k: round(v, 6) for k, v in f.items()},
+        bending=bending,
     )
 
 
@@ -256,6 +280,7 @@ class WorldRope:
         import warp as wp
 
         p = self.params
+        gain = p.stiffness_gain()
         b = newton.ModelBuilder()
         gap = max(0.002, 0.5 * p.radius)
         b.rigid_gap = gap
@@ -271,14 +296,14 @@ class WorldRope:
             radius=p.radius,
             stretch_rigidity=STRETCH_RIGIDITY,
             shear_rigidity=STRETCH_RIGIDITY,
-            bend_rigidity=p.bend_stiffness,
-            twist_rigidity=p.twist_stiffness,
+            bend_rigidity=p.bend_stiffness * gain,
+            twist_rigidity=p.twist_stiffness * gain,
         )
         bodies, _ = b.add_rod(
             rod=rod,
             cfg=cfg,
-            bend_damping=p.damping * p.bend_stiffness / self.seg,
-            twist_damping=p.damping * p.twist_stiffness / self.seg,
+            bend_damping=p.damping * p.bend_stiffness * gain / self.seg,
+            twist_damping=p.damping * p.twist_stiffness * gain / self.seg,
             label="world_rope",
         )
         self.rope_bodies = list(bodies)

@@ -110,3 +110,61 @@ def test_twin_drifts_from_a_different_world_and_not_from_an_equal_one():
     print(f"equal world: max {1000 * same.max():.1f} mm; differing: {1000 * other[-1]:.1f} mm")
     assert same.max() < 0.003  # discretisation: resampling the start, settling it again
     assert other[-1] > 0.01 and other[-1] > 4 * same[-1]  # a clear drift by the end
+
+
+def test_a_calibrated_world_bends_as_its_parameters_say():
+    """Newton's cable takes EI / seg as its joint stiffness and realises ~seg^2 / 0.12 of it;
+    the calibrated world scales it so that a heavy cantilever of rope_a (0.15 m free) drops as
+    the elastica of its EI does, within 30 %, where the solver's world hangs straight down."""
+    from core.sim.accuracy import cantilever
+    from core.synth.world_rope import world_params_equal
+
+    rope = ROPE_PRESETS["rope_a"]
+
+    def world(bending):
+        def make(points, params, **kw):
+            return _CableProbe(WorldRope(points, world_params_equal(params, bending=bending)))
+
+        return make
+
+    calibrated = cantilever(rope, make=world("calibrated"))
+    solver = cantilever(rope, make=world("solver"))
+    assert calibrated["apparent_bend"] == pytest.approx(rope.bend_stiffness, rel=0.3), calibrated
+    assert solver["drop"] > 0.97 * solver["free"], solver  # hangs: realises ~no bending
+    with pytest.raises(ValueError, match="bending"):
+        world_params_equal(rope, bending="stiff").stiffness_gain()
+
+
+class _CableProbe:
+    """A WorldRope read out as core.sim.accuracy's probes read a RopeSim."""
+
+    def __init__(self, rope: WorldRope) -> None:
+        self.rope, self.n_seg = rope, rope.n_seg
+
+    def set_grippers(self, poses16):
+        self.rope.set_grippers(poses16)
+
+    def step(self, poses16):
+        self.rope.step(poses16)
+
+    def particles(self):
+        return self.rope.nodes()
+
+    def grasped_segments(self):
+        return [list(h) for h in self.rope._held]
+
+    def segment_axes(self):
+        nodes = self.rope.nodes()
+        return nodes[:-1], nodes[1:]
+
+
+def test_world_params_round_trip_and_old_files_read_as_the_solver_world():
+    from core.synth.world_rope import WorldRopeParams, world_params_equal
+
+    cal = world_params_equal(ROPE_PRESETS["rope_a"], bending="calibrated")
+    assert WorldRopeParams.from_dict(cal.to_dict()) == cal
+    old = {k: v for k, v in cal.to_dict().items() if k != "bending"}  # before the option
+    assert WorldRopeParams.from_dict(old).bending == "solver"
+    assert WorldRopeParams.from_dict(old).stiffness_gain() == 1.0
+    seg = cal.length / cal.segments
+    assert cal.stiffness_gain() == pytest.approx(0.1215 / seg**2)
