@@ -208,7 +208,9 @@ def check_export(out: Path) -> list[str]:
     return problems
 
 
-def _visible_partial(root: Path, finished: set[str]) -> list[str]:
+def _unacknowledged(root: Path, finished: set[str]) -> list[str]:
+    """Visible export folders whose request never got its 200: the kill came after the rename
+    (a complete export, its answer lost) or the rename was not atomic (a partial one)."""
     return [p.name for p in root.iterdir() if not p.name.startswith(".") and p.name not in finished]
 
 
@@ -218,7 +220,7 @@ def crash_exports(root: Path, exports: Path, iterations: int, seed: int = 1, log
     exports.mkdir(parents=True, exist_ok=True)
     # (a) REST export, a new folder each time
     finished: set[str] = set()
-    killed_mid, problems = 0, []
+    killed_mid, problems, answer_lost = 0, [], 0
     server = start_server(root)
     t = time.perf_counter()
     r = httpx.post(
@@ -257,7 +259,12 @@ def crash_exports(root: Path, exports: Path, iterations: int, seed: int = 1, log
             killed_mid += 1
         for n in finished:
             problems += check_export(exports / n)
-        problems += [f"visible partial export {n}" for n in _visible_partial(exports, finished)]
+        for n in _unacknowledged(exports, finished):
+            found = check_export(exports / n)
+            problems += [f"visible partial export {n}: {p}" for p in found]
+            if not found:  # done on disk, killed before it could answer
+                finished.add(n)
+                answer_lost += 1
     hidden_partials = [p.name for p in exports.iterdir() if p.name.startswith(".")]
     # (b) CLI export over a previous one
     target = exports / "cli"
@@ -312,6 +319,7 @@ def crash_exports(root: Path, exports: Path, iterations: int, seed: int = 1, log
         "iterations": iterations,
         "rest_export_seconds": round(full, 2),
         "rest_killed_mid_export": killed_mid,
+        "rest_complete_but_unanswered": answer_lost,
         "rest_completed_exports_valid": not problems,
         "rest_problems": problems[:20],
         "rest_hidden_partials_left": len(hidden_partials),
