@@ -28,16 +28,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench_machine import describe  # noqa: E402
 
 
-def nudged(points: np.ndarray, noise: float, seed: int) -> np.ndarray:
-    """`points` moved by `noise` [m] in a random in-plane direction each."""
-    rng = np.random.default_rng(seed)
-    angle = rng.uniform(0.0, 2.0 * np.pi, len(points))
-    out = np.array(points, dtype=np.float64)
-    out[:, 0] += noise * np.cos(angle)
-    out[:, 1] += noise * np.sin(angle)
-    return out
-
-
 def apart_mm(a: np.ndarray, b: np.ndarray, frame: int) -> float:
     """Mean distance between two runs' ropes at `frame` (the first run resampled as truth)."""
     from core.fidelity.drift import truth_drift
@@ -47,6 +37,7 @@ def apart_mm(a: np.ndarray, b: np.ndarray, frame: int) -> float:
 
 def demo_row(demo, rope_params, noise: float) -> dict | None:
     from core.data.later_snapshots import later_snapshot_frames
+    from core.fidelity.sysid import nudged
     from core.sim.playback import playback
     from core.synth.world_rope import WorldRopeParams, world_playback
 

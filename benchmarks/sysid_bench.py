@@ -61,7 +61,12 @@ def run(args, start: str) -> dict:
     heldd = fit_demos(ds, held, start)
     t_obs = time.perf_counter() - t0
     nominal = ds.rope_params(args.rope, 0)
-    cfg = FitConfig(budget=args.budget, popsize=args.popsize, frame_step=args.frame_step)
+    cfg = FitConfig(
+        budget=args.budget,
+        popsize=args.popsize,
+        frame_step=args.frame_step,
+        start_repeats=args.start_repeats,
+    )
     load0 = _load()
     trace = search(
         demos,
@@ -135,6 +140,13 @@ def main() -> None:
     ap.add_argument("--rope", default="rope_a")
     ap.add_argument("--fit-demos", type=int, default=8, help="train demos to fit on")
     ap.add_argument("--held-out", type=int, default=0, help="at most this many (0 = all)")
+    ap.add_argument(
+        "--start-repeats",
+        type=int,
+        default=1,
+        help="score each candidate on each fit demo from this many starts (the others nudged "
+        "0.1 mm): averages out the demos' chaos",
+    )
     ap.add_argument("--fit-ids", default="", help="comma list: fit on these demos instead")
     ap.add_argument("--held-out-ids", default="", help="comma list: score these demos instead")
     ap.add_argument("--budget", type=int, default=37, help="candidates simulated in all")

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -56,8 +56,15 @@ class FitConfig:
     w_chamfer: float = 1.0  # per 5 px of wrist chamfer
     w_iou: float = 1.0  # per unit of (1 - wrist IoU)
     device: str = "cpu"
+    # each demo is also played from start_repeats - 1 copies of its start, every point nudged by
+    # start_nudge [m] in the table plane: averages out the chaos such a difference grows to
+    # (benchmarks/predictability_bench.py), so the search does not pick a lucky candidate
+    start_repeats: int = 1
+    start_nudge: float = 1e-4
 
     def __post_init__(self) -> None:
+        if self.start_repeats < 1:
+            raise FitError(f"start_repeats must be >= 1, got {self.start_repeats}")
         unknown = sorted(set(self.keys) - set(FIT_KEYS))
         if unknown or not self.keys:
             raise FitError(f"fitted parameters must be among {FIT_KEYS}, got {self.keys}")
@@ -93,6 +100,26 @@ class FitDemo:
     def observed(self) -> bool:
         """Whether the demo observed anything a rig records (wrist pixels, later snapshots)."""
         return bool(self.obs.wrist or self.obs.snapshots)
+
+
+def nudged(points: np.ndarray, nudge: float, seed: int) -> np.ndarray:
+    """`points` (N, 3) each moved by `nudge` [m] in a seeded random direction in the table plane."""
+    rng = np.random.default_rng(seed)
+    angle = rng.uniform(0.0, 2.0 * np.pi, len(points))
+    out = np.array(points, dtype=np.float64)
+    out[:, 0] += nudge * np.cos(angle)
+    out[:, 1] += nudge * np.sin(angle)
+    return out
+
+
+def with_nudged_starts(demos: Sequence[FitDemo], cfg: FitConfig) -> list[FitDemo]:
+    """The demos, then `cfg.start_repeats - 1` copies of each from a nudged start."""
+    copies = [
+        replace(d, start=nudged(d.start, cfg.start_nudge, seed=r))
+        for r in range(1, cfg.start_repeats)
+        for d in demos
+    ]
+    return [*demos, *copies]
 
 
 # ----------------------------------------------------------------------------- objective
@@ -166,7 +193,7 @@ def playable(
         except SimulationDiverged as exc:  # one candidate: rope k of the batch is demo k
             kept = [d for k, d in enumerate(kept) if k not in set(exc.ropes)]
     ids = {d.demo_id for d in kept}
-    return kept, [d.demo_id for d in demos if d.demo_id not in ids]
+    return kept, list(dict.fromkeys(d.demo_id for d in demos if d.demo_id not in ids))
 
 
 def evaluate(
@@ -240,6 +267,7 @@ def search(
 
     if not demos:
         raise FitError("no demos to fit")
+    demos = with_nudged_starts(demos, cfg)
     keys = tuple(cfg.keys)
     trace = FitTrace(keys, {k: float(getattr(start, k)) for k in keys})
     t0, c0 = time.perf_counter(), time.process_time()

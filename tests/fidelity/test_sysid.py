@@ -212,3 +212,21 @@ def test_demos_the_start_loses_are_left_out_of_the_fit_and_the_scores(
     summary = summarize(evals)
     assert summary["nominal"]["demos"] == 1 and summary["nominal"]["diverged"] == 1
     assert summary["fitted"]["demos"] == 0 and summary["fitted"]["diverged"] == 2
+
+
+def test_nudged_starts_copy_each_demo_with_its_start_moved_in_the_table_plane():
+    from core.fidelity.sysid import FitConfig, FitDemo, FitError, with_nudged_starts
+
+    start = np.stack([np.linspace(0, 0.5, 20), np.zeros(20), np.full(20, 0.005)], axis=1)
+    demos = [FitDemo(f"d{i}", start + i, np.zeros((3, 16)), object()) for i in range(2)]
+    out = with_nudged_starts(demos, FitConfig(start_repeats=3, start_nudge=2e-4))
+    assert [d.demo_id for d in out] == ["d0", "d1"] * 3
+    assert out[0] is demos[0] and out[1] is demos[1]
+    for copy, orig in zip(out[2:], demos * 2, strict=True):
+        moved = copy.start - orig.start
+        np.testing.assert_allclose(np.linalg.norm(moved[:, :2], axis=1), 2e-4)
+        assert not moved[:, 2].any() and copy.obs is orig.obs
+    assert not np.array_equal(out[2].start, out[4].start)  # each copy its own nudge
+    assert with_nudged_starts(demos, FitConfig()) == demos
+    with pytest.raises(FitError, match="start_repeats"):
+        FitConfig(start_repeats=0)
