@@ -104,6 +104,8 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
         self.ghost: np.ndarray | None = None
         self.drift_variants: dict[str, Any] | None = None  # nominal / fitted / re-grounded
         self.closed = False
+        self._camera_target: np.ndarray | None = None  # where to aim once the browser reports
+        self._camera_hooked = False
         self.jobs = JobWatch(self._job_progress, lambda t, m: self.notify(t, m, error=True))
         self.panels = build_panels(client.gui, self)
         service.add_job_listener(self.jobs.on_job)
@@ -273,14 +275,29 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
         return centre
 
     def _look_at(self, centre: np.ndarray) -> None:
+        """Point the browser's camera at `centre`; before the browser has reported its camera
+        (viser cannot set one it has not heard of), on its first report instead."""
+        self._camera_target = np.asarray(centre, dtype=np.float64)
+        if not self._camera_hooked:
+            self._camera_hooked = True
+            self.client.camera.on_update(lambda _cam: self._aim_camera())
+        self._aim_camera()
+
+    def _aim_camera(self) -> None:
+        centre = self._camera_target
+        if centre is None:
+            return
         try:
             cam = self.client.camera
             # position first: setting it moves look_at along with it.
             cam.position = (float(centre[0]), float(centre[1]) - 0.3, 0.6)
             cam.look_at = tuple(float(v) for v in (centre[0], centre[1], 0.0))
             cam.up_direction = (0.0, 0.0, 1.0)
-        except Exception:
-            pass
+        except AssertionError:  # not reported yet: the on_update hook aims it then
+            return
+        except Exception:  # a client gone meanwhile
+            return
+        self._camera_target = None
 
     @property
     def playback_key(self) -> int | None:
