@@ -6,7 +6,9 @@ differ, and stays within discretisation of a world configured equal to the twin.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -121,11 +123,11 @@ def test_a_calibrated_world_bends_as_its_parameters_say():
 
     rope = ROPE_PRESETS["rope_a"]
 
-    def world(bending):
-        def make(points, params, **kw):
-            return _CableProbe(WorldRope(points, world_params_equal(params, bending=bending)))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from rope_model_bench import CableFace  # the world read out as the probes read a RopeSim
 
-        return make
+    def world(bending):
+        return lambda points, params, **kw: CableFace(points, params, 4, bending, **kw)
 
     calibrated = cantilever(rope, make=world("calibrated"))
     solver = cantilever(rope, make=world("solver"))
@@ -133,29 +135,6 @@ def test_a_calibrated_world_bends_as_its_parameters_say():
     assert solver["drop"] > 0.97 * solver["free"], solver  # hangs: realises ~no bending
     with pytest.raises(ValueError, match="bending"):
         world_params_equal(rope, bending="stiff").stiffness_gain()
-
-
-class _CableProbe:
-    """A WorldRope read out as core.sim.accuracy's probes read a RopeSim."""
-
-    def __init__(self, rope: WorldRope) -> None:
-        self.rope, self.n_seg = rope, rope.n_seg
-
-    def set_grippers(self, poses16):
-        self.rope.set_grippers(poses16)
-
-    def step(self, poses16):
-        self.rope.step(poses16)
-
-    def particles(self):
-        return self.rope.nodes()
-
-    def grasped_segments(self):
-        return [list(h) for h in self.rope._held]
-
-    def segment_axes(self):
-        nodes = self.rope.nodes()
-        return nodes[:-1], nodes[1:]
 
 
 def test_world_params_round_trip_and_old_files_read_as_the_solver_world():
