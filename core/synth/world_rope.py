@@ -6,8 +6,11 @@ kernel) with the dataset's catalogue parameters. The world is a different model:
 `SolverVBD`, at `SEGMENT_FACTOR` segments per three radii (`world_segments`), with its own
 parameters drawn around the catalogue values (`draw_world_params`) and kept only in the demo's
 ground truth. Grippers are kinematic bodies; a closing gripper holds the rope segments between
-its finger pads with fixed joints built disabled and enabled at the grasp (the relative pose of
-that moment), and lets go when it opens.
+its finger pads with ball joints built disabled and enabled at the grasp (each segment's centre
+held where it was in the gripper's frame at that moment), and lets go when it opens. Ball, not
+fixed: VBD's fixed joint holds the two bodies' relative rotation *at rest* (their poses when the
+model was built), not the one at the grasp, and flung the rope at 0.6-3 m/s on every grasp;
+held centres in a row keep the rope's direction through the grip.
 """
 
 from __future__ import annotations
@@ -322,9 +325,9 @@ class WorldRope:
             )
             for g in range(2)
         ]
-        # one disabled fixed joint per (gripper, segment): a grasp enables the held ones
+        # one disabled ball joint per (gripper, segment): a grasp enables the held ones
         self.grip_joints = np.array(
-            [[b.add_joint_fixed(g, s, enabled=False) for s in bodies] for g in self.grippers]
+            [[b.add_joint_ball(g, s, enabled=False) for s in bodies] for g in self.grippers]
         )
         b.add_ground_plane(cfg=newton.ModelBuilder.ShapeConfig(mu=p.friction, ke=CONTACT_KE))
         b.color()
@@ -497,8 +500,7 @@ class WorldRope:
         for s in segments:
             j = self.grip_joints[g, s]
             cap = q[self.rope_bodies[s]]
-            self._X_p[j, :3] = Q.rotate(inv, cap[:3] - grip[:3])
-            self._X_p[j, 3:7] = Q.multiply(inv, cap[3:7])
+            self._X_p[j] = (*Q.rotate(inv, cap[:3] - grip[:3]), 0.0, 0.0, 0.0, 1.0)
             self._X_c[j] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
             self._enabled[j] = True
 

@@ -76,6 +76,33 @@ def test_vbd_world_settles_grasps_and_releases():
     np.testing.assert_allclose(sim.settle(0.3), rest, atol=1e-3)
 
 
+def test_a_still_gripper_grasps_the_world_rope_without_flinging_it():
+    """A gripper turned about the vertical closes on the rope's middle and stays still: the rope
+    stays still too. (With fixed joints, which hold the relative rotation of the bodies' poses at
+    build time, the grasp flung the rope at 0.6-3 m/s.)"""
+    from core.sim import quat as Q
+    from core.sim.scenes import PARK_RIGHT, TOP_DOWN, crossing_layout
+
+    nominal = ROPE_PRESETS["rope_a"]
+    sim = WorldRope(crossing_layout(nominal, 100, loop=0.5), world_params(nominal))
+    rest = sim.settle(0.3)
+    mid = rest[len(rest) // 2]
+    yaw = np.array([0.0, 0.0, np.sin(np.pi / 5), np.cos(np.pi / 5)])  # 72 deg about z
+    grip = np.concatenate([mid, Q.multiply(yaw, TOP_DOWN)])
+    sim.set_grippers(np.concatenate([grip, [1.0], PARK_RIGHT, TOP_DOWN, [1.0]]))
+    prev = sim.settle(0.1)
+    closed = np.concatenate([grip, [0.0], PARK_RIGHT, TOP_DOWN, [1.0]])
+    speeds = []
+    for _ in range(15):
+        sim.step(closed)
+        now = sim.nodes()
+        speeds.append(30.0 * float(np.linalg.norm(now - prev, axis=1).max()))
+        prev = now
+    assert sim.grasped()[0]
+    print(f"fastest rope point after the grasp: {max(speeds):.3f} m/s")
+    assert max(speeds) < 0.1
+
+
 def _truth_drift_from_true_start(world, start, poses30):
     from core.fidelity.drift import truth_drift
     from core.fidelity.rope_distance import resample
