@@ -40,10 +40,29 @@ def fit_demos(ds, ids, start: str):
     return out
 
 
+def played(demos, params, device: str, reground=None) -> list:
+    """Each demo's playback with `params`, None where the twin's rope diverges on it (the true
+    parameters of a world that does not bend as told can be ones the twin cannot simulate)."""
+    from core.fidelity.sysid import play
+    from core.sim.playback import SimulationDiverged
+
+    seeds = reground or [None] * len(demos)
+    try:
+        return play(demos, [params], device, reground=reground)[0]
+    except SimulationDiverged:
+        out = []
+        for d, r in zip(demos, seeds, strict=True):
+            try:
+                out.append(play([d], [params], device, reground=[r])[0][0])
+            except SimulationDiverged:
+                out.append(None)
+        return out
+
+
 def run(args, start: str) -> dict:
     from core.data.store import Dataset
     from core.fidelity.rope_fit import demo_scores, plot_report, reground_seeds, summarize
-    from core.fidelity.sysid import FitConfig, play, search
+    from core.fidelity.sysid import FitConfig, search
     from core.synth.world_rope import WorldRopeParams
 
     ds = Dataset.open(args.dataset)
@@ -82,23 +101,23 @@ def run(args, start: str) -> dict:
     fitted = nominal.with_(**(trace.best or {}))
     truth = WorldRopeParams.from_dict(ds.demo(train[0]).ground_truth("world_rope"))
     true_twin = truth.as_rope_params(nominal.n_particles).with_(name=nominal.name)
-    rows = play(heldd, [nominal, fitted, true_twin], cfg.device)
+    variants = {"nominal": nominal, "fitted": fitted, "true_params": true_twin}
+    rows = {v: played(heldd, p, cfg.device) for v, p in variants.items()}
     evals = {}
     for k, d in enumerate(heldd):
         e = {
-            "nominal": demo_scores(d, rows[0][k], cfg.frame_step),
-            "fitted": demo_scores(d, rows[1][k], cfg.frame_step),
-            "true_params": demo_scores(d, rows[2][k], cfg.frame_step),
+            v: None if rows[v][k] is None else demo_scores(d, rows[v][k], cfg.frame_step)
+            for v in variants
         }
         seeds = reground_seeds(d, nominal.length)
         if seeds:
-            res = play([d], [fitted], cfg.device, reground=[seeds])[0][0]
-            e["reground"] = demo_scores(d, res, cfg.frame_step)
+            res = played([d], fitted, cfg.device, reground=[seeds])[0]
+            e["reground"] = None if res is None else demo_scores(d, res, cfg.frame_step)
         e["reground_skipped"] = [o.frame for o in d.obs.snapshots if o.frame not in seeds]
         oracle = {o.frame: d.obs.truth[o.frame] for o in d.obs.snapshots if o.frame < len(d.poses)}
         if oracle:
-            res = play([d], [fitted], cfg.device, reground=[oracle])[0][0]
-            e["reground_truth"] = demo_scores(d, res, cfg.frame_step)
+            res = played([d], fitted, cfg.device, reground=[oracle])[0]
+            e["reground_truth"] = None if res is None else demo_scores(d, res, cfg.frame_step)
         evals[d.demo_id] = e
     summary = summarize(evals)
     for v in ("true_params", "reground_truth"):

@@ -1,0 +1,94 @@
+"""How close can any parameter set bring the twin to the world? A scan -> table (+ JSON).
+
+Plays every demo of one rope from its true start (ground_truth/particles100: physics only)
+with the nominal parameters, the world's true ones, and variants of either (parameters scaled,
+or twin options such as `segments`, `substeps`, `iterations`), all in one CPU batch, and prints
+the mean / median twin-vs-world distance at the end of the first macro action (issue 13's
+measure). If no variant comes near the target, the gap is the model's, not the parameters'.
+
+    python benchmarks/twin_floor_bench.py --dataset sessions/fid_cal --rope rope_a \\
+        --json benchmarks/results/twin_floor_fid_cal.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench_machine import describe  # noqa: E402
+
+# name -> (base "nominal" | "true", parameter factors, twin options)
+VARIANTS: dict[str, tuple[str, dict[str, float], dict]] = {
+    "nominal": ("nominal", {}, {}),
+    "true params": ("true", {}, {}),
+    "true, EI x0.1": ("true", {"bend_stiffness": 0.1}, {}),
+    "true, EI x0.3": ("true", {"bend_stiffness": 0.3}, {}),
+    "true, EI x3": ("true", {"bend_stiffness": 3.0}, {}),
+    "true, EI x10": ("true", {"bend_stiffness": 10.0}, {}),
+    "true, friction x0.5": ("true", {"friction": 0.5}, {}),
+    "true, friction x2": ("true", {"friction": 2.0}, {}),
+    "true, damping x5": ("true", {"damping": 5.0}, {}),
+    "nominal, GJ x0.1": ("nominal", {"twist_stiffness": 0.1}, {}),
+    "nominal, 66 segments": ("nominal", {}, {"segments": 66}),
+    "nominal, 20 substeps x 4 iterations": ("nominal", {}, {"substeps": 20, "iterations": 4}),
+}
+
+
+def first_macro_mm(demos, results) -> list[float]:
+    from core.fidelity.rope_fit import demo_scores
+
+    pairs = zip(demos, results, strict=True)
+    return [1e3 * demo_scores(d, r, 3)["first_macro_truth_m"] for d, r in pairs]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--dataset", type=Path, required=True, help="a dataset made with the VBD world")
+    ap.add_argument("--rope", default="rope_a")
+    ap.add_argument("--only", default="", help="comma list of variant names (default: all)")
+    ap.add_argument("--json", type=Path, help="write per-demo numbers here")
+    args = ap.parse_args()
+    from tqdm import tqdm
+
+    from core.data.store import Dataset
+    from core.fidelity.sysid import FitDemo
+    from core.sim.playback import batch_playback
+    from core.synth.world_rope import WorldRopeParams
+
+    ds = Dataset.open(args.dataset)
+    ids = sorted(i.id for i in ds.list_demos() if i.rope_id == args.rope)
+    demos = []
+    for i in ids:
+        d = FitDemo.of(ds.demo(i))
+        d.start = ds.demo(i).ground_truth("particles100").astype(np.float64)
+        demos.append(d)
+    nominal = ds.rope_params(args.rope, 0)
+    world = WorldRopeParams.from_dict(ds.demo(ids[0]).ground_truth("world_rope"))
+    base = {"nominal": nominal, "true": world.as_rope_params(nominal.n_particles)}
+    chosen = [v for v in args.only.split(",") if v] or list(VARIANTS)
+    out = {"dataset": str(args.dataset), "demos": ids, "machine": describe(), "variants": {}}
+    for name in tqdm(chosen, desc="variants"):
+        which, factors, options = VARIANTS[name]
+        p = base[which]
+        p = p.with_(**{k: getattr(p, k) * f for k, f in factors.items()})
+        res = batch_playback(
+            [d.start for d in demos], [d.poses for d in demos], p, device="cpu", **options
+        )
+        out["variants"][name] = first_macro_mm(demos, res)
+    print(f"\n{len(ids)} {args.rope} demos of {args.dataset}, true start; first-macro drift, mm")
+    print("| twin | mean | median |\n|---|---|---|")
+    for name, mm in out["variants"].items():
+        print(f"| {name} | {np.mean(mm):.1f} | {np.median(mm):.1f} |")
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=1))
+        print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
