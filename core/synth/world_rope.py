@@ -32,6 +32,10 @@ ITERATIONS = 5
 COLLIDE_EVERY = 2
 CONTACT_KE = 1.0e5  # [N/m] rope-table and rope-rope contact stiffness
 STRETCH_RIGIDITY = 1.0e4  # [N] EA of the cable
+# [s] a segment lying on the table loses its spin about its own axis with this time constant:
+# rolling resistance, which VBD's rigid capsules lack (ShapeConfig.mu_rolling is not read by it),
+# so a released rope rolled on for seconds (benchmarks/drag_scene_bench.py)
+ROLLING_TIME = 0.1
 # Newton's VBD cable realises a joint bend stiffness EI / seg as EI * seg^2 / VBD_BEND_GAIN_M2
 # (benchmarks/bend_parity_bench.py: 1/209, 1/822, 1/8500 of it at 24.2, 12.1, 3.77 mm segments,
 # linear in EI), so the "calibrated" world multiplies its joint stiffnesses by
@@ -231,6 +235,31 @@ def _pose_kernel():
     return set_poses
 
 
+def _rolling_kernel():
+    import warp as wp
+
+    @wp.kernel
+    def resist_rolling(
+        body_ids: wp.array(dtype=int),
+        z_touch: float,
+        keep: float,
+        body_q: wp.array(dtype=wp.transform),
+        body_qd: wp.array(dtype=wp.spatial_vector),
+    ):
+        # a segment on the table loses spin about its own axis (rolling) by the factor 1 - keep
+        tid = wp.tid()
+        b = body_ids[tid]
+        x = body_q[b]
+        if wp.transform_get_translation(x)[2] > z_touch:
+            return
+        axis = wp.quat_rotate(wp.transform_get_rotation(x), wp.vec3(0.0, 0.0, 1.0))
+        v = wp.spatial_top(body_qd[b])
+        w = wp.spatial_bottom(body_qd[b])
+        body_qd[b] = wp.spatial_vector(v, w - axis * (wp.dot(w, axis) * (1.0 - keep)))
+
+    return resist_rolling
+
+
 # ------------------------------------------------------------------------------ the sim
 
 
@@ -344,6 +373,10 @@ class WorldRope:
         self._enabled = self.model.joint_enabled.numpy().copy()
         self._X_p = self.model.joint_X_p.numpy().copy()
         self._X_c = self.model.joint_X_c.numpy().copy()
+        self._rope_ids = wp.array(
+            np.array(self.rope_bodies, dtype=np.int32), dtype=int, device=self.device
+        )
+        self._z_touch = float(p.radius + gap)
         self._ids = wp.array(np.array(self.grippers, dtype=np.int32), dtype=int, device=self.device)
         self._pose_a = wp.zeros(2, dtype=wp.transform, device=self.device)
         self._pose_b = wp.zeros(2, dtype=wp.transform, device=self.device)
@@ -376,7 +409,7 @@ class WorldRope:
     def _frame(self) -> None:
         import warp as wp
 
-        kernel = _pose_kernel()
+        kernel, rolling = _pose_kernel(), _rolling_kernel()
         dt = 1.0 / FPS / self.substeps
         for k in range(self.substeps):
             wp.launch(
@@ -398,6 +431,13 @@ class WorldRope:
                 self.pipeline.collide(self.state_0, self.contacts)
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
+            wp.launch(
+                rolling,
+                dim=self.n_seg,
+                inputs=[self._rope_ids, self._z_touch, math.exp(-dt / ROLLING_TIME)],
+                outputs=[self.state_0.body_q, self.state_0.body_qd],
+                device=self.device,
+            )
 
     def _run(self) -> None:
         import warp as wp
