@@ -41,31 +41,23 @@ def turning(points: np.ndarray) -> float:
 
 
 def world_run(rope: str, bending: str):
-    """The world's settled rope, the trajectory, its run and its capsules' spin after it."""
+    """The drag scene in the world, and how its rope moves at the end (spin vs speed)."""
     from core.data.rope_params import ROPE_PRESETS
-    from core.fidelity.rope_distance import resample
     from core.sim import quat as Q
-    from core.sim.scenes import drag_end_trajectory, straight_layout
-    from core.synth.world import world_params
-    from core.synth.world_rope import WorldRope, world_playback
+    from core.synth.world import drag_end_scene
 
     nominal = ROPE_PRESETS[rope]
-    wp = world_params(nominal, bending=bending)
-    sim = WorldRope(straight_layout(nominal, 100), wp)
-    settled = sim.settle(0.5)
-    s100 = resample(settled.astype(np.float64), 100)
-    drag = drag_end_trajectory(s100, (s100[0, 0] + 0.05, s100[0, 1] + 0.25), frames=90, lift=0.03)
-    traj = np.concatenate([drag, np.repeat(drag[-1:], 60, 0)])
-    world = world_playback(settled, traj, wp, settle_seconds=0.0, sim=sim).particles
+    scene = drag_end_scene(nominal, bending)
+    sim = scene.sim
     q = sim.state_0.body_q.numpy()[sim.rope_bodies].astype(np.float64)
     qd = sim.state_0.body_qd.numpy()[sim.rope_bodies].astype(np.float64)
     axis = Q.rotate(q[:, 3:7], np.array([0.0, 0.0, 1.0]))
     roll = {
         "speed_mm_s": 1e3 * float(np.linalg.norm(qd[:, :3], axis=1).mean()),
         "spin_rad_s": float(np.abs((qd[:, 3:6] * axis).sum(axis=1)).mean()),
-        "radius_m": wp.radius,
+        "radius_m": nominal.radius,
     }
-    return nominal, s100, traj, world, roll
+    return nominal, scene.start, scene.poses, scene.nodes, roll
 
 
 def main() -> None:

@@ -208,6 +208,41 @@ def execute(
     return world_playback(x0, poses, params_world, settle_seconds=settle_seconds, sim=sim)
 
 
+@dataclass
+class DragScene:
+    """A straight rope settled in the world, one end dragged sideways, let go, left to rest."""
+
+    start: np.ndarray  # (100, 3) the settled rope resampled for the twin
+    poses: np.ndarray  # (T, 16) the trajectory
+    nodes: np.ndarray  # (T, S+1, 3) the world rope
+    sim: Any  # the WorldRope after the run (its bodies' last velocities)
+
+
+def drag_end_scene(
+    params: Any,
+    bending: str = "solver",
+    sideways: float = 0.25,
+    frames: int = 90,
+    rest_frames: int = 60,
+    settle_seconds: float = 0.5,
+) -> DragScene:
+    """Run the world on a simple, repeatable probe of contact and bending: catalogue rope
+    `params` lies straight, a gripper drags one end `sideways` [m] (3 cm lift) over `frames`,
+    opens, and the rope rests `rest_frames` more (core.sim.scenes.drag_end_trajectory)."""
+    from core.sim.scenes import drag_end_trajectory, straight_layout
+    from core.synth.world_rope import WorldRope, world_playback
+
+    wp = world_params(params, bending=bending)
+    sim = WorldRope(straight_layout(params, 100), wp)
+    settled = sim.settle(settle_seconds)
+    start = resample_polyline(settled.astype(np.float64), 100)
+    goal = (start[0, 0] + 0.05, start[0, 1] + sideways)
+    drag = drag_end_trajectory(start, goal, frames=frames, lift=0.03)
+    poses = np.concatenate([drag, np.repeat(drag[-1:], rest_frames, 0)])
+    nodes = world_playback(settled, poses, wp, settle_seconds=0.0, sim=sim).particles
+    return DragScene(start, poses, nodes, sim)
+
+
 def grasp_events(grasped: np.ndarray, t: np.ndarray, particles: np.ndarray, poses30: np.ndarray):
     """Grasp and release events from the per-frame grasp flags (T,2) of a playback.
 

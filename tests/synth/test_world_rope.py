@@ -106,21 +106,20 @@ def test_a_still_gripper_grasps_the_world_rope_without_flinging_it():
 def test_a_released_world_rope_comes_to_rest_instead_of_rolling_on():
     """A stiff (calibrated) rope dragged sideways and let go stops within a second. (Without
     rolling resistance VBD's capsules rolled it on at ~15 mm/s, spinning about their axes.)"""
-    from core.fidelity.rope_distance import resample
-    from core.sim.scenes import drag_end_trajectory, straight_layout
-    from core.synth.world_rope import world_playback
+    from core.synth.world import drag_end_scene
 
-    nominal = ROPE_PRESETS["rope_a"]
-    wp = world_params(nominal, bending="calibrated")
-    sim = WorldRope(straight_layout(nominal, 100), wp)
-    settled = sim.settle(0.3)
-    s100 = resample(settled.astype(np.float64), 100)
-    drag = drag_end_trajectory(s100, (s100[0, 0] + 0.05, s100[0, 1] + 0.2), frames=60, lift=0.03)
-    traj = np.concatenate([drag, np.repeat(drag[-1:], 30, 0)])
-    nodes = world_playback(settled, traj, wp, settle_seconds=0.0, sim=sim).particles
+    scene = drag_end_scene(
+        ROPE_PRESETS["rope_a"],
+        "calibrated",
+        sideways=0.2,
+        frames=60,
+        rest_frames=30,
+        settle_seconds=0.3,
+    )
+    nodes = scene.nodes
     speed = 30.0 * np.linalg.norm(nodes[-1] - nodes[-2], axis=1).mean()
     print(f"mean rope speed 1 s after the release: {1000 * speed:.1f} mm/s")
-    assert np.linalg.norm(nodes[-1] - settled, axis=1).mean() > 0.03  # it was dragged
+    assert np.linalg.norm(nodes[-1] - nodes[0], axis=1).mean() > 0.03  # it was dragged
     assert speed < 0.003
 
 
