@@ -4,10 +4,11 @@ Plays every demo of one rope from its true start (ground_truth/particles100: phy
 with the nominal parameters, the world's true ones, and variants of either (parameters scaled,
 or twin options such as `segments`, `substeps`, `iterations`), all in one CPU batch, and prints
 the mean / median twin-vs-world distance at the end of the first macro action (issue 13's
-measure). If no variant comes near the target, the gap is the model's, not the parameters'.
+measure), and whether the fit's objective (wrist pixels, later snapshots) moves with it per
+demo. If no variant comes near the target, the gap is the model's, not the parameters'.
 
-    python benchmarks/twin_floor_bench.py --dataset sessions/fid_cal --rope rope_a \\
-        --json benchmarks/results/twin_floor_fid_cal.json
+    python benchmarks/twin_floor_bench.py --dataset sessions/fid2_cal --rope rope_a \\
+        --json benchmarks/results/twin_floor_fid2_cal.json
 """
 
 from __future__ import annotations
@@ -47,6 +48,18 @@ def first_macro_mm(demos, results) -> list[float]:
     return [1e3 * demo_scores(d, r, 3)["first_macro_truth_m"] for d, r in pairs]
 
 
+def objectives(demos, results) -> list[float]:
+    """The fit's objective per demo (what a rig observes; core.fidelity.sysid.score)."""
+    from core.fidelity.drift import measure_drift
+    from core.fidelity.sysid import FitConfig, score
+
+    cfg = FitConfig()
+    return [
+        score(measure_drift(d.obs, r.particles, r.gripper_poses, r.openness, cfg.frame_step), cfg)
+        for d, r in zip(demos, results, strict=True)
+    ]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--dataset", type=Path, required=True, help="a dataset made with the VBD world")
@@ -81,10 +94,24 @@ def main() -> None:
             [d.start for d in demos], [d.poses for d in demos], p, device="cpu", **options
         )
         out["variants"][name] = first_macro_mm(demos, res)
+        out.setdefault("objective", {})[name] = objectives(demos, res)
     print(f"\n{len(ids)} {args.rope} demos of {args.dataset}, true start; first-macro drift, mm")
     print("| twin | mean | median |\n|---|---|---|")
     for name, mm in out["variants"].items():
         print(f"| {name} | {np.mean(mm):.1f} | {np.median(mm):.1f} |")
+    if {"nominal", "true params"} <= set(out["variants"]):
+        # does the objective rank the two ropes per demo as world truth does?
+        truth = np.subtract(out["variants"]["true params"], out["variants"]["nominal"])
+        seen = np.subtract(out["objective"]["true params"], out["objective"]["nominal"])
+        out["objective_vs_truth"] = {
+            "pearson": float(np.corrcoef(seen, truth)[0, 1]),
+            "same_sign": float(np.mean(np.sign(seen) == np.sign(truth))),
+        }
+        print(
+            "nominal -> true params, per demo: objective change vs truth change Pearson "
+            f"{out['objective_vs_truth']['pearson']:.2f}, same sign "
+            f"{out['objective_vs_truth']['same_sign']:.0%}"
+        )
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))
         print(f"wrote {args.json}")
