@@ -40,28 +40,16 @@ def fit_demos(ds, ids, start: str):
     return out
 
 
-def played(demos, params, device: str, reground=None) -> list:
-    """Each demo's playback with `params`, None where the twin's rope diverges on it (the true
-    parameters of a world that does not bend as told can be ones the twin cannot simulate)."""
-    from core.fidelity.sysid import play
-    from core.sim.playback import SimulationDiverged
-
-    seeds = reground or [None] * len(demos)
-    try:
-        return play(demos, [params], device, reground=reground)[0]
-    except SimulationDiverged:
-        out = []
-        for d, r in zip(demos, seeds, strict=True):
-            try:
-                out.append(play([d], [params], device, reground=[r])[0][0])
-            except SimulationDiverged:
-                out.append(None)
-        return out
-
-
 def run(args, start: str) -> dict:
     from core.data.store import Dataset
-    from core.fidelity.rope_fit import demo_scores, plot_report, reground_seeds, summarize
+    from core.fidelity.rope_fit import (
+        demo_scores,
+        play_each,
+        play_one,
+        plot_report,
+        reground_seeds,
+        summarize,
+    )
     from core.fidelity.sysid import FitConfig, search
     from core.synth.world_rope import WorldRopeParams
 
@@ -102,7 +90,7 @@ def run(args, start: str) -> dict:
     truth = WorldRopeParams.from_dict(ds.demo(train[0]).ground_truth("world_rope"))
     true_twin = truth.as_rope_params(nominal.n_particles).with_(name=nominal.name)
     variants = {"nominal": nominal, "fitted": fitted, "true_params": true_twin}
-    rows = {v: played(heldd, p, cfg.device) for v, p in variants.items()}
+    rows = {v: play_each(heldd, p, cfg.device) for v, p in variants.items()}
     evals = {}
     for k, d in enumerate(heldd):
         e = {
@@ -111,12 +99,12 @@ def run(args, start: str) -> dict:
         }
         seeds = reground_seeds(d, nominal.length)
         if seeds:
-            res = played([d], fitted, cfg.device, reground=[seeds])[0]
+            res = play_one(d, fitted, cfg.device, seeds)
             e["reground"] = None if res is None else demo_scores(d, res, cfg.frame_step)
         e["reground_skipped"] = [o.frame for o in d.obs.snapshots if o.frame not in seeds]
         oracle = {o.frame: d.obs.truth[o.frame] for o in d.obs.snapshots if o.frame < len(d.poses)}
         if oracle:
-            res = played([d], fitted, cfg.device, reground=[oracle])[0]
+            res = play_one(d, fitted, cfg.device, oracle)
             e["reground_truth"] = None if res is None else demo_scores(d, res, cfg.frame_step)
         evals[d.demo_id] = e
     summary = summarize(evals)

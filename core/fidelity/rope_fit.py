@@ -158,10 +158,7 @@ def evaluate_held_out(
     """{demo: {variant: scores}} for nominal, fitted and fitted + re-grounded twins."""
     if not demos:
         return {}
-    try:
-        rows = play(demos, [nominal, fitted], cfg.device)
-    except SimulationDiverged:  # one demo at a time, so that only the lost ones go without
-        rows = [[_play_one(d, p, cfg) for d in demos] for p in (nominal, fitted)]
+    rows = [play_each(demos, p, cfg.device) for p in (nominal, fitted)]
     out = {
         d.demo_id: {
             v: None if r is None else demo_scores(d, r, cfg.frame_step)
@@ -172,18 +169,27 @@ def evaluate_held_out(
     for d in demos:  # a re-seed pauses every world of a batch: one demo at a time
         seeds = reground_seeds(d, fitted.length)
         if seeds:
-            res = _play_one(d, fitted, cfg, seeds)
+            res = play_one(d, fitted, cfg.device, seeds)
             scores = None if res is None else demo_scores(d, res, cfg.frame_step)
             out[d.demo_id]["reground"] = scores
     return out
 
 
-def _play_one(demo: FitDemo, params: Any, cfg: FitConfig, seeds: dict | None = None) -> Any:
-    """One demo's playback, or None when the twin's rope diverges on it."""
+def play_one(demo: FitDemo, params: Any, device: str, seeds: dict | None = None) -> Any:
+    """One demo's playback (re-seeded at `seeds`), or None when the twin's rope diverges on it."""
     try:
-        return play([demo], [params], cfg.device, reground=None if seeds is None else [seeds])[0][0]
+        return play([demo], [params], device, reground=None if seeds is None else [seeds])[0][0]
     except SimulationDiverged:
         return None
+
+
+def play_each(demos: Sequence[FitDemo], params: Any, device: str) -> list[Any]:
+    """Every demo's playback with `params`: one batch, or (when a rope diverges) one demo at a
+    time so that only the lost ones are None."""
+    try:
+        return play(demos, [params], device)[0]
+    except SimulationDiverged:
+        return [play_one(d, params, device) for d in demos]
 
 
 def _mean(values: list[Any]) -> float | None:

@@ -293,9 +293,7 @@ class Tab(EditingActions, PlayingActions, CompareActions, ExportActions, Fidelit
             cam.position = (float(centre[0]), float(centre[1]) - 0.3, 0.6)
             cam.look_at = tuple(float(v) for v in (centre[0], centre[1], 0.0))
             cam.up_direction = (0.0, 0.0, 1.0)
-        except AssertionError:  # not reported yet: the on_update hook aims it then
-            return
-        except Exception:  # a client gone meanwhile
+        except Exception:  # not reported yet (the on_update hook aims it then), or client gone
             return
         self._camera_target = None
 
