@@ -36,14 +36,16 @@ def test_h264_round_trip_from_file_and_bytes(tmp_path: Path) -> None:
 
 
 def test_concatenation_keeps_timestamps(tmp_path: Path) -> None:
-    a, b = smooth_frames(10, seed=1), smooth_frames(7, seed=9)
+    # Each part is encoded once: x264 need not give the same bytes twice on every machine (CI
+    # once decoded a second encode 9 levels off on 3 % of one frame's pixels).
+    a, b = encode_mp4(smooth_frames(10, seed=1)), encode_mp4(smooth_frames(7, seed=9))
     cat = Mp4Concat(tmp_path / "cat.mp4")
-    assert cat.add(encode_mp4(a)) == (0.0, 10)
-    assert cat.add(encode_mp4(b)) == (10 / 30, 7)
+    assert cat.add(a) == (0.0, 10)
+    assert cat.add(b) == (10 / 30, 7)
     cat.close()
     both = read_mp4(tmp_path / "cat.mp4")
-    np.testing.assert_array_equal(both[:10], read_mp4(encode_mp4(a)))
-    np.testing.assert_array_equal(both[10:], read_mp4(encode_mp4(b)))
+    np.testing.assert_array_equal(both[:10], read_mp4(a))
+    np.testing.assert_array_equal(both[10:], read_mp4(b))
     assert not cat.accepts(encode_mp4(smooth_frames(3, 48, 64)))  # another size
 
 
