@@ -64,7 +64,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--dataset", type=Path, required=True, help="a dataset made with the VBD world")
     ap.add_argument("--rope", default="rope_a")
-    ap.add_argument("--only", default="", help="comma list of variant names (default: all)")
+    ap.add_argument(
+        "--only", default="", help="variant names separated by ; (default: all of them)"
+    )
     ap.add_argument("--json", type=Path, help="write per-demo numbers here")
     args = ap.parse_args()
     from tqdm import tqdm
@@ -84,7 +86,7 @@ def main() -> None:
     nominal = ds.rope_params(args.rope, 0)
     world = WorldRopeParams.from_dict(ds.demo(ids[0]).ground_truth("world_rope"))
     base = {"nominal": nominal, "true": world.as_rope_params(nominal.n_particles)}
-    chosen = [v for v in args.only.split(",") if v] or list(VARIANTS)
+    chosen = [v.strip() for v in args.only.split(";") if v.strip()] or list(VARIANTS)
     out = {"dataset": str(args.dataset), "demos": ids, "machine": describe(), "variants": {}}
     for name in tqdm(chosen, desc="variants"):
         which, factors, options = VARIANTS[name]

@@ -94,22 +94,53 @@ def kernels():
         return v * (2.0 * wp.atan2(s, w) / s)
 
     @wp.func
+    def blocks(p: wp.mat33, q: wp.mat33, r: wp.mat33, t: wp.mat33):
+        # the 6x6 matrix [[p, q], [r, t]] (rows and columns: angular, then linear)
+        m = wp.spatial_matrix()
+        for i in range(3):
+            for j in range(3):
+                m[i, j] = p[i, j]
+                m[i, j + 3] = q[i, j]
+                m[i + 3, j] = r[i, j]
+                m[i + 3, j + 3] = t[i, j]
+        return m
+
+    @wp.func
+    def block(m: wp.spatial_matrix, r0: int, c0: int):
+        b = wp.mat33()
+        for i in range(3):
+            for j in range(3):
+                b[i, j] = m[r0 + i, c0 + j]
+        return b
+
+    @wp.func
+    def inverse6(m: wp.spatial_matrix):
+        # inverse of a symmetric positive definite 6x6 by its Schur complement in 3x3 blocks
+        pi = wp.inverse(block(m, 0, 0))
+        q = block(m, 0, 3)
+        r = block(m, 3, 0)
+        si = wp.inverse(block(m, 3, 3) - r * pi * q)
+        piq = pi * q
+        rpi = r * pi
+        return blocks(pi + piq * si * rpi, -piq * si, -si * rpi, si)
+
+    @wp.func
     def eliminate(
         j: int,
         base: int,
-        d: wp.mat33,
-        u: wp.mat33,
-        y: wp.vec3,
-        s_inv: wp.array(dtype=wp.mat33),
-        upper: wp.array(dtype=wp.mat33),
-        rhs: wp.array(dtype=wp.vec3),
+        d: wp.spatial_matrix,
+        u: wp.spatial_matrix,
+        y: wp.spatial_vector,
+        s_inv: wp.array(dtype=wp.spatial_matrix),
+        upper: wp.array(dtype=wp.spatial_matrix),
+        rhs: wp.array(dtype=wp.spatial_vector),
     ):
         # one forward step of the block Thomas algorithm (row j of a block tridiagonal system)
         if j > 0:
             g = wp.transpose(upper[base + j - 1]) * s_inv[base + j - 1]
             d = d - g * upper[base + j - 1]
             y = y - g * rhs[base + j - 1]
-        s_inv[base + j] = wp.inverse(d)
+        s_inv[base + j] = inverse6(d)
         upper[base + j] = u
         rhs[base + j] = y
 
@@ -117,12 +148,12 @@ def kernels():
     def back_substitute(
         nj: int,
         base: int,
-        s_inv: wp.array(dtype=wp.mat33),
-        upper: wp.array(dtype=wp.mat33),
-        rhs: wp.array(dtype=wp.vec3),
-        lam: wp.array(dtype=wp.vec3),
+        s_inv: wp.array(dtype=wp.spatial_matrix),
+        upper: wp.array(dtype=wp.spatial_matrix),
+        rhs: wp.array(dtype=wp.spatial_vector),
+        lam: wp.array(dtype=wp.spatial_vector),
     ):
-        nxt = wp.vec3(0.0)
+        nxt = wp.spatial_vector()
         for k in range(nj):
             j = nj - 1 - k
             nxt = s_inv[base + j] * (rhs[base + j] - upper[base + j] * nxt)
@@ -157,18 +188,21 @@ def kernels():
         passes: int,
         axial_stiffness: float,
         dt: float,
-        s_inv: wp.array(dtype=wp.mat33),
-        upper: wp.array(dtype=wp.mat33),
-        rhs: wp.array(dtype=wp.vec3),
-        lam: wp.array(dtype=wp.vec3),
+        s_inv: wp.array(dtype=wp.spatial_matrix),
+        upper: wp.array(dtype=wp.spatial_matrix),
+        rhs: wp.array(dtype=wp.spatial_vector),
+        lam: wp.array(dtype=wp.spatial_vector),
     ):
-        # The rope's joints, solved directly along the chain (one thread per rope): first the
-        # compliant, damped bend/twist of each joint, then its zero-stretch point constraint.
-        # Each linearised system (J W J^T + compliance) lambda = -C is block tridiagonal (3x3
-        # blocks) and eliminated end to end, so tension reaches the whole rope in one pass; held
-        # (pinned) capsules do not move. Compliance and damping follow XPBD (Macklin et al.
-        # 2016) as Newton's joint drives do; the stretch compliance (an axial stiffness EA)
-        # keeps the system regular where two grips hold the rope straight and taut.
+        # The rope's joints, solved directly along the chain (one thread per rope): each joint's
+        # compliant, damped bend/twist and its nearly rigid point constraint together, six rows
+        # a joint (Deul et al. 2018's direct rod solver). Solving bending apart from stretch let
+        # gravity undo a stiff bend one pass at a time (the rope realised at most ~2e-4 N m^2).
+        # The linearised system (J W J^T + compliance) lambda = -C is block tridiagonal (6x6
+        # blocks) and eliminated end to end, so tension and moment reach the whole rope in one
+        # pass; held (pinned) capsules do not move. Compliance and damping follow XPBD (Macklin
+        # et al. 2016); the damped angular rows are divided by (1 + damping / dt), which keeps
+        # the system symmetric. The stretch compliance (an axial stiffness EA) keeps it regular
+        # where two grips hold the rope straight and taut.
         w = wp.tid()
         base = w * bodies_per_world
         sb = w * n_seg
@@ -176,74 +210,57 @@ def kernels():
         nj = n_seg - 1
         inv_dt = 1.0 / dt
         eye = wp.identity(n=3, dtype=float)
+        zero = wp.mat33(0.0)
         k = rod[w]  # (compliance of bend, of twist [rad / N m], damping time [s])
         scale = 1.0 + k[2] * inv_dt
-        a_bend = k[0] * inv_dt * inv_dt
-        a_twist = k[1] * inv_dt * inv_dt
+        a_bend = k[0] * inv_dt * inv_dt / scale
+        a_twist = k[1] * inv_dt * inv_dt / scale
         a_stretch = seg[w] / axial_stiffness * inv_dt * inv_dt  # XPBD compliance of a joint
         for _ in range(passes):
-            for j in range(nj):  # bend and twist
+            for j in range(nj):
                 ia = base + j
                 ib = ia + 1
                 rota = wp.transform_get_rotation(body_q[ia])
                 rotb = wp.transform_get_rotation(body_q[ib])
                 ra = wp.quat_to_matrix(rota)
-                c = ra * bend_twist(rota, rotb)
-                dc = wp.spatial_bottom(body_qd[ib]) - wp.spatial_bottom(body_qd[ia])
-                d = ra * wp.diag(wp.vec3(a_bend, a_bend, a_twist)) * wp.transpose(ra)
-                u = wp.mat33(0.0)
-                y = -(c + k[2] * dc)
-                if pinned[ia] == 0:
-                    d = d + scale * inv_inertia_world(rota, inv_I[ia])
-                if pinned[ib] == 0:
-                    iw_b = inv_inertia_world(rotb, inv_I[ib])
-                    d = d + scale * iw_b
-                    if j + 1 < nj:
-                        u = -scale * iw_b
-                elif pinned[ia] != 0:
-                    y = wp.vec3(0.0)  # both held: nothing moves
-                eliminate(j, sb, d, u, y, s_inv, upper, rhs)
-            back_substitute(nj, sb, s_inv, upper, rhs, lam)
-            for i in range(n_seg):
-                if pinned[base + i] == 0:
-                    ang = wp.vec3(0.0)
-                    if i > 0:
-                        ang = ang + lam[sb + i - 1]
-                    if i < nj:
-                        ang = ang - lam[sb + i]
-                    rot = wp.transform_get_rotation(body_q[base + i])
-                    dw = inv_inertia_world(rot, inv_I[base + i]) * ang
-                    move_body(body_q, body_qd, base + i, wp.vec3(0.0), dw, inv_dt)
-            for j in range(nj):  # zero stretch at the joint points
-                ia = base + j
-                ib = ia + 1
-                rota = wp.transform_get_rotation(body_q[ia])
-                rotb = wp.transform_get_rotation(body_q[ib])
                 arm_a = wp.quat_rotate(rota, wp.vec3(0.0, 0.0, h))
                 arm_b = wp.quat_rotate(rotb, wp.vec3(0.0, 0.0, -h))
-                xa = wp.transform_get_translation(body_q[ia])
-                xb = wp.transform_get_translation(body_q[ib])
-                d = a_stretch * eye
-                u = wp.mat33(0.0)
-                y = -((xb + arm_b) - (xa + arm_a))
+                c_ang = ra * bend_twist(rota, rotb)
+                dc = wp.spatial_bottom(body_qd[ib]) - wp.spatial_bottom(body_qd[ia])
+                c_pos = (wp.transform_get_translation(body_q[ib]) + arm_b) - (
+                    wp.transform_get_translation(body_q[ia]) + arm_a
+                )
+                aa = ra * wp.diag(wp.vec3(a_bend, a_bend, a_twist)) * wp.transpose(ra)
+                ap = zero
+                pp = a_stretch * eye
+                u = wp.spatial_matrix()
+                y = wp.spatial_vector(-(c_ang + k[2] * dc) / scale, -c_pos)
                 if pinned[ia] == 0:
+                    iw = inv_inertia_world(rota, inv_I[ia])
                     sa = wp.skew(arm_a)
-                    d = (
-                        d
-                        + inv_m[ia] * eye
-                        + sa * inv_inertia_world(rota, inv_I[ia]) * wp.transpose(sa)
-                    )
+                    aa = aa + iw
+                    ap = ap + iw * sa
+                    pp = pp + inv_m[ia] * eye + sa * iw * wp.transpose(sa)
                 if pinned[ib] == 0:
+                    iw = inv_inertia_world(rotb, inv_I[ib])
                     sk = wp.skew(arm_b)
-                    iw_b = inv_inertia_world(rotb, inv_I[ib])
-                    d = d + inv_m[ib] * eye + sk * iw_b * wp.transpose(sk)
+                    aa = aa + iw
+                    ap = ap + iw * sk
+                    pp = pp + inv_m[ib] * eye + sk * iw * wp.transpose(sk)
                     if j + 1 < nj:
-                        next_a = wp.skew(wp.quat_rotate(rotb, wp.vec3(0.0, 0.0, h)))
-                        u = -inv_m[ib] * eye - sk * iw_b * wp.transpose(next_a)
-                elif pinned[ia] != 0:
-                    d = eye  # both held: nothing moves
-                    y = wp.vec3(0.0)
-                eliminate(j, sb, d, u, y, s_inv, upper, rhs)
+                        sn = wp.skew(wp.quat_rotate(rotb, wp.vec3(0.0, 0.0, h)))
+                        u = blocks(
+                            -iw,
+                            iw * wp.transpose(sn),
+                            sk * iw,
+                            -inv_m[ib] * eye - sk * iw * wp.transpose(sn),
+                        )
+                elif pinned[ia] != 0:  # both held: nothing moves
+                    aa = eye
+                    ap = zero
+                    pp = eye
+                    y = wp.spatial_vector()
+                eliminate(j, sb, blocks(aa, ap, wp.transpose(ap), pp), u, y, s_inv, upper, rhs)
             back_substitute(nj, sb, s_inv, upper, rhs, lam)
             for i in range(n_seg):
                 if pinned[base + i] == 0:
@@ -252,12 +269,16 @@ def kernels():
                     ang = wp.vec3(0.0)
                     if i > 0:
                         lp = lam[sb + i - 1]
-                        lin = lin + lp
-                        ang = ang + wp.cross(wp.quat_rotate(rot, wp.vec3(0.0, 0.0, -h)), lp)
+                        lin = lin + wp.spatial_bottom(lp)
+                        ang = ang + wp.spatial_top(lp)
+                        arm = wp.quat_rotate(rot, wp.vec3(0.0, 0.0, -h))
+                        ang = ang + wp.cross(arm, wp.spatial_bottom(lp))
                     if i < nj:
                         ln = lam[sb + i]
-                        lin = lin - ln
-                        ang = ang - wp.cross(wp.quat_rotate(rot, wp.vec3(0.0, 0.0, h)), ln)
+                        lin = lin - wp.spatial_bottom(ln)
+                        ang = ang - wp.spatial_top(ln)
+                        arm = wp.quat_rotate(rot, wp.vec3(0.0, 0.0, h))
+                        ang = ang - wp.cross(arm, wp.spatial_bottom(ln))
                     dw = inv_inertia_world(rot, inv_I[base + i]) * ang
                     move_body(body_q, body_qd, base + i, inv_m[base + i] * lin, dw, inv_dt)
 
@@ -320,6 +341,36 @@ def predict_kernel():
         pred[tid] = wp.transform(x1 - wp.quat_rotate(r1, com), r1)
 
     return predict
+
+
+@cache
+def rolling_kernel():
+    """Rolling resistance, which neither of Newton's solvers gives rigid capsules (VBD does not
+    read ShapeConfig.mu_rolling; compiled once): each listed body at or below its `z_touch`
+    height keeps the fraction `keep` of its spin about its own (z) axis; run after a substep."""
+    import warp as wp
+
+    kernels()  # the module's warp settings
+
+    @wp.kernel
+    def resist_rolling(
+        body_ids: wp.array(dtype=int),
+        z_touch: wp.array(dtype=float),
+        keep: float,
+        body_q: wp.array(dtype=wp.transform),
+        body_qd: wp.array(dtype=wp.spatial_vector),
+    ):
+        tid = wp.tid()
+        b = body_ids[tid]
+        x = body_q[b]
+        if wp.transform_get_translation(x)[2] > z_touch[tid]:
+            return
+        axis = wp.quat_rotate(wp.transform_get_rotation(x), wp.vec3(0.0, 0.0, 1.0))
+        v = wp.spatial_top(body_qd[b])
+        w = wp.spatial_bottom(body_qd[b])
+        body_qd[b] = wp.spatial_vector(v, w - axis * (wp.dot(w, axis) * (1.0 - keep)))
+
+    return resist_rolling
 
 
 # Warp's CPU graph capture is process-wide: kernels launched by any thread while one RopeSim

@@ -22,6 +22,10 @@ DEFAULT_ROD_PASSES = 1
 # [N] axial stiffness EA of the rod kernel's joints: 0.06 % stretch under a 0.3 N hanging rope's
 # weight, and a regular linear system where two grips hold a straight rope taut
 ROD_AXIAL_STIFFNESS = 500.0
+# [s] a capsule lying on the table loses its spin about its own axis with this time constant
+# (core.sim.kernels.rolling_kernel): without it a rope pushed sideways rolled away on its capsules
+# (a straight rope_a thrown sideways at 0.25 m/s went 113 mm instead of sliding 5 mm to a stop)
+ROLLING_TIME = 0.005
 GRASP_JOINTS_PER_GRIPPER = 2
 PARKED_POSES = np.array(
     [[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0]]
@@ -44,6 +48,10 @@ def default_segments(n_points: int, params: RopeParams) -> int:
 class ModelBuilding:
     """RopeSim's Newton model: `_build` (all worlds) from `_world_builder` (one rope)."""
 
+    def _gap(self, p: RopeParams) -> float:
+        """Newton's contact gap of a rope's capsules [m]: contacts are found this far apart."""
+        return self._contact_gap if self._contact_gap is not None else max(0.002, 0.5 * p.radius)
+
     def _world_builder(self, pts: np.ndarray, p: RopeParams):
         import newton
         import warp as wp
@@ -51,7 +59,7 @@ class ModelBuilding:
         b = newton.ModelBuilder()
         seg = p.length / self.n_seg
         half = 0.5 * seg
-        gap = self._contact_gap if self._contact_gap is not None else max(0.002, 0.5 * p.radius)
+        gap = self._gap(p)
         b.rigid_gap = gap
         volume = np.pi * p.radius**2 * seg + 4.0 / 3.0 * np.pi * p.radius**3
         cfg = newton.ModelBuilder.ShapeConfig(
@@ -176,13 +184,19 @@ class ModelBuilding:
         self._rod_wp = wp.array(np.array(rod, dtype=np.float32), dtype=wp.vec3, device=self.device)
         rows = self.n_worlds * self.n_seg  # scratch of the rod kernel's block elimination
         self._rod_scratch = [
-            wp.zeros(rows, dtype=wp.mat33, device=self.device),
-            wp.zeros(rows, dtype=wp.mat33, device=self.device),
-            wp.zeros(rows, dtype=wp.vec3, device=self.device),
-            wp.zeros(rows, dtype=wp.vec3, device=self.device),
+            wp.zeros(rows, dtype=wp.spatial_matrix, device=self.device),
+            wp.zeros(rows, dtype=wp.spatial_matrix, device=self.device),
+            wp.zeros(rows, dtype=wp.spatial_vector, device=self.device),
+            wp.zeros(rows, dtype=wp.spatial_vector, device=self.device),
         ]
         # the rod kernel's working copy of the poses: predicted by integrate, then solved
         self._pred_q = wp.zeros(self.model.body_count, dtype=wp.transform, device=self.device)
+        # rolling resistance: every rope capsule, touching the table below radius + contact gap
+        per_world = self.bodies_per_world
+        ids = [w * per_world + i for w in range(self.n_worlds) for i in range(self.n_seg)]
+        touch = [p.radius + self._gap(p) for p in self.params for _ in range(self.n_seg)]
+        self._roll_ids = wp.array(np.array(ids, dtype=np.int32), dtype=int, device=self.device)
+        self._roll_z = wp.array(np.array(touch, dtype=np.float32), dtype=float, device=self.device)
         self._pinned = np.zeros(self.model.body_count, dtype=np.int32)
         self._pinned_wp = wp.array(self._pinned, dtype=int, device=self.device)
         self._points = wp.zeros(self.n_worlds * self.n_points, dtype=wp.vec3, device=self.device)

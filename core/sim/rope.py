@@ -2,7 +2,7 @@
 
 Each of the S segments is a rigid capsule (position + orientation, Cosserat-style); the rod
 kernel (core.sim.kernels.rod_solve) solves the joints between neighbours along the whole chain
-at once (compliant bend and twist, then zero stretch up to a stiff axial compliance), and
+at once (compliant bend and twist together with zero stretch up to a stiff axial compliance), and
 Newton's XPBD solver does gravity, table and self-contact and the grasps. Rope-rope contact
 skips neighbouring capsules that touch by construction. The two grippers are kinematic bodies;
 a grasp enables a pre-built fixed joint to the nearest segment(s) with the current relative
@@ -18,6 +18,7 @@ is the simulator that steps and reads them out.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -28,7 +29,13 @@ from core.sim import quat as Q
 from core.sim.geometry import min_segment_distance, prepare_initial, segment_frames
 from core.sim.grasp import Grasping
 from core.sim.gripper import DEFAULT_CAPTURE_RADIUS, GripperState
-from core.sim.kernels import kernels, predict_kernel, quiet_warp, serialized
+from core.sim.kernels import (
+    kernels,
+    predict_kernel,
+    quiet_warp,
+    rolling_kernel,
+    serialized,
+)
 from core.sim.model import (
     DEFAULT_COLLIDE_EVERY,
     DEFAULT_CONTACT_MATCHING,
@@ -37,6 +44,7 @@ from core.sim.model import (
     DEFAULT_SUBSTEPS,
     PARKED_POSES,
     ROD_AXIAL_STIFFNESS,
+    ROLLING_TIME,
     ModelBuilding,
     default_segments,
 )
@@ -229,6 +237,13 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
             self.state_0.clear_forces()
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
+            wp.launch(
+                rolling_kernel(),
+                dim=len(self._roll_ids),
+                inputs=[self._roll_ids, self._roll_z, math.exp(-dt / ROLLING_TIME)],
+                outputs=[self.state_0.body_q, self.state_0.body_qd],
+                device=self.device,
+            )
         self._update_points()
 
     def _rod(self, dt: float) -> None:

@@ -3,7 +3,7 @@
 The twin (core.sim) is a chain of about L / 5r capsules (XPBD contacts and grasps, its own rod
 kernel) with the dataset's catalogue parameters. The world is a different model:
 `ModelBuilder.add_rod` capsules joined by rod joints (stretch, shear, bend, twist) solved by
-`SolverVBD`, at `SEGMENT_FACTOR` segments per three radii (`world_segments`), with its own
+`SolverVBD`, at `SEGMENT_FACTOR` segments per twin capsule (`world_segments`), with its own
 parameters drawn around the catalogue values (`draw_world_params`) and kept only in the demo's
 ground truth. Grippers are kinematic bodies; a closing gripper holds the rope segments between
 its finger pads with ball joints built disabled and enabled at the grasp (each segment's centre
@@ -24,11 +24,16 @@ import numpy as np
 
 from core.data.rope_params import RopeParams
 from core.sim.gripper import DEFAULT_CAPTURE_RADIUS, is_closed, segment_point_distance
+from core.sim.kernels import rolling_kernel
 
 FPS = 30.0
 SEGMENT_FACTOR = 4  # world segments per twin segment (at least 4, as the fidelity work asks)
 SUBSTEPS = 20
-ITERATIONS = 5
+# VBD's stretch is iteration-limited: with 5 iterations over 4 x 53 segments a rope dragged by
+# one end stretched 3.5 % (6.8 % near the grip) and stayed 1.1 % long after the release; at
+# 4 x 33 segments and 15 iterations it peaks at 0.8 % for the same wall time
+# (tests/synth/test_world_rope.py::test_the_world_rope_does_not_stretch_when_dragged)
+ITERATIONS = 15
 COLLIDE_EVERY = 2
 CONTACT_KE = 1.0e5  # [N/m] rope-table and rope-rope contact stiffness
 STRETCH_RIGIDITY = 1.0e4  # [N] EA of the cable
@@ -119,11 +124,10 @@ def twin_segments(nominal: RopeParams) -> int:
 
 
 def world_segments(nominal: RopeParams) -> int:
-    """The VBD world's segment count: SEGMENT_FACTOR per three radii of rope (what 4x the twin's
-    count was until issue 16 made the twin's capsules 5 radii long; the world keeps its
-    resolution, at least 4 x 50 segments for the catalogue ropes)."""
-    per_3r = min(nominal.n_particles - 1, max(8, round(nominal.length / (3.0 * nominal.radius))))
-    return SEGMENT_FACTOR * int(per_3r)
+    """The VBD world's segment count: SEGMENT_FACTOR times the twin's capsules (132 for the
+    catalogue ropes; until 2026-12-25 it was 4 per three radii, 200-244, whose stretch VBD did
+    not converge in the iterations it had)."""
+    return SEGMENT_FACTOR * twin_segments(nominal)
 
 
 def world_params_equal(
@@ -235,29 +239,6 @@ def _pose_kernel():
     return set_poses
 
 
-def _rolling_kernel():
-    import warp as wp
-
-    @wp.kernel
-    def resist_rolling(
-        body_ids: wp.array(dtype=int),
-        z_touch: float,
-        keep: float,
-        body_q: wp.array(dtype=wp.transform),
-        body_qd: wp.array(dtype=wp.spatial_vector),
-    ):
-        # a segment on the table loses spin about its own axis (rolling) by the factor 1 - keep
-        tid = wp.tid()
-        b = body_ids[tid]
-        x = body_q[b]
-        if wp.transform_get_translation(x)[2] > z_touch:
-            return
-        axis = wp.quat_rotate(wp.transform_get_rotation(x), wp.vec3(0.0, 0.0, 1.0))
-        v = wp.spatial_top(body_qd[b])
-        w = wp.spatial_bottom(body_qd[b])
-        body_qd[b] = wp.spatial_vector(v, w - axis * (wp.dot(w, axis) * (1.0 - keep)))
-
-    return resist_rolling
 
 
 # ------------------------------------------------------------------------------ the sim
@@ -376,7 +357,9 @@ class WorldRope:
         self._rope_ids = wp.array(
             np.array(self.rope_bodies, dtype=np.int32), dtype=int, device=self.device
         )
-        self._z_touch = float(p.radius + gap)
+        self._z_touch = wp.full(
+            len(self.rope_bodies), float(p.radius + gap), dtype=float, device=self.device
+        )
         self._ids = wp.array(np.array(self.grippers, dtype=np.int32), dtype=int, device=self.device)
         self._pose_a = wp.zeros(2, dtype=wp.transform, device=self.device)
         self._pose_b = wp.zeros(2, dtype=wp.transform, device=self.device)
@@ -409,7 +392,7 @@ class WorldRope:
     def _frame(self) -> None:
         import warp as wp
 
-        kernel, rolling = _pose_kernel(), _rolling_kernel()
+        kernel, rolling = _pose_kernel(), rolling_kernel()
         dt = 1.0 / FPS / self.substeps
         for k in range(self.substeps):
             wp.launch(

@@ -111,13 +111,15 @@ def test_grasped_point_follows_then_rope_falls_back(warm_sim, rope_a):
 
 @pytest.mark.parametrize("span", [0.4, 0.6, 0.8])
 def test_hanging_rope_keeps_length_and_matches_catenary(warm_sim, span):
-    """Both ends held, hung at span x L (rope_a, the softest preset, 100 points): the rope is
-    within 0.5 % of its rest length and its sag within 2 % of the inextensible catenary of the
-    free rope's rest length (scipy), the grips still holding."""
+    """Both ends held, hung at span x L (rope_a with 1 % of its bending stiffness, 100 points):
+    the rope is within 0.5 % of its rest length and its sag within 2 % of the inextensible
+    catenary of the free rope's rest length (scipy), the grips still holding. The catenary has
+    no bending stiffness; rope_a's own holds the sag 2 % short of it at span 0.4."""
     from core.data.rope_params import ROPE_PRESETS
     from core.sim.accuracy import catenary_sag, hang
 
-    r = hang(ROPE_PRESETS["rope_a"], span)
+    rope_a = ROPE_PRESETS["rope_a"]
+    r = hang(rope_a.with_(bend_stiffness=0.01 * rope_a.bend_stiffness), span)
     assert r["stretch"] <= 0.005, f"hanging rope stretched {100 * r['stretch']:.2f} %"
     assert abs(r["sag_error"]) <= 0.02, f"sag {r['sag']:.4f} m vs catenary {r['catenary_sag']:.4f}"
     # the reference itself: a nearly taut chain sags as the parabola sqrt(3 D (L - D) / 8)
@@ -181,8 +183,9 @@ def test_a_resting_arc_stays_where_it_lies(warm_sim):
 
 def test_cantilever_reads_a_stiffer_rope_as_stiffer(warm_sim):
     """The elastica reference matches small-deflection beam theory (q L^4 / 8 EI) and inverts
-    itself; the twin's cantilever drops less the stiffer its rope, and its realised stiffness
-    sits within 10x of the set one at rope_a's nominal (what issue 13's fit relies on)."""
+    itself; the twin's cantilever drops less the stiffer its rope, and realises the set bending
+    stiffness within 2x at rope_a's and at rope_d's range (what issue 13's fit relies on: with
+    bend and stretch solved apart, a set 1e-3 N m^2 realised 1.4e-4)."""
     from core.data.rope_params import ROPE_PRESETS
     from core.sim.accuracy import apparent_bend_stiffness, cantilever, heavy_cantilever_drop
 
@@ -194,4 +197,29 @@ def test_cantilever_reads_a_stiffer_rope_as_stiffer(warm_sim):
     soft = cantilever(rope.with_(bend_stiffness=1e-4))
     stiff = cantilever(rope.with_(bend_stiffness=1e-3))
     assert stiff["drop"] < 0.8 * soft["drop"], (soft, stiff)
-    assert 1e-5 < soft["apparent_bend"] < 1e-3, soft
+    assert 0.5e-4 < soft["apparent_bend"] < 2e-4, soft
+    assert 0.5e-3 < stiff["apparent_bend"] < 2e-3, stiff
+
+
+@pytest.mark.parametrize("direction", ["along", "across"])
+def test_a_thrown_rope_slides_to_a_stop(warm_sim, direction):
+    """A straight rope_a set moving at 0.25 m/s on the table, along or across its length, slides
+    v^2 / (2 mu g) to a stop (within 25 %), as Coulomb friction says. Across, rigid capsules
+    roll unless their spin is resisted (without the rolling resistance: 113 mm for 5.3)."""
+    from core.data.rope_params import ROPE_PRESETS
+    from core.sim.model import PARKED_POSES
+
+    rope = ROPE_PRESETS["rope_a"]
+    sim = RopeSim(straight_layout(rope, 100), rope)
+    sim.settle(0.5)
+    before = sim.particles().copy()
+    qd = sim.state_0.body_qd.numpy()
+    qd[: sim.n_seg] = 0.0
+    qd[: sim.n_seg, 0 if direction == "along" else 1] = 0.25
+    sim.state_0.body_qd.assign(qd)
+    parked = PARKED_POSES.reshape(-1)
+    for _ in range(30):
+        sim.step(parked)
+    slid = np.linalg.norm((sim.particles() - before).mean(axis=0))
+    expected = 0.25**2 / (2 * rope.friction * 9.81)
+    assert slid == pytest.approx(expected, rel=0.25), (slid, expected)
