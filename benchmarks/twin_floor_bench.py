@@ -41,11 +41,33 @@ VARIANTS: dict[str, tuple[str, dict[str, float], dict]] = {
 }
 
 
+def play(demos, params, options: dict) -> list:
+    """Every demo's playback: one batch, or one at a time where a rope diverges (None)."""
+    from core.sim.playback import SimulationDiverged, batch_playback
+
+    def run(ds):
+        return batch_playback([d.start for d in ds], [d.poses for d in ds], params, **options)
+
+    try:
+        return run(demos)
+    except SimulationDiverged:
+        out = []
+        for d in demos:
+            try:
+                out.append(run([d])[0])
+            except SimulationDiverged:
+                out.append(None)
+        return out
+
+
 def first_macro_mm(demos, results) -> list[float]:
+    """Drift vs world truth at the first macro action's end per demo (nan: diverged)."""
     from core.fidelity.rope_fit import demo_scores
 
     pairs = zip(demos, results, strict=True)
-    return [1e3 * demo_scores(d, r, 3)["first_macro_truth_m"] for d, r in pairs]
+    return [
+        np.nan if r is None else 1e3 * demo_scores(d, r, 3)["first_macro_truth_m"] for d, r in pairs
+    ]
 
 
 def objectives(demos, results) -> list[float]:
@@ -55,7 +77,11 @@ def objectives(demos, results) -> list[float]:
 
     cfg = FitConfig()
     return [
-        score(measure_drift(d.obs, r.particles, r.gripper_poses, r.openness, cfg.frame_step), cfg)
+        np.nan
+        if r is None
+        else score(
+            measure_drift(d.obs, r.particles, r.gripper_poses, r.openness, cfg.frame_step), cfg
+        )
         for d, r in zip(demos, results, strict=True)
     ]
 
@@ -73,7 +99,6 @@ def main() -> None:
 
     from core.data.store import Dataset
     from core.fidelity.sysid import FitDemo
-    from core.sim.playback import batch_playback
     from core.synth.world_rope import WorldRopeParams
 
     ds = Dataset.open(args.dataset)
@@ -92,19 +117,21 @@ def main() -> None:
         which, factors, options = VARIANTS[name]
         p = base[which]
         p = p.with_(**{k: getattr(p, k) * f for k, f in factors.items()})
-        res = batch_playback(
-            [d.start for d in demos], [d.poses for d in demos], p, device="cpu", **options
-        )
+        res = play(demos, p, {"device": "cpu", **options})
         out["variants"][name] = first_macro_mm(demos, res)
         out.setdefault("objective", {})[name] = objectives(demos, res)
     print(f"\n{len(ids)} {args.rope} demos of {args.dataset}, true start; first-macro drift, mm")
     print("| twin | mean | median |\n|---|---|---|")
     for name, mm in out["variants"].items():
-        print(f"| {name} | {np.mean(mm):.1f} | {np.median(mm):.1f} |")
+        lost = int(np.isnan(mm).sum())
+        note = f" ({lost} diverged)" if lost else ""
+        print(f"| {name}{note} | {np.nanmean(mm):.1f} | {np.nanmedian(mm):.1f} |")
     if {"nominal", "true params"} <= set(out["variants"]):
         # does the objective rank the two ropes per demo as world truth does?
         truth = np.subtract(out["variants"]["true params"], out["variants"]["nominal"])
         seen = np.subtract(out["objective"]["true params"], out["objective"]["nominal"])
+        ok = np.isfinite(truth) & np.isfinite(seen)
+        truth, seen = truth[ok], seen[ok]
         out["objective_vs_truth"] = {
             "pearson": float(np.corrcoef(seen, truth)[0, 1]),
             "same_sign": float(np.mean(np.sign(seen) == np.sign(truth))),

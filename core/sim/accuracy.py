@@ -154,7 +154,8 @@ def drag_over(params: RopeParams, n: int = 40, **sim_kw) -> dict:
 def pull_apart(params: RopeParams, n: int = 40, **sim_kw) -> dict:
     """A slack rope (an arc, ends 0.7 L apart) grasped 10 % in from each end and pulled apart on
     the table to 5 % past the rope between the grips (2 s), held (1 s): the worst length change,
-    how straight the rope between the grips ends (chord / length), whether both still hold."""
+    how straight the rope between the grips ends (chord / length), whether both still hold, and
+    how far the rope came from a gripper's centre at worst (a grip that gives, not slides)."""
     from scipy.optimize import brentq as solve
 
     from core.sim.geometry import prepare_initial
@@ -174,12 +175,14 @@ def pull_apart(params: RopeParams, n: int = 40, **sim_kw) -> dict:
     held0 = sim.grasped_segments()
     mid, u = 0.5 * (a + b), (b - a) / np.linalg.norm(b - a)
     span0, span1 = float(np.linalg.norm(b - a)), 1.05 * between
-    worst = 0.0
+    worst, gap = 0.0, 0.0
     for t in range(1, 91):
         span = span0 + min(t / 60, 1.0) * (span1 - span0)
-        sim.step(pose16(mid - u * span / 2, 0.0, mid + u * span / 2, 0.0))
-        worst = max(worst, abs(rope_length(sim.particles()) / params.length - 1))
-    p = sim.particles().astype(np.float64)
+        tcps = (mid - u * span / 2, mid + u * span / 2)
+        sim.step(pose16(tcps[0], 0.0, tcps[1], 0.0))
+        p = sim.particles().astype(np.float64)
+        worst = max(worst, abs(rope_length(p) / params.length - 1))
+        gap = max(gap, *(np.linalg.norm(p - tcp, axis=1).min() for tcp in tcps))
     m = len(p) // 10
     inner = p[m : len(p) - m]
     return {
@@ -187,6 +190,7 @@ def pull_apart(params: RopeParams, n: int = 40, **sim_kw) -> dict:
         "straight": float(np.linalg.norm(inner[-1] - inner[0]) / rope_length(inner)),
         "held": bool(sim.grasped_all()[0].all()),
         "slid": sim.grasped_segments() != held0,
+        "grip_gap": float(gap),
     }
 
 

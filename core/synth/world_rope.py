@@ -51,7 +51,7 @@ PAD_HALF_WIDTH = 0.0135  # [m] half the finger pad width along the gripper's y a
 MAX_HELD = 8  # segments one gripper can hold at most (the pad width at ~0.75 r segments)
 # A grip is friction-limited: where the rope between the two grips is stretched by more than
 # this, each grip lets its innermost segment slide out and takes the next one outward instead.
-SLIP_STRETCH = 0.02
+SLIP_STRETCH = 0.005
 MAX_SLIP = 4  # segments a grip slides per frame at most
 PARKED = np.array([[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0]])
 # how far the hidden parameters are drawn from the catalogue ones (factor ranges)
@@ -237,8 +237,6 @@ def _pose_kernel():
         body_qd[body] = wp.spatial_vector((pb - pa) * inv_frame_dt, wp.vec3(0.0))
 
     return set_poses
-
-
 
 
 # ------------------------------------------------------------------------------ the sim
@@ -528,8 +526,8 @@ class WorldRope:
             self._enabled[j] = True
 
     def _slip(self) -> None:
-        """Both grips holding a rope stretched between them: each slides outward along the rope
-        by half the excess (lets its innermost segments go, holds as many past its outer end)."""
+        """Both grips pulling a rope taut between them: each slides outward along the rope by
+        half the excess (its held run moves that many segments outward, in the same places)."""
         if not all(self._held):
             return
         lo = 0 if min(self._held[0]) < min(self._held[1]) else 1
@@ -538,21 +536,38 @@ class WorldRope:
             return
         nodes = self.nodes()
         span = np.linalg.norm(np.diff(nodes[a + 1 : b + 1], axis=0), axis=1).sum()
-        excess = span - (b - a - 1) * self.seg * (1.0 + SLIP_STRETCH)
+        excess = max(
+            span - (b - a - 1) * self.seg * (1.0 + SLIP_STRETCH),
+            # where the grips want the inner held segments: a rope that does not stretch would
+            # otherwise be held by ball joints pulled centimetres apart (VBD gives way there)
+            self._held_chord(lo, a, 1 - lo, b) - (b - a) * self.seg * (1.0 + SLIP_STRETCH),
+        )
         if excess <= 0.0:
             return
         steps = min(MAX_SLIP, int(np.ceil(0.5 * excess / self.seg)))
-        q = self.state_0.body_q.numpy().astype(np.float64)
         for g, inward in ((lo, 1), (1 - lo, -1)):
-            held = sorted(self._held[g], reverse=inward > 0)  # innermost first
-            let_go, keep = held[:steps], held[steps:]
-            edge = (min(held) if inward > 0 else max(held)) - inward
-            new = [edge - inward * k for k in range(steps)]
-            new = [s for s in new if 0 <= s < self.n_seg]
-            self._enabled[self.grip_joints[g, let_go]] = False
-            self._hold(g, new, q)
-            self._held[g] = sorted(keep + new)
+            held = sorted(self._held[g])
+            after = [s - inward * steps for s in held if 0 <= s - inward * steps < self.n_seg]
+            # the rope slides through the fingers: the segments held now take the places in the
+            # grip of those held before (inner side first), wherever they lie at the moment
+            places = self._X_p[self.grip_joints[g, held]].copy()
+            places = places[-len(after) :] if inward > 0 else places[: len(after)]
+            self._enabled[self.grip_joints[g, held]] = False
+            self._X_p[self.grip_joints[g, after]] = places
+            self._X_c[self.grip_joints[g, after]] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+            self._enabled[self.grip_joints[g, after]] = True
+            self._held[g] = after
         self._push()
+
+    def _held_chord(self, g0: int, s0: int, g1: int, s1: int) -> float:
+        """Distance between where gripper g0 holds segment s0 and gripper g1 segment s1 [m]."""
+        from core.sim import quat as Q
+
+        def anchor(g: int, s: int) -> np.ndarray:
+            grip = self._cmd[g, :7]
+            return grip[:3] + Q.rotate(grip[3:7], self._X_p[self.grip_joints[g, s], :3])
+
+        return float(np.linalg.norm(anchor(g0, s0) - anchor(g1, s1)))
 
     def _push(self) -> None:
         import newton

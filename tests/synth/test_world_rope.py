@@ -185,19 +185,35 @@ def test_a_calibrated_world_bends_as_its_parameters_say():
     from core.synth.world_rope import world_params_equal
 
     rope = ROPE_PRESETS["rope_a"]
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-    from rope_model_bench import CableFace  # the world read out as the probes read a RopeSim
-
-    def world(bending):
-        return lambda points, params, **kw: CableFace(points, params, 4, bending, **kw)
-
-    calibrated = cantilever(rope, make=world("calibrated"))
-    solver = cantilever(rope, make=world("solver"))
+    calibrated = cantilever(rope, make=_world_face("calibrated"))
+    solver = cantilever(rope, make=_world_face("solver"))
     assert calibrated["apparent_bend"] == pytest.approx(rope.bend_stiffness, rel=0.3), calibrated
     assert solver["drop"] > 0.97 * solver["free"], solver  # hangs: realises ~no bending
     with pytest.raises(ValueError, match="bending"):
         world_params_equal(rope, bending="stiff").stiffness_gain()
+
+
+def test_two_world_grips_pulling_a_rope_taut_slide_along_it():
+    """The world's pull-apart probe (core.sim.accuracy.pull_apart: both grips 10 % in from the
+    ends, pulled to 5 % past the rope between them): the grips slide outward and hold on, the
+    rope stays within 5 mm of each gripper's centre and within 1.2 % of its length (0.4 mm and
+    0.7 %; before the slip rule read where the grips want the rope, the ball joints gave 11 mm
+    and the rope stretched 1.9 % here, and 4-5 cm in a paper demo's two-hand pull)."""
+    from core.sim.accuracy import pull_apart
+
+    r = pull_apart(ROPE_PRESETS["rope_a"].with_(n_particles=40), make=_world_face("solver"))
+    print(r)
+    assert r["held"] and r["slid"], r
+    assert r["grip_gap"] < 0.005, r
+    assert r["worst_stretch"] < 0.012, r
+
+
+def _world_face(bending: str):
+    """The world's cable at its own resolution, read out as the probes read a RopeSim."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from rope_model_bench import CableFace
+
+    return lambda points, params, **kw: CableFace(points, params, 4, bending, **kw)
 
 
 def test_world_params_round_trip_and_old_files_read_as_the_solver_world():
