@@ -61,13 +61,14 @@ def play(demos, params, options: dict) -> list:
 
 
 def first_macro_mm(demos, results) -> list[float]:
-    """Drift vs world truth at the first macro action's end per demo (nan: diverged)."""
+    """Drift vs world truth at the first macro action's end per demo (nan: not scored)."""
     from core.fidelity.rope_fit import demo_scores
 
-    pairs = zip(demos, results, strict=True)
-    return [
-        np.nan if r is None else 1e3 * demo_scores(d, r, 3)["first_macro_truth_m"] for d, r in pairs
-    ]
+    out = []
+    for d, r in zip(demos, results, strict=True):
+        m = None if r is None else demo_scores(d, r, 3)["first_macro_truth_m"]
+        out.append(np.nan if m is None else 1e3 * m)  # diverged, or no later snapshot
+    return out
 
 
 def objectives(demos, results) -> list[float]:
@@ -124,7 +125,7 @@ def main() -> None:
     print("| twin | mean | median |\n|---|---|---|")
     for name, mm in out["variants"].items():
         lost = int(np.isnan(mm).sum())
-        note = f" ({lost} diverged)" if lost else ""
+        note = f" ({lost} not scored: diverged or no later snapshot)" if lost else ""
         print(f"| {name}{note} | {np.nanmean(mm):.1f} | {np.nanmedian(mm):.1f} |")
     if {"nominal", "true params"} <= set(out["variants"]):
         # does the objective rank the two ropes per demo as world truth does?

@@ -41,11 +41,14 @@ STRETCH_RIGIDITY = 1.0e4  # [N] EA of the cable
 # rolling resistance, which VBD's rigid capsules lack (ShapeConfig.mu_rolling is not read by it),
 # so a released rope rolled on for seconds (benchmarks/drag_scene_bench.py)
 ROLLING_TIME = 0.1
-# Newton's VBD cable realises a joint bend stiffness EI / seg as EI * seg^2 / VBD_BEND_GAIN_M2
-# (benchmarks/bend_parity_bench.py: 1/209, 1/822, 1/8500 of it at 24.2, 12.1, 3.77 mm segments,
-# linear in EI), so the "calibrated" world multiplies its joint stiffnesses by
-# VBD_BEND_GAIN_M2 / seg^2 to realise its parameters; twist is assumed to follow (same kernel term).
-VBD_BEND_GAIN_M2 = 0.1215
+# Newton's VBD cable realises a joint bend stiffness EI / seg as about EI * seg^2 / VBD_BEND_GAIN_M2
+# (benchmarks/bend_parity_bench.py; at 5 iterations 1/209, 1/822, 1/8500 of it at 24.2, 12.1,
+# 3.77 mm segments, linear in EI, gain 0.1215 m^2), so the "calibrated" world multiplies its joint
+# stiffnesses by VBD_BEND_GAIN_M2 / seg^2 to realise its parameters; twist is assumed to follow
+# (same kernel term). At 15 iterations and 6.06 mm segments the gain is 0.0607 m^2 and no longer
+# linear: a set 3e-5 / 1e-4 / 2.5e-4 / 1e-3 N m^2 is realised 0.55 / 0.97 / 1.01 / 5.4x, so the
+# calibration holds in rope_a's range only (stiffer ropes bend several times too little).
+VBD_BEND_GAIN_M2 = 0.0607
 BENDING_MODES = ("solver", "calibrated")
 PAD_HALF_WIDTH = 0.0135  # [m] half the finger pad width along the gripper's y axis
 MAX_HELD = 8  # segments one gripper can hold at most (the pad width at ~0.75 r segments)
@@ -551,7 +554,8 @@ class WorldRope:
             # the rope slides through the fingers: the segments held now take the places in the
             # grip of those held before (inner side first), wherever they lie at the moment
             places = self._X_p[self.grip_joints[g, held]].copy()
-            places = places[-len(after) :] if inward > 0 else places[: len(after)]
+            n = len(after)  # fewer where the run reaches the rope's end (0: it slid out)
+            places = places[len(held) - n :] if inward > 0 else places[:n]
             self._enabled[self.grip_joints[g, held]] = False
             self._X_p[self.grip_joints[g, after]] = places
             self._X_c[self.grip_joints[g, after]] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)

@@ -17,6 +17,7 @@ from core.data.rope_params import ROPE_PRESETS
 from core.synth.world import execute, make_settled_layout, world_params
 from core.synth.world_rope import (
     SEGMENT_FACTOR,
+    VBD_BEND_GAIN_M2,
     WorldRope,
     draw_world_params,
     twin_segments,
@@ -208,6 +209,27 @@ def test_two_world_grips_pulling_a_rope_taut_slide_along_it():
     assert r["worst_stretch"] < 0.012, r
 
 
+def test_world_grips_pulled_past_the_rope_ends_let_it_slide_out():
+    """Both grips on the rope's last segments, pulled 10 cm further apart than the rope is long:
+    the rope slides out of the fingers (the grips let go) instead of the slip failing (it raised
+    a shape mismatch on synth_0066 when a slid run reached the rope's end)."""
+    from core.sim.scenes import pose16, straight_layout
+
+    rope = ROPE_PRESETS["rope_a"]
+    pts = straight_layout(rope, 100)
+    sim = WorldRope(pts, world_params(rope))
+    sim.settle(0.2)
+    a, b = pts[0].copy(), pts[-1].copy()
+    sim.set_grippers(pose16(a, 0.0, b, 0.0))
+    assert sim.grasped().all()
+    out = np.array([1.0, 0.0, 0.0])
+    for t in range(1, 31):
+        s = 0.1 * t / 30
+        sim.step(pose16(a - s * out, 0.0, b + s * out, 0.0))
+    assert not sim.grasped().any()
+    assert np.isfinite(sim.nodes()).all()
+
+
 def _world_face(bending: str):
     """The world's cable at its own resolution, read out as the probes read a RopeSim."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
@@ -225,4 +247,4 @@ def test_world_params_round_trip_and_old_files_read_as_the_solver_world():
     assert WorldRopeParams.from_dict(old).bending == "solver"
     assert WorldRopeParams.from_dict(old).stiffness_gain() == 1.0
     seg = cal.length / cal.segments
-    assert cal.stiffness_gain() == pytest.approx(0.1215 / seg**2)
+    assert cal.stiffness_gain() == pytest.approx(VBD_BEND_GAIN_M2 / seg**2)
