@@ -41,25 +41,6 @@ VARIANTS: dict[str, tuple[str, dict[str, float], dict]] = {
 }
 
 
-def play(demos, params, options: dict) -> list:
-    """Every demo's playback: one batch, or one at a time where a rope diverges (None)."""
-    from core.sim.playback import SimulationDiverged, batch_playback
-
-    def run(ds):
-        return batch_playback([d.start for d in ds], [d.poses for d in ds], params, **options)
-
-    try:
-        return run(demos)
-    except SimulationDiverged:
-        out = []
-        for d in demos:
-            try:
-                out.append(run([d])[0])
-            except SimulationDiverged:
-                out.append(None)
-        return out
-
-
 def first_macro_mm(demos, results) -> list[float]:
     """Drift vs world truth at the first macro action's end per demo (nan: not scored)."""
     from core.fidelity.rope_fit import demo_scores
@@ -99,6 +80,7 @@ def main() -> None:
     from tqdm import tqdm
 
     from core.data.store import Dataset
+    from core.fidelity.rope_fit import play_each
     from core.fidelity.sysid import FitDemo
     from core.synth.world_rope import WorldRopeParams
 
@@ -118,7 +100,7 @@ def main() -> None:
         which, factors, options = VARIANTS[name]
         p = base[which]
         p = p.with_(**{k: getattr(p, k) * f for k, f in factors.items()})
-        res = play(demos, p, {"device": "cpu", **options})
+        res = play_each(demos, p, "cpu", **options)
         out["variants"][name] = first_macro_mm(demos, res)
         out.setdefault("objective", {})[name] = objectives(demos, res)
     print(f"\n{len(ids)} {args.rope} demos of {args.dataset}, true start; first-macro drift, mm")

@@ -175,21 +175,24 @@ def evaluate_held_out(
     return out
 
 
-def play_one(demo: FitDemo, params: Any, device: str, seeds: dict | None = None) -> Any:
+def play_one(
+    demo: FitDemo, params: Any, device: str, seeds: dict | None = None, **sim_options: Any
+) -> Any:
     """One demo's playback (re-seeded at `seeds`), or None when the twin's rope diverges on it."""
+    reground = None if seeds is None else [seeds]
     try:
-        return play([demo], [params], device, reground=None if seeds is None else [seeds])[0][0]
+        return play([demo], [params], device, reground=reground, **sim_options)[0][0]
     except SimulationDiverged:
         return None
 
 
-def play_each(demos: Sequence[FitDemo], params: Any, device: str) -> list[Any]:
+def play_each(demos: Sequence[FitDemo], params: Any, device: str, **sim_options: Any) -> list[Any]:
     """Every demo's playback with `params`: one batch, or (when a rope diverges) one demo at a
-    time so that only the lost ones are None."""
+    time so that only the lost ones are None (`sim_options` as core.fidelity.sysid.play)."""
     try:
-        return play(demos, [params], device)[0]
+        return play(demos, [params], device, **sim_options)[0]
     except SimulationDiverged:
-        return [play_one(d, params, device) for d in demos]
+        return [play_one(d, params, device, **sim_options) for d in demos]
 
 
 def _mean(values: list[Any]) -> float | None:

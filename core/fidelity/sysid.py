@@ -143,15 +143,17 @@ def play(
     params: Sequence[RopeParams],
     device: str = "cpu",
     reground: Sequence[dict | None] | None = None,
+    **sim_options: Any,
 ) -> list[list[Any]]:
-    """PlaybackResults [candidate][demo] of every parameter set on every demo, one batch."""
+    """PlaybackResults [candidate][demo] of every parameter set on every demo, one batch
+    (`sim_options`: RopeSim's, e.g. `segments` or `substeps`, for studies of the twin)."""
     from core.sim.playback import batch_playback
 
     starts = [d.start for _ in params for d in demos]
     poses = [d.poses for _ in params for d in demos]
     plist = [p for p in params for _ in demos]
     seeds = None if reground is None else [r for _ in params for r in reground]
-    flat = batch_playback(starts, poses, plist, device=device, reground=seeds)
+    flat = batch_playback(starts, poses, plist, device=device, reground=seeds, **sim_options)
     n = len(demos)
     return [flat[k * n : (k + 1) * n] for k in range(len(params))]
 

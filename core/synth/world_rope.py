@@ -52,8 +52,8 @@ VBD_BEND_GAIN_M2 = 0.0607
 BENDING_MODES = ("solver", "calibrated")
 PAD_HALF_WIDTH = 0.0135  # [m] half the finger pad width along the gripper's y axis
 MAX_HELD = 8  # segments one gripper can hold at most (the pad width at ~0.75 r segments)
-# A grip is friction-limited: where the rope between the two grips is stretched by more than
-# this, each grip lets its innermost segment slide out and takes the next one outward instead.
+# A grip is friction-limited: where the rope between the two grips, or the span the grips hold
+# it at, is stretched by more than this, both held runs slide outward along the rope.
 SLIP_STRETCH = 0.005
 MAX_SLIP = 4  # segments a grip slides per frame at most
 PARKED = np.array([[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0]])
@@ -558,7 +558,6 @@ class WorldRope:
             places = places[len(held) - n :] if inward > 0 else places[:n]
             self._enabled[self.grip_joints[g, held]] = False
             self._X_p[self.grip_joints[g, after]] = places
-            self._X_c[self.grip_joints[g, after]] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
             self._enabled[self.grip_joints[g, after]] = True
             self._held[g] = after
         self._push()
