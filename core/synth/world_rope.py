@@ -52,9 +52,14 @@ VBD_BEND_GAIN_M2 = 0.0607
 BENDING_MODES = ("solver", "calibrated")
 PAD_HALF_WIDTH = 0.0135  # [m] half the finger pad width along the gripper's y axis
 MAX_HELD = 8  # segments one gripper can hold at most (the pad width at ~0.75 r segments)
-# A grip is friction-limited: where the rope between the two grips, or the span the grips hold
-# it at, is stretched by more than this, both held runs slide outward along the rope.
+# A grip is friction-limited: where the grips hold the rope between them further apart than it
+# is long (by more than SLIP_STRETCH), or the rope between is stretched by more than
+# SPAN_SLIP_STRETCH (pulled taut around something), both held runs slide outward along the rope.
+# The second is loose because VBD's iteration-limited cable reads 2-3 % long between two grips
+# merely dragging it straight across the table (a pull a real grip holds): at 0.5 % the grips slid
+# on that and let 27-39 mm too much rope through in a pull apart (benchmarks/world_slip_bench.py).
 SLIP_STRETCH = 0.005
+SPAN_SLIP_STRETCH = 0.05
 MAX_SLIP = 4  # segments a grip slides per frame at most
 PARKED = np.array([[-0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0], [0.6, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0]])
 # how far the hidden parameters are drawn from the catalogue ones (factor ranges)
@@ -540,7 +545,7 @@ class WorldRope:
         nodes = self.nodes()
         span = np.linalg.norm(np.diff(nodes[a + 1 : b + 1], axis=0), axis=1).sum()
         excess = max(
-            span - (b - a - 1) * self.seg * (1.0 + SLIP_STRETCH),
+            span - (b - a - 1) * self.seg * (1.0 + SPAN_SLIP_STRETCH),
             # where the grips want the inner held segments: a rope that does not stretch would
             # otherwise be held by ball joints pulled centimetres apart (VBD gives way there)
             self._held_chord(lo, a, 1 - lo, b) - (b - a) * self.seg * (1.0 + SLIP_STRETCH),

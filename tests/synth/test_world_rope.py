@@ -209,6 +209,18 @@ def test_two_world_grips_pulling_a_rope_taut_slide_along_it():
     assert r["worst_stretch"] < 0.012, r
 
 
+def test_world_grips_pulling_a_lying_rope_apart_let_through_only_what_the_pull_takes():
+    """Two grips lift a straight lying rope and pull it apart from 32 to 50 cm: the rope between
+    the grippers ends within 1 cm of their distance (3 mm; 27 mm when a grip also slid on the
+    2-3 % that VBD's cable reads long while merely dragged, benchmarks/world_slip_bench.py)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from world_slip_bench import pull_apart_slack
+
+    r = pull_apart_slack(0.0, chord=0.5)
+    assert r["grasped"], r
+    assert -0.005 < r["slack_m"] < 0.01, r
+
+
 def test_world_grips_pulled_past_the_rope_ends_let_it_slide_out():
     """Both grips on the rope's last segments, pulled 10 cm further apart than the rope is long:
     the rope slides out of the fingers (the grips let go) instead of the slip failing (it raised
