@@ -10,6 +10,8 @@ of RopeSim (a mixin over its state and joint arrays).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from core.sim import quat as Q
@@ -23,6 +25,9 @@ LENGTH_TOLERANCE = 0.1  # an observed rope this much shorter/longer than rest is
 # capsules by up to 15 cm (measured on the world rope at later snapshots: 17-59 mm mean off);
 # two rounds keep it within 3 mm and leave the rest to the sim's contacts.
 SEPARATION_ROUNDS = 2
+# the grips decide a re-seed's direction when they tell the two ways apart by this much (a grip
+# at fraction s votes |s - s'| - |s - (1 - s')|: nothing from the rope's middle, up to 1 at an end)
+GRIP_VOTE = 0.2
 
 
 def reseed_points(points: np.ndarray, params, n: int) -> np.ndarray:
@@ -43,14 +48,29 @@ def reground_problem(points: np.ndarray, length: float, tol: float = LENGTH_TOLE
     return None
 
 
-def same_direction(current: np.ndarray, new: np.ndarray) -> np.ndarray:
-    """`new` (M, 3), reversed where its ends lie nearer the other ends of `current` (N, 3).
+def same_direction(
+    current: np.ndarray,
+    new: np.ndarray,
+    grips: Sequence[tuple[np.ndarray, float]] = (),
+) -> np.ndarray:
+    """`new` (M, 3), reversed where it runs the other way than `current` (N, 3).
 
-    The ends decide (not the whole length): a twin that drifted far can lie closer to the
-    observed rope reversed over its middle, while its ends stay where the grippers put them.
+    `grips`: (TCP position, fraction of the rope's length from its first point) for each place a
+    gripper holds, or last let go of, the current rope. The rope the grippers handled lies
+    under them in both, at the same fraction (a drifted twin's grasps still match the world's
+    within a few per cent), so they decide where they tell the ways apart; else the ends do
+    (not the whole length: a twin that drifted far can lie closer to the observed rope reversed
+    over its middle, while its ends stay where the grippers put them).
     """
     a = np.asarray(current, np.float64)
     b = np.asarray(new, np.float64)
+    vote = 0.0  # > 0: the grips say reversed
+    for tcp, frac in grips:
+        j = int(np.argmin(np.linalg.norm(b - np.asarray(tcp, np.float64), axis=1)))
+        at = j / (len(b) - 1)
+        vote += abs(frac - at) - abs(frac - (1.0 - at))
+    if abs(vote) >= GRIP_VOTE:
+        return new[::-1].copy() if vote > 0 else new
     fwd = np.linalg.norm(a[0] - b[0]) + np.linalg.norm(a[-1] - b[-1])
     back = np.linalg.norm(a[0] - b[-1]) + np.linalg.norm(a[-1] - b[0])
     return new[::-1].copy() if back < fwd else new
@@ -71,7 +91,9 @@ class Regrounding:
         for w, pts in ropes.items():
             if not 0 <= w < self.n_worlds:
                 raise ValueError(f"reground: no world {w} (the sim has {self.n_worlds})")
-            pts = same_direction(current[w], validate_particles(pts, f"reground rope {w}"))
+            pts = same_direction(
+                current[w], validate_particles(pts, f"reground rope {w}"), self._grip_marks(w)
+            )
             start = reseed_points(pts, self.params[w], self.n_seg + 1)
             centres, quats = segment_frames(start)
             base = w * self.bodies_per_world
@@ -83,8 +105,21 @@ class Regrounding:
             state.body_qd.assign(body_qd)
         for w in ropes:
             self._regrasp(w, body_q)
+            self._let_go[w] = [None, None]
         self._push_joints()
         self._update_points()  # the rope's points follow its new capsules (read before a step)
+
+    def _grip_marks(self, w: int) -> list[tuple[np.ndarray, float]]:
+        """(TCP, fraction along the rope) where each gripper of world w holds the rope now, or
+        where it last let go of it since the start or the last re-seed."""
+        marks = []
+        for g in range(2):
+            segs = self._grasp_segments[w][g]
+            if segs:
+                marks.append((self._gripper_cmd[w, g, :3].copy(), self._held_fraction(segs)))
+            elif self._let_go[w][g] is not None:
+                marks.append(self._let_go[w][g])
+        return marks
 
     def _regrasp(self, w: int, body_q: np.ndarray) -> None:
         """Gripper grasps of world w on its new rope: the held ones hold again."""

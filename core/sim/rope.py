@@ -171,6 +171,10 @@ class RopeSim(ModelBuilding, Grasping, Regrounding):
         self._closed = np.zeros((self.n_worlds, 2), dtype=bool)
         self._grasp_segments: list[list[list[int]]] = [[[], []] for _ in range(self.n_worlds)]
         self._slid = np.zeros((self.n_worlds, 2))  # rope slid through each grip since its grasp
+        # per world and gripper: (TCP, fraction along the rope) where it last let go, or None
+        self._let_go: list[list[tuple[np.ndarray, float] | None]] = [
+            [None, None] for _ in range(self.n_worlds)
+        ]
         # per world: gripper distance up to which no grip can need to slide (inf: not both held)
         self._slip_free = np.full(self.n_worlds, np.inf)
         self._slip_dirty: set[int] = set()

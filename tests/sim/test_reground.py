@@ -60,3 +60,42 @@ def test_reground_bad_input(warm_sim, rope_a):
         playback(pts, traj, rope_a, reground={3: bad})
     with pytest.raises(ValueError, match="reground maps"):
         batch_playback([pts, pts], [traj, traj], rope_a, device="cpu", reground=[{3: pts}])
+
+
+def _line(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+    return np.linspace(a, b, n)
+
+
+def test_a_reseed_runs_the_way_the_grips_say_where_the_ends_mislead():
+    """The twin's rope runs +x from x = -0.4, but the observed one runs -x from x = 0.08 (the
+    twin drifted): its ends lie nearer the twin's reversed, while the point 30 % along both
+    lies where a gripper let go of it. The grip decides; without one the ends do."""
+    from core.sim.reground import same_direction
+
+    z = 0.005
+    twin = _line(np.array([-0.4, 0.0, z]), np.array([0.4, 0.0, z]), 40)
+    seen = _line(np.array([0.08, 0.0, z]), np.array([-0.72, 0.0, z]), 40)
+    let_go = (np.array([-0.16, 0.0, 0.02]), 0.3)
+    np.testing.assert_array_equal(same_direction(twin, seen, [let_go]), seen)
+    np.testing.assert_array_equal(same_direction(twin, seen), seen[::-1])
+    np.testing.assert_array_equal(same_direction(twin, seen[::-1], [let_go]), seen)
+    # a grip at the rope's middle tells nothing: the ends decide
+    middle = (np.array([-0.24, 0.0, 0.02]), 0.5)
+    np.testing.assert_array_equal(same_direction(twin, seen, [middle]), seen[::-1])
+
+
+def test_playback_reseeds_in_the_direction_of_the_last_release(warm_sim, rope_a):
+    """A gripper takes the rope 30 % along, lifts it 2 cm, puts it back and lets go; the re-seed
+    at frame 16 comes the way the release says (its first point where the observed rope's is)."""
+    pts = straight_layout(rope_a, 40)
+    at = pts[0] + 0.3 * (pts[-1] - pts[0])
+    traj = []
+    for t in range(20):
+        up = 0.02 * np.sin(np.pi * min(t, 12) / 12) if t >= 2 else 0.0
+        closed = 2 <= t < 12
+        traj.append(pose16(at + np.array([0.0, 0.0, up]), 0.0 if closed else 1.0, PARK_RIGHT, 1.0))
+    z = rope_a.radius
+    seen = _line(np.array([at[0] + 0.24, 0.0, z]), np.array([at[0] - 0.56, 0.0, z]), 40)
+    res = playback(pts, np.array(traj), rope_a, settle_seconds=0.1, reground={16: seen})
+    assert res.grasped[5, 0] and not res.grasped[14:, 0].any()
+    assert np.linalg.norm(res.particles[16, 0] - seen[0]) < 0.01, res.particles[16, [0, -1]]
