@@ -1,11 +1,12 @@
 """Re-grounding the rope twin: re-seed a world's rope from an observed rope in the middle of a
 playback (e.g. the rope perceived in a later snapshot), keeping its grasps.
 
-The observed points are prepared much as a start is (rest length, above the table, crossings
-pulled apart, but only a little: `reseed_points`),
-ordered the way the twin's rope runs now (perception may trace it from the other end) and put
-at rest; a gripper that held the rope holds the segments of the new rope nearest its TCP. A part
-of RopeSim (a mixin over its state and joint arrays).
+The observed points are ordered the way the twin's rope runs now (perception may trace it from
+the other end: the grips decide, else the ends, `same_direction`), made whole from the twin where
+an end was not seen (`complete_from_twin`), prepared much as a start is (rest length, above the
+table, crossings pulled apart, but only a little: `reseed_points`) and put at rest; a gripper
+that held the rope holds the segments of the new rope nearest its TCP. A part of RopeSim (a mixin
+over its state and joint arrays).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from core.data.polyline import cumulative_arc_length, points_at
 from core.sim import quat as Q
 from core.sim.geometry import resample_to_rest, segment_frames, separate_crossings
 from core.sim.gripper import pick_segments, segment_point_distance
@@ -28,6 +30,7 @@ SEPARATION_ROUNDS = 2
 # the grips decide a re-seed's direction when they tell the two ways apart by this much (a grip
 # at fraction s votes |s - s'| - |s - (1 - s')|: nothing from the rope's middle, up to 1 at an end)
 GRIP_VOTE = 0.2
+PLACEMENTS = 41  # offsets tried when laying a short observed rope along the twin
 
 
 def reseed_points(points: np.ndarray, params, n: int) -> np.ndarray:
@@ -36,6 +39,37 @@ def reseed_points(points: np.ndarray, params, n: int) -> np.ndarray:
     pts = resample_to_rest(validate_particles(points, "observed rope"), n, params.length)
     pts[:, 2] = np.maximum(pts[:, 2], params.radius + 2e-4)
     return separate_crossings(pts, params.radius, iterations=SEPARATION_ROUNDS)
+
+
+def complete_from_twin(seen: np.ndarray, current: np.ndarray, length: float) -> np.ndarray:
+    """An observed rope shorter than `length` (an end hidden, e.g. under a gripper) made whole
+    from the twin's `current` rope (same direction): laid along the twin where it matches it
+    best, the missing ends are the twin's own, moved to join it. Centring it instead (as a start
+    is) shifts every point along the rope by half the missing length."""
+    seen = np.asarray(seen, np.float64)
+    s_seen = cumulative_arc_length(seen)
+    missing = length - s_seen[-1]
+    if missing <= 0.0:
+        return seen
+    twin = np.asarray(current, np.float64)
+    s_twin = cumulative_arc_length(twin)
+    twin_at = s_twin[-1] / length  # the twin's own points at its rest length
+    offsets = np.linspace(0.0, missing, PLACEMENTS)
+    cost = [
+        np.linalg.norm(points_at(twin, (o + s_seen) * twin_at, s_twin) - seen, axis=1).mean()
+        for o in offsets
+    ]
+    o = float(offsets[int(np.argmin(cost))])
+    step = length / max(len(twin) - 1, 1)
+    head_s = np.arange(0.0, o, step)
+    tail_s = np.arange(length, o + s_seen[-1], -step)[::-1]
+    head = points_at(twin, head_s * twin_at, s_twin)
+    tail = points_at(twin, tail_s * twin_at, s_twin)
+    if len(head):
+        head += seen[0] - points_at(twin, o * twin_at, s_twin)
+    if len(tail):
+        tail += seen[-1] - points_at(twin, (o + s_seen[-1]) * twin_at, s_twin)
+    return np.concatenate([head, seen, tail])
 
 
 def reground_problem(points: np.ndarray, length: float, tol: float = LENGTH_TOLERANCE):
@@ -94,6 +128,7 @@ class Regrounding:
             pts = same_direction(
                 current[w], validate_particles(pts, f"reground rope {w}"), self._grip_marks(w)
             )
+            pts = complete_from_twin(pts, current[w], self.params[w].length)
             start = reseed_points(pts, self.params[w], self.n_seg + 1)
             centres, quats = segment_frames(start)
             base = w * self.bodies_per_world

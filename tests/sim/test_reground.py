@@ -99,3 +99,20 @@ def test_playback_reseeds_in_the_direction_of_the_last_release(warm_sim, rope_a)
     res = playback(pts, np.array(traj), rope_a, settle_seconds=0.1, reground={16: seen})
     assert res.grasped[5, 0] and not res.grasped[14:, 0].any()
     assert np.linalg.norm(res.particles[16, 0] - seen[0]) < 0.01, res.particles[16, [0, -1]]
+
+
+def test_a_rope_seen_without_one_end_is_completed_from_the_twin_not_centred(rope_a):
+    """The observed rope lacks its first 10 cm (hidden): laid along the twin where it matches,
+    its missing end is the twin's, and every point keeps its place along the rope (centred, each
+    would sit 5 cm off along it)."""
+    from core.sim.reground import complete_from_twin
+
+    z = rope_a.radius
+    twin = _line(np.array([-0.4, 0.0, z]), np.array([0.4, 0.0, z]), 81)
+    truth = twin + np.array([0.0, 0.005, 0.0])
+    seen = truth[10:]  # 0.7 m of it
+    whole = reseed_points(complete_from_twin(seen, twin, rope_a.length), rope_a, 81)
+    assert np.linalg.norm(whole - truth, axis=1).max() < 1e-3
+    centred = reseed_points(seen, rope_a, 81)
+    assert np.linalg.norm(centred - truth, axis=1).mean() > 0.045
+    np.testing.assert_array_equal(complete_from_twin(truth, twin, rope_a.length), truth)
