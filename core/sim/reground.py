@@ -27,9 +27,11 @@ LENGTH_TOLERANCE = 0.1  # an observed rope this much shorter/longer than rest is
 # capsules by up to 15 cm (measured on the world rope at later snapshots: 17-59 mm mean off);
 # two rounds keep it within 3 mm and leave the rest to the sim's contacts.
 SEPARATION_ROUNDS = 2
-# the grips decide a re-seed's direction when they tell the two ways apart by this much (a grip
-# at fraction s votes |s - s'| - |s - (1 - s')|: nothing from the rope's middle, up to 1 at an end)
-GRIP_VOTE = 0.2
+# the grips decide a re-seed's direction when they tell the two ways apart by this much: a grip
+# at fraction s votes by how much nearer s the rope under it lies one way than the other (nothing
+# from the rope's middle, up to 1 at an end)
+GRIP_VOTE = 0.1
+GRIP_REACH = 0.03  # [m] observed rope within this of a grip's TCP (table plane) lies under it
 PLACEMENTS = 41  # offsets tried when laying a short observed rope along the twin
 
 
@@ -99,10 +101,13 @@ def same_direction(
     a = np.asarray(current, np.float64)
     b = np.asarray(new, np.float64)
     vote = 0.0  # > 0: the grips say reversed
+    at = np.linspace(0.0, 1.0, len(b))
     for tcp, frac in grips:
-        j = int(np.argmin(np.linalg.norm(b - np.asarray(tcp, np.float64), axis=1)))
-        at = j / (len(b) - 1)
-        vote += abs(frac - at) - abs(frac - (1.0 - at))
+        # the observed rope under the gripper (seen from above: it may have dropped from a
+        # lifted grip); two strands can lie there, so each way takes the one that fits it
+        under = at[np.linalg.norm(b[:, :2] - np.asarray(tcp, np.float64)[:2], axis=1) < GRIP_REACH]
+        if len(under):
+            vote += np.abs(frac - under).min() - np.abs(frac - (1.0 - under)).min()
     if abs(vote) >= GRIP_VOTE:
         return new[::-1].copy() if vote > 0 else new
     fwd = np.linalg.norm(a[0] - b[0]) + np.linalg.norm(a[-1] - b[-1])

@@ -84,6 +84,23 @@ def test_a_reseed_runs_the_way_the_grips_say_where_the_ends_mislead():
     np.testing.assert_array_equal(same_direction(twin, seen, [middle]), seen[::-1])
 
 
+def test_a_grip_over_two_strands_takes_the_one_that_fits():
+    """Two strands lie under a lifted gripper that let go 60 % along the rope, the nearer one
+    20 % along: the grip still says "forward" (the strand at 60 % fits that way, none fits the
+    other), where the ends, and the nearest strand alone, would lay the re-seed backwards."""
+    from core.sim.reground import same_direction
+
+    z = 0.005
+    from core.data.polyline import resample_polyline
+
+    corners = [(-0.2, 0.0), (0.1, 0.0), (0.1, 0.1), (0.012, 0.1), (0.012, -0.392)]
+    seen = resample_polyline(np.array([[x, y, z] for x, y in corners]), 197)
+    drifted = _line(np.array([0.0, -0.4, z]), np.array([-0.2, 0.02, z]), 40)
+    let_go = (np.array([0.0, 0.0, 0.04]), 0.6)
+    np.testing.assert_array_equal(same_direction(drifted, seen, [let_go]), seen)
+    np.testing.assert_array_equal(same_direction(drifted, seen), seen[::-1])
+
+
 def test_playback_reseeds_in_the_direction_of_the_last_release(warm_sim, rope_a):
     """A gripper takes the rope 30 % along, lifts it 2 cm, puts it back and lets go; the re-seed
     at frame 16 comes the way the release says (its first point where the observed rope's is)."""
