@@ -73,6 +73,7 @@ def run(args, start: str) -> dict:
         popsize=args.popsize,
         frame_step=args.frame_step,
         start_repeats=args.start_repeats,
+        seed=args.seed,
     )
     load0 = _load()
     trace = search(
@@ -158,6 +159,9 @@ def main() -> None:
     ap.add_argument("--held-out-ids", default="", help="comma list: score these demos instead")
     ap.add_argument("--budget", type=int, default=37, help="candidates simulated in all")
     ap.add_argument("--popsize", type=int, default=6)
+    ap.add_argument(
+        "--seed", type=int, default=1, help="the search's random seed (runs differ by seed)"
+    )
     ap.add_argument("--frame-step", type=int, default=3, help="every k-th wrist frame")
     ap.add_argument("--start", choices=["perceived", "truth", "both"], default="perceived")
     ap.add_argument("--json", type=Path, help="write the results here")
