@@ -49,8 +49,7 @@ class Grasping:
         for w, g in zip(*(i.tolist() for i in np.nonzero(opening)), strict=True):
             self._closed[w, g] = False
             if self._grasp_segments[w][g]:  # where it let go: a re-seed's direction (reground)
-                held = self._held_fraction(self._grasp_segments[w][g])
-                self._let_go[w][g] = (self._gripper_cmd[w, g, :3].copy(), held)
+                self._let_go[w][g] = self._grip_mark(w, g)
             for k in range(GRASP_JOINTS_PER_GRIPPER):
                 self._joint_enabled[self._grasp_joint(w, g, k)] = False
             self._grasp_segments[w][g] = []
@@ -84,9 +83,11 @@ class Grasping:
             self._hold(w, g, picked, body_q)
         self._push_joints()
 
-    def _held_fraction(self, segments: Sequence[int]) -> float:
-        """Where held `segments` lie along the rope, as a fraction of its length."""
-        return (float(np.mean(segments)) + 0.5) / self.n_seg
+    def _grip_mark(self, w: int, g: int) -> tuple[np.ndarray, float]:
+        """Gripper g of world w's TCP and where the segments it holds lie along the rope (a
+        fraction of its length)."""
+        held = (float(np.mean(self._grasp_segments[w][g])) + 0.5) / self.n_seg
+        return self._gripper_cmd[w, g, :3].copy(), held
 
     def _grasp_joint(self, w: int, g: int, k: int) -> int:
         return w * self.joints_per_world + self._local_grasp[g * GRASP_JOINTS_PER_GRIPPER + k]

@@ -55,22 +55,20 @@ def complete_from_twin(seen: np.ndarray, current: np.ndarray, length: float) -> 
         return seen
     twin = np.asarray(current, np.float64)
     s_twin = cumulative_arc_length(twin)
-    twin_at = s_twin[-1] / length  # the twin's own points at its rest length
+
+    def along(s):  # the twin's points at arc lengths s of the rest length
+        return points_at(twin, np.asarray(s) * (s_twin[-1] / length), s_twin)
+
     offsets = np.linspace(0.0, missing, PLACEMENTS)
-    cost = [
-        np.linalg.norm(points_at(twin, (o + s_seen) * twin_at, s_twin) - seen, axis=1).mean()
-        for o in offsets
-    ]
+    cost = [np.linalg.norm(along(o + s_seen) - seen, axis=1).mean() for o in offsets]
     o = float(offsets[int(np.argmin(cost))])
     step = length / max(len(twin) - 1, 1)
-    head_s = np.arange(0.0, o, step)
-    tail_s = np.arange(length, o + s_seen[-1], -step)[::-1]
-    head = points_at(twin, head_s * twin_at, s_twin)
-    tail = points_at(twin, tail_s * twin_at, s_twin)
+    head = along(np.arange(0.0, o, step))
+    tail = along(np.arange(length, o + s_seen[-1], -step)[::-1])
     if len(head):
-        head += seen[0] - points_at(twin, o * twin_at, s_twin)
+        head += seen[0] - along(o)
     if len(tail):
-        tail += seen[-1] - points_at(twin, (o + s_seen[-1]) * twin_at, s_twin)
+        tail += seen[-1] - along(o + s_seen[-1])
     return np.concatenate([head, seen, tail])
 
 
@@ -154,9 +152,8 @@ class Regrounding:
         where it last let go of it since the start or the last re-seed."""
         marks = []
         for g in range(2):
-            segs = self._grasp_segments[w][g]
-            if segs:
-                marks.append((self._gripper_cmd[w, g, :3].copy(), self._held_fraction(segs)))
+            if self._grasp_segments[w][g]:
+                marks.append(self._grip_mark(w, g))
             elif self._let_go[w][g] is not None:
                 marks.append(self._let_go[w][g])
         return marks

@@ -88,11 +88,10 @@ def test_a_grip_over_two_strands_takes_the_one_that_fits():
     """Two strands lie under a lifted gripper that let go 60 % along the rope, the nearer one
     20 % along: the grip still says "forward" (the strand at 60 % fits that way, none fits the
     other), where the ends, and the nearest strand alone, would lay the re-seed backwards."""
+    from core.data.polyline import resample_polyline
     from core.sim.reground import same_direction
 
     z = 0.005
-    from core.data.polyline import resample_polyline
-
     corners = [(-0.2, 0.0), (0.1, 0.0), (0.1, 0.1), (0.012, 0.1), (0.012, -0.392)]
     seen = resample_polyline(np.array([[x, y, z] for x, y in corners]), 197)
     drifted = _line(np.array([0.0, -0.4, z]), np.array([-0.2, 0.02, z]), 40)
