@@ -49,6 +49,7 @@ def run(args, start: str) -> dict:
         plot_report,
         reground_seeds,
         summarize,
+        whole_starts,
     )
     from core.fidelity.sysid import FitConfig, search
     from core.synth.world_rope import WorldRopeParams
@@ -68,6 +69,8 @@ def run(args, start: str) -> dict:
     heldd = fit_demos(ds, held, start)
     t_obs = time.perf_counter() - t0
     nominal = ds.rope_params(args.rope, 0)
+    demos, skipped = whole_starts(demos, nominal.length)  # as fit-rope does
+    partial = whole_starts(heldd, nominal.length)[1]
     cfg = FitConfig(
         budget=args.budget,
         popsize=args.popsize,
@@ -113,11 +116,15 @@ def run(args, start: str) -> dict:
         rows_v = {i: {"reground": e[v]} for i, e in evals.items() if v in e}
         if rows_v:
             summary[v] = summarize(rows_v)["reground"]
+    whole = summarize({i: e for i, e in evals.items() if i not in partial})
     report = {
         "rope_id": args.rope,
         "start": start,
-        "fit_demos": train,
+        "fit_demos": [d.demo_id for d in demos],
+        "skipped_demos": skipped,
         "held_out_demos": held,
+        "held_out_partial_starts": partial,
+        "summary_whole_starts": whole,
         "config": {**cfg.__dict__, "keys": list(cfg.keys)},
         "trace": trace.to_dict(),
         "objective_before": trace.start_f,
@@ -182,6 +189,9 @@ def main() -> None:
                     for k, x in row.items()
                 )
             )
+        if r["held_out_partial_starts"]:
+            first = {v: row["first_macro_truth_m"] for v, row in r["summary_whole_starts"].items()}
+            print(f"  without the partial starts {list(r['held_out_partial_starts'])}: {first}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=1))

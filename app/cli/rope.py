@@ -30,10 +30,15 @@ def summary_lines(report: dict) -> list[str]:
             f"{k:<16} {report['params_before'][k]:>10.3g} {report['params_after'][k]:>10.3g} "
             f"{t:>10}"
         )
+    for demo_id, why in (report.get("skipped_demos") or {}).items():
+        lines.append(f"not fitted on {demo_id}: {why}")
     lines.append(
         f"objective {report['objective_before']:.3f} -> {report['objective_after']:.3f} "
         f"({report['trace']['evaluations']} candidates, {report['trace']['seconds']:.0f} s)"
     )
+    partial = report.get("held_out_partial_starts") or {}
+    if partial:
+        lines.append(f"held out, starting from a rope perceived in part: {', '.join(partial)}")
     s = report["summary"]
     if s:
         lines.append(

@@ -108,6 +108,7 @@ class FidelityService:
                 "report": str(out.report_path),
                 "objective_before": out.report["objective_before"],
                 "objective_after": out.report["objective_after"],
+                "skipped_demos": out.report["skipped_demos"],
                 "best_per_generation": [min(g["f"]) for g in out.report["trace"]["generations"]],
             }
 

@@ -94,6 +94,22 @@ def prepare(dataset: Any, ids: Sequence[str], what: str) -> list[FitDemo]:
     return [d for d in demos if d.observed] if what == "fit" else demos
 
 
+def whole_starts(demos: Sequence[FitDemo], length: float) -> tuple[list[FitDemo], dict[str, str]]:
+    """(the demos whose start is the whole rope, {id: why} of the others): a start perceived in
+    part (strands of a tight knot in contact, a piece dropped) is another rope, and fitting the
+    twin to play it like the world's would fit the perception's error."""
+    from core.sim.reground import reground_problem
+
+    kept, skipped = [], {}
+    for d in demos:
+        why = reground_problem(d.start, length, what="start")
+        if why is None:
+            kept.append(d)
+        else:
+            skipped[d.demo_id] = f"{why}: fix its skeleton in the inspector"
+    return kept, skipped
+
+
 # ---------------------------------------------------------------------------------- scores
 
 
@@ -331,7 +347,9 @@ def fit_rope(
     base_version = dataset.rope_version(rope_id)
     start = dataset.rope_params(rope_id)
     check_physical(start, f"rope {rope_id!r} version {base_version}")
-    demos = prepare(dataset, fit_ids, "fit")
+    demos, skipped = whole_starts(prepare(dataset, fit_ids, "fit"), start.length)
+    if not demos:
+        raise FitError(f"no demo to fit rope {rope_id!r} starts from the whole rope: {skipped}")
     held = prepare(dataset, held_ids, "eval")
     trace = search(demos, start, cfg, progress)
     fitted = start.with_(**(trace.best or {}))
@@ -346,7 +364,10 @@ def fit_rope(
         "base_version": base_version,
         "fit_demos": [d.demo_id for d in demos if d.demo_id not in trace.dropped],
         "dropped_demos": trace.dropped,
+        "skipped_demos": skipped,
         "held_out_demos": [d.demo_id for d in held],
+        # scored all the same (what a user sees), but their drift is mostly the perception's
+        "held_out_partial_starts": whole_starts(held, start.length)[1],
         "config": {**cfg.__dict__, "keys": list(cfg.keys)},
         "trace": trace.to_dict(),
         "objective_before": trace.start_f,

@@ -72,13 +72,15 @@ def complete_from_twin(seen: np.ndarray, current: np.ndarray, length: float) -> 
     return np.concatenate([head, seen, tail])
 
 
-def reground_problem(points: np.ndarray, length: float, tol: float = LENGTH_TOLERANCE):
-    """Why an observed rope cannot re-seed the twin (None when it can): a rope perceived only
-    in part (a piece dropped, an end hidden) would be stretched to the rest length."""
-    pts = validate_particles(points, "observed rope")
+def reground_problem(
+    points: np.ndarray, length: float, tol: float = LENGTH_TOLERANCE, what: str = "observed rope"
+):
+    """Why an observed rope (`what`) cannot seed the twin (None when it can): a rope perceived
+    only in part (a piece dropped, an end hidden) would be stretched to the rest length."""
+    pts = validate_particles(points, what)
     seen = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
     if abs(seen - length) > tol * length:
-        return f"the observed rope is {seen:.3f} m long, the rope {length:.3f} m"
+        return f"the {what} is {seen:.3f} m long, the rope {length:.3f} m"
     return None
 
 

@@ -102,6 +102,65 @@ def test_bad_input_is_a_clear_error_and_changes_nothing(ds: Dataset) -> None:
     assert _files(ds.path) == before
 
 
+def _perceive_in_part(ds: Dataset, demo_id: str) -> None:
+    """Make the demo's perceived start half of the rope (as a tight knot's strands in contact
+    make it): 30 particles along its first half."""
+    from sysid_world import _result
+
+    from core.data.polyline import resample_polyline
+    from core.perception.derived import initial_particles
+
+    demo = ds.demo(demo_id)
+    half = initial_particles(demo)[: len(initial_particles(demo)) // 2]
+    _result(resample_polyline(half, NOMINAL.n_particles)).to_json(
+        demo.derived_dir / "perception.json"
+    )
+
+
+def test_a_demo_whose_start_is_perceived_in_part_is_not_fitted_on(ds: Dataset) -> None:
+    """The fit leaves out a demo whose start is half the rope and says why (report and command
+    line); a held-out one is scored and named; with no whole start left the fit is an error
+    that names them and changes nothing."""
+    _perceive_in_part(ds, "fit_1")
+    _perceive_in_part(ds, "held_0")
+    cfg = FitConfig(budget=5, popsize=4, keys=("friction",), sigma0=0.3, seed=2)
+    rep = fit_rope(ds, "rope_t", cfg=cfg, save=False).report
+    assert rep["fit_demos"] == ["fit_0"]
+    assert list(rep["skipped_demos"]) == ["fit_1"]
+    assert "the start is 0.386 m long, the rope 0.800 m" in rep["skipped_demos"]["fit_1"]
+    assert "fix its skeleton" in rep["skipped_demos"]["fit_1"]
+    assert list(rep["held_out_partial_starts"]) == ["held_0"]
+    assert rep["held_out"]["held_0"]["fitted"] is not None
+    res = CliRunner().invoke(
+        app,
+        ["fit-rope", str(ds.path), "--rope", "rope_t", "--budget", "5", "--popsize", "4"]
+        + ["--dry-run"],
+    )
+    assert res.exit_code == 0, res.output
+    assert "not fitted on fit_1: the start is 0.386 m long" in res.output
+    assert "perceived in part: held_0" in res.output
+    _perceive_in_part(ds, "fit_0")
+    before = _files(ds.path)
+    with pytest.raises(FitError, match=r"no demo to fit rope 'rope_t' starts from the whole rope"):
+        fit_rope(ds, "rope_t", cfg=cfg)
+    assert _files(ds.path) == before
+
+
+def test_the_inspector_fit_job_names_the_demos_it_left_out(ds: Dataset) -> None:
+    """The Rope tab's fit job (the server's) reports a demo left out for its partial start, and
+    the tab's status says so."""
+    from app.server.service import InspectorService
+    from app.ui.panels.rope import fit_done_markdown
+
+    _perceive_in_part(ds, "fit_1")
+    job = InspectorService(ds.path).fit_rope_job("rope_t", budget=5, popsize=4)
+    assert job.wait(600) and job.state == "done", job.error
+    assert list(job.result["skipped_demos"]) == ["fit_1"]
+    text = fit_done_markdown(job.result)
+    assert "fitted: version **1** current" in text
+    assert "not fitted on **fit_1**: the start is 0.386 m long" in text
+
+
 def test_rope_versions_cli_lists_and_switches(ds: Dataset) -> None:
     ds.add_rope_version("rope_t", NOMINAL.with_(friction=0.3), source="manual")
     res = CliRunner().invoke(app, ["rope-versions", str(ds.path), "--rope", "rope_t"])

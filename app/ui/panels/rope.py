@@ -54,6 +54,18 @@ def versions_markdown(info: dict[str, Any]) -> str:
     return f"rope **{info['rope_id']}**: version {info['current']} is current\n\n" + "\n".join(rows)
 
 
+def fit_done_markdown(result: dict[str, Any]) -> str:
+    """What a finished fit says: its version and objective, the demos it left out and why."""
+    text = (
+        f"fitted: version **{result['version']}** current, objective "
+        f"{result['objective_before']:.3f} → {result['objective_after']:.3f}  \n"
+        f"report `{result['report']}`"
+    )
+    for demo_id, why in (result.get("skipped_demos") or {}).items():
+        text += f"  \nnot fitted on **{demo_id}**: {why}"
+    return text
+
+
 class RopePanel:
     def __init__(self, gui: Any, act: TabActions, view: TabView) -> None:
         self.gui, self.act, self.view = gui, act, view
@@ -104,11 +116,7 @@ class RopePanel:
         self.bar.visible = False
         if job.state == "done":
             r = job.result
-            self.status.content = (
-                f"fitted: version **{r['version']}** current, objective "
-                f"{r['objective_before']:.3f} → {r['objective_after']:.3f}  \n"
-                f"report `{r['report']}`"
-            )
+            self.status.content = fit_done_markdown(r)
             self.plot.image = objective_image(r["best_per_generation"])
             self.plot.visible = True
         else:
