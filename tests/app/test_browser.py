@@ -64,8 +64,16 @@ def _text(page) -> str:
 
 
 def _see(page, pattern: str, what: str | None = None) -> re.Match:
-    """Wait until the page's visible text matches `pattern`; the match."""
-    return _wait(lambda: re.search(pattern, _text(page)), what or f"the page to show {pattern!r}")
+    """Wait until the page's visible text matches `pattern`; the match. On a timeout the
+    error quotes the page's frame line and its last notifications (what it showed instead)."""
+    try:
+        return _wait(
+            lambda: re.search(pattern, _text(page)), what or f"the page to show {pattern!r}"
+        )
+    except AssertionError as exc:
+        lines = [ln for ln in _text(page).splitlines() if ln.startswith("frame ")]
+        seen = _seen(page)[-400:]
+        raise AssertionError(f"{exc}; the page shows {lines[:2]}, lately {seen!r}") from None
 
 
 def _seen(page) -> str:
@@ -533,6 +541,7 @@ def test_live_mode_steps_the_sim_in_the_server(seen_only) -> None:
     _tab(page, "Scrub")
     _see(page, r"frame 0 / \d+ · [^·]+ · cached playback")
     _row_input(page, "Live sim").check()
+    _see(page, r"frame 0 / \d+ · [^·]+ · live sim", "the server in live mode")
     page.mouse.click(60, 760)
     for _ in range(3):
         page.keyboard.press("ArrowRight")
