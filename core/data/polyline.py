@@ -20,6 +20,22 @@ def cumulative_arc_length(points: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(seg)])
 
 
+# a rope observed this much shorter or longer than it is was seen in part (a piece dropped, an
+# end hidden, a tight knot's strands in contact): nothing starts or re-seeds the twin from it
+WHOLE_ROPE_TOLERANCE = 0.1
+
+
+def length_problem(
+    points: np.ndarray, length: float, what: str, tol: float = WHOLE_ROPE_TOLERANCE
+) -> str | None:
+    """Why the polyline (`what`, e.g. "observed rope") cannot be the whole rope of `length` [m]
+    (None when it can): its length is off by more than `tol` of the rope's."""
+    seen = float(cumulative_arc_length(points)[-1])
+    if abs(seen - length) > tol * length:
+        return f"the {what} is {seen:.3f} m long, the rope {length:.3f} m"
+    return None
+
+
 def arc_fraction(points: np.ndarray) -> np.ndarray:
     """Arc length of every point as a fraction of the total, in [0, 1] (zeros if no length)."""
     s = cumulative_arc_length(points)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from core.data.polyline import cumulative_arc_length, resample_polyline
+from core.data.polyline import cumulative_arc_length, length_problem, resample_polyline
 from core.perception.errors import PerceptionError
 from core.perception.result import Diagnostics, PerceptionResult, PointCloud
 from core.perception.skeleton import Crossing, Skeleton
@@ -139,12 +139,14 @@ def perceive(
     sam2_checkpoint: str | os.PathLike[str] | None = None,
     cell: float = 0.001,
     max_gap: float = 0.08,
+    rope_length: float | None = None,
 ) -> PerceptionResult:
     """Rope state from a snapshot (a `Snapshot` or a folder path): see PerceptionResult.
 
     `segmenter`: "auto" (mask.png when every view has one, else "plane"), "plane", "mask",
     "sam2" (needs `sam2_checkpoint`). `cell` is the table-plane raster size in metres;
-    `max_gap` (m) is the longest gap between rope pieces that is bridged.
+    `max_gap` (m) is the longest gap between rope pieces that is bridged. With the rope's
+    `rope_length` [m] known, a rope perceived much shorter or longer is a warning.
     Raises PerceptionError when no trustworthy answer exists; otherwise problems the
     diagnostics know about are listed in `result.diagnostics.warnings`.
     """
@@ -166,6 +168,11 @@ def perceive(
     diameter = _diameter(xy, path, fp, cell, run)
     decisions, hidden, resting = _over_under(xy, path, junctions, fp, diameter, run)
     nodes, shift = _lift(xy, path, hidden, resting, fp, diameter, run)
+    if rope_length is not None:
+        why = length_problem(nodes, rope_length, "perceived rope")
+        if why is not None:
+            unseen = "part of it was not seen (strands in contact, a piece dropped)"
+            run.warnings.append(f"{why}: {unseen}")
     return _result(nodes, shift, decisions, path, junctions, views, (P, C), n_particles, run)
 
 
@@ -536,6 +543,14 @@ def _result(nodes, shift, decisions, path, junctions, views, cloud, n_particles,
     )
 
 
+def _rope_length(demo) -> float | None:
+    """The length of the demo's rope from its dataset's catalogue (None when unknown)."""
+    try:
+        return float(demo.dataset.rope_params(demo.meta.rope_id).length)
+    except (AttributeError, KeyError, ValueError):
+        return None
+
+
 def perceive_demo(
     demo,
     n_particles: int = 100,
@@ -552,6 +567,7 @@ def perceive_demo(
         n_particles=n_particles,
         segmenter=segmenter,
         sam2_checkpoint=sam2_checkpoint,
+        rope_length=_rope_length(demo),
     )
     from core.perception.derived import write_perception
 

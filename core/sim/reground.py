@@ -15,14 +15,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from core.data.polyline import cumulative_arc_length, points_at
+from core.data.polyline import cumulative_arc_length, length_problem, points_at
 from core.sim import quat as Q
 from core.sim.geometry import resample_to_rest, segment_frames, separate_crossings
 from core.sim.gripper import pick_segments, segment_point_distance
 from core.sim.model import GRASP_JOINTS_PER_GRIPPER
 from core.sim.validation import validate_particles
 
-LENGTH_TOLERANCE = 0.1  # an observed rope this much shorter/longer than rest is not used
 # A start's crossing separation (30 rounds) lifts a tight knot resampled to the twin's coarser
 # capsules by up to 15 cm (measured on the world rope at later snapshots: 17-59 mm mean off);
 # two rounds keep it within 3 mm and leave the rest to the sim's contacts.
@@ -72,16 +71,10 @@ def complete_from_twin(seen: np.ndarray, current: np.ndarray, length: float) -> 
     return np.concatenate([head, seen, tail])
 
 
-def reground_problem(
-    points: np.ndarray, length: float, tol: float = LENGTH_TOLERANCE, what: str = "observed rope"
-):
+def reground_problem(points: np.ndarray, length: float, what: str = "observed rope"):
     """Why an observed rope (`what`) cannot seed the twin (None when it can): a rope perceived
     only in part (a piece dropped, an end hidden) would be stretched to the rest length."""
-    pts = validate_particles(points, what)
-    seen = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-    if abs(seen - length) > tol * length:
-        return f"the {what} is {seen:.3f} m long, the rope {length:.3f} m"
-    return None
+    return length_problem(validate_particles(points, what), length, what)
 
 
 def same_direction(

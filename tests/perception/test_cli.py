@@ -46,3 +46,27 @@ def test_perceive_all_over_a_dataset(snapshots, tmp_path):
         assert r is not None and len(r.crossings) == n
         prov = json.loads((demo.derived_dir / "provenance.json").read_text())
         assert prov["perception"]["params"]["n_particles"] == 100
+
+
+def test_perceive_all_warns_of_a_rope_seen_shorter_than_the_catalogue_says(snapshots, tmp_path):
+    """A demo's rope perceived 0.70 m long where its catalogue rope is 0.80 m (a piece not seen,
+    as a tight knot's strands in contact make it) is flagged for review, and says why."""
+    from core.data.rope_params import ROPE_PRESETS
+    from core.data.store import Dataset
+    from core.perception.derived import perception_summary, read_perception
+
+    ds = Dataset.create(tmp_path / "ds", name="t", ropes={"rope_a": ROPE_PRESETS["rope_a"]})
+    poses = np.zeros((3, 16))
+    poses[:, [6, 14]] = 1.0
+    for k in ("loop", "s_curve"):  # rendered 0.80 and 0.70 m long
+        ds.add_demo(k, "rope_a", "test", "synthetic", poses, snapshot=snapshots[k])
+    res = CliRunner().invoke(app, ["perceive-all", str(tmp_path / "ds"), "--workers", "1"])
+    assert res.exit_code == 0, res.output
+    ds = Dataset.open(tmp_path / "ds")
+    short = perception_summary(ds.demo("s_curve"))
+    assert read_perception(ds.demo("s_curve")).diagnostics.info["needs_review"]
+    assert any(
+        "the perceived rope is 0.70" in w and "the rope 0.800 m" in w for w in short.warnings
+    )
+    whole = perception_summary(ds.demo("loop"))
+    assert not any("perceived rope is" in w for w in whole.warnings)
