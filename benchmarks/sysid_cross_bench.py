@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 from bench_machine import describe
+from sysid_bench import fit_demos
 
 
 def main() -> None:
@@ -35,16 +36,10 @@ def main() -> None:
     wp.config.quiet = True
     from core.data.store import Dataset
     from core.fidelity.rope_fit import demo_scores, play_each
-    from core.fidelity.sysid import FitDemo
 
     ds = Dataset.open(args.dataset)
     (rep,) = json.loads(args.report.read_text()).values()
-    demos = []
-    for demo_id in rep["held_out_demos"]:
-        d = FitDemo.of(ds.demo(demo_id))
-        if args.start == "truth":
-            d.start = ds.demo(demo_id).ground_truth("particles100").astype(np.float64)
-        demos.append(d)
+    demos = fit_demos(ds, rep["held_out_demos"], args.start)
     fitted = {k: rep["params_after"][k] for k in rep["trace"]["keys"]}
     params = ds.rope_params(rep["rope_id"], 0).with_(**fitted)
     rows = {

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from core.data.atomic import atomic_write_bytes, atomic_write_json
+from core.data.polyline import length_problem
 from core.data.provenance import code_version, now
 from core.data.rope_versions import check_physical, rope_dir
 from core.fidelity.drift import measure_drift
@@ -98,11 +99,9 @@ def whole_starts(demos: Sequence[FitDemo], length: float) -> tuple[list[FitDemo]
     """(the demos whose start is the whole rope, {id: why} of the others): a start perceived in
     part (strands of a tight knot in contact, a piece dropped) is another rope, and fitting the
     twin to play it like the world's would fit the perception's error."""
-    from core.sim.reground import reground_problem
-
     kept, skipped = [], {}
     for d in demos:
-        why = reground_problem(d.start, length, what="start")
+        why = length_problem(d.start, length, "start")
         if why is None:
             kept.append(d)
         else:
